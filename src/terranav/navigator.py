@@ -18,123 +18,16 @@ from numba import njit
 from . import rotation
 from .errors import StateLayout, sparsity_pattern
 from .exceptions import InputError
-from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, GNSS_POS,
-                            GNSS_VEL, IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH,
-                            IOPTS_SIZE, NHC, ODO, ZARU, ZUPT, apply_correction_s, run_filter)
-from .ins import NAV_SIZE, InsOptions, increments, validate_nav
+from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE,
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE,
+                            apply_correction_s, run_filter)
+from .ins import NAV_SIZE, increments, validate_nav
 from .kalman import chi2_thresholds, rts_error_state
 from .types import GnssData, ImuData, OdometerData, Trajectory
+from .events import build_events
+from .filter_config import D2R, FilterConfig, ImuNoise, _vec3
 
-D2R = np.pi / 180.0
-
-
-def _vec3(v, name):
-    a = np.asarray(v, dtype=float)
-    if a.ndim == 0:
-        a = np.full(3, float(a))
-    if a.shape != (3,):
-        raise InputError(f"{name} must be a scalar or 3 values, got shape {a.shape}", field=name)
-    return a
-
-
-@dataclass
-class ImuNoise:
-    """Continuous-time IMU noise for the filter, SI units.
-
-    Attributes
-    ----------
-    gyro_arw : angle random walk [rad/s/sqrt(Hz)] = [rad/sqrt(s)]
-    accel_vrw : velocity random walk [m/s^2/sqrt(Hz)] = [m/s/sqrt(s)]
-    gyro_bias_sigma, accel_bias_sigma : steady-state 1-sigma of the Gauss-Markov biases
-        [rad/s], [m/s^2]
-    gyro_bias_tau, accel_bias_tau : correlation times [s] (``inf``: random walk whose
-        ``*_sigma`` is then the random-walk density per sqrt(s))
-    gyro_scale_sigma, accel_scale_sigma, *_scale_tau : the same for scale factors
-        (dimensionless)
-    """
-
-    gyro_arw: float | np.ndarray = 0.2 * D2R / 60.0
-    accel_vrw: float | np.ndarray = 0.2 / 60.0
-    gyro_bias_sigma: float | np.ndarray = 10.0 * D2R / 3600.0
-    accel_bias_sigma: float | np.ndarray = 200e-5
-    gyro_bias_tau: float = 3600.0
-    accel_bias_tau: float = 3600.0
-    gyro_scale_sigma: float | np.ndarray = 300e-6
-    accel_scale_sigma: float | np.ndarray = 300e-6
-    gyro_scale_tau: float = 3600.0
-    accel_scale_tau: float = 3600.0
-
-    @classmethod
-    def from_datasheet(cls, arw_deg_sqrth, vrw_mps_sqrth, gyro_bias_dph, accel_bias_mgal=None,
-                       accel_bias_mg=None, gyro_scale_ppm=1000.0, accel_scale_ppm=1000.0,
-                       corr_time_h=1.0):
-        """From datasheet units: ARW [deg/sqrt(h)], VRW [m/s/sqrt(h)], bias [deg/h],
-        [mGal] or [mg], scale [ppm], correlation time [h]."""
-        if accel_bias_mgal is None and accel_bias_mg is None:
-            raise InputError("give accel_bias_mgal or accel_bias_mg", field="accel_bias")
-        ab = (np.asarray(accel_bias_mgal, dtype=float) * 1e-5 if accel_bias_mgal is not None
-              else np.asarray(accel_bias_mg, dtype=float) * 9.80665e-3)
-        return cls(gyro_arw=np.asarray(arw_deg_sqrth, dtype=float) * D2R / 60.0,
-                   accel_vrw=np.asarray(vrw_mps_sqrth, dtype=float) / 60.0,
-                   gyro_bias_sigma=np.asarray(gyro_bias_dph, dtype=float) * D2R / 3600.0,
-                   accel_bias_sigma=ab,
-                   gyro_bias_tau=corr_time_h * 3600.0, accel_bias_tau=corr_time_h * 3600.0,
-                   gyro_scale_sigma=np.asarray(gyro_scale_ppm, dtype=float) * 1e-6,
-                   accel_scale_sigma=np.asarray(accel_scale_ppm, dtype=float) * 1e-6,
-                   gyro_scale_tau=corr_time_h * 3600.0, accel_scale_tau=corr_time_h * 3600.0)
-
-
-@dataclass
-class FilterConfig:
-    """Everything the integration filter needs besides the data (SI units).
-
-    The defaults are the loosely coupled closed-loop 15-state GNSS/INS filter.
-    """
-
-    noise: ImuNoise = field(default_factory=ImuNoise)
-    scale_factors: bool = False            #: 21-state form with gyro/accel scale factors
-    estimate_time_offset: bool = False     #: state for the aiding-vs-IMU time offset
-    time_offset_sigma: float = 0.1         #: its initial 1-sigma [s]
-    time_offset: float = 0.0               #: initial value [s] (aiding stamp = IMU time - offset)
-    closed_loop: bool = True
-    cov_every: int = 1                     #: propagate the covariance every N IMU samples
-    smoother: bool = False
-    gate_probability: float = 0.9999       #: chi-square gate; 1.0 disables gating
-    force_first: int = 3                   #: never gate the first N updates of each type
-    lever_arm_gnss_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    lever_arm_odo_b: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    init_pos_std: np.ndarray = field(default_factory=lambda: np.full(3, 0.1))
-    init_vel_std: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
-    init_att_std: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05, 0.2]) * D2R)
-    init_gyro_bias_std: np.ndarray | None = None   #: default: the steady-state sigma
-    init_accel_bias_std: np.ndarray | None = None
-    init_gyro_scale_std: np.ndarray | None = None
-    init_accel_scale_std: np.ndarray | None = None
-    init_gyro_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    init_accel_bias: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    gnss_sigma_ned: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 5.0]))
-    gnss_vel_sigma: float = 0.1
-    use_gnss_velocity: bool = True
-    ins: InsOptions = field(default_factory=InsOptions)
-    # odometer / vehicle constraints (used by the INS/odometry configurations)
-    odometer_sigma: float = 0.1
-    nhc_sigma_lateral: float = 0.5
-    nhc_sigma_vertical: float = 0.2
-    nhc_rate: float = 10.0                 #: NHC pseudo-measurement rate when no odometer [Hz]
-    use_nhc: bool = False
-    estimate_odometer_scale: bool = False
-    odometer_scale_sigma: float = 0.02
-    estimate_mounting: bool = False
-    mounting_sigma: float = 2.0 * D2R
-    mounting_pitch_yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    zupt_sigma: float = 0.02
-    zaru_sigma: float = 0.01
-    zupt: bool = True                      #: zero-velocity/angular-rate updates at detected standstill
-    standstill_speed: float = 0.05         #: odometer speed below which the vehicle stands [m/s]
-
-    def layout(self) -> StateLayout:
-        return StateLayout(scale_factors=self.scale_factors, time_offset=self.estimate_time_offset,
-                           odometer_scale=self.estimate_odometer_scale, mounting=self.estimate_mounting)
+__all__ = ["Navigator", "Solution", "UpdateLog", "FilterConfig", "ImuNoise", "build_events", "D2R"]
 
 
 @dataclass
@@ -191,78 +84,6 @@ class Solution:
 def _apply_corrections(nav, corr, lay):
     for k in range(nav.shape[0]):
         apply_correction_s(nav[k], corr[k], lay)
-
-
-def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
-                 odometer: OdometerData | None = None, gnss_mask=None, extra_events=None):
-    """Assemble the time-ordered event table (times, type codes, data rows).
-
-    ``gnss_mask`` (bool per fix) removes fixes (outages) -- the removed count is
-    reported by the caller. Odometer speeds below ``standstill_speed`` become ZUPT
-    (and ZARU) events when ``cfg.zupt``.
-    """
-    t_list, type_list, data_list = [], [], []
-    if gnss is not None and len(gnss):
-        keep = np.ones(len(gnss), bool) if gnss_mask is None else np.asarray(gnss_mask, bool)
-        std = gnss.std_ned if gnss.std_ned is not None else np.tile(cfg.gnss_sigma_ned, (len(gnss), 1))
-        tg = gnss.t - cfg.time_offset
-        d = np.zeros((int(keep.sum()), 6))
-        d[:, 0:3] = gnss.lla[keep]
-        d[:, 3:6] = std[keep]
-        t_list.append(tg[keep])
-        type_list.append(np.full(len(d), GNSS_POS))
-        data_list.append(d)
-        if cfg.use_gnss_velocity and gnss.vel_n is not None:
-            vstd = gnss.vel_std if gnss.vel_std is not None else np.full((len(gnss), 3), cfg.gnss_vel_sigma)
-            dvel = np.zeros((int(keep.sum()), 6))
-            dvel[:, 0:3] = gnss.vel_n[keep]
-            dvel[:, 3:6] = vstd[keep]
-            t_list.append(tg[keep])
-            type_list.append(np.full(len(dvel), GNSS_VEL))
-            data_list.append(dvel)
-    if odometer is not None and len(odometer):
-        sig = odometer.std if odometer.std is not None else np.full(len(odometer), cfg.odometer_sigma)
-        d = np.zeros((len(odometer), 6))
-        d[:, 0] = odometer.speed
-        d[:, 1] = sig
-        if cfg.use_nhc:
-            d[:, 2] = cfg.nhc_sigma_lateral
-            d[:, 3] = cfg.nhc_sigma_vertical
-        moving = np.abs(odometer.speed) >= cfg.standstill_speed if cfg.zupt else np.ones(len(odometer), bool)
-        t_list.append(odometer.t[moving])
-        type_list.append(np.full(int(moving.sum()), ODO))
-        data_list.append(d[moving])
-        if cfg.zupt and (~moving).any():
-            z = np.zeros((int((~moving).sum()), 6))
-            z[:, 0] = cfg.zupt_sigma
-            t_list.append(odometer.t[~moving])
-            type_list.append(np.full(len(z), ZUPT))
-            data_list.append(z)
-            za = np.zeros_like(z)
-            za[:, 0] = cfg.zaru_sigma
-            t_list.append(odometer.t[~moving])
-            type_list.append(np.full(len(za), ZARU))
-            data_list.append(za)
-    elif cfg.use_nhc:
-        tn = np.arange(imu.t[0] + 1.0 / cfg.nhc_rate, imu.t[-1], 1.0 / cfg.nhc_rate)
-        d = np.zeros((len(tn), 6))
-        d[:, 2] = cfg.nhc_sigma_lateral
-        d[:, 3] = cfg.nhc_sigma_vertical
-        t_list.append(tn)
-        type_list.append(np.full(len(tn), NHC))
-        data_list.append(d)
-    if extra_events is not None:
-        for te, ty, de in extra_events:
-            t_list.append(np.asarray(te, float))
-            type_list.append(np.asarray(ty, np.int64))
-            data_list.append(np.asarray(de, float))
-    if not t_list:
-        return np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 6))
-    t = np.concatenate(t_list)
-    ty = np.concatenate(type_list).astype(np.int64)
-    d = np.concatenate(data_list)
-    order = np.lexsort((ty, t))  # stable: time, then type (position before velocity)
-    return t[order], ty[order], np.ascontiguousarray(d[order])
 
 
 def _initial_covariance(cfg: FilterConfig, lay: StateLayout):
