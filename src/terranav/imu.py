@@ -376,3 +376,93 @@ def get_preset(name: str) -> ImuErrorModel:
     if key not in IMU_PRESETS:
         raise InputError(f"unknown IMU preset {name!r}; choose one of {sorted(IMU_PRESETS)}", field="imu preset")
     return IMU_PRESETS[key]
+
+
+#: correlation time given to the (run-constant) scale-factor errors in the filter [s]
+SCALE_CORR_TIME_S = 36000.0
+
+
+def filter_noise(preset_or_model, *, scale_factors: bool = True, include_turn_on: bool = True):
+    """Filter process noise (:class:`terranav.filter_config.ImuNoise`) from a datasheet-level
+    IMU error model, so that the filter's Q never has to be invented.
+
+    Parameters
+    ----------
+    preset_or_model : str or ImuErrorModel
+        A key of :data:`IMU_PRESETS` (case-insensitive) or a model (for example one built
+        with :meth:`ImuErrorModel.from_datasheet`).
+    scale_factors : bool
+        Fill the scale-factor sigmas (used by the 21-state form) from the model; when the
+        model has none, a floor of 1 ppm is used so that the states stay well conditioned.
+    include_turn_on : bool
+        Model the turn-on bias as part of the Gauss-Markov bias (see Notes). False uses the
+        in-run instability alone (for data whose turn-on bias was calibrated out).
+
+    Returns
+    -------
+    ImuNoise
+        In SI units:
+
+        ============================  ===================================  ==================
+        ImuNoise field                from the model                        unit
+        ============================  ===================================  ==================
+        ``gyro_arw``                  ``gyro_arw`` (ARW deg/sqrt(h) / 60)   rad/sqrt(s)
+        ``accel_vrw``                 ``accel_vrw`` (VRW m/s/sqrt(h) / 60)  m/s/sqrt(s)
+        ``gyro_bias_sigma``           hypot(turn-on, instability)           rad/s
+        ``accel_bias_sigma``          hypot(turn-on, instability)           m/s^2
+        ``gyro/accel_bias_tau``       ``*_bias_corr_time``                  s
+        ``gyro/accel_scale_sigma``    ``*_scale_sigma``                     -
+        ``gyro/accel_scale_tau``      :data:`SCALE_CORR_TIME_S` (10 h)      s
+        ============================  ===================================  ==================
+
+        The filter then uses the white-noise PSDs ``arw^2``, ``vrw^2`` and the
+        Gauss-Markov driving PSD ``2 sigma^2 / tau`` (:mod:`terranav.navigator`).
+
+    Notes
+    -----
+    A turn-on bias (constant over a run) plus an in-run Gauss-Markov bias is not itself a
+    first-order Gauss-Markov process. Taking the stationary sigma as their root sum square
+    with the in-run correlation time gives the right initial bias uncertainty and
+    over-states the in-run drift (conservative) by the factor ``total / instability``.
+    Scale factors are constant over a run in :class:`ImuErrorModel`; the filter models
+    them as Gauss-Markov with the long correlation time :data:`SCALE_CORR_TIME_S`, i.e.
+    nearly constant (a correlation time equal to the bias's would let the filter expect
+    them to wander and make it conservative in turns).
+    Errors the filter does not estimate -- axis misalignment, non-orthogonality,
+    quantization and, for the 15-state form, scale factors -- are not represented; see
+    ``docs/tuning.md`` for how to account for them.
+
+    References
+    ----------
+    .. [1] IEEE Std 952-1997, annex C.
+    .. [2] P. D. Groves, *Principles of GNSS, Inertial, and Multisensor Integrated
+           Navigation Systems*, 2nd ed., 2013, section 14.2.6 (system noise from IMU specs).
+    """
+    from .filter_config import ImuNoise
+
+    if isinstance(preset_or_model, str):
+        model = get_preset(preset_or_model)
+    elif isinstance(preset_or_model, ImuErrorModel):
+        model = preset_or_model
+    else:
+        raise InputError(f"expected a preset name or an ImuErrorModel, got {type(preset_or_model).__name__}",
+                         field="imu preset")
+    if include_turn_on:
+        bg = model.gyro_bias_total_sigma
+        ba = model.accel_bias_total_sigma
+    else:
+        bg = model.gyro_bias_instability
+        ba = model.accel_bias_instability
+    for name, v in (("gyro_arw", model.gyro_arw), ("accel_vrw", model.accel_vrw),
+                    ("gyro bias", bg), ("accel bias", ba)):
+        if not v > 0.0:
+            raise InputError(f"{name} of IMU model {model.name!r} is zero: the filter needs a positive value",
+                             f"ImuErrorModel({model.name})", field=name)
+    default = ImuNoise()
+    sg = max(model.gyro_scale_sigma, PPM) if scale_factors else default.gyro_scale_sigma
+    sa = max(model.accel_scale_sigma, PPM) if scale_factors else default.accel_scale_sigma
+    return ImuNoise(gyro_arw=model.gyro_arw, accel_vrw=model.accel_vrw,
+                    gyro_bias_sigma=bg, accel_bias_sigma=ba,
+                    gyro_bias_tau=model.gyro_bias_corr_time, accel_bias_tau=model.accel_bias_corr_time,
+                    gyro_scale_sigma=sg, accel_scale_sigma=sa,
+                    gyro_scale_tau=SCALE_CORR_TIME_S, accel_scale_tau=SCALE_CORR_TIME_S)
