@@ -2,15 +2,65 @@
 constraints, standstill updates) turned into one time-ordered list of measurement
 events for the compiled filter loop (:mod:`terranav.filter_kernel`); the data
 columns of each event type are documented there and in :mod:`terranav.measurements`.
+
+Standstill (zero-velocity and zero-angular-rate updates, SEED-SPEC section 6) is
+detected from the odometer (speed below ``FilterConfig.standstill_speed``) and/or from
+the IMU itself (moving variance of the specific force and of the angular rate below
+thresholds, :func:`terranav.calibration.detect_static_intervals`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .calibration import detect_static_intervals
+from .exceptions import ConfigError
 from .filter_config import FilterConfig
-from .measurements import GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
+from .measurements import (ED_FORM, ED_MOUNT_PITCH, ED_MOUNT_YAW, ED_SIG_LAT, ED_SIG_VERT, ED_SIGMA,
+                           ED_SPEED, EVENT_DATA_COLS, FORM_BODY, FORM_NAV, GNSS_POS, GNSS_VEL, NHC, ODO,
+                           ZARU, ZUPT)
 from .types import GnssData, ImuData, OdometerData
+
+_FORMS = {"body": FORM_BODY, "navigation": FORM_NAV}
+
+
+def nhc_form_code(cfg: FilterConfig) -> int:
+    """Event-row code of ``cfg.nhc_form`` ("body" or "navigation")."""
+    try:
+        return _FORMS[cfg.nhc_form]
+    except KeyError:
+        raise ConfigError(f"nhc_form must be 'body' or 'navigation', got {cfg.nhc_form!r}") from None
+
+
+def imu_standstill_mask(imu: ImuData, cfg: FilterConfig) -> np.ndarray:
+    """Bool per IMU sample: inside a standstill detected from the IMU alone.
+
+    A window of ``cfg.zupt_imu_window_s`` is static when the per-axis rms standard
+    deviation of the specific force is below ``cfg.zupt_imu_accel_std`` and that of the
+    angular rate below ``cfg.zupt_imu_gyro_std``; static runs shorter than
+    ``cfg.zupt_imu_min_duration_s`` are ignored.
+    """
+    from .ins import increments
+
+    dth, dv = increments(imu)
+    dt = np.diff(imu.t, prepend=imu.t[0] - imu.dt_median)
+    dt = np.where(dt > 0, dt, imu.dt_median)
+    w = dth / dt[:, None]
+    f = dv / dt[:, None]
+    mask = np.zeros(len(imu), bool)
+    if len(imu) < 3:
+        return mask
+    iv = detect_static_intervals(imu.t, f, w, window_s=cfg.zupt_imu_window_s,
+                                 min_duration_s=cfg.zupt_imu_min_duration_s,
+                                 accel_var_threshold=3.0 * cfg.zupt_imu_accel_std**2,
+                                 gyro_var_threshold=3.0 * cfg.zupt_imu_gyro_std**2)
+    for i0, i1 in iv:
+        mask[i0:i1] = True
+    return mask
+
+
+def _rows(n):
+    return np.zeros((n, EVENT_DATA_COLS))
 
 
 def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
@@ -18,15 +68,26 @@ def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
     """Assemble the time-ordered event table (times, type codes, data rows).
 
     ``gnss_mask`` (bool per fix) removes fixes (outages) -- the removed count is
-    reported by the caller. Odometer speeds below ``standstill_speed`` become ZUPT
-    (and ZARU) events when ``cfg.zupt``.
+    reported by the caller. With ``cfg.zupt``, odometer speeds below
+    ``standstill_speed`` (``zupt_source`` "odometer" or "both") and IMU-detected
+    standstills ("imu" or "both") become ZUPT and ZARU events. Without an odometer,
+    ``cfg.use_nhc`` adds NHC pseudo-measurements at ``nhc_rate``. ``extra_events``
+    blocks with fewer than :data:`EVENT_DATA_COLS` columns are zero-padded.
+
+    Returns
+    -------
+    t : (E,) float, type : (E,) int64, data : (E, EVENT_DATA_COLS) float
     """
+    if cfg.zupt_source not in ("odometer", "imu", "both"):
+        raise ConfigError(f"zupt_source must be 'odometer', 'imu' or 'both', got {cfg.zupt_source!r}")
+    form = nhc_form_code(cfg)
+    mount = np.asarray(cfg.mounting_pitch_yaw, float).reshape(2)
     t_list, type_list, data_list = [], [], []
     if gnss is not None and len(gnss):
         keep = np.ones(len(gnss), bool) if gnss_mask is None else np.asarray(gnss_mask, bool)
         std = gnss.std_ned if gnss.std_ned is not None else np.tile(cfg.gnss_sigma_ned, (len(gnss), 1))
         tg = gnss.t - cfg.time_offset
-        d = np.zeros((int(keep.sum()), 6))
+        d = _rows(int(keep.sum()))
         d[:, 0:3] = gnss.lla[keep]
         d[:, 3:6] = std[keep]
         t_list.append(tg[keep])
@@ -34,50 +95,76 @@ def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
         data_list.append(d)
         if cfg.use_gnss_velocity and gnss.vel_n is not None:
             vstd = gnss.vel_std if gnss.vel_std is not None else np.full((len(gnss), 3), cfg.gnss_vel_sigma)
-            dvel = np.zeros((int(keep.sum()), 6))
+            dvel = _rows(int(keep.sum()))
             dvel[:, 0:3] = gnss.vel_n[keep]
             dvel[:, 3:6] = vstd[keep]
             t_list.append(tg[keep])
             type_list.append(np.full(len(dvel), GNSS_VEL))
             data_list.append(dvel)
+
+    def vehicle_rows(n, speed=None, sigma=None):
+        d = _rows(n)
+        if speed is not None:
+            d[:, ED_SPEED] = speed
+            d[:, ED_SIGMA] = sigma
+        if cfg.use_nhc:
+            d[:, ED_SIG_LAT] = cfg.nhc_sigma_lateral
+            d[:, ED_SIG_VERT] = cfg.nhc_sigma_vertical
+        d[:, ED_MOUNT_PITCH] = mount[0]
+        d[:, ED_MOUNT_YAW] = mount[1]
+        d[:, ED_FORM] = form
+        return d
+
+    def standstill(ts):
+        z = _rows(len(ts))
+        z[:, 0] = cfg.zupt_sigma
+        za = _rows(len(ts))
+        za[:, 0] = cfg.zaru_sigma
+        t_list.extend([ts, ts])
+        type_list.extend([np.full(len(ts), ZUPT), np.full(len(ts), ZARU)])
+        data_list.extend([z, za])
+
+    imu_static = None
+    if cfg.zupt and cfg.zupt_source in ("imu", "both"):
+        imu_static = imu_standstill_mask(imu, cfg)
     if odometer is not None and len(odometer):
         sig = odometer.std if odometer.std is not None else np.full(len(odometer), cfg.odometer_sigma)
-        d = np.zeros((len(odometer), 6))
-        d[:, 0] = odometer.speed
-        d[:, 1] = sig
+        sig = np.maximum(sig, cfg.odometer_sigma_min)
+        d = vehicle_rows(len(odometer), odometer.speed, sig)
+        still = np.zeros(len(odometer), bool)
+        if cfg.zupt and cfg.zupt_source in ("odometer", "both"):
+            still |= np.abs(odometer.speed) < cfg.standstill_speed
+        if imu_static is not None:
+            k = np.clip(np.searchsorted(imu.t, odometer.t - cfg.odometer_time_offset), 0, len(imu) - 1)
+            still |= imu_static[k] & (np.abs(odometer.speed) < cfg.standstill_speed_imu_max)
+        t_odo = odometer.t - cfg.odometer_time_offset
+        t_list.append(t_odo[~still])
+        type_list.append(np.full(int((~still).sum()), ODO))
+        data_list.append(d[~still])
+        if still.any():
+            standstill(t_odo[still])
+    else:
         if cfg.use_nhc:
-            d[:, 2] = cfg.nhc_sigma_lateral
-            d[:, 3] = cfg.nhc_sigma_vertical
-        moving = np.abs(odometer.speed) >= cfg.standstill_speed if cfg.zupt else np.ones(len(odometer), bool)
-        t_list.append(odometer.t[moving])
-        type_list.append(np.full(int(moving.sum()), ODO))
-        data_list.append(d[moving])
-        if cfg.zupt and (~moving).any():
-            z = np.zeros((int((~moving).sum()), 6))
-            z[:, 0] = cfg.zupt_sigma
-            t_list.append(odometer.t[~moving])
-            type_list.append(np.full(len(z), ZUPT))
-            data_list.append(z)
-            za = np.zeros_like(z)
-            za[:, 0] = cfg.zaru_sigma
-            t_list.append(odometer.t[~moving])
-            type_list.append(np.full(len(za), ZARU))
-            data_list.append(za)
-    elif cfg.use_nhc:
-        tn = np.arange(imu.t[0] + 1.0 / cfg.nhc_rate, imu.t[-1], 1.0 / cfg.nhc_rate)
-        d = np.zeros((len(tn), 6))
-        d[:, 2] = cfg.nhc_sigma_lateral
-        d[:, 3] = cfg.nhc_sigma_vertical
-        t_list.append(tn)
-        type_list.append(np.full(len(tn), NHC))
-        data_list.append(d)
+            tn = np.arange(imu.t[0] + 1.0 / cfg.nhc_rate, imu.t[-1], 1.0 / cfg.nhc_rate)
+            t_list.append(tn)
+            type_list.append(np.full(len(tn), NHC))
+            data_list.append(vehicle_rows(len(tn)))
+        if imu_static is not None and imu_static.any():
+            tz = np.arange(imu.t[0] + 1.0 / cfg.zupt_rate, imu.t[-1], 1.0 / cfg.zupt_rate)
+            k = np.clip(np.searchsorted(imu.t, tz), 0, len(imu) - 1)
+            standstill(tz[imu_static[k]])
     if extra_events is not None:
         for te, ty, de in extra_events:
+            de = np.atleast_2d(np.asarray(de, float))
+            if de.shape[1] > EVENT_DATA_COLS:
+                raise ConfigError(f"extra event rows have {de.shape[1]} columns, at most {EVENT_DATA_COLS}")
+            full = _rows(len(de))
+            full[:, :de.shape[1]] = de
             t_list.append(np.asarray(te, float))
-            type_list.append(np.asarray(ty, np.int64))
-            data_list.append(np.asarray(de, float))
+            type_list.append(np.asarray(ty, np.int64) * np.ones(len(de), np.int64))
+            data_list.append(full)
     if not t_list:
-        return np.zeros(0), np.zeros(0, np.int64), np.zeros((0, 6))
+        return np.zeros(0), np.zeros(0, np.int64), _rows(0)
     t = np.concatenate(t_list)
     ty = np.concatenate(type_list).astype(np.int64)
     d = np.concatenate(data_list)

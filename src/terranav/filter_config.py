@@ -107,20 +107,30 @@ class FilterConfig:
     use_gnss_velocity: bool = True
     ins: InsOptions = field(default_factory=InsOptions)
     # odometer / vehicle constraints (used by the INS/odometry configurations)
-    odometer_sigma: float = 0.1
-    nhc_sigma_lateral: float = 0.5
-    nhc_sigma_vertical: float = 0.2
+    odometer_sigma: float = 0.1            #: odometer speed sigma when the stream has none [m/s]
+    odometer_sigma_min: float = 0.0        #: floor on the odometer sigma [m/s]
+    odometer_time_offset: float = 0.0      #: odometer stamp minus true time (its lag) [s]
+    nhc_sigma_lateral: float = 0.5         #: lateral vehicle velocity sigma [m/s] (<= 0: not used)
+    nhc_sigma_vertical: float = 0.2        #: vertical vehicle velocity sigma [m/s] (<= 0: not used)
     nhc_rate: float = 10.0                 #: NHC pseudo-measurement rate when no odometer [Hz]
     use_nhc: bool = False
+    nhc_form: str = "body"                 #: "body" (attitude terms in H) or "navigation" (H = [0 I 0])
     estimate_odometer_scale: bool = False
     odometer_scale_sigma: float = 0.02
     estimate_mounting: bool = False
     mounting_sigma: float = 2.0 * D2R
-    mounting_pitch_yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    mounting_pitch_yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))  #: [rad], initial/fixed
     zupt_sigma: float = 0.02
     zaru_sigma: float = 0.01
     zupt: bool = True                      #: zero-velocity/angular-rate updates at detected standstill
+    zupt_source: str = "odometer"          #: standstill from the "odometer", the "imu" or "both"
     standstill_speed: float = 0.05         #: odometer speed below which the vehicle stands [m/s]
+    standstill_speed_imu_max: float = 0.5  #: IMU-detected standstill needs odometer speed below [m/s]
+    zupt_rate: float = 10.0                #: ZUPT rate of IMU-detected standstill without odometer [Hz]
+    zupt_imu_window_s: float = 1.0         #: IMU standstill detector window [s]
+    zupt_imu_min_duration_s: float = 1.0   #: shortest IMU-detected standstill [s]
+    zupt_imu_accel_std: float = 0.05       #: per-axis rms std of a static specific force [m/s^2]
+    zupt_imu_gyro_std: float = 0.005       #: per-axis rms std of a static angular rate [rad/s]
 
     def layout(self) -> StateLayout:
         return StateLayout(scale_factors=self.scale_factors, time_offset=self.estimate_time_offset,

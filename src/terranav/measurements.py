@@ -17,6 +17,18 @@ from .errors import L_MA, L_N, L_OS, L_P, L_PHI, L_BG, L_SG, L_TD, L_V
 GNSS_POS, GNSS_VEL, ODO, NHC, ZUPT, ZARU = range(6)
 EVENT_NAMES = ("gnss_pos", "gnss_vel", "odometer", "nhc", "zupt", "zaru")
 
+#: columns of one event-table row (``events.build_events`` pads shorter blocks with 0)
+EVENT_DATA_COLS = 8
+# ODO / NHC row layout: speed, forward sigma, lateral sigma, vertical sigma (<= 0: row
+# not used), configured mounting pitch and yaw [rad] (used when the mounting is not a
+# state), form (0: body/vehicle frame with attitude terms, 1: the thesis' navigation-frame
+# form H = [0 I 0])
+ED_SPEED, ED_SIGMA, ED_SIG_LAT, ED_SIG_VERT, ED_MOUNT_PITCH, ED_MOUNT_YAW, ED_FORM = range(7)
+FORM_BODY, FORM_NAV = 0, 1
+#: forward sigma [m/s] of the navigation-frame form when no odometer speed is given (the
+#: forward velocity is then unconstrained)
+NAV_FORM_FREE_SIGMA = 100.0
+
 # integer options
 IO_CLOSED_LOOP, IO_COV_EVERY, IO_SMOOTH, IO_FORCE_FIRST = range(4)
 IOPTS_SIZE = 4
@@ -39,15 +51,22 @@ def _skew_into(v, M, r, c, scale):
 
 
 @njit(cache=True)
-def _mount_dcm(est, lay, Cvb):
-    """C_vb: IMU body -> vehicle frame from the mounting pitch/yaw estimates (roll 0)."""
+def mount_angles_s(est, lay, data):
+    """Mounting pitch and yaw [rad]: the estimates when they are states, else the
+    configured values carried by the event row."""
     k = lay[L_MA]
-    th = 0.0
-    ps = 0.0
     if k >= 0:
-        th = est[k]
-        ps = est[k + 1]
-    # C_bv = Rz(ps) Ry(th): vehicle -> body; C_vb its transpose
+        return est[k], est[k + 1]
+    return data[ED_MOUNT_PITCH], data[ED_MOUNT_YAW]
+
+
+@njit(cache=True)
+def mount_dcm_s(th, ps, Cvb):
+    """C_vb: IMU body -> vehicle frame for mounting pitch ``th`` and yaw ``ps`` (roll 0).
+
+    The vehicle axes are obtained from the body axes by ``C_bv = Rz(ps) Ry(th)``
+    (vehicle -> body); ``C_vb`` is its transpose.
+    """
     ct = np.cos(th)
     st = np.sin(th)
     cp = np.cos(ps)
@@ -71,6 +90,158 @@ def _mount_dcm(est, lay, Cvb):
     Cvb[2, 0] = b02
     Cvb[2, 1] = b12
     Cvb[2, 2] = b22
+
+
+@njit(cache=True)
+def mount_dcm_partials_s(th, ps, Cvb, dCvb_dth, dCvb_dps):
+    """``C_vb`` (see :func:`mount_dcm_s`) and its partial derivatives w.r.t. the
+    mounting pitch ``th`` and yaw ``ps``."""
+    ct = np.cos(th)
+    st = np.sin(th)
+    cp = np.cos(ps)
+    sp = np.sin(ps)
+    # Ry^T and Rz^T and their derivatives; C_vb = Ry^T Rz^T
+    RyT = np.array([[ct, 0.0, -st], [0.0, 1.0, 0.0], [st, 0.0, ct]])
+    dRyT = np.array([[-st, 0.0, -ct], [0.0, 0.0, 0.0], [ct, 0.0, -st]])
+    RzT = np.array([[cp, sp, 0.0], [-sp, cp, 0.0], [0.0, 0.0, 1.0]])
+    dRzT = np.array([[-sp, cp, 0.0], [-cp, -sp, 0.0], [0.0, 0.0, 0.0]])
+    Cvb[:, :] = RyT @ RzT
+    dCvb_dth[:, :] = dRyT @ RzT
+    dCvb_dps[:, :] = RyT @ dRzT
+
+
+@njit(cache=True)
+def _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R):
+    """Odometer speed and non-holonomic constraints (ODO and NHC events).
+
+    The INS velocity of the odometer point (lever arm ``l`` from the IMU, body frame)
+    in the vehicle frame is ``v_v = C_vb (C_bn^T v_n + w_ib^b x l)`` (the Earth and
+    transport rates are negligible at a lever arm of metres). The aiding says
+    ``v_v = [(1 + s) v_odo, 0, 0]`` with the odometer scale-factor error ``s`` (state
+    ``OS``, ``v_true = (1 + s) v_meas``); lateral and vertical components are the
+    non-holonomic constraints. ``C_vb`` comes from the mounting pitch and yaw (state
+    ``MA`` or configured).
+
+    Body form (``data[ED_FORM] == FORM_BODY``): one scalar row per used vehicle axis,
+    with the attitude, gyro-bias (lever arm), mounting and scale-factor terms in H [1]_.
+
+    Navigation-frame form (``FORM_NAV``, SEED-SPEC section 6, the thesis' form [2]_):
+    ``z = v_n + C_bn (w x l) - C_bn C_bv u``, ``H = [0 I 0 ...]`` on the velocity error
+    (plus the scale-factor and mounting columns when those are states), ``R^n = C_nv R^v
+    C_nv^T``; the attitude-error coupling is neglected. An unconstrained vehicle axis
+    (no odometer speed, or a constraint switched off) takes the INS value with sigma
+    :data:`NAV_FORM_FREE_SIGMA`.
+
+    Error-state conventions: ``dv = v_ins - v_true``, ``C_bn_ins = (I - [phi x])
+    C_bn_true``, ``w_ins = w_true + db_g``; the calibration states are "true minus
+    estimate" (the closed loop adds them to the estimates), so ``y = H dx + v``.
+
+    References
+    ----------
+    .. [1] E.-H. Shin, "Accuracy improvement of low cost INS/GPS for land applications",
+           MSc thesis, University of Calgary, 2001, ch. 4 (vehicle constraints).
+    .. [2] SEED-SPEC section 6, equations 2.9-2.14 of the thesis.
+    """
+    n = lay[L_N]
+    V = lay[L_V]
+    A = lay[L_PHI]
+    G = lay[L_BG]
+    SG = lay[L_SG]
+    MA = lay[L_MA]
+    OS = lay[L_OS]
+    th, ps = mount_angles_s(est, lay, data)
+    Cvb = np.empty((3, 3))
+    dth = np.empty((3, 3))
+    dps = np.empty((3, 3))
+    mount_dcm_partials_s(th, ps, Cvb, dth, dps)
+    l = np.empty(3)
+    for i in range(3):
+        l[i] = fopts[FO_LEVER_ODO + i]
+    v_n = nav[3:6]
+    v_b = C.T @ v_n
+    wxl = np.empty(3)
+    wxl[0] = w_b[1] * l[2] - w_b[2] * l[1]
+    wxl[1] = w_b[2] * l[0] - w_b[0] * l[2]
+    wxl[2] = w_b[0] * l[1] - w_b[1] * l[0]
+    vb_pt = v_b + wxl
+    v_v = Cvb @ vb_pt
+    scale = 1.0
+    if OS >= 0:
+        scale = 1.0 + est[OS]
+    # which vehicle axes are constrained, with what value and sigma
+    sig = np.zeros(3)
+    aid = np.zeros(3)
+    used = np.zeros(3, dtype=np.bool_)
+    if etype == ODO and data[ED_SIGMA] > 0.0:
+        used[0] = True
+        sig[0] = data[ED_SIGMA]
+        aid[0] = scale * data[ED_SPEED]
+    if data[ED_SIG_LAT] > 0.0:
+        used[1] = True
+        sig[1] = data[ED_SIG_LAT]
+    if data[ED_SIG_VERT] > 0.0:
+        used[2] = True
+        sig[2] = data[ED_SIG_VERT]
+    if not (used[0] or used[1] or used[2]):
+        return 0
+    if data[ED_FORM] == FORM_NAV:
+        Cnv = C @ Cvb.T
+        u = np.empty(3)
+        for i in range(3):
+            if used[i]:
+                u[i] = aid[i]
+            else:
+                u[i] = v_v[i]
+                sig[i] = NAV_FORM_FREE_SIGMA
+        Cwl = C @ wxl
+        a_n = Cnv @ u
+        # d(C_bv u)/dm for the mounting columns: C_bv = C_vb^T
+        dCbv_u_th = dth.T @ u
+        dCbv_u_ps = dps.T @ u
+        m_th = C @ dCbv_u_th
+        m_ps = C @ dCbv_u_ps
+        for i in range(3):
+            y[i] = v_n[i] + Cwl[i] - a_n[i]
+            H[i, V + i] = 1.0
+            for j in range(3):
+                R[i, j] = 0.0
+                for k in range(3):
+                    R[i, j] += Cnv[i, k] * sig[k] * sig[k] * Cnv[j, k]
+            if OS >= 0 and used[0]:
+                H[i, OS] = Cnv[i, 0] * data[ED_SPEED]
+            if MA >= 0:
+                H[i, MA] = m_th[i]
+                H[i, MA + 1] = m_ps[i]
+        return 3
+    # body (vehicle-frame) form
+    Sv = np.zeros((3, 3))
+    _skew_into(v_n, Sv, 0, 0, 1.0)
+    Jv = Cvb @ C.T
+    Jphi = -(Jv @ Sv)
+    Sl = np.zeros((3, 3))
+    _skew_into(l, Sl, 0, 0, 1.0)
+    Jbg = -(Cvb @ Sl)
+    dv_th = dth @ vb_pt
+    dv_ps = dps @ vb_pt
+    m = 0
+    for i in range(3):
+        if not used[i]:
+            continue
+        y[m] = v_v[i] - aid[i]
+        R[m, m] = sig[i] * sig[i]
+        for j in range(3):
+            H[m, V + j] = Jv[i, j]
+            H[m, A + j] = Jphi[i, j]
+            H[m, G + j] = Jbg[i, j]
+            if SG >= 0:
+                H[m, SG + j] = Jbg[i, j] * w_b[j]
+        if MA >= 0:
+            H[m, MA] = -dv_th[i]
+            H[m, MA + 1] = -dv_ps[i]
+        if i == 0 and OS >= 0:
+            H[m, OS] = data[ED_SPEED]
+        m += 1
+    return m
 
 
 @njit(cache=True)
@@ -115,6 +286,7 @@ def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             for i in range(3):
                 y[i] += nav[3 + i] * tau
                 H[i, TD] = -nav[3 + i]
+                H[i, V + i] = tau
         return 3
     if etype == GNSS_VEL:
         l = np.empty(3)
@@ -174,86 +346,20 @@ def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
         cla = np.cos(lat)
         wie_n = np.array([earth.OMEGA_IE * cla, 0.0, -earth.OMEGA_IE * sl])
         wie_b = C.T @ wie_n
+        # d(-C_ins^T w_ie^n)/d phi = C^T [w_ie^n x] (tiny, kept for exactness)
+        Sw = np.zeros((3, 3))
+        _skew_into(wie_n, Sw, 0, 0, 1.0)
+        CtS = C.T @ Sw
         for i in range(3):
-            # compensated minus expected rate: (w_true + db_g) - w_true = db_g
+            # compensated minus expected rate: (w_true + db_g + ds_g w) - w_true
             y[i] = w_b[i] - wie_b[i]
             H[i, G + i] = 1.0
+            if SG >= 0:
+                H[i, SG + i] = w_b[i]
+            for j in range(3):
+                H[i, A + j] = CtS[i, j]
             R[i, i] = data[0] * data[0]
         return 3
     if etype == ODO or etype == NHC:
-        # vehicle-frame velocity of the odometer point: v_v = C_vb (C_nb v_n + w_nb x l)
-        Cvb = np.empty((3, 3))
-        _mount_dcm(est, lay, Cvb)
-        l = np.empty(3)
-        for i in range(3):
-            l[i] = fopts[FO_LEVER_ODO + i]
-        v_b = C.T @ nav[3:6]
-        # w_nb^b ~ w_ib^b (Earth and transport rates are negligible at this lever)
-        wxl = np.empty(3)
-        wxl[0] = w_b[1] * l[2] - w_b[2] * l[1]
-        wxl[1] = w_b[2] * l[0] - w_b[0] * l[2]
-        wxl[2] = w_b[0] * l[1] - w_b[1] * l[0]
-        vb_pt = v_b + wxl
-        v_v = Cvb @ vb_pt
-        # Jacobians:   d v_b / d dv_n = C^T ;  d v_b / d phi = -C^T [v_n x]
-        #              d wxl / d db_g = -[l x]  (w_ins = w_true + db_g)
-        Sv = np.zeros((3, 3))
-        _skew_into(nav[3:6], Sv, 0, 0, 1.0)
-        Jphi = -(Cvb @ (C.T @ Sv))
-        Jv = Cvb @ C.T
-        Sl = np.zeros((3, 3))
-        _skew_into(l, Sl, 0, 0, 1.0)
-        Jbg = -(Cvb @ Sl)
-        # mounting: v_v = Cvb(th, ps) vb_pt; numeric derivative
-        MA = lay[L_MA]
-        rows = np.zeros(3, dtype=np.int64)
-        sig = np.zeros(3)
-        m = 0
-        if etype == ODO and data[1] > 0.0:
-            rows[m] = 0
-            sig[m] = data[1]
-            m += 1
-        if data[2] > 0.0:
-            rows[m] = 1
-            sig[m] = data[2]
-            m += 1
-        if data[3] > 0.0:
-            rows[m] = 2
-            sig[m] = data[3]
-            m += 1
-        OS = lay[L_OS]
-        scale = 1.0
-        if OS >= 0:
-            scale = 1.0 + est[OS]
-        dvv = np.zeros((3, 2))
-        if MA >= 0:
-            est2 = est.copy()
-            Cp = np.empty((3, 3))
-            for k in range(2):
-                d = 1e-6
-                est2[MA + k] = est[MA + k] + d
-                _mount_dcm(est2, lay, Cp)
-                vp = Cp @ vb_pt
-                for i in range(3):
-                    dvv[i, k] = (vp[i] - v_v[i]) / d
-                est2[MA + k] = est[MA + k]
-        for r in range(m):
-            i = rows[r]
-            if i == 0:
-                y[r] = v_v[0] - scale * data[0]
-            else:
-                y[r] = v_v[i]
-            R[r, r] = sig[r] * sig[r]
-            for j in range(3):
-                H[r, V + j] = Jv[i, j]
-                H[r, A + j] = Jphi[i, j]
-                H[r, G + j] = Jbg[i, j]
-            if MA >= 0:
-                # true mounting = est + dm; error state convention: INS - true => -d/dm
-                H[r, MA] = -dvv[i, 0]
-                H[r, MA + 1] = -dvv[i, 1]
-            if i == 0 and OS >= 0:
-                # speed_true = (1 + s) speed_meas; residual INS - aiding => -speed
-                H[r, OS] = -data[0]
-        return m
+        return _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R)
     return 0
