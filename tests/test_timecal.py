@@ -1,0 +1,130 @@
+"""Temporal calibration (terranav.timecal): re-timing is exact on analytic signals, the
+likelihood profile recovers a known IMU latency on a simulated drive, and it finds the
+latency of the real KITTI 2011_10_03_0042 IMU (PROVENANCE: gyro lags the OXTS attitude
+by about 55 ms by cross-correlation)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from terranav import ins, timecal
+from terranav.exceptions import InputError
+from terranav.filter_config import FilterConfig, ImuNoise
+from terranav.imu import get_preset
+from terranav.sim.gnss import simulate_gnss
+from terranav.sim.imu import corrupt_imu, ideal_imu
+from terranav.sim.trajectory import TrajectoryBuilder
+from terranav.types import ImuData
+
+D2R = np.pi / 180.0
+
+
+def test_retime_rates_is_exact_for_linear_signals():
+    t = np.arange(0.0, 20.0, 0.01)
+    gyro = np.c_[0.1 + 0.02 * t, -0.3 * t, np.full_like(t, 0.05)]
+    accel = np.c_[1.0 + 0.5 * t, 0.2 * t, -9.8 + 0.0 * t]
+    imu = ImuData(t, gyro, accel, kind="rate")
+    out = timecal.apply_offset(imu, 0.055)
+    inner = t < t[-1] - 0.06
+    np.testing.assert_allclose(out.gyro[inner, 0], 0.1 + 0.02 * (t[inner] + 0.055), atol=1e-12)
+    np.testing.assert_allclose(out.accel[inner, 1], 0.2 * (t[inner] + 0.055), atol=1e-12)
+    np.testing.assert_array_equal(out.t, t)
+    # gyro-only re-timing leaves the accelerometers untouched
+    g_only = timecal.apply_offset(imu, 0.055, channels="gyro")
+    np.testing.assert_array_equal(g_only.accel, accel)
+    np.testing.assert_allclose(g_only.gyro[inner, 1], -0.3 * (t[inner] + 0.055), atol=1e-12)
+
+
+def test_retime_increments_preserves_the_integral():
+    dt = 0.005
+    t = np.arange(0.0, 30.0 + dt / 2, dt)
+    w = 2.0 * np.pi / 7.0
+
+    def integral(a, b):           # of sin(w t)
+        return (np.cos(w * a) - np.cos(w * b)) / w
+
+    inc = np.zeros((len(t), 3))
+    inc[1:, 0] = integral(t[:-1], t[1:])
+    inc[0, 0] = np.sin(0.0) * dt
+    inc[:, 1] = 0.01 * dt
+    dv = np.zeros((len(t), 3))
+    dv[:, 2] = -9.8 * dt
+    imu = ImuData(t, inc, dv, kind="increment")
+    tau = 0.0375                  # not a multiple of the step
+    out = timecal.apply_offset(imu, tau)
+    k = slice(2, len(t) - 20)
+    expect = integral(t[:-1] + tau, t[1:] + tau)[k.start - 1:k.stop - 1]
+    # linear interpolation of the cumulative integral: error O(dt^2 * max|w'|)
+    assert np.max(np.abs(out.gyro[k, 0] - expect)) < 0.5 * dt**2 * w
+    # the sum telescopes: the total angle errs only by the two end points' interpolation error
+    assert abs(out.gyro[k, 0].sum() - expect.sum()) < dt**2 * w
+    np.testing.assert_allclose(out.gyro[k, 1], 0.01 * dt, rtol=1e-9)
+
+
+def test_bad_arguments_raise_input_error():
+    t = np.arange(0.0, 1.0, 0.01)
+    imu = ImuData(t, np.zeros((len(t), 3)), np.tile([0, 0, -9.8], (len(t), 1)), kind="rate")
+    assert timecal.apply_offset(imu, 0.0) is imu
+    with pytest.raises(InputError, match="channels"):
+        timecal.apply_offset(imu, 0.01, channels="magnetometer")
+    with pytest.raises(InputError, match="finite"):
+        timecal.apply_offset(imu, float("nan"))
+    with pytest.raises(InputError, match="aiding"):
+        timecal.estimate_time_offset(imu, None, np.zeros(10))
+
+
+@pytest.fixture(scope="module")
+def sim_drive():
+    """A 4-minute tactical-grade drive with turns and speed changes, 100 Hz, 1 Hz GNSS."""
+    lla0 = np.array([43.25 * D2R, 76.95 * D2R, 800.0])
+    traj = (TrajectoryBuilder(lla0, yaw0=0.3, speed0=8.0)
+            .cruise(10.0).turn(np.pi / 2, radius=40.0).accelerate(15.0, accel=1.5).cruise(15.0)
+            .turn(-np.pi, radius=30.0).cruise(10.0).turn(np.pi / 3, rate=0.2).accelerate(8.0, accel=1.0)
+            .turn(-np.pi / 2, radius=25.0).cruise(10.0).turn(np.pi, radius=35.0).accelerate(14.0, accel=1.2)
+            .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
+    imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
+    imu, _ = corrupt_imu(imu_true, get_preset("tactical"), seed=3)
+    gnss = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=4).data
+    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
+    # the filter tuned from the preset's datasheet values
+    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_h=1.0)
+    cfg = FilterConfig(noise=noise, gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False,
+                       init_att_std=np.array([0.1, 0.1, 0.3]) * D2R)
+    return imu, gnss, nav0, cfg
+
+
+@pytest.mark.parametrize("true_offset", [0.0, 0.04, -0.025])
+def test_profile_recovers_a_known_imu_latency(sim_drive, true_offset):
+    imu, gnss, nav0, cfg = sim_drive
+    # an IMU that lags by `true_offset`: every stamp late by that much (exact, no resampling);
+    # nav0 is the truth at the true time of the first sample
+    late = ImuData(imu.t + true_offset, imu.gyro, imu.accel, kind=imu.kind)
+    res = timecal.estimate_time_offset(late, gnss, nav0, cfg, search_s=(-0.1, 0.1))
+    err = res.offset_s - true_offset
+    assert np.isfinite(res.std_s) and res.std_s < 0.01, res.summary()
+    assert abs(err) < max(3.0 * res.std_s, 0.003), res.summary()
+    assert not res.at_bound
+    # the profile is convex around the answer: the far ends are clearly worse
+    assert res.neg2ll[0] - res.neg2ll.min() > 4.0 and res.neg2ll[-1] - res.neg2ll.min() > 4.0
+
+
+@pytest.mark.slow
+def test_kitti_imu_latency_estimated_from_the_data(shared_data):
+    from terranav.io.kitti import read_oxts, simulate_gnss as kitti_gnss
+
+    k = read_oxts(shared_data("kitti_raw_2011_10_03_drive_0042_extract"))
+    ref = k.reference
+    gnss = kitti_gnss(ref, 1.0, 3.0, 5.0, seed=0)
+    nav0 = ins.nav_from(ref.lla[0], ref.v_n[0], ref.rpy[0])
+    noise = ImuNoise.from_datasheet(0.2, 0.05, 2.0, accel_bias_mg=0.1, corr_time_h=1.0)
+    cfg = FilterConfig(noise=noise, init_pos_std=np.full(3, 0.05), init_vel_std=np.full(3, 0.05),
+                       init_att_std=np.array([0.03, 0.03, 0.1]) * D2R, use_gnss_velocity=False)
+    res = timecal.estimate_time_offset(k.imu, gnss, nav0, cfg)
+    # the PROVENANCE's cross-correlation against the reference attitude: 5-6 samples (50-60 ms)
+    assert 0.045 < res.offset_s < 0.070, res.summary()
+    assert res.std_s < 0.015 and res.gain > 20.0, res.summary()
+    # once re-timed, no residual skew between the gyros and the accelerometers
+    skew = timecal.estimate_time_offset(timecal.apply_offset(k.imu, res.offset_s), gnss, nav0, cfg,
+                                        channels="gyro", search_s=(-0.05, 0.05))
+    assert abs(skew.offset_s) < 0.015, skew.summary()
