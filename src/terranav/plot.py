@@ -26,7 +26,7 @@ from .rotation import quat_to_euler, wrap_angle
 from .types import GnssData, Trajectory
 
 __all__ = ["figure_png", "save_figure", "plot_trajectory", "plot_position_error", "plot_velocity_error",
-           "plot_attitude", "plot_states", "plot_innovations", "plot_error_cdf", "DISPLAY_UNITS"]
+           "plot_attitude", "plot_states", "plot_innovations", "plot_error_cdf", "plot_uncertainty", "DISPLAY_UNITS"]
 
 RAD2DEG = 180.0 / math.pi
 #: SI unit -> (display unit, factor) used for state histories
@@ -402,4 +402,51 @@ def plot_error_cdf(series, path=None, title: str = "Horizontal error CDF") -> Fi
     ax.grid(True, alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="lower right")
     ax.set_title(title)
+    return _finish(fig, path)
+
+
+def plot_uncertainty(solution: Trajectory, outages=None, t0=None, path=None) -> Figure:
+    """The solution's own 3-sigma uncertainty against time (for runs without a reference).
+
+    Panels: horizontal ``3 sqrt(sN^2 + sE^2)`` and vertical ``3 sD`` position sigma [m]
+    (``std["pos_ned"]`` or ``"pos"``); attitude 3-sigma [deg] of the misalignment angles
+    (``std["att"]``) or Euler angles (``std["rpy"]``) when present.
+    """
+    s = None
+    for key in ("pos_ned", "pos", "position"):
+        if key in solution.std:
+            s = np.asarray(solution.std[key], dtype=float)
+            break
+    if s is None or s.ndim != 2 or s.shape[1] != 3:
+        raise ValueError("the solution has no (N, 3) position sigmas")
+    a = None
+    alab = ""
+    for key, lab in (("att", ("north", "east", "down (heading)")), ("rpy", ("roll", "pitch", "yaw"))):
+        if key in solution.std:
+            a = np.asarray(solution.std[key], dtype=float) * RAD2DEG
+            alab = lab
+            break
+    t0 = float(solution.t[0]) if t0 is None else t0
+    tt = solution.t - t0
+    fig = _new_figure(9.0, 6.0 if a is not None else 4.0)
+    axs = np.atleast_1d(fig.subplots(2 if a is not None else 1, 1, sharex=True))
+    ax = axs[0]
+    _shade_outages(ax, outages, t0)
+    ax.plot(tt, 3.0 * np.hypot(s[:, 0], s[:, 1]), color="C0", lw=1.2, label="3σ horizontal")
+    ax.plot(tt, 3.0 * s[:, 2], color="C2", lw=1.0, label="3σ vertical")
+    ax.set_ylabel("position 3σ [m]")
+    ax.set_ylim(bottom=0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left")
+    if a is not None:
+        b = axs[1]
+        _shade_outages(b, outages, t0, label=False)
+        for i in range(3):
+            b.plot(tt, 3.0 * a[:, i], color=f"C{i + 3}", lw=1.0, label=f"3σ {alab[i]}")
+        b.set_ylabel("attitude 3σ [deg]")
+        b.set_yscale("log")
+        b.grid(True, alpha=0.3, which="both")
+        b.legend(fontsize=8, loc="upper left")
+    axs[-1].set_xlabel(_time_label(t0))
+    fig.suptitle(f"Solution uncertainty (no reference): {solution.source}")
     return _finish(fig, path)

@@ -47,6 +47,10 @@ class RunInfo:
         Free text (dataset, mode, configuration), shown as paragraphs.
     details : dict
         Extra key/value rows (e.g. ``{"IMU samples": 12211, "wall time [s]": 3.2}``).
+    events : list of str
+        Filter health and events, one line each: what the readers repaired or dropped,
+        updates rejected by the gate, time offset applied, ... (the "Filter health and
+        events" section).
     """
 
     title: str
@@ -54,6 +58,7 @@ class RunInfo:
     simulated: str
     description: str = ""
     details: dict = field(default_factory=dict)
+    events: list = field(default_factory=list)
 
     def __post_init__(self):
         if not str(self.reference).strip():
@@ -289,6 +294,9 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
         out.append(_table(["item", "value"], [[k, v] for k, v in det.items()]))
     for name, why in (failures or {}).items():
         out.append(f'<div class="box warn">Solution <b>{_esc(name)}</b> could not be evaluated: {_esc(why)}</div>')
+    if info.events:
+        out.append("<h2>Filter health and events</h2>")
+        out.append("<ul>" + "".join(f"<li>{_esc(e)}</li>" for e in info.events) + "</ul>")
 
     if primary is not None and primary in metrics_by_name:
         m = metrics_by_name[primary]
@@ -361,7 +369,7 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
     return "\n".join(out)
 
 
-def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *, gnss: GnssData | None = None,
+def write_report(path, info: RunInfo, reference: Trajectory | None, solutions: dict, *, gnss: GnssData | None = None,
                  logs: dict | None = None, outages=None, primary: str | None = None, lever_arm_b=None,
                  gnss_lever_arm_b=None, offset_window=None, extra_metrics: dict | None = None,
                  write_png: bool = True, dpi: int = 110) -> ReportResult:
@@ -373,7 +381,9 @@ def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *,
         The HTML file (its folder receives the PNG files).
     info : RunInfo
         Run description (reference and simulated measurements are required).
-    reference : Trajectory
+    reference : Trajectory or None
+        ``None``: no metrics; the report shows the map, the solution's own 3-sigma
+        uncertainty, the estimated sensor errors and the innovations.
     solutions : dict of str -> Trajectory
         Named solutions (e.g. the fused filter and the baselines); the first (or
         ``primary``) is shown in detail, all are compared side by side.
@@ -407,7 +417,7 @@ def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *,
     logs = dict(logs or {})
     outages = list(outages or [])
     errors, mets, failures = {}, {}, {}
-    for name, sol in solutions.items():
+    for name, sol in (solutions.items() if reference is not None else ()):
         try:
             e = compare(sol, reference, lever_arm_b, name=name)
         except ValueError as exc:
@@ -418,12 +428,12 @@ def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *,
                              gnss_lever_arm_b=gnss_lever_arm_b, offset_window=offset_window)
         mets[name].update((extra_metrics or {}).get(name, {}))
     if primary is None:
-        primary = next(iter(errors), None)
+        primary = next(iter(errors), None) if reference is not None else next(iter(solutions), None)
     elif primary not in solutions:
         raise ValueError(f"primary solution '{primary}' is not among {list(solutions)}")
     gm = None
     gnss_err = None
-    if gnss is not None and len(gnss.t):
+    if gnss is not None and len(gnss.t) and reference is not None:
         try:
             gnss_err = compare_fixes(gnss, reference, gnss_lever_arm_b)
             gm = next((m for m in mets.values() if "gnss_horizontal_rmse_m" in m), None)
@@ -432,7 +442,10 @@ def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *,
         except ValueError as exc:
             failures["GNSS input"] = str(exc)
 
-    t0 = float(reference.t[0])
+    if reference is not None:
+        t0 = float(reference.t[0])
+    else:
+        t0 = min(float(s.t[0]) for s in solutions.values()) if solutions else 0.0
     figs = []  # (file stem, title, caption, Figure)
     figs.append(("trajectory_map", "Trajectory map",
                  "East/north on the local tangent plane; outages drawn thick on the reference.",
@@ -451,6 +464,10 @@ def write_report(path, info: RunInfo, reference: Trajectory, solutions: dict, *,
             figs.append(("attitude", f"Attitude: {primary}",
                          "Roll, pitch, yaw of reference and solution, and their errors wrapped to (−180°, 180°] "
                          "with ±3σ.", _plot.plot_attitude(ep, outages, t0=t0)))
+    if reference is None and primary in solutions and "pos" in {k[:3] for k in solutions[primary].std}:
+        figs.append(("uncertainty", f"Solution uncertainty: {primary}",
+                     "No reference: the solution's own 3σ position and attitude uncertainty against time; "
+                     "outages shaded.", _plot.plot_uncertainty(solutions[primary], outages, t0=t0)))
     cdf = {n: e for n, e in errors.items()}
     if gnss_err is not None:
         cdf["GNSS input"] = gnss_err

@@ -33,6 +33,7 @@ _STD_KNOWN = {
     "pos_ned": (("std_pos_n_m", "std_pos_e_m", "std_pos_d_m"), 1.0),
     "vel_ned": (("std_vn_mps", "std_ve_mps", "std_vd_mps"), 1.0),
     "rpy": (("std_roll_deg", "std_pitch_deg", "std_yaw_deg"), 180.0 / np.pi),
+    "att": (("std_phi_n_deg", "std_phi_e_deg", "std_phi_d_deg"), 180.0 / np.pi),
     "pos_horizontal": (("std_pos_horizontal_m",), 1.0),
     "vel_horizontal": (("std_vel_horizontal_mps",), 1.0),
 }
@@ -41,8 +42,9 @@ _STD_KNOWN = {
 def std_columns(traj: Trajectory) -> list[tuple[str, np.ndarray]]:
     """(column name, values) of the standard deviations, converted for output.
 
-    Known keys: ``pos_ned`` (m), ``vel_ned`` (m/s), ``rpy`` (rad -> deg), ``pos_horizontal``,
-    ``vel_horizontal``; any other key ``k`` is written unconverted as ``std_k`` (1-D) or
+    Known keys: ``pos_ned`` (m), ``vel_ned`` (m/s), ``rpy`` (rad -> deg), ``att`` (the
+    filter's navigation-frame misalignment sigmas phi_N, phi_E, phi_D, rad -> deg; phi_D is
+    the heading sigma), ``pos_horizontal``, ``vel_horizontal``; any other key ``k`` is written unconverted as ``std_k`` (1-D) or
     ``std_k_0..2`` ((N, 3)).
     """
     n = len(traj)

@@ -1,0 +1,604 @@
+"""One run from one configuration: :func:`run_config`.
+
+Steps, in order (each reported to ``progress(stage, fraction)`` when given):
+
+1. **read** every input with its format's reader (:func:`load_inputs`), the IMU rotated
+   into the body frame (``inputs.imu.rotation_deg``); simulated GNSS/odometer streams are
+   drawn from the reference (:mod:`terranav.io.kitti` simulators, seeds ``run.seed`` and
+   ``run.seed + 1``);
+2. **crop** to ``run.start_s``/``run.end_s`` (seconds after the first IMU sample);
+3. **time-align**: ``run.time_offset`` seconds of IMU latency are removed with
+   :func:`terranav.timecal.apply_offset` (``"estimate"``: estimated first with
+   :func:`terranav.timecal.estimate_time_offset`); the IMU stamps, and so the solution's
+   epochs, stay on the input's own time base;
+4. **initialize** (``run.init``): from the reference at the first IMU epoch, from GNSS
+   (position and course once moving; roll/pitch by levelling), or by
+   :mod:`terranav.align`;
+5. **run** the mode: the :class:`terranav.navigator.Navigator` for the INS modes, the
+   GNSS-only or odometry-only baselines (:mod:`terranav.kitti_experiment`) otherwise;
+6. **evaluate** against the reference when there is one (:mod:`terranav.evaluate`, the
+   METRICS.md definitions: the solution interpolated to the reference epochs);
+7. **write** ``solution.csv`` (and the other formats asked for), ``metrics.json`` (with a
+   reference), ``report.html`` and the figures as PNG into the output folder.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import rotation
+from .config import RunConfig
+from .exceptions import ConfigError, InputError
+from .types import GnssData, ImuData, OdometerData, Trajectory
+
+__all__ = ["RunResult", "Inputs", "run_config", "load_inputs", "initial_state_from_gnss", "rotate_imu"]
+
+
+@dataclass
+class Inputs:
+    """The streams of a run after reading (all on their own time bases)."""
+
+    imu: ImuData | None = None
+    gnss: GnssData | None = None
+    odometer: OdometerData | None = None
+    reference: Trajectory | None = None
+    reports: dict = field(default_factory=dict)   #: stream -> ReadReport (or list of notes)
+    notes: list = field(default_factory=list)
+
+
+@dataclass
+class RunResult:
+    """What :func:`run_config` produced.
+
+    Attributes
+    ----------
+    solution : Trajectory
+        The primary (forward) solution, one row per IMU sample.
+    smoothed : Trajectory or None
+    metrics : dict or None
+        The ``metrics.json`` content (``None`` without a reference).
+    files : dict of str -> Path
+        Everything written.
+    summary : dict
+        Short JSON-ready summary (what the CLI prints with ``--json``).
+    filter_solution : terranav.navigator.Solution or None
+    inputs : Inputs
+    """
+
+    solution: Trajectory
+    smoothed: Trajectory | None
+    metrics: dict | None
+    files: dict
+    summary: dict
+    filter_solution: object = None
+    inputs: Inputs | None = None
+
+
+# ----------------------------------------------------------------------------- reading
+def _first(res):
+    """Readers return (data, report) or data."""
+    if isinstance(res, tuple):
+        return res[0], (res[1] if len(res) > 1 else None)
+    return res, None
+
+
+def rotate_imu(imu: ImuData, rotation_deg) -> ImuData:
+    """The IMU with its axes rotated into the body frame: ``x_b = C_bs x_s`` with
+    ``C_bs`` from the sensor's roll, pitch, yaw relative to the body (z-y-x, degrees)."""
+    if rotation_deg is None or not np.any(np.asarray(rotation_deg, float)):
+        return imu
+    C_bs = rotation.euler_to_dcm(np.radians(np.asarray(rotation_deg, float)))
+    return ImuData(imu.t, imu.gyro @ C_bs.T, imu.accel @ C_bs.T, kind=imu.kind, source=imu.source,
+                   time_base=imu.time_base)
+
+
+def _table(path, spec_dict, stream):
+    try:
+        from .io import table as _tab
+    except ImportError:
+        raise ConfigError(f"inputs.{stream}.format = 'table' needs terranav.io.table, which this installation "
+                          "does not have") from None
+    try:
+        spec = _tab.TableSpec.from_dict(spec_dict)
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError) as exc:
+        raise ConfigError(f"inputs.{stream}.table: {exc}") from None
+    return _first(_tab.read_mapped(path, spec))
+
+
+def _rosbag(path, topic, stream):
+    try:
+        from .io import rosbag as _bag
+    except ImportError:
+        raise ConfigError(f"inputs.{stream}.format = 'rosbag' needs terranav.io.rosbag, which this installation "
+                          "does not have") from None
+    res = _bag.read_bag(path, topics=[topic])
+    data = res.get(topic) if isinstance(res, dict) else getattr(res, stream, None)
+    if data is None:
+        raise InputError(f"topic {topic!r} not found or not convertible to {stream}", str(path), field="topic")
+    return _first(data)
+
+
+def load_inputs(cfg: RunConfig) -> Inputs:
+    """Read every configured input (simulated streams are drawn later, after cropping)."""
+    from .io import comma2k19, cpet, kfgins
+    from .io.kitti import read_oxts
+
+    inp = Inputs()
+    oxts_cache = {}
+
+    def kitti(path):
+        key = str(path)
+        if key not in oxts_cache:
+            oxts_cache[key] = read_oxts(path)
+        return oxts_cache[key]
+
+    spec = cfg.inputs.imu
+    if spec is not None and cfg.run.mode != "gnss":
+        p = cfg.path_of("imu")
+        if spec.format == "kitti":
+            ox = kitti(p)
+            imu, rep = ox.imu, ox.report
+        elif spec.format == "comma2k19":
+            imu, rep = comma2k19.read_imu(p, gyro=spec.gyro or "calibrated")
+        elif spec.format == "cpet":
+            imu, rep = cpet.read_imu(p, t0_unix=spec.t0_unix)
+        elif spec.format == "kfgins":
+            imu, rep = kfgins.read_imu(p)
+        elif spec.format == "table":
+            imu, rep = _table(p, spec.table, "imu")
+        else:
+            imu, rep = _rosbag(p, spec.topic, "imu")
+        if not isinstance(imu, ImuData):
+            raise ConfigError(f"inputs.imu: the {spec.format} reader did not return IMU data")
+        inp.imu = rotate_imu(imu, spec.rotation_deg)
+        inp.reports["imu"] = rep
+
+    spec = cfg.inputs.reference
+    if spec is not None:
+        p = cfg.path_of("reference")
+        if spec.format == "kitti":
+            ox = kitti(p)
+            ref, rep = ox.reference, ox.report
+        elif spec.format == "comma2k19":
+            ref, rep = comma2k19.read_ground_truth(p)
+        elif spec.format == "cpet":
+            ref, rep = cpet.read_ground_truth(p)
+        elif spec.format == "kfgins":
+            ref, rep = kfgins.read_nav(p)
+        elif spec.format == "solution":
+            from .io.writers import read_csv
+            ref, rep = read_csv(p), None
+        else:
+            ref, rep = _table(p, spec.table, "reference")
+        if not isinstance(ref, Trajectory):
+            raise ConfigError(f"inputs.reference: the {spec.format} reader did not return a trajectory")
+        inp.reference = ref
+        inp.reports["reference"] = rep
+
+    g = cfg.gnss
+    spec = cfg.inputs.gnss
+    if spec is not None and spec.format != "simulate":
+        p = cfg.path_of("gnss")
+        kw = {}
+        if g.sigma_h_m is not None:
+            kw["sigma_h"] = g.sigma_h_m
+        if g.sigma_v_m is not None:
+            kw["sigma_v"] = g.sigma_v_m
+        if spec.format == "comma2k19":
+            gn, rep = comma2k19.read_gnss_fix(p, **kw)
+        elif spec.format == "cpet":
+            gn, rep = cpet.read_gps(p, **kw)
+        elif spec.format == "kfgins":
+            gn, rep = kfgins.read_gnss(p)
+        elif spec.format == "nmea":
+            try:
+                from .io import nmea
+            except ImportError:
+                raise ConfigError("inputs.gnss.format = 'nmea' needs terranav.io.nmea, which this installation "
+                                  "does not have") from None
+            gn, rep = _first(nmea.read_nmea(p))
+        elif spec.format == "table":
+            gn, rep = _table(p, spec.table, "gnss")
+        else:
+            gn, rep = _rosbag(p, spec.topic, "gnss")
+        if not isinstance(gn, GnssData):
+            raise ConfigError(f"inputs.gnss: the {spec.format} reader did not return GNSS fixes")
+        if gn.std_ned is None:
+            sh = g.sigma_h_m if g.sigma_h_m is not None else 3.0
+            sv = g.sigma_v_m if g.sigma_v_m is not None else 5.0
+            gn = replace(gn, std_ned=np.tile([sh, sh, sv], (len(gn), 1)).astype(float))
+            inp.notes.append(f"GNSS input has no accuracy: sigma {sh} m horizontal, {sv} m vertical from the "
+                             "configuration")
+        inp.gnss = gn
+        inp.reports["gnss"] = rep
+
+    spec = cfg.inputs.odometer
+    if spec is not None and spec.format != "simulate":
+        p = cfg.path_of("odometer")
+        if spec.format == "comma2k19":
+            od, rep = comma2k19.read_can_speed(p, speed=spec.speed or "can")
+        elif spec.format == "table":
+            od, rep = _table(p, spec.table, "odometer")
+        else:
+            od, rep = _rosbag(p, spec.topic, "odometer")
+        if not isinstance(od, OdometerData):
+            raise ConfigError(f"inputs.odometer: the {spec.format} reader did not return odometer speeds")
+        inp.odometer = od
+        inp.reports["odometer"] = rep
+    return inp
+
+
+def _simulate(cfg: RunConfig, inp: Inputs, t0: float, t1: float) -> None:
+    from .io.kitti import simulate_gnss, simulate_odometer
+
+    ref = inp.reference
+    spec = cfg.inputs.gnss
+    if spec is not None and spec.format == "simulate":
+        sh = spec.sigma_h_m or 3.0
+        sv = spec.sigma_v_m or sh * 5.0 / 3.0
+        inp.gnss = simulate_gnss(ref, spec.rate_hz or 1.0, sh, sv, cfg.run.seed, vel_sigma=spec.vel_sigma_mps,
+                                 lever_arm_b=np.array(cfg.gnss.lever_arm_m) if any(cfg.gnss.lever_arm_m) else None,
+                                 t_start=t0, t_end=t1)
+        inp.notes.append(f"GNSS simulated from the reference: {spec.rate_hz or 1.0:g} Hz, {sh:g} m horizontal / "
+                         f"{sv:g} m vertical (1 sigma), seed {cfg.run.seed}")
+    spec = cfg.inputs.odometer
+    if spec is not None and spec.format == "simulate":
+        inp.odometer = simulate_odometer(ref, spec.rate_hz or 10.0, spec.scale_error or 0.0,
+                                         0.05 if spec.noise_mps is None else spec.noise_mps, cfg.run.seed + 1,
+                                         t_start=t0, t_end=t1)
+        inp.notes.append(f"odometer simulated from the reference: {spec.rate_hz or 10.0:g} Hz, scale error "
+                         f"{spec.scale_error or 0.0:+g}, noise {0.05 if spec.noise_mps is None else spec.noise_mps:g} "
+                         f"m/s, seed {cfg.run.seed + 1}")
+
+
+def _crop_stream(x, t0, t1):
+    if x is None:
+        return None
+    m = (x.t >= t0) & (x.t <= t1)
+    if isinstance(x, ImuData):
+        return x.slice_time(t0, t1)
+    if isinstance(x, GnssData):
+        sub = lambda a: None if a is None else a[m]  # noqa: E731
+        return GnssData(x.t[m], x.lla[m], sub(x.std_ned), sub(x.vel_n), sub(x.vel_std), x.source, x.time_base,
+                        x.simulated)
+    if isinstance(x, OdometerData):
+        return OdometerData(x.t[m], x.speed[m], None if x.std is None else x.std[m], x.source, x.time_base,
+                            x.simulated)
+    return x
+
+
+# ----------------------------------------------------------------------------- init
+def initial_state_from_gnss(imu: ImuData, gnss: GnssData, *, min_speed: float = 1.0, level_s: float = 1.0):
+    """Initial state from GNSS and the IMU itself (SEED-SPEC section 7).
+
+    The start is the first GNSS epoch at which the GNSS speed exceeds ``min_speed``
+    (speed from the fix velocity, or from the displacement over the neighbouring fixes);
+    position = that fix (the antenna; the lever arm is left to the filter's position
+    uncertainty), velocity = the GNSS velocity, yaw = its course, roll and pitch by
+    levelling the specific force averaged over the ``level_s`` seconds before the start
+    (the vehicle's own acceleration is neglected: the initial attitude sigmas must allow
+    for it). Returns ``(t_start, nav0, info)``.
+    """
+    from .earth import lla_to_local_ne
+    from .ins import nav_from
+
+    if len(gnss) < 3:
+        raise InputError("init = 'gnss' needs at least 3 GNSS fixes", gnss.source)
+    if gnss.vel_n is not None and np.isfinite(gnss.vel_n).all():
+        v = gnss.vel_n.copy()
+    else:
+        ne = lla_to_local_ne(gnss.lla, gnss.lla[0])
+        v = np.column_stack([np.gradient(ne[:, j], gnss.t) for j in range(3)])
+    speed = np.hypot(v[:, 0], v[:, 1])
+    ok = np.flatnonzero((speed > min_speed) & (gnss.t >= imu.t[0] + level_s) & (gnss.t < imu.t[-1]))
+    if not len(ok):
+        raise InputError(f"init = 'gnss': the GNSS speed never exceeds {min_speed} m/s inside the IMU record "
+                         "(heading unobservable)", gnss.source, field="speed")
+    k = int(ok[0])
+    t_start = float(gnss.t[k])
+    m = (imu.t >= t_start - level_s) & (imu.t <= t_start)
+    if imu.kind == "rate":
+        f = imu.accel[m].mean(axis=0)
+    else:
+        f = imu.accel[m].sum(axis=0) / max(imu.t[m][-1] - imu.t[m][0], 1e-9)
+    roll = float(np.arctan2(-f[1], -f[2]))
+    pitch = float(np.arctan2(f[0], np.hypot(f[1], f[2])))
+    yaw = float(np.arctan2(v[k, 1], v[k, 0]))
+    nav0 = nav_from(gnss.lla[k], v[k], rpy=[roll, pitch, yaw])
+    info = {"init": "gnss", "init_time_s": t_start, "init_roll_deg": np.degrees(roll),
+            "init_pitch_deg": np.degrees(pitch), "init_yaw_deg": np.degrees(yaw),
+            "init_speed_mps": float(speed[k])}
+    return t_start, nav0, info
+
+
+def _init_from_reference(imu, ref):
+    from .ins import nav_from
+
+    t0 = imu.t[0]
+    if not (ref.t[0] <= t0 <= ref.t[-1]):
+        raise InputError(f"init = 'reference': the first IMU epoch {t0!r} is outside the reference's span "
+                         f"[{ref.t[0]!r}, {ref.t[-1]!r}] (different time bases? use run.start_s or init = 'gnss')",
+                         ref.source, field="time")
+    lla = np.array([np.interp(t0, ref.t, ref.lla[:, j]) for j in range(3)])
+    v = np.array([np.interp(t0, ref.t, ref.v_n[:, j]) for j in range(3)])
+    if not np.isfinite(v).all():
+        v = np.zeros(3)
+    if not np.isfinite(ref.rpy).all():
+        raise InputError("init = 'reference' needs the reference's attitude, which it does not have; use "
+                         "init = 'gnss'", ref.source, field="attitude")
+    q = rotation.slerp(np.array([t0]), ref.t, rotation.euler_to_quat(ref.rpy))[0]
+    return nav_from(lla, v, q_bn=q), {"init": "reference", "init_time_s": float(t0)}
+
+
+# ----------------------------------------------------------------------------- run
+def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
+    """Run the configured experiment and write its outputs into ``out_dir``.
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        From :func:`terranav.config.load_config`.
+    out_dir : str or Path
+        Output folder (created).
+    progress : callable, optional
+        ``progress(stage: str, fraction: float)``, called at the start of every step.
+
+    Returns
+    -------
+    RunResult
+    """
+    from .evaluate import FilterLog, compare, metrics as _metrics, to_jsonable, write_metrics_json
+    from .io import writers
+    from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning, resolve_outages
+    from .navigator import Navigator
+
+    def step(name, frac):
+        if progress is not None:
+            progress(name, frac)
+
+    wall0 = time.perf_counter()
+    out = Path(out_dir)
+    r = cfg.run
+    mode = r.mode
+    step("reading inputs", 0.0)
+    inp = load_inputs(cfg)
+
+    # time span and cropping
+    if inp.imu is not None:
+        span0, span1 = float(inp.imu.t[0]), float(inp.imu.t[-1])
+    elif inp.gnss is not None:
+        span0, span1 = float(inp.gnss.t[0]), float(inp.gnss.t[-1])
+    elif inp.reference is not None:
+        span0, span1 = float(inp.reference.t[0]), float(inp.reference.t[-1])
+    else:
+        raise ConfigError("no input to run on")
+    t0 = span0 + (r.start_s or 0.0)
+    t1 = min(span1, span0 + r.end_s) if r.end_s is not None else span1
+    if t1 <= t0:
+        raise ConfigError(f"run.start_s/end_s leave no data (record is {span1 - span0:.3f} s long)")
+    step("simulating / cropping", 0.1)
+    _simulate(cfg, inp, t0, t1)
+    inp.imu = _crop_stream(inp.imu, t0, t1)
+    inp.gnss = _crop_stream(inp.gnss, t0 - 1e-9, t1 + 1e-9)
+    inp.odometer = _crop_stream(inp.odometer, t0 - 1e-9, t1 + 1e-9)
+    if inp.imu is not None and len(inp.imu) < 2:
+        raise ConfigError("run.start_s/end_s leave fewer than 2 IMU samples")
+    if inp.gnss is not None and len(inp.gnss) == 0:
+        raise InputError("no GNSS fix inside the run's time span (different time bases?)", inp.gnss.source,
+                         field="time")
+
+    outages = resolve_outages(cfg.outages.spec(), t0, t1)
+    gnss_mask = None
+    gnss_used = inp.gnss
+    if inp.gnss is not None and outages:
+        gnss_mask = np.ones(len(inp.gnss), bool)
+        for a, b in outages:
+            gnss_mask &= (inp.gnss.t < a) | (inp.gnss.t > b)
+        gnss_used = _subset_gnss(inp.gnss, gnss_mask)
+
+    fcfg = cfg.filter_config()
+    uses_gnss = mode.startswith("gnss")
+    uses_odo = mode in ("odo", "ins-odo", "gnss-ins-odo")
+    gnss = inp.gnss if uses_gnss else None
+    odo = inp.odometer if uses_odo else None
+    info = {}
+    nav0 = None
+    imu = inp.imu
+    if mode != "gnss":
+        step("initializing", 0.2)
+        if r.init == "reference":
+            nav0, info = _init_from_reference(imu, inp.reference)
+        elif r.init == "gnss":
+            ts, nav0, info = initial_state_from_gnss(imu, inp.gnss, min_speed=r.init_min_speed_mps,
+                                                     level_s=r.init_level_s)
+            imu = imu.slice_time(ts, np.inf)
+        else:
+            try:
+                from . import align
+            except ImportError:
+                raise ConfigError("run.init = 'self' needs terranav.align, which this installation does not have; "
+                                  "use init = 'gnss' or 'reference'") from None
+            res = align.initialize(imu, gnss=inp.gnss, odometer=inp.odometer, config=fcfg)
+            nav0 = res.nav0
+            info = {"init": "self", **(getattr(res, "info", {}) or {})}
+            if getattr(res, "t0", None) is not None:
+                imu = imu.slice_time(float(res.t0), np.inf)
+                nav0 = res.nav0
+        # time offset
+        if r.time_offset == "estimate" or (isinstance(r.time_offset, float) and r.time_offset != 0.0):
+            from . import timecal
+            if r.time_offset == "estimate":
+                step("estimating the IMU time offset", 0.3)
+                est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0, fcfg,
+                                                   odometer=odo, search_s=r.time_offset_search_s)
+                offset = float(est.offset_s)
+                info["time_offset"] = est.to_dict()
+            else:
+                offset = float(r.time_offset)
+                info["time_offset"] = {"offset_s": offset, "method": "configured"}
+            imu = timecal.apply_offset(imu, offset)
+
+    step("running the filter", 0.4)
+    sol = None
+    t_run = time.perf_counter()
+    if mode == "gnss":
+        if inp.imu is not None:
+            traj = gnss_only_solution(gnss_used, inp.imu.t, inp.imu.time_base, source="GNSS only")
+        else:
+            traj = _gnss_as_trajectory(gnss_used)
+        solutions = {"GNSS only": traj}
+    elif mode == "odo":
+        traj = odometry_dead_reckoning(imu, odo, nav0, source="odometry only")
+        solutions = {"odometry only": traj}
+    else:
+        sol = Navigator(fcfg).run(imu, nav0, gnss=gnss, odometer=odo, gnss_mask=gnss_mask if uses_gnss else None)
+        traj = sol.trajectory()
+        label = {"ins": "INS only", "ins-odo": "INS/odometry", "gnss-ins": "GNSS/INS",
+                 "gnss-ins-odo": "GNSS/INS/odometry"}[mode]
+        solutions = {f"{label} forward": traj}
+        if fcfg.smoother and sol.smoothed_nav is not None:
+            solutions[f"{label} smoothed"] = sol.trajectory(smoothed=True)
+    run_time = time.perf_counter() - t_run
+    primary = next(iter(solutions))
+    smoothed = next((v for k, v in solutions.items() if k.endswith("smoothed")), None)
+
+    step("evaluating", 0.7)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {}
+    ref = inp.reference
+    lever_ref = None
+    logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
+    mets = {}
+    gnss_for_metrics = gnss_used if uses_gnss else None
+    title = r.title or f"terranav run '{r.name}': {mode}"
+    details = {"mode": mode, "IMU samples": len(imu) if imu is not None else 0,
+               "filter wall time [s]": round(run_time, 3)}
+    if sol is not None:
+        details["updates"] = sol.updates.counts()
+    details.update({k: v for k, v in info.items() if not isinstance(v, dict)})
+    if "time_offset" in info:
+        details["IMU time offset [s]"] = info["time_offset"].get("offset_s")
+    health = _health(inp, sol)
+    if cfg.output.report:
+        from .report import RunInfo, write_report
+
+        rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
+                        description=_description(cfg, inp), details=details, events=health)
+        rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
+                           else None, logs=logs, outages=outages, lever_arm_b=lever_ref)
+        files["report"] = rep.html
+        files.update({f"figure:{k}": v for k, v in rep.figures.items()})
+        mets = rep.metrics
+    elif ref is not None:
+        for name, tr in solutions.items():
+            e = compare(tr, ref, lever_ref, name=name)
+            mets[name] = _metrics(e, outages=outages or None, gnss=gnss_for_metrics, reference=ref)
+
+    step("writing outputs", 0.9)
+    for fmt in cfg.output.formats:
+        ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson"}[fmt]
+        p = out / f"solution{ext}"
+        writers.write_solution(p, traj)
+        files[f"solution_{fmt}"] = p
+        if smoothed is not None and cfg.output.smoothed and fmt == "csv":
+            p2 = out / "solution_smoothed.csv"
+            writers.write_csv(p2, smoothed)
+            files["solution_smoothed_csv"] = p2
+    wall = time.perf_counter() - wall0
+    metrics_out = None
+    if ref is not None and primary in mets:
+        metrics_out = dict(mets[primary])
+        metrics_out.setdefault("gnss_horizontal_rmse_m", None)
+        metrics_out.setdefault("outages", [])
+        for name, m in mets.items():
+            if name != primary:
+                metrics_out["smoothed" if name.endswith("smoothed") else name] = m
+    run_info = {"run": r.name, "mode": mode, "imu_samples": int(len(imu)) if imu is not None else 0,
+                "wall_time_s": float(wall), "filter_wall_time_s": float(run_time),
+                "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
+                "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
+                "events": health}
+    run_info.update({k: v for k, v in info.items()})
+    if sol is not None:
+        run_info["updates"] = sol.updates.counts()
+    if metrics_out is not None:
+        metrics_out.update(run_info)
+        metrics_out = to_jsonable(metrics_out)
+        files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
+    summary = {"run": r.name, "mode": mode, "output": str(out), "imu_samples": run_info["imu_samples"],
+               "wall_time_s": round(wall, 3)}
+    if metrics_out is not None:
+        for k in ("horizontal_rmse_m", "horizontal_max_m", "vertical_rmse_m", "cep95_m", "yaw_rmse_deg",
+                  "gnss_horizontal_rmse_m", "outage_horizontal_error_max_rms_m"):
+            if metrics_out.get(k) is not None:
+                summary[k] = metrics_out[k]
+        if isinstance(metrics_out.get("smoothed"), dict):
+            summary["smoothed_horizontal_rmse_m"] = metrics_out["smoothed"].get("horizontal_rmse_m")
+    summary["files"] = sorted(p.name for p in files.values())
+    step("done", 1.0)
+    return RunResult(traj, smoothed, metrics_out, files, to_jsonable(summary), sol, inp)
+
+
+def _subset_gnss(g: GnssData, m) -> GnssData:
+    sub = lambda a: None if a is None else a[m]  # noqa: E731
+    return GnssData(g.t[m], g.lla[m], sub(g.std_ned), sub(g.vel_n), sub(g.vel_std), g.source, g.time_base, g.simulated)
+
+
+def _gnss_as_trajectory(g: GnssData) -> Trajectory:
+    v = g.vel_n if g.vel_n is not None else np.full((len(g), 3), np.nan)
+    std = {"pos_ned": g.std_ned} if g.std_ned is not None else {}
+    return Trajectory(g.t, g.lla, v, np.full((len(g), 3), np.nan), source="GNSS only", time_base=g.time_base,
+                      std=std)
+
+
+def _health(inp: Inputs, sol) -> list[str]:
+    """Reader issues and filter events, one line each (the report's filter-health section)."""
+    lines = []
+    for stream, rep in inp.reports.items():
+        if rep is None:
+            continue
+        for s in getattr(rep, "issues", []) or []:
+            lines.append(f"{stream} reader: {s}")
+    for s in inp.notes:
+        lines.append(s)
+    if sol is not None:
+        for kind, c in sol.updates.counts().items():
+            if c.get("rejected"):
+                lines.append(f"filter: {c['rejected']} of {c['processed']} {kind} updates rejected by the "
+                             "innovation gate")
+        for k, v in (sol.info or {}).items():
+            if k not in ("updates",):
+                lines.append(f"filter {k}: {v}")
+    return lines
+
+
+def _reference_text(cfg, ref):
+    if ref is None:
+        return "none: no reference was given, so no accuracy figure can be computed (the report shows the filter's " \
+               "own uncertainty and its innovations only)."
+    spec = cfg.inputs.reference
+    known = {"kitti": "the OXTS RT3003's own RTK-aided GNSS/INS solution (same unit as the IMU; not independent)",
+             "comma2k19": "comma's post-processed camera pose (not the IMU: decimetre offset, camera attitude)",
+             "cpet": "CPET ground-truth pose of base_link (post-processed, ~2 Hz)",
+             "kfgins": "the reference navigation file in KF-GINS format"}
+    return f"{known.get(spec.format, 'the file ' + str(cfg.path_of('reference')))} ({ref.source})."
+
+
+def _simulated_text(cfg, inp):
+    sim = [s for s in inp.notes if "simulated" in s]
+    return ("; ".join(sim) + ".") if sim else "Nothing simulated: every measurement is read from the inputs."
+
+
+def _description(cfg, inp):
+    parts = []
+    for stream in ("imu", "gnss", "odometer", "reference"):
+        spec = getattr(cfg.inputs, stream)
+        if spec is not None:
+            parts.append(f"{stream}: {spec.format}" + (f" {cfg.path_of(stream)}" if spec.path else ""))
+    return "Inputs: " + "; ".join(parts) + "."
