@@ -20,15 +20,18 @@ def test_demo_writes_report_solution_and_metrics(tmp_path):
         assert (out / f).stat().st_size > 0, f
     html = (out / "report.html").read_text()
     assert "<img" in html and "data:image/png;base64," in html
-    fwd = summary["gnss_ins"]["GNSS/INS forward"]
-    smo = summary["gnss_ins"]["GNSS/INS smoothed"]
-    # a 30 s outage on a phone IMU without odometer: metres, not kilometres; smoother better
-    assert fwd["horizontal_max_m"] < 40.0
+    fwd = summary["fusion"]["GNSS/INS/odometry forward"]
+    smo = summary["fusion"]["GNSS/INS/odometry smoothed"]
+    # a 30 s outage on a phone IMU with the CAN speed as odometer (NHC, scale and mounting
+    # estimated): metres (measured 2.6 m max; 17.5 m without the odometer); smoother better
+    assert fwd["outage_horizontal_error_max_rms_m"] < 8.0
+    assert fwd["horizontal_max_m"] < 10.0
     assert smo["horizontal_rmse_m"] < fwd["horizontal_rmse_m"]
+    assert summary["wall_time_s"] < 60.0
     # INS-only drift over 30 s of a phone IMU is tens of metres
     assert 5.0 < summary["ins_only"]["final_horizontal_drift_m"] < 200.0
     metrics = json.loads((out / "metrics.json").read_text())
-    assert "GNSS/INS forward" in metrics
+    assert "GNSS/INS/odometry forward" in metrics
 
 
 def test_bad_input_exits_2_without_traceback(tmp_path):

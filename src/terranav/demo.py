@@ -1,4 +1,6 @@
-"""INS-only demo on the packaged comma2k19 sample (real phone IMU, Toyota RAV4 on a highway).
+"""The demo on the packaged comma2k19 sample (real phone IMU, u-blox GNSS and CAN speed of
+a Toyota RAV4 on a highway): INS-only drift (:func:`run_ins_demo`) and the full
+GNSS/INS/odometry filter with a GNSS outage (:func:`run_fusion_demo`).
 
 :func:`run_ins_demo` mechanizes the first ``seconds`` of the vendored IMU free-inertially
 (no aiding at all) and compares the result with comma's post-processed reference pose.
@@ -156,54 +158,87 @@ def _plot(path, tr, ne_ref, ne_ins, err, res):
         fig.savefig(tmp, format="png")
 
 
-def run_gnss_ins_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True) -> dict:
-    """Loosely coupled GNSS/INS on the packaged comma2k19 segment, with one GNSS outage.
+def demo_filter_config(odometer: bool = True, smoother: bool = True) -> FilterConfig:
+    """The demo's filter: phone-grade IMU noise (ARW 0.5 deg/sqrt(h), VRW 0.2 m/s/sqrt(h),
+    gyro bias 200 deg/h, accelerometer bias 20 mg, 0.5 h correlation), u-blox fixes with
+    the reader's default sigmas, and -- with ``odometer`` -- the CAN speed as odometer with
+    non-holonomic constraints, the odometer scale factor and the IMU mounting (pitch, yaw)
+    estimated (the phone is pitched 3-4 deg in the car; PROVENANCE)."""
+    noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
+                                    accel_bias_mg=20.0, corr_time_h=0.5)
+    return FilterConfig(noise=noise, smoother=smoother, init_pos_std=np.full(3, 2.0),
+                        init_vel_std=np.full(3, 0.3), init_att_std=np.radians([1.0, 1.0, 3.0]),
+                        gnss_vel_sigma=0.3, gate_probability=0.9999,
+                        use_nhc=odometer, estimate_odometer_scale=odometer, estimate_mounting=odometer,
+                        odometer_sigma=0.1, nhc_sigma_lateral=0.3, nhc_sigma_vertical=0.3,
+                        mounting_sigma=np.radians(5.0))
 
-    Real phone IMU (104 Hz) and real u-blox fixes (10 Hz, position and course/speed
-    velocity); the reference is comma's post-processed camera pose, about 1.45 m from
-    the antenna (no extrinsics published), so the metrics are also given after removing
-    the constant north/east offset estimated over the first 20 s with GNSS. The fixes in
+
+def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odometer: bool = True) -> dict:
+    """GNSS/INS/odometry on the packaged comma2k19 segment, with one GNSS outage.
+
+    Real phone IMU (104 Hz), real u-blox fixes (10 Hz, position and course/speed
+    velocity) and the car's CAN speed (83 Hz) as odometer with non-holonomic constraints
+    (:func:`demo_filter_config`); ``odometer=False`` gives GNSS/INS only. The reference is
+    comma's post-processed camera pose, about 1.45 m from the antenna (no extrinsics
+    published), so the metrics are also given after removing the constant north/east
+    offset estimated over the first 20 s with GNSS. The fixes in
     ``[t0 + outage[0], t0 + outage[0] + outage[1]]`` are withheld (the filter coasts on
-    the IMU alone there). Writes ``report.html``, PNG figures, ``solution.csv`` and
-    ``metrics.json`` into ``out_dir``; returns the primary metrics.
+    the IMU and the odometer there). Writes ``report.html``, PNG figures, ``solution.csv``
+    and ``metrics.json`` into ``out_dir``; returns the metrics of every solution.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seg = load_demo()
-    imu_all, ref, gnss = seg.imu, seg.reference, seg.gnss
+    imu_all, ref, gnss, odo = seg.imu, seg.reference, seg.gnss, seg.odometer
     t0 = max(imu_all.t[0], ref.t[0])
     imu = imu_all.slice_time(t0, ref.t[-1])
     nav0, _ = initial_state(imu, ref, 1.0)
     o0 = t0 + outage[0]
     o1 = o0 + outage[1]
     keep = (gnss.t < o0) | (gnss.t > o1)
-    noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
-                                    accel_bias_mg=20.0, corr_time_h=0.5)
-    cfg = FilterConfig(noise=noise, smoother=smoother, init_pos_std=np.full(3, 2.0),
-                       init_vel_std=np.full(3, 0.3), init_att_std=np.radians([1.0, 1.0, 3.0]),
-                       gnss_vel_sigma=0.3, gate_probability=0.9999)
+    cfg = demo_filter_config(odometer, smoother)
     wall = time.perf_counter()
-    sol = Navigator(cfg).run(imu, nav0, gnss=gnss, gnss_mask=keep)
+    sol = Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo if odometer else None, gnss_mask=keep)
     wall = time.perf_counter() - wall
-    solutions = {"GNSS/INS forward": sol.trajectory()}
+    label = "GNSS/INS/odometry" if odometer else "GNSS/INS"
+    solutions = {f"{label} forward": sol.trajectory()}
     if smoother and sol.smoothed_nav is not None:
-        solutions["GNSS/INS smoothed"] = sol.trajectory(smoothed=True)
+        solutions[f"{label} smoothed"] = sol.trajectory(smoothed=True)
+    events = [f"{name}: {c['accepted']} of {c['processed']} updates accepted, {c['rejected']} rejected by the gate"
+              for name, c in sol.updates.counts().items()]
+    events += [f"reader: {s}" for s in seg.report.issues]
     info = RunInfo(
-        title="terranav demo: comma2k19 segment, GNSS/INS with a 30 s GNSS outage",
+        title=f"terranav demo: comma2k19 segment, {label} with a {outage[1]:.0f} s GNSS outage",
         reference=("comma2k19 global pose: comma's offline tightly coupled INS/GNSS/vision solution of the "
                    "camera (not the IMU or the antenna; about 1.45 m from the antenna, no extrinsics given)."),
         simulated=("Nothing simulated: real phone IMU, real u-blox fixes (position; velocity from speed and "
-                   "bearing). The fixes inside the outage are withheld on purpose."),
-        description=(f"{len(imu)} IMU samples, {int(keep.sum())} of {len(gnss)} u-blox fixes used; outage "
-                     f"{outage[1]:.0f} s from t0+{outage[0]:.0f} s. 15-state closed-loop error-state filter, "
-                     "RTS smoother. Odometer fusion (CAN speed) is not in this demo yet."),
-        details={"IMU samples": len(imu), "wall time [s]": round(wall, 3),
-                 "updates": sol.updates.counts()})
-    logs = {"GNSS/INS forward": FilterLog.from_update_log(sol.updates, name="GNSS/INS forward")}
-    res = write_report(out / "report.html", info, ref, solutions, gnss=gnss, logs=logs, outages=[(o0, o1)],
-                       offset_window=(t0, t0 + 20.0),
-                       extra_metrics={"GNSS/INS forward": {"imu_samples": len(imu), "wall_time_s": wall}})
-    write_csv(out / "solution.csv", solutions["GNSS/INS forward"])
+                   "bearing)" + (", real CAN speed as odometer" if odometer else "")
+                   + ". The fixes inside the outage are withheld on purpose."),
+        description=(f"{len(imu)} IMU samples, {int(keep.sum())} of {len(gnss)} u-blox fixes used"
+                     + (f", {len(odo)} CAN speeds" if odometer else "")
+                     + f"; outage {outage[1]:.0f} s from t0+{outage[0]:.0f} s. Closed-loop error-state filter with "
+                     f"{sol.layout.n} states"
+                     + (" (odometer scale factor and IMU mounting pitch/yaw estimated; non-holonomic constraints)"
+                        if odometer else "") + ", RTS smoother."),
+        details={"IMU samples": len(imu), "filter states": sol.layout.n, "wall time [s]": round(wall, 3),
+                 "updates": sol.updates.counts()},
+        events=events)
+    primary = f"{label} forward"
+    logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)}
+    res = write_report(out / "report.html", info, ref, solutions, gnss=gnss.__class__(
+                           gnss.t[keep], gnss.lla[keep], gnss.std_ned[keep],
+                           None if gnss.vel_n is None else gnss.vel_n[keep],
+                           None if gnss.vel_std is None else gnss.vel_std[keep], gnss.source, gnss.time_base),
+                       logs=logs, outages=[(o0, o1)], offset_window=(t0, t0 + 20.0),
+                       extra_metrics={primary: {"imu_samples": len(imu), "wall_time_s": wall}})
+    write_csv(out / "solution.csv", solutions[primary])
     metrics = res.metrics
     write_metrics_json(out / "metrics.json", metrics)
-    return {"report": str(out / "report.html"), "metrics": metrics, "wall_time_s": wall}
+    return {"report": str(out / "report.html"), "metrics": metrics, "wall_time_s": wall,
+            "updates": sol.updates.counts()}
+
+
+def run_gnss_ins_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True) -> dict:
+    """:func:`run_fusion_demo` without the odometer (GNSS/INS only)."""
+    return run_fusion_demo(out_dir, outage=outage, smoother=smoother, odometer=False)
