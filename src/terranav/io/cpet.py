@@ -18,9 +18,18 @@ Read the folder's PROVENANCE.md first; the points that matter here:
   ``gamma = atan(tan(lon - lon0) sin(lat))`` (about 1.15 deg here; ignoring it would be a
   1.15 deg heading error). Velocity is not in the file; it is differentiated from the
   positions (central differences) and flagged as such. Height is ``z_up_m`` (datum not stated).
+
+Recovering the IMU's time base from the data
+--------------------------------------------
+:func:`estimate_imu_start` puts the relative IMU stamps onto the GPS's UNIX time without
+the ground truth: it matches the heading integrated from the z gyro with the GPS course
+over ground (a skid-steer rover drives where it points). It is a coarse estimate (a few
+tenths of a second); refine it with :func:`terranav.timecal.estimate_time_offset`.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -132,3 +141,90 @@ def read_ground_truth(path, *, text=None) -> tuple[Trajectory, ReadReport]:
     rep.note("height = z_up_m (datum not stated)")
     return Trajectory(t, lla, v_n, rpy, source=src + " (base_link)", time_base="UNIX seconds",
                       extra={"convergence_rad": gam, "utm_e": v[:, 1].copy(), "utm_n": v[:, 2].copy()}), rep
+
+
+@dataclass
+class ImuStartEstimate:
+    """Outcome of :func:`estimate_imu_start`.
+
+    Attributes
+    ----------
+    t0_unix : UNIX time of the IMU's ``t_rel_s = 0`` [s].
+    score : resultant length (0..1) of ``exp(i (course - heading))`` at the optimum.
+    grid_s, scores : candidate starts (relative to the first GPS stamp) and their scores.
+    n_course : GPS course samples used (moving faster than ``min_speed``).
+    """
+
+    t0_unix: float
+    score: float
+    grid_s: np.ndarray
+    scores: np.ndarray
+    n_course: int
+
+
+def estimate_imu_start(imu: ImuData, gps: GnssData, *, search_s: float = 60.0, step_s: float = 0.25,
+                       fine_step_s: float = 0.02, min_speed: float = 0.3, smooth_s: float = 1.0,
+                       sample_s: float = 0.1) -> ImuStartEstimate:
+    """UNIX time of the first IMU sample of a record with relative stamps, from IMU + GPS.
+
+    The heading change integrated from the z gyro (FRD, z down: heading rate about ``w_z``
+    for a roughly level vehicle) is compared with the GPS course over ground (positions
+    on the local tangent plane, resampled every ``sample_s``, averaged over ``smooth_s``,
+    differenced over ``smooth_s``; only where the speed exceeds ``min_speed``). For a
+    candidate start ``t0`` the score is the resultant length
+    ``|mean(exp(i (course - heading(t - t0))))|`` -- 1 when course and heading differ by a
+    constant (the unknown initial heading), near 0 for unrelated signals. The candidates
+    are ``gps.t[0] + [-search_s, search_s]`` at ``step_s``, then ``fine_step_s`` around the
+    best one.
+
+    Raises
+    ------
+    InputError
+        Fewer than 100 moving GPS course samples, or no candidate overlaps the GPS record.
+
+    Notes
+    -----
+    Gyro bias makes the heading drift slowly; over a few minutes of a MEMS gyro this costs
+    a few degrees, which lowers the score equally for every candidate. The score peak is
+    broad (the course changes slowly), so the result is good to a few tenths of a second.
+    """
+    if imu.kind != "rate":
+        raise InputError("estimate_imu_start needs rate-kind IMU data", imu.source, field="kind")
+    ne = earth.lla_to_local_ne(gps.lla, gps.lla[0])
+    tg = np.arange(gps.t[0], gps.t[-1], sample_s)
+    k = max(1, int(round(smooth_s / sample_s)))
+    ker = np.ones(k) / k
+    n = np.convolve(np.interp(tg, gps.t, ne[:, 0]), ker, "valid")
+    e = np.convolve(np.interp(tg, gps.t, ne[:, 1]), ker, "valid")
+    tv = tg[k - 1:] - 0.5 * (k - 1) * sample_s
+    dn, de = n[k:] - n[:-k], e[k:] - e[:-k]
+    tc = 0.5 * (tv[k:] + tv[:-k])
+    moving = np.hypot(dn, de) / (k * sample_s) > min_speed
+    if moving.sum() < 100:
+        raise InputError(f"only {int(moving.sum())} GPS course samples faster than {min_speed} m/s: "
+                         "the IMU start cannot be recovered", gps.source, field="t")
+    tc, course = tc[moving], np.arctan2(de[moving], dn[moving])
+    wz = imu.gyro[:, 2]
+    psi = np.concatenate([[0.0], np.cumsum(0.5 * (wz[1:] + wz[:-1]) * np.diff(imu.t))])
+
+    def score(off):
+        p = np.interp(tc, imu.t + off, psi, left=np.nan, right=np.nan)
+        m = np.isfinite(p)
+        if m.sum() < 0.5 * len(tc):
+            return np.nan
+        return float(np.abs(np.mean(np.exp(1j * (course[m] - p[m])))))
+
+    base = gps.t[0] - imu.t[0]
+    grid = np.arange(-search_s, search_s + 0.5 * step_s, step_s)
+    vals = np.array([score(base + g) for g in grid])
+    if not np.isfinite(vals).any():
+        raise InputError("no candidate IMU start overlaps the GPS record", imu.source, field="t")
+    best = grid[int(np.nanargmax(vals))]
+    fine = np.arange(best - step_s, best + step_s + 0.5 * fine_step_s, fine_step_s)
+    fvals = np.array([score(base + g) for g in fine])
+    j = int(np.nanargmax(fvals))
+    allg = np.concatenate([grid, fine])
+    alls = np.concatenate([vals, fvals])
+    order = np.argsort(allg)
+    return ImuStartEstimate(float(gps.t[0] + fine[j] - imu.t[0]), float(fvals[j]), allg[order],
+                            alls[order], int(len(tc)))
