@@ -150,6 +150,8 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
           init: str = typer.Option("reference", "--init", help="reference|self"),
           seed: int = typer.Option(0, "--seed", help="seed of the simulated measurements"),
           smoother: bool = typer.Option(False, "--smoother", help="also run the RTS smoother"),
+          time_offset: str = typer.Option("", "--time-offset",
+                                          help="IMU latency to remove [s], or 'estimate' (default: none)"),
           no_report: bool = typer.Option(False, "--no-report", help="skip report.html and the figures"),
           quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
           as_json: bool = typer.Option(False, "--json", help="print the metrics as JSON")):
@@ -163,12 +165,21 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
             raise ConfigError(f"--mode: expected one of {', '.join(KITTI_MODES)}, got {mode!r}")
         if init not in ("reference", "self"):
             raise ConfigError(f"--init: expected reference or self, got {init!r}")
+        to = None
+        if time_offset:
+            if time_offset == "estimate":
+                to = "estimate"
+            else:
+                try:
+                    to = float(time_offset)
+                except ValueError:
+                    raise ConfigError(f"--time-offset: expected seconds or 'estimate', got {time_offset!r}") from None
         with _progress(not (quiet or as_json), f"KITTI {mode}") as cb:
             if cb:
                 cb("running", 0.1)
             res = run_kitti(drive_dir, out, mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma,
                             odometer_scale_error=odometer_scale_error, outages=outages or None, init=init,
-                            seed=seed, write_report=not no_report, smoother=smoother)
+                            seed=seed, write_report=not no_report, smoother=smoother, time_offset=to)
     if as_json:
         typer.echo(json.dumps(res, indent=2))
         return

@@ -251,7 +251,8 @@ def _mode_title(mode):
 def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
               odometer_scale_error: float = 0.005, outages=None, init: str = "reference", seed: int = 0,
               write_report: bool = True, *, odometer_rate: float = 10.0, odometer_noise: float = 0.05,
-              smoother: bool = False, config: FilterConfig | None = None, prepared: KittiRun | None = None) -> dict:
+              smoother: bool = False, config: FilterConfig | None = None, prepared: KittiRun | None = None,
+              time_offset=None) -> dict:
     """Run the KITTI experiment on one drive and return its metrics (the ``metrics.json`` content).
 
     Parameters
@@ -286,6 +287,11 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
     prepared : KittiRun, optional
         Inputs from :func:`prepare_kitti` (skips reading and simulating; its seed and
         simulation settings then apply).
+    time_offset : None, float or "estimate"
+        IMU latency removed before the run with :func:`terranav.timecal.apply_offset`
+        (the recorded OXTS rates lag the attitude by about 55 ms); ``"estimate"``: estimated
+        from the aiding first (:func:`terranav.timecal.estimate_time_offset`; filter modes
+        with GNSS or odometer only). ``None``: none.
 
     Returns
     -------
@@ -313,6 +319,22 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
     gnss = run.gnss if uses_gnss else None
     odo = run.odometer if uses_odo else None
     nav0, init_info, _ = _initial_state(imu, ref, init, cfg, gnss, odo)
+    offset_info = None
+    if time_offset is not None and time_offset != 0.0:
+        from . import timecal
+        if time_offset == "estimate":
+            if mode in ("ins", "odo", "gnss"):
+                raise ConfigError(f"time_offset = 'estimate' needs a filter mode with aiding, not {mode!r}")
+            est = timecal.estimate_time_offset(imu, gnss, nav0, cfg, odometer=odo)
+            offset_info = est.to_dict()
+            imu = timecal.apply_offset(imu, float(est.offset_s))
+        else:
+            try:
+                off = float(time_offset)
+            except (TypeError, ValueError):
+                raise ConfigError(f"time_offset: expected seconds or 'estimate', got {time_offset!r}") from None
+            offset_info = {"offset_s": off, "method": "given"}
+            imu = timecal.apply_offset(imu, off)
 
     sol = None
     t_filter = time.perf_counter()
@@ -341,6 +363,7 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
                 "reference": REFERENCE_TEXT, "simulated": True, "terranav_version": __version__,
                 "reader_issues": list(run.oxts.report.issues)}
     settings.update(init_info)
+    settings["time_offset"] = offset_info
     if sol is not None:
         settings["updates"] = sol.updates.counts()
         settings["filter_states"] = sol.layout.n
