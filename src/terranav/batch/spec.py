@@ -1,0 +1,286 @@
+"""What one batch run is, and its identity.
+
+A :class:`RunSpec` names a kind of run and its parameters:
+
+``"kitti"``
+    :func:`terranav.kitti_experiment.run_kitti` with ``params`` as keyword arguments
+    (``drive_dir``, ``mode``, ``gnss_rate``, ``gnss_sigma``, ``odometer_scale_error``,
+    ``outages``, ``init``, ``seed``, ...).
+``"config"``
+    :func:`terranav.pipeline.run_config` on the TOML run configuration ``params["config"]``
+    with the dotted-key overrides ``params["set"]`` (e.g. ``{"filter.gate_probability": 0.999}``).
+``"package.module:function"``
+    Any importable Python callable, called as ``function(**params)`` (plus ``out_dir=`` when
+    it takes one); it returns a ``dict`` of metrics.
+
+The run id (:func:`run_id`) is a SHA-256 over the kind, the parameters (canonical JSON),
+the terranav version and the *content* fingerprints of the input files and folders
+(:func:`fingerprint_path`), so re-running a batch skips exactly the runs whose
+configuration and data are unchanged.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..exceptions import ConfigError
+
+__all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "to_plain",
+           "BUILTIN_KINDS", "SMALL_FILE_BYTES"]
+
+#: kinds implemented by terranav itself (any other kind is a "module:function" path)
+BUILTIN_KINDS = ("kitti", "config")
+#: files up to this size are hashed whole; larger ones by size, mtime and their first/last MiB
+SMALL_FILE_BYTES = 4 * 1024 * 1024
+_EDGE_BYTES = 1024 * 1024
+#: parameter names whose string value is an input path for the built-in kinds
+_PATH_PARAMS = {"kitti": ("drive_dir",), "config": ("config",)}
+
+
+def to_plain(obj):
+    """Convert parameters to plain JSON-able Python values (numpy scalars/arrays, tuples,
+    Paths); raises :class:`ConfigError` on anything else."""
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            if not isinstance(k, str):
+                raise ConfigError(f"parameter names must be strings, got {k!r}")
+            out[k] = to_plain(v)
+        return out
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_plain(obj.tolist())
+    if obj is None or isinstance(obj, (str, bool)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return float(obj)
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise ConfigError(f"run parameter of type {type(obj).__name__} is not representable: {obj!r} "
+                      "(use numbers, strings, booleans, lists and tables)")
+
+
+def canonical_json(obj) -> str:
+    """Deterministic JSON (sorted keys, no spaces, exact float repr; NaN/inf as strings)."""
+    def enc(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return {"__float__": repr(v)}
+        if isinstance(v, dict):
+            return {k: enc(x) for k, x in v.items()}
+        if isinstance(v, list):
+            return [enc(x) for x in v]
+        return v
+    return json.dumps(enc(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a batch.
+
+    Parameters
+    ----------
+    kind : str
+        ``"kitti"``, ``"config"`` or ``"package.module:function"`` (module docstring).
+    params : dict
+        Keyword arguments (plain values: numbers, strings, booleans, lists, tables).
+    inputs : tuple of str
+        Extra input files/folders whose content goes into the run id (the built-in kinds'
+        ``drive_dir``/``config``, and every string parameter naming an existing path, are
+        added automatically).
+    name : str
+        Label shown in reports (not part of the run id).
+    """
+
+    kind: str
+    params: dict = field(default_factory=dict)
+    inputs: tuple = ()
+    name: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.kind, str) or not self.kind:
+            raise ConfigError("run kind must be a non-empty string")
+        if self.kind not in BUILTIN_KINDS:
+            mod, sep, fn = self.kind.partition(":")
+            if not sep or not mod or not fn.isidentifier():
+                raise ConfigError(f"unknown run kind {self.kind!r}: expected one of {', '.join(BUILTIN_KINDS)} "
+                                  "or a callable path 'package.module:function'")
+        object.__setattr__(self, "params", to_plain(dict(self.params)))
+        object.__setattr__(self, "inputs", tuple(os.fspath(p) for p in self.inputs))
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "params": self.params, "inputs": list(self.inputs), "name": self.name}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunSpec":
+        return cls(d["kind"], d.get("params", {}), tuple(d.get("inputs", ())), d.get("name", ""))
+
+    def param_key(self, key: str) -> str:
+        """Where a (dotted) parameter name goes in ``params``: for ``config`` runs every
+        name except ``config`` is a run-configuration key under ``set``
+        (``filter.gate_probability`` -> ``set.filter.gate_probability``)."""
+        if self.kind == "config" and key != "config" and not key.startswith("set."):
+            return "set." + key
+        return key
+
+    def with_params(self, name: str | None = None, **updates) -> "RunSpec":
+        """A copy with some parameters replaced (dotted names set nested tables; see
+        :meth:`param_key` for ``config`` runs)."""
+        params = json.loads(json.dumps(self.params))
+        for key, value in updates.items():
+            set_dotted(params, self.param_key(key), value)
+        return RunSpec(self.kind, params, self.inputs, self.name if name is None else name)
+
+
+def set_dotted(d: dict, key: str, value) -> None:
+    """``set_dotted(p, "filter.noise.gyro_arw", v)`` sets ``p["filter"]["noise"]["gyro_arw"]``,
+    creating tables on the way; raises :class:`ConfigError` if a non-table is in the way."""
+    parts = key.split(".")
+    cur = d
+    for p in parts[:-1]:
+        nxt = cur.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"cannot set {key!r}: {p!r} is a value, not a table")
+        cur = nxt
+    cur[parts[-1]] = to_plain(value)
+
+
+def _walk_strings(obj):
+    if isinstance(obj, str):
+        yield obj
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _walk_strings(v)
+    elif isinstance(obj, list):
+        for v in obj:
+            yield from _walk_strings(v)
+
+
+def input_paths(spec: RunSpec) -> list[str]:
+    """Input files/folders of a run: the built-in kind's path parameter, ``spec.inputs`` and
+    every string parameter that names an existing file or folder (absolute, de-duplicated,
+    sorted). For ``"config"`` runs the files named inside the TOML are added by
+    :func:`run_id` (they are only known after reading it)."""
+    found = set()
+    for key in _PATH_PARAMS.get(spec.kind, ()):
+        v = spec.params.get(key)
+        if isinstance(v, str):
+            found.add(os.path.abspath(v))
+    for p in spec.inputs:
+        found.add(os.path.abspath(p))
+    for s in _walk_strings(spec.params):
+        if len(s) < 4096 and ("/" in s or os.sep in s or "." in s):
+            try:
+                if os.path.exists(s):
+                    found.add(os.path.abspath(s))
+            except (OSError, ValueError):
+                pass
+    return sorted(found)
+
+
+_FP_CACHE: dict = {}
+
+
+def _file_fingerprint(path: str, st: os.stat_result) -> str:
+    key = (path, st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino)
+    hit = _FP_CACHE.get(key)
+    if hit is not None:
+        return hit
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        if st.st_size <= SMALL_FILE_BYTES:
+            h.update(b"full:")
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                h.update(chunk)
+        else:
+            h.update(f"edges:{st.st_size}:{st.st_mtime_ns}:".encode())
+            h.update(f.read(_EDGE_BYTES))
+            f.seek(st.st_size - _EDGE_BYTES)
+            h.update(f.read(_EDGE_BYTES))
+    fp = h.hexdigest()
+    _FP_CACHE[key] = fp
+    return fp
+
+
+def fingerprint_path(path) -> str:
+    """Content fingerprint of a file or folder (hex SHA-256).
+
+    Files up to :data:`SMALL_FILE_BYTES` are hashed whole (their name and time stamps do not
+    matter); larger files by size, modification time and their first and last MiB. A folder
+    is the hash of the sorted relative paths of all its files with their fingerprints
+    (symbolic links followed; names starting with ``.`` and ``__pycache__`` folders skipped).
+    A missing path raises :class:`ConfigError`.
+    """
+    p = os.path.abspath(os.fspath(path))
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise ConfigError(f"input not found: {p}") from None
+    if not os.path.isdir(p):
+        return _file_fingerprint(p, st)
+    h = hashlib.sha256(b"dir:")
+    entries = []
+    for root, dirs, files in os.walk(p, followlinks=True):
+        dirs[:] = sorted(d for d in dirs if not d.startswith(".") and d != "__pycache__")
+        for name in files:
+            if name.startswith("."):
+                continue
+            full = os.path.join(root, name)
+            entries.append((os.path.relpath(full, p), full))
+    for rel, full in sorted(entries):
+        h.update(rel.encode("utf-8", "surrogateescape") + b"\0")
+        h.update(_file_fingerprint(full, os.stat(full)).encode() + b"\n")
+    return h.hexdigest()
+
+
+def _config_inputs(spec: RunSpec) -> list[str]:
+    """Files named inside a ``config`` run's TOML (strings resolving to existing paths,
+    relative to the TOML's folder)."""
+    cfg = spec.params.get("config")
+    if not isinstance(cfg, str) or not os.path.isfile(cfg):
+        return []
+    import tomllib
+
+    try:
+        with open(cfg, "rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"{cfg}: cannot read run configuration: {exc}") from None
+    base = os.path.dirname(os.path.abspath(cfg))
+    out = []
+    for s in _walk_strings(data):
+        if 0 < len(s) < 4096:
+            cand = s if os.path.isabs(s) else os.path.join(base, s)
+            try:
+                if ("/" in s or "." in s) and os.path.exists(cand):
+                    out.append(os.path.abspath(cand))
+            except (OSError, ValueError):
+                pass
+    return out
+
+
+def _fingerprint_or_missing(p: str) -> str:
+    # a missing input makes the run fail when it executes (reported with the batch), not the batch
+    return fingerprint_path(p) if os.path.exists(p) else "missing"
+
+
+def run_id(spec: RunSpec, *, length: int = 20) -> str:
+    """The run's key: hex SHA-256 (first ``length`` digits) of kind, parameters, terranav
+    version and the content fingerprints of its inputs (:func:`input_paths`)."""
+    from .. import __version__
+
+    paths = sorted(set(input_paths(spec)) | set(_config_inputs(spec) if spec.kind == "config" else []))
+    doc = {"kind": spec.kind, "params": spec.params, "terranav": __version__,
+           "inputs": {p: _fingerprint_or_missing(p) for p in paths}}
+    return hashlib.sha256(canonical_json(doc).encode()).hexdigest()[:length]

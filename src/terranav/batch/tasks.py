@@ -1,0 +1,252 @@
+"""What a Dask worker executes: one run (:func:`execute`) and the per-worker warm-up
+(:func:`warm_up`).
+
+:func:`execute` never raises for a failing run: the exception is caught and returned in
+the result row (``status="failed"``, ``error``, ``traceback``), so one bad run cannot stop a
+batch. Only ``KeyboardInterrupt``/``SystemExit`` propagate; a worker process that dies
+(segfault, out of memory) is reported by the scheduler and recorded by the runner.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import math
+import os
+import socket
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from ..exceptions import ConfigError
+from .spec import RunSpec, set_dotted
+
+__all__ = ["execute", "warm_up", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
+           "numba_cache_dir"]
+
+
+def numba_cache_dir() -> str | None:
+    """The ``NUMBA_CACHE_DIR`` in force here (``None``: numba's default, ``__pycache__``
+    beside the sources, which every process on the machine shares)."""
+    return os.environ.get("NUMBA_CACHE_DIR") or None
+
+
+def warm_up(cache_dir: str | None = None) -> dict:
+    """Prepare a worker process: set ``NUMBA_CACHE_DIR`` (when given and numba is not yet
+    configured otherwise), import terranav and run a 1-second stationary filter with GNSS,
+    odometer and NHC so that the compiled kernels are loaded from numba's on-disk cache
+    before the first real run. Returns ``{"pid", "host", "numba_cache_dir", "seconds"}``."""
+    t0 = time.perf_counter()
+    import sys
+
+    if cache_dir:
+        if "numba" not in sys.modules:
+            os.environ["NUMBA_CACHE_DIR"] = cache_dir
+        elif os.environ.get("NUMBA_CACHE_DIR") != cache_dir:
+            os.environ["NUMBA_CACHE_DIR"] = cache_dir
+            from numba.core import config as _nb_config
+
+            _nb_config.reload_config()
+    from ..filter_config import FilterConfig
+    from ..ins import nav_from
+    from ..navigator import Navigator
+    from ..types import GnssData, ImuData, OdometerData
+
+    n = 101
+    t = np.arange(n) * 0.01
+    imu = ImuData(t, np.zeros((n, 3)), np.tile([0.0, 0.0, -9.80], (n, 1)), kind="rate", source="warm-up")
+    lla0 = np.array([0.8, 0.15, 100.0])
+    nav0 = nav_from(lla0, np.zeros(3), rpy=[0.0, 0.0, 0.0])
+    gnss = GnssData(np.array([0.5, 1.0]), np.tile(lla0, (2, 1)), np.full((2, 3), 1.0), source="warm-up")
+    odo = OdometerData(np.arange(1, 10) * 0.1, np.zeros(9), np.full(9, 0.05), source="warm-up")
+    cfg = FilterConfig(use_nhc=True, estimate_odometer_scale=True, estimate_mounting=True, smoother=True)
+    Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo)
+    return {"pid": os.getpid(), "host": socket.gethostname(), "numba_cache_dir": numba_cache_dir(),
+            "seconds": time.perf_counter() - t0}
+
+
+def resolve_callable(path: str):
+    """``"package.module:function"`` -> the callable (imported here, on the worker)."""
+    mod_name, _, fn_name = path.partition(":")
+    try:
+        mod = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise ConfigError(f"run kind {path!r}: cannot import {mod_name!r} ({exc})") from None
+    fn = getattr(mod, fn_name, None)
+    if not callable(fn):
+        raise ConfigError(f"run kind {path!r}: {mod_name} has no callable {fn_name!r}")
+    return fn
+
+
+def filter_config_with(cfg, overrides: dict):
+    """A copy of a :class:`~terranav.filter_config.FilterConfig` with fields replaced.
+
+    ``overrides`` maps field names to values; ``"noise"`` may be a table of
+    :class:`~terranav.filter_config.ImuNoise` fields (SI units). Lists become arrays.
+    Unknown names raise :class:`ConfigError`.
+    """
+    fields = {f.name for f in dataclasses.fields(cfg)}
+    changes = {}
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ConfigError(f"filter.{key}: not a FilterConfig field (known: {', '.join(sorted(fields))})")
+        if key == "noise" and isinstance(value, dict):
+            nfields = {f.name for f in dataclasses.fields(cfg.noise)}
+            bad = set(value) - nfields
+            if bad:
+                raise ConfigError(f"filter.noise.{sorted(bad)[0]}: not an ImuNoise field "
+                                  f"(known: {', '.join(sorted(nfields))})")
+            value = dataclasses.replace(cfg.noise, **{k: np.asarray(v, float) if isinstance(v, list) else v
+                                                      for k, v in value.items()})
+        elif isinstance(value, list):
+            value = np.asarray(value, dtype=float)
+        elif key == "cov_every":
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            if not isinstance(value, int) or isinstance(value, bool):
+                raise ConfigError(f"filter.cov_every: expected an integer, got {value!r}")
+        changes[key] = value
+    return dataclasses.replace(cfg, **changes)
+
+
+def kitti_task(params: dict, out_dir: str | None) -> dict:
+    """``kind="kitti"``: :func:`terranav.kitti_experiment.run_kitti` with ``params``.
+
+    A ``filter`` table in ``params`` overrides fields of the experiment's filter
+    configuration (:func:`~terranav.kitti_experiment.kitti_filter_config` for the run's mode,
+    GNSS sigma and smoother flag), e.g. ``{"filter": {"gate_probability": 0.999,
+    "nhc_sigma_lateral": 0.3, "cov_every": 2, "noise": {"gyro_arw": 1e-4}}}``.
+    ``write_report`` defaults to ``False`` in batches (each run still writes
+    ``metrics.json`` and ``solution.csv`` into its folder).
+    """
+    from ..kitti_experiment import kitti_filter_config, run_kitti
+
+    kw = dict(params)
+    if "drive_dir" not in kw:
+        raise ConfigError("kitti run: parameter 'drive_dir' (the KITTI drive folder) is required")
+    filt = kw.pop("filter", None)
+    kw.setdefault("write_report", False)
+    sig = inspect.signature(run_kitti)
+    bad = [k for k in kw if k not in sig.parameters or k in ("config", "prepared", "out_dir")]
+    if bad:
+        raise ConfigError(f"kitti run: unknown parameter(s) {', '.join(sorted(bad))}")
+    if filt:
+        if not isinstance(filt, dict):
+            raise ConfigError("kitti run: 'filter' must be a table of FilterConfig fields")
+        mode = kw.get("mode", sig.parameters["mode"].default)
+        sigma = kw.get("gnss_sigma", sig.parameters["gnss_sigma"].default)
+        base = kitti_filter_config(mode, sigma, smoother=bool(kw.get("smoother", False)))
+        kw["config"] = filter_config_with(base, filt)
+    return run_kitti(out_dir=out_dir, **kw)
+
+
+def _dotted_leaves(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}.{k}" if prefix else k
+        if isinstance(v, dict):
+            out.update(_dotted_leaves(v, key))
+        else:
+            out[key] = v
+    return out
+
+
+def _apply_sets(data: dict, sets: dict) -> dict:
+    """``data`` with the overrides ``sets`` applied; ``sets`` may be dotted keys
+    (``{"filter.gate_probability": 0.99}``) or nested tables (merged, not replaced)."""
+    import copy
+
+    data = copy.deepcopy(data)
+    for key, value in _dotted_leaves(sets or {}).items():
+        set_dotted(data, key, value)
+    return data
+
+
+def config_task(params: dict, out_dir: str | None) -> dict:
+    """``kind="config"``: :func:`terranav.pipeline.run_config` on the TOML run configuration
+    ``params["config"]`` with the dotted overrides ``params["set"]``; returns the run's
+    metrics dict."""
+    import tomllib
+
+    try:
+        from .. import config as tn_config
+        from .. import pipeline
+    except ImportError as exc:
+        raise ConfigError(f"config runs need terranav.config and terranav.pipeline ({exc})") from None
+
+    path = params.get("config")
+    if not isinstance(path, str):
+        raise ConfigError("config run: parameter 'config' (a TOML run configuration) is required")
+    extra = set(params) - {"config", "set"}
+    if extra:
+        raise ConfigError(f"config run: unknown parameter(s) {', '.join(sorted(extra))} (use 'set' for overrides)")
+    with open(path, "rb") as f:
+        data = tomllib.load(f)
+    data = _apply_sets(data, params.get("set") or {})
+    cfg = tn_config.parse_config(data, base_dir=Path(path).resolve().parent, source=path)
+    res = pipeline.run_config(cfg, out_dir)
+    mets = getattr(res, "metrics", res)
+    if not isinstance(mets, dict):
+        raise TypeError(f"pipeline.run_config returned {type(res).__name__} without a metrics dict")
+    return mets
+
+
+def _call_user(kind: str, params: dict, out_dir: str | None) -> dict:
+    fn = resolve_callable(kind)
+    kw = dict(params)
+    try:
+        sig = inspect.signature(fn)
+        takes_out = "out_dir" in sig.parameters or any(p.kind is p.VAR_KEYWORD for p in sig.parameters.values())
+    except (TypeError, ValueError):
+        takes_out = False
+    if takes_out and "out_dir" not in kw:
+        kw["out_dir"] = out_dir
+    return fn(**kw)
+
+
+def _clean_metrics(m) -> dict:
+    if not isinstance(m, dict):
+        raise TypeError(f"a run must return a dict of metrics, got {type(m).__name__}")
+    from ..evaluate import to_jsonable
+
+    return to_jsonable(m)
+
+
+def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> dict:
+    """Run one spec and return its result row (never raises for a failing run).
+
+    Returns
+    -------
+    dict
+        ``run_id``, ``name``, ``kind``, ``params``, ``status`` (``"ok"``/``"failed"``),
+        ``error`` (``"ExceptionType: message"`` or ``""``), ``traceback``, ``wall_time_s``,
+        ``worker`` (host:pid), ``started_unix_s``, ``metrics`` (JSON-ready dict; ``{}`` on
+        failure).
+    """
+    spec = spec if isinstance(spec, RunSpec) else RunSpec.from_dict(spec)
+    row = {"run_id": run_id, "name": spec.name, "kind": spec.kind, "params": spec.params, "status": "ok",
+           "error": "", "traceback": "", "worker": f"{socket.gethostname()}:{os.getpid()}",
+           "started_unix_s": time.time(), "metrics": {}}
+    t0 = time.perf_counter()
+    try:
+        if out_dir is not None:
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
+        if spec.kind == "kitti":
+            m = kitti_task(spec.params, out_dir)
+        elif spec.kind == "config":
+            m = config_task(spec.params, out_dir)
+        else:
+            m = _call_user(spec.kind, spec.params, out_dir)
+        row["metrics"] = _clean_metrics(m)
+    except Exception as exc:  # noqa: BLE001 - a failing run is data, never the batch's end
+        row["status"] = "failed"
+        row["error"] = f"{type(exc).__name__}: {exc}"
+        row["traceback"] = traceback.format_exc(limit=20)
+        row["metrics"] = {}
+    row["wall_time_s"] = time.perf_counter() - t0
+    if not math.isfinite(row["wall_time_s"]):  # pragma: no cover - defensive
+        row["wall_time_s"] = float("nan")
+    return row

@@ -1,0 +1,321 @@
+"""Batch runs, Monte Carlo and sweeps on dask.distributed (terranav.batch, issue 8).
+
+The Dask tests start one LocalCluster of 2 worker *processes* on the loopback interface
+(``LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None)``)
+shared by the module. The KITTI tests use the 2011_10_03_drive_0042 extract in full
+(its whole record is 122 s, shorter than the 200-300 s the issue allows).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tomllib
+
+import numpy as np
+import pytest
+
+from terranav.batch import (RunSpec, distribution_summary, execute, expand_items, fingerprint_path, flatten,
+                            grid_specs, montecarlo_specs, parse_assignment, parse_distribution, random_specs, rank,
+                            read_runs_parquet, run_batch, run_id, run_montecarlo, run_sequential, run_sweep,
+                            specs_from_batch_file, toml_dumps, write_best_config)
+from terranav.batch import spec as spec_mod
+from terranav.exceptions import ConfigError
+
+KITTI = "kitti_raw_2011_10_03_drive_0042_extract"
+#: metrics that measure time, not navigation (differ between any two executions)
+TIMING_KEYS = ("wall_time_s", "filter_wall_time_s")
+
+
+# --------------------------------------------------------------------------------------
+# user callables (imported by name on the workers: "test_batch:...")
+# --------------------------------------------------------------------------------------
+def noisy_estimate(seed: int, n: int = 2000, bias: float = 0.0, fail: bool = False, crash: bool = False,
+                   out_dir=None) -> dict:
+    """Sample mean/percentile of N(bias, 1) draws: a deterministic function of the seed."""
+    if crash:
+        os._exit(3)  # the worker process dies (not an exception)
+    if fail:
+        raise ValueError(f"requested failure for seed {seed}")
+    x = np.random.default_rng(seed).normal(bias, 1.0, n)
+    if out_dir is not None:
+        with open(os.path.join(out_dir, "marker.txt"), "w") as f:
+            f.write(str(seed))
+    return {"mean": float(x.mean()), "abs_p95": float(np.percentile(np.abs(x), 95)),
+            "nested": {"max": float(x.max())}, "outages": [{"max": float(x[:10].max())}],
+            "nan_metric": float("nan")}
+
+
+def not_a_dict(seed: int = 0):
+    return [seed]
+
+
+def _strip_timing(m: dict) -> dict:
+    return {k: v for k, v in flatten(m).items() if k.split(".")[-1] not in TIMING_KEYS}
+
+
+@pytest.fixture(scope="module")
+def client():
+    import dask
+    from distributed import Client, LocalCluster
+
+    # a dying worker fails its run at once instead of being retried on the other worker
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        cluster = LocalCluster(n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None,
+                               processes=True, silence_logs=50)
+        c = Client(cluster, set_as_default=False)
+        try:
+            yield c
+        finally:
+            c.close()
+            cluster.close()
+
+
+# --------------------------------------------------------------------------------------
+# run identity
+# --------------------------------------------------------------------------------------
+def test_run_id_depends_on_params_and_input_content_not_name(tmp_path):
+    f = tmp_path / "data.txt"
+    f.write_text("abc\n")
+    a = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="one")
+    b = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="other label")
+    assert run_id(a) == run_id(b)
+    assert run_id(a) != run_id(a.with_params(seed=2))
+    assert run_id(a) != run_id(a.with_params(n=2000))  # explicit default is a different configuration
+    # numpy scalars and tuples are normalised: same id
+    assert run_id(RunSpec(a.kind, {"seed": np.int64(1), "path": str(f)})) == run_id(a)
+    before = run_id(a)
+    os.utime(f, (1e9, 1e9))  # time stamp only: a small file is hashed whole
+    spec_mod._FP_CACHE.clear()
+    assert run_id(a) == before
+    f.write_text("abd\n")  # same size, other content
+    spec_mod._FP_CACHE.clear()
+    assert run_id(a) != before
+
+
+def test_fingerprint_of_large_files_and_folders(tmp_path, monkeypatch):
+    monkeypatch.setattr(spec_mod, "SMALL_FILE_BYTES", 1000)
+    monkeypatch.setattr(spec_mod, "_EDGE_BYTES", 100)
+    big = tmp_path / "d" / "big.bin"
+    big.parent.mkdir()
+    payload = bytearray(np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    big.write_bytes(payload)
+    os.utime(big, ns=(10**18, 10**18))
+    fp0 = fingerprint_path(big)
+    dir0 = fingerprint_path(big.parent)
+    payload[-1] ^= 1  # last MiB ("last 100 bytes" here) changes
+    big.write_bytes(payload)
+    os.utime(big, ns=(10**18, 10**18))
+    assert fingerprint_path(big) != fp0
+    assert fingerprint_path(big.parent) != dir0
+    (tmp_path / "d" / "extra.txt").write_text("x")
+    assert fingerprint_path(big.parent) != fingerprint_path(big)
+    with pytest.raises(ConfigError):
+        fingerprint_path(tmp_path / "missing")
+
+
+def test_bad_kind_and_params_are_rejected():
+    with pytest.raises(ConfigError):
+        RunSpec("no_such_kind", {})
+    with pytest.raises(ConfigError):
+        RunSpec("kitti", {"x": object()})
+
+
+# --------------------------------------------------------------------------------------
+# study generators
+# --------------------------------------------------------------------------------------
+def test_montecarlo_specs_are_deterministic_and_draw_inside_bounds():
+    base = RunSpec("test_batch:noisy_estimate", {"n": 100}, name="mc")
+    vary = {"bias": "normal(0, 0.5)", "outages": "outage(length=20, start=10:80, count=2)"}
+    s1 = montecarlo_specs(base, 50, seed0=7, vary=vary)
+    s2 = montecarlo_specs(base, 50, seed0=7, vary=vary)
+    assert [run_id(s) for s in s1] == [run_id(s) for s in s2]
+    assert [s.params["seed"] for s in s1] == list(range(7, 57))
+    biases = np.array([s.params["bias"] for s in s1])
+    assert len(set(biases)) == 50 and abs(biases.mean()) < 0.3 and 0.3 < biases.std() < 0.7
+    for s in s1:
+        (a0, l0), (a1, l1) = s.params["outages"]
+        assert 10 <= a0 < a1 <= 80 and l0 == l1 == 20 and a1 - a0 > 20
+    assert montecarlo_specs(RunSpec("config", {"config": "x.toml"}), 1)[0].params["set"]["run"]["seed"] == 0
+
+
+def test_grid_random_and_distribution_parsing():
+    base = RunSpec("kitti", {"drive_dir": "/nonexistent"})
+    g = grid_specs(base, {"filter.gate_probability": [0.99, 0.9999], "filter.cov_every": [1, 2, 5]})
+    assert len(g) == 6 and len({run_id(s) for s in g}) == 6
+    assert g[-1].params["filter"] == {"gate_probability": 0.9999, "cov_every": 5}
+    r = random_specs(base, {"filter.noise.gyro_arw": "loguniform(1e-5, 1e-3)", "filter.cov_every": "randint(1, 4)"},
+                     20, seed=3)
+    vals = [s.params["filter"]["noise"]["gyro_arw"] for s in r]
+    assert all(1e-5 <= v <= 1e-3 for v in vals)
+    assert {s.params["filter"]["cov_every"] for s in r} <= {1, 2, 3, 4}
+    assert [s.params for s in r] == [s.params for s in random_specs(base, {
+        "filter.noise.gyro_arw": "loguniform(1e-5, 1e-3)", "filter.cov_every": "randint(1, 4)"}, 20, seed=3)]
+    assert parse_distribution("choice(1, 2.5, abc)").args == (1, 2.5, "abc")
+    for bad in ("normal(0)", "uniform(2, 1)", "loguniform(0, 1)", "gauss(0, 1)", "outage(length=5)",
+                "outage(length=30, start=10)", "nonsense"):
+        with pytest.raises(ConfigError):
+            parse_distribution(bad)
+    # config runs: parameter names are configuration keys under "set"
+    c = grid_specs(RunSpec("config", {"config": "a.toml"}), {"filter.gate_probability": [0.99]})
+    assert c[0].params["set"] == {"filter": {"gate_probability": 0.99}}
+
+
+def test_rank_summary_and_best_config_roundtrip(tmp_path):
+    rows = [{"run_id": "a", "status": "ok", "kind": "kitti", "params": {"x": 1}, "metrics": {"m": {"v": 3.0}}},
+            {"run_id": "b", "status": "failed", "kind": "kitti", "params": {"x": 2}, "metrics": {}},
+            {"run_id": "c", "status": "ok", "kind": "kitti", "params": {"x": 3, "filter": {"cov_every": 2}},
+             "metrics": {"m": {"v": 1.0}}},
+            {"run_id": "d", "status": "ok", "kind": "kitti", "params": {"x": 4}, "metrics": {"m": {"v": None}}}]
+    assert [r["run_id"] for r in rank(rows, "m.v")] == ["c", "a", "b", "d"]
+    assert [r["run_id"] for r in rank(rows, "m.v", minimize=False)] == ["a", "c", "b", "d"]
+    d = distribution_summary(rows, ["m.v"])["m.v"]
+    assert d["n"] == 2 and d["median"] == 2.0 and d["p95"] == pytest.approx(2.9) and d["max"] == 3.0
+    p = write_best_config(tmp_path / "best.toml", rank(rows, "m.v")[0], "m.v")
+    data = tomllib.loads(p.read_text())
+    assert data["batch"] == {"kind": "kitti", "name": "", "params": {"x": 3, "filter": {"cov_every": 2}}}
+    assert specs_from_batch_file(p)[0].params == {"x": 3, "filter": {"cov_every": 2}}
+    text = toml_dumps({"a": 1, "b": {"c": [1.5, 2.0], "d": {"e": "q\"x", "f": True}}, "g": None})
+    assert tomllib.loads(text) == {"a": 1, "b": {"c": [1.5, 2.0], "d": {"e": "q\"x", "f": True}}}
+    assert parse_assignment("filter.cov_every=2") == ("filter.cov_every", 2)
+    assert parse_assignment("mode=gnss-ins") == ("mode", "gnss-ins")
+    assert parse_assignment("outages=[[30, 20]]") == ("outages", [[30, 20]])
+
+
+# --------------------------------------------------------------------------------------
+# execution, storage, fault tolerance
+# --------------------------------------------------------------------------------------
+def _toy_specs():
+    base = RunSpec("test_batch:noisy_estimate", {"n": 500})
+    specs = montecarlo_specs(base, 4, seed0=10)
+    specs.append(base.with_params(name="bad", seed=99, fail=True))
+    specs.append(RunSpec("test_batch:not_a_dict", {"seed": 1}, name="wrong return"))
+    specs.append(RunSpec("no_such_module_xyz:f", {}, name="missing module"))
+    specs.append(specs[0])  # duplicate: run once
+    return specs
+
+
+def test_sequential_batch_reports_failures_and_resumes(tmp_path):
+    specs = _toy_specs()
+    res = run_sequential(specs, tmp_path)
+    assert res.n_ok == 4 and res.n_failed == 3 and res.n_duplicates == 1 and res.n_skipped == 0
+    errs = {r["name"]: r["error"] for r in res.failed}
+    assert errs["bad"].startswith("ValueError: requested failure for seed 99")
+    assert errs["wrong return"].startswith("TypeError: a run must return a dict")
+    assert errs["missing module"].startswith("ConfigError:")
+    ok = [r for r in res.rows if r["status"] == "ok"]
+    assert ok[0]["metrics"]["mean"] == noisy_estimate(10, 500)["mean"]
+    assert (tmp_path / "runs" / ok[0]["run_id"] / "marker.txt").read_text() == "10"
+    # the table: one row per distinct run, typed columns, NaN metrics as nulls/NaN
+    t = read_runs_parquet(res.table_path)
+    assert t.num_rows == 7
+    assert str(t.schema.field("metric.mean").type) == "double"
+    assert str(t.schema.field("param.seed").type) == "int64"
+    assert t.column("status").to_pylist().count("failed") == 3
+    assert "metric.outages.0.max" in t.schema.names and "metric.nested.max" in t.schema.names
+    html = res.summary_path.read_text()
+    assert "requested failure for seed 99" in html and "Failed runs (3)" in html
+    # re-run: finished runs are skipped, failures are run again
+    res2 = run_sequential(specs, tmp_path, report=False)
+    assert res2.n_skipped == 4 and res2.n_failed == 3
+    assert all(r["skipped"] == (r["status"] == "ok") for r in res2.rows)
+    assert [r["metrics"] for r in res2.rows] == [r["metrics"] for r in res.rows]
+    res3 = run_sequential(specs, tmp_path, report=False, retry_failed=False)
+    assert res3.n_skipped == 7
+
+
+def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_path):
+    specs = _toy_specs()
+    specs.append(RunSpec("test_batch:noisy_estimate", {"seed": 5, "crash": True}, name="crash"))
+    res = run_batch(specs, tmp_path / "dask", client=client, progress=False)
+    assert res.workers == 2 and len(res.warm_up) == 2
+    by_name = {r["name"]: r for r in res.rows}
+    assert by_name["crash"]["status"] == "failed" and "KilledWorker" in by_name["crash"]["error"]
+    assert res.n_ok == 4 and res.n_failed == 4
+    seq = run_sequential(specs[:-1], tmp_path / "seq", report=False)
+    assert [r["metrics"] for r in res.rows if r["status"] == "ok"] == \
+           [r["metrics"] for r in seq.rows if r["status"] == "ok"]
+    assert {r["worker"] for r in res.rows if r["status"] == "ok"} != {seq.rows[0]["worker"]}
+    # resume on the cluster: nothing of the finished work is submitted again
+    res2 = run_batch(specs[:4], tmp_path / "dask", client=client, progress=False, report=False)
+    assert res2.n_skipped == 4 and res2.warm_up == []
+
+
+def test_expand_items(tmp_path, shared_data):
+    drive = shared_data(KITTI)
+    bf = tmp_path / "b.toml"
+    bf.write_text('[batch]\nkind = "kitti"\nname = "k"\n[batch.params]\ndrive_dir = "%s"\n'
+                  '[[batch.runs]]\nparams = { gnss_rate = 1.0 }\n[[batch.runs]]\nname = "2 Hz"\n'
+                  'params = { gnss_rate = 2.0 }\n' % drive)
+    cfg = tmp_path / "run.toml"
+    cfg.write_text('[run]\nmode = "gnss-ins"\n')
+    specs = expand_items([str(drive), str(tmp_path / "*.toml")])
+    assert [s.kind for s in specs] == ["kitti", "kitti", "kitti", "config"]
+    assert specs[2].name == "2 Hz" and specs[2].params == {"drive_dir": str(drive), "gnss_rate": 2.0}
+    with pytest.raises(ConfigError):
+        expand_items([str(tmp_path / "nothing*.toml")])
+    with pytest.raises(ConfigError):
+        expand_items([str(tmp_path)])
+
+
+# --------------------------------------------------------------------------------------
+# KITTI on the cluster
+# --------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_kitti_montecarlo_on_two_workers_equals_one_by_one(client, tmp_path, shared_data):
+    """8 Monte Carlo runs of the KITTI drive (simulated GNSS noise, a randomly placed 20 s
+    GNSS outage and odometer scale error per seed) on 2 worker processes give exactly the
+    metrics of the same 8 runs executed one by one in this process."""
+    drive = str(shared_data(KITTI))
+    base = RunSpec("kitti", {"drive_dir": drive, "mode": "gnss-ins-odo"}, name="kitti 0042")
+    vary = {"odometer_scale_error": "normal(0, 0.005)", "outages": "outage(length=20, start=10:90)"}
+    res = run_montecarlo(base, 8, tmp_path / "mc", seed0=0, vary=vary, client=client, progress=False)
+    assert res.n_ok == 8, [r["error"] for r in res.failed]
+    assert len({r["worker"] for r in res.rows}) == 2  # both workers took part
+    specs = montecarlo_specs(base, 8, seed0=0, vary=vary)
+    ids = [run_id(s) for s in specs]
+    assert [r["run_id"] for r in res.rows] == ids
+    for spec, rid, row in zip(specs, ids, res.rows):
+        local = execute(spec, rid, None)
+        assert local["status"] == "ok"
+        assert _strip_timing(row["metrics"]) == _strip_timing(local["metrics"])
+    # the outage of each run is where its spec put it, and was scored
+    for spec, row in zip(specs, res.rows):
+        (start, length), = spec.params["outages"]
+        o = row["metrics"]["outages"][0]
+        assert o["length_s"] == pytest.approx(length) and o["covered"]
+        assert o["start_s"] - row["metrics"]["t_start_s"] == pytest.approx(start, abs=0.02)
+    dist = res.extra["distribution"]
+    x = np.array([r["metrics"]["outage_horizontal_error_max_rms_m"] for r in res.rows])
+    d = dist["outage_horizontal_error_max_rms_m"]
+    assert d["n"] == 8 and d["median"] == float(np.median(x)) and d["p95"] == float(np.percentile(x, 95))
+    assert len(set(x)) == 8 and np.all(x > 0)  # the seeds differ
+    mc = json.loads((tmp_path / "mc" / "montecarlo.json").read_text())
+    assert mc["distribution"]["outage_horizontal_error_max_rms_m"]["median"] == pytest.approx(d["median"])
+    assert (tmp_path / "mc" / "cdf_outage_horizontal_error_max_rms_m.png").stat().st_size > 5000
+
+
+@pytest.mark.slow
+def test_kitti_sweep_ranks_and_writes_a_reusable_best_config(client, tmp_path, shared_data):
+    drive = str(shared_data(KITTI))
+    base = RunSpec("kitti", {"drive_dir": drive, "mode": "gnss-ins", "outages": [[40, 20]], "seed": 3},
+                   name="kitti sweep")
+    grid = {"filter.gate_probability": [0.99, 0.9999], "filter.cov_every": [1, 4]}
+    metric = "outage_horizontal_error_max_rms_m"
+    res = run_sweep(base, tmp_path / "sw", metric=metric, grid=grid, client=client, progress=False)
+    assert res.n_ok == 4
+    vals = [v for _, v in res.extra["ranking"]]
+    assert vals == sorted(vals) and len(set(vals)) > 1
+    best = res.extra["best"]
+    assert best["metrics"][metric] == vals[0]
+    spec, = specs_from_batch_file(res.extra["best_config"])
+    assert spec.params == best["params"]
+    again = execute(spec, run_id(spec), None)
+    assert again["metrics"][metric] == vals[0]
+    html = (tmp_path / "sw" / "summary.html").read_text()
+    assert "Ranking by" in html and "best_config.toml" in html
+    # the override reached the filter: cov_every changes the result
+    by = {(r["params"]["filter"]["gate_probability"], r["params"]["filter"]["cov_every"]): r for r in res.rows}
+    assert by[(0.9999, 1)]["metrics"][metric] != by[(0.9999, 4)]["metrics"][metric]
+    assert math.isfinite(vals[-1])
