@@ -34,6 +34,8 @@ def _mount_subcommands() -> None:
     app.add_typer(calibrate_app, name="calibrate", help="IMU calibration: six-position, multi-position.")
     app.command("allan")(allan_command)
     # further command groups register themselves here (e.g. batch: ``cli_batch.register(app)``)
+    from .cli_batch import register as register_batch
+    register_batch(app)
 
 
 def _fail(exc: Exception) -> None:
