@@ -196,6 +196,8 @@ class OdometerSection(_Model):
     nhc_sigma_lateral_mps: float = Field(0.5, gt=0)
     nhc_sigma_vertical_mps: float = Field(0.2, gt=0)
     nhc_rate_hz: float = Field(10.0, gt=0)
+    #: also apply the constraints (at nhc_rate_hz) in modes without an odometer
+    nhc_without_odometer: bool = False
     estimate_scale: bool = True
     scale_sigma: float = Field(0.02, gt=0)
     estimate_mounting: bool = True
@@ -367,7 +369,7 @@ class RunConfig(_Model):
             use_gnss_velocity=g.use_velocity,
             odometer_sigma=o.sigma_mps, nhc_sigma_lateral=o.nhc_sigma_lateral_mps,
             nhc_sigma_vertical=o.nhc_sigma_vertical_mps, nhc_rate=o.nhc_rate_hz,
-            use_nhc=bool(odo and o.nhc), estimate_odometer_scale=bool(odo and o.estimate_scale),
+            use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))), estimate_odometer_scale=bool(odo and o.estimate_scale),
             odometer_scale_sigma=o.scale_sigma, estimate_mounting=bool(odo and o.estimate_mounting),
             mounting_sigma=o.mounting_sigma_deg * D2R,
             mounting_pitch_yaw=np.radians(np.array(o.mounting_pitch_yaw_deg, float)),
@@ -523,6 +525,7 @@ sigma_mps = 0.1                     # odometer speed noise (1 sigma)
 nhc = true                          # non-holonomic constraints (no lateral/vertical velocity)
 nhc_sigma_lateral_mps = 0.5
 nhc_sigma_vertical_mps = 0.2
+nhc_without_odometer = false        # also constrain in modes without an odometer (ins, gnss-ins)
 estimate_scale = true               # odometer scale-factor state
 scale_sigma = 0.02
 estimate_mounting = true            # IMU-to-vehicle mounting pitch/yaw states

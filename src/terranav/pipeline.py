@@ -102,9 +102,13 @@ def _table(path, spec_dict, stream):
     except ImportError:
         raise ConfigError(f"inputs.{stream}.format = 'table' needs terranav.io.table, which this installation "
                           "does not have") from None
+    d = dict(spec_dict)
+    d.setdefault("kind", stream)
+    if d["kind"] != stream:
+        raise ConfigError(f"inputs.{stream}.table.kind: must be {stream!r} for this input, got {d['kind']!r}")
     try:
-        spec = _tab.TableSpec.from_dict(spec_dict)
-    except InputError:
+        spec = _tab.TableSpec.from_dict(d, where=f"inputs.{stream}.table")
+    except (InputError, ConfigError):
         raise
     except (ValueError, TypeError, KeyError) as exc:
         raise ConfigError(f"inputs.{stream}.table: {exc}") from None
@@ -322,8 +326,8 @@ def _init_from_reference(imu, ref):
 
     t0 = imu.t[0]
     if not (ref.t[0] <= t0 <= ref.t[-1]):
-        raise InputError(f"init = 'reference': the first IMU epoch {t0!r} is outside the reference's span "
-                         f"[{ref.t[0]!r}, {ref.t[-1]!r}] (different time bases? use run.start_s or init = 'gnss')",
+        raise InputError(f"init = 'reference': the first IMU epoch {float(t0)!r} is outside the reference's span "
+                         f"[{float(ref.t[0])!r}, {float(ref.t[-1])!r}] (different time bases? use run.start_s or init = 'gnss')",
                          ref.source, field="time")
     lla = np.array([np.interp(t0, ref.t, ref.lla[:, j]) for j in range(3)])
     v = np.array([np.interp(t0, ref.t, ref.v_n[:, j]) for j in range(3)])
@@ -573,7 +577,23 @@ def _health(inp: Inputs, sol) -> list[str]:
                 lines.append(f"filter: {c['rejected']} of {c['processed']} {kind} updates rejected by the "
                              "innovation gate")
         for k, v in (sol.info or {}).items():
-            if k not in ("updates",):
+            if k == "updates":
+                continue
+            if isinstance(v, dict) and ("counts" in v or "events" in v):
+                counts = v.get("counts") or {}
+                if counts:
+                    lines.append(f"filter {k}: " + ", ".join(f"{n} {c}" for n, c in counts.items()))
+                evs = list(v.get("events") or [])
+                for e in evs[:40]:
+                    if isinstance(e, dict):
+                        desc = ", ".join(f"{a} {b:.6g}" if isinstance(b, float) else f"{a} {b}"
+                                         for a, b in e.items())
+                        lines.append(f"filter event: {desc}")
+                    else:
+                        lines.append(f"filter event: {e}")
+                if len(evs) > 40:
+                    lines.append(f"filter: {len(evs) - 40} further events (see metrics.json)")
+            else:
                 lines.append(f"filter {k}: {v}")
     return lines
 
