@@ -389,21 +389,16 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
         from terranav import align
     except ImportError:
         return rows
-    al = align.initialize(imu_c, gnss=gnss, odometer=None, config=cfg)
-    imu_s = imu_c.slice_time(al_t0(al, imu_c), imu_c.t[-1])
-    sol = Navigator(cfg).run(imu_s, al.nav0, gnss=gnss)
+    al = align.initialize(imu_c, gnss, config=cfg)
+    sol = Navigator(al.apply(cfg)).run(imu_c.slice_time(al.t0_s), al.nav0, gnss=gnss, gnss_mask=al.gnss_mask(gnss))
     s = score(sol, ref, gnss, t_from=imu.t[0] + 10.0)
     f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
-    rows.append(_row("KITTI 0042 (GNSS simulated)", "GNSS/INS, self-initialized (align), scored from 10 s",
-                     s, "fwd <= 0.35 GNSS (same targets as reference init)",
+    rows.append(_row("KITTI 0042 (GNSS simulated)", f"GNSS/INS, self-initialized (align: {al.method}), "
+                     "IMU offset by timecal, scored from 10 s", s,
+                     "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg",
                      bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7 and f["yaw_rmse_deg"] <= 0.3),
-                     {"align": getattr(al, "info", {})}))
+                     {"align": al.to_dict(), "timecal": res.to_dict()}))
     return rows
-
-
-def al_t0(al, imu) -> float:
-    """Epoch of an alignment result's initial state (``t0`` attribute, else the first IMU epoch)."""
-    return float(getattr(al, "t0", imu.t[0]))
 
 
 # --------------------------------------------------------------------------------------
