@@ -20,6 +20,17 @@ ZARU      sigma (rad/s)                                                 bg
 An event whose time falls inside an IMU interval splits that interval: the INS is
 propagated to the event's exact epoch (the increments divided in proportion),
 updated, and then propagated over the rest of the interval.
+
+The loop is resumable: every loop-carried quantity lives in a :class:`FilterState`
+(three flat numpy arrays), and :func:`run_filter` processes IMU samples
+``[k0, k1)`` together with the events that fall up to ``t[k1 - 1]``. The batch
+navigator makes one call over the whole record; the streaming navigator
+(:mod:`terranav.streaming`) makes the same calls on small chunks, so both give the
+same numbers. Health supervision is part of the loop (so batch and stream agree on
+it too): long IMU gaps inflate the covariance, non-finite updates are reverted, the
+covariance is checked for positive definiteness, a state that became non-finite is
+restored from the last good copy, and the filter re-initializes its position from
+GNSS after a run of rejected fixes. Every such event is written to a health log.
 """
 
 from __future__ import annotations
@@ -31,7 +42,7 @@ from . import earth
 from .errors import (L_BA, L_BG, L_N, L_P, L_PHI, L_SA, L_SG, L_V,
                      add_process_noise_s, fill_F_s, propagate_cov_s, propagate_state_s)
 from .ins import compensate_s, ins_step_s
-from .kalman import symmetrize_s, update_s
+from .kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_s
 from .measurements import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR,  # noqa: F401
                            FOPTS_SIZE, GNSS_POS, GNSS_VEL, IO_CLOSED_LOOP, IO_COV_EVERY,
                            IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, NHC, ODO, ZARU, ZUPT,
@@ -59,44 +70,271 @@ def apply_correction_s(nav, x, lay):
     nav[6], nav[7], nav[8], nav[9] = quat_mult_unit_t(pw, px, py, pz, nav[6], nav[7], nav[8], nav[9])
 
 
-@njit(cache=True)
-def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins_opts, iopts, fopts,
-               ev_t, ev_type, ev_data, out_nav, out_std, upd_t, upd_type, upd_y, upd_s, upd_nis, upd_ok,
-               upd_est, upd_std, upd_k, sm_Pm, sm_Pp, sm_dx, sm_Phi):
-    """Run the whole integration filter over the IMU record.
+# ---- resumable state: float vector ``sv``, matrices ``sm``, integers ``si`` ----------------
+SV_NAV = 0        # 10: navigation state (lat, lon, h, v_n, q_bn)
+SV_MEM = 10       # 6: mechanization memory (position and velocity rates)
+SV_GP = 16        # 3: previous compensated angle increment (coning)
+SV_AP = 19        # 3: previous compensated velocity increment (sculling)
+SV_WB = 22        # 3: latest angular rate w_ib^b [rad/s]
+SV_FB = 25        # 3: latest specific force f^b [m/s^2]
+SV_AN = 28        # 3: latest acceleration in n [m/s^2]
+SV_TNOW = 31      # time the state refers to [s]
+SV_PENDT = 32     # pending covariance-propagation time (cov_every > 1) [s]
+SV_PENDTQ = 33    # pending process-noise time, scaled by the saturation factor [s]
+SV_NIS = 34       # 6: moving average of NIS/m per event type
+SV_NAVGOOD = 40   # 10: last state that passed the health check
+SV_EST = 50       # n: total estimates of the non-navigation states; then x (n), est_good (n)
+SV_FIXED = 50
 
-    Outputs are written into the preallocated arrays: ``out_nav[k]`` and ``out_std[k]``
-    (1-sigma of dr, dv, phi) at every IMU epoch; one row of ``upd_*`` per processed
-    event (including rejected ones); smoother storage ``sm_*`` per event when
-    ``iopts[IO_SMOOTH]`` (arrays of length 0 otherwise). Returns the number of events
-    processed.
+SM_P, SM_PHI, SM_FSUM, SM_PGOOD = range(4)
+SM_SIZE = 4
+
+SI_STARTED = 0
+SI_PENDCNT = 1
+SI_FIRST = 2      # 6: accepted updates per type (forced-first logic)
+SI_REJRUN = 8     # 6: consecutive rejections per type
+SI_NISHIGH = 14   # 6: NIS moving average above bound (hysteresis state)
+SI_NEED_REINIT = 20
+SI_K = 21         # global index of the next IMU sample
+SI_N_REINIT = 22
+SI_N_GAP = 23
+SI_N_REPAIR = 24
+SI_N_RESTORE = 25
+SI_N_UPD_NONFINITE = 26
+SI_N_EV_INVALID = 27
+SI_N_SAT = 28
+SI_HL_DROPPED = 29
+SI_SINCE_CHECK = 30
+SI_DEGRADED = 31
+SI_N_NIS_HIGH = 32
+SI_N_STUCK = 33
+SI_HL_COUNT = 39   # health rows written by the current call
+SI_SIZE = 40
+
+# ---- robustness options (float vector ``ropts``) ------------------------------------------------
+RO_GAP_DEGRADED = 0     # IMU interval longer than this [s]: covariance inflated, flagged
+RO_GAP_ACC_SIGMA = 1    # unknown specific force over a long gap, 1-sigma [m/s^2]
+RO_GAP_RATE_SIGMA = 2   # unknown angular rate over a long gap, 1-sigma [rad/s]
+RO_SAT_Q_SCALE = 3      # process-noise factor for saturated IMU samples
+RO_REINIT_AFTER = 4     # consecutive rejected GNSS positions before re-initialization (<= 0: never)
+RO_NIS_ALPHA = 5        # weight of the NIS moving average (1 / window length)
+RO_NIS_HIGH = 6         # bound on the moving average of NIS/m
+RO_CHECK_EVERY = 7      # full positive-definiteness check every N IMU samples
+RO_MIN_EIG = 8          # relative eigenvalue floor of the covariance repair
+RO_REINIT_POS_STD = 9   # position 1-sigma after re-initialization = max(this, fix sigma) [m]
+RO_REINIT_VEL_STD = 10  # velocity 1-sigma after re-initialization [m/s]
+RO_REINIT_ATT_STD = 11  # attitude 1-sigma after re-initialization [rad]
+ROPTS_SIZE = 12
+
+# ---- per-sample input flags (``iflag``) and output flags (``out_flag``) -------------------------
+IF_SATURATED = 1
+IF_STUCK = 2
+
+FL_REINIT = 1           #: position re-initialized from GNSS in this interval
+FL_IMU_GAP = 2          #: this IMU interval was longer than the degraded-gap bound
+FL_DEGRADED = 4         #: covariance inflated (long gap / re-init) and no GNSS position accepted since
+FL_COV_REPAIRED = 8     #: covariance was not positive definite and was repaired
+FL_RESTORED = 16        #: state became non-finite and was restored from the last good copy
+FL_SATURATED = 32       #: IMU sample at its range limit
+FL_STUCK = 64           #: IMU output frozen (identical samples)
+FLAG_NAMES = ("reinit", "imu_gap", "degraded", "cov_repaired", "restored", "saturated", "stuck")
+
+# ---- health-log codes (``hl`` rows: t, code, value, k) ------------------------------------------
+HE_IMU_GAP = 0            #: value: interval length [s]
+HE_COV_REPAIRED = 1       #: value: smallest eigenvalue before the repair
+HE_STATE_RESTORED = 2     #: value: 0
+HE_REINIT_GNSS = 3        #: value: consecutive rejected fixes (0: after a restore)
+HE_NIS_HIGH = 4           #: value: moving average of NIS/m (event type in column 4)
+HE_NIS_NORMAL = 5         #: NIS moving average back below the bound
+HE_UPDATE_NONFINITE = 6   #: update gave a non-finite state and was reverted; value: event type
+HE_EVENT_INVALID = 7      #: event data not usable (non-finite innovation); value: event type
+HE_IMU_SATURATED = 8      #: start of a run of saturated samples
+HE_IMU_STUCK = 9          #: start of a run of frozen samples
+KERNEL_HEALTH_NAMES = ("imu_gap", "cov_repaired", "state_restored", "reinit_gnss", "nis_high", "nis_normal",
+                       "update_nonfinite", "event_invalid", "imu_saturated", "imu_stuck")
+HL_COLS = 5               # t, code, value, k, event type (-1: none)
+
+# ---- update-log columns (``upd`` rows) -----------------------------------------------------------
+U_T, U_TYPE, U_NIS, U_OK, U_K = range(5)
+U_Y = 5                   # 3 innovations (NaN-padded)
+U_S = 8                   # 3 innovation variances
+U_EST = 11                # n estimates, then n std
+
+
+def sv_size(n: int) -> int:
+    """Length of the float state vector for an n-state layout."""
+    return SV_FIXED + 3 * n
+
+
+def upd_cols(n: int) -> int:
+    return U_EST + 2 * n
+
+
+@njit(cache=True)
+def _log_health(hl, si, t, code, value, k, etype):
+    nh = si[SI_HL_COUNT]  # running count of rows written in this call (reset by the caller)
+    if nh < hl.shape[0]:
+        hl[nh, 0] = t
+        hl[nh, 1] = code
+        hl[nh, 2] = value
+        hl[nh, 3] = k
+        hl[nh, 4] = etype
+        si[SI_HL_COUNT] = nh + 1
+    else:
+        si[SI_HL_DROPPED] += 1
+
+
+@njit(cache=True)
+def _state_finite(nav, est, x, P):
+    for j in range(nav.shape[0]):
+        if not np.isfinite(nav[j]):
+            return False
+    for j in range(est.shape[0]):
+        if not (np.isfinite(est[j]) and np.isfinite(x[j])):
+            return False
+    for i in range(P.shape[0]):
+        if not np.isfinite(P[i, i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts):
+    """Check the state (finite, P positive definite); repair or restore it, and keep a
+    copy of a good state. Returns output flag bits."""
+    flags = 0
+    finite = _state_finite(nav, est, x, P)
+    if finite:
+        for i in range(n):
+            for j in range(n):
+                if not np.isfinite(P[i, j]):
+                    finite = False
+    if not finite:
+        # restore the last good state; the position is re-initialized at the next GNSS fix
+        for j in range(10):
+            nav[j] = sv[SV_NAVGOOD + j]
+        for j in range(n):
+            est[j] = sv[SV_EST + 2 * n + j]
+            x[j] = 0.0
+        for i in range(n):
+            for j in range(n):
+                P[i, j] = sm[SM_PGOOD, i, j]
+        for j in range(6):
+            mem[j] = 0.0
+        si[SI_NEED_REINIT] = 1
+        si[SI_N_RESTORE] += 1
+        si[SI_DEGRADED] = 1
+        _log_health(hl, si, t_now, HE_STATE_RESTORED, 0.0, kg, -1)
+        return FL_RESTORED | FL_DEGRADED
+    if not cholesky_ok_s(P, tmp):
+        wmin = repair_covariance_s(P, ropts[RO_MIN_EIG])
+        si[SI_N_REPAIR] += 1
+        _log_health(hl, si, t_now, HE_COV_REPAIRED, wmin, kg, -1)
+        flags |= FL_COV_REPAIRED
+    # remember this state as the last good one
+    for j in range(10):
+        sv[SV_NAVGOOD + j] = nav[j]
+    for j in range(n):
+        sv[SV_EST + 2 * n + j] = est[j]
+    for i in range(n):
+        for j in range(n):
+            sm[SM_PGOOD, i, j] = P[i, j]
+    return flags
+
+
+@njit(cache=True)
+def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, est):
+    """Position from a GNSS fix (antenna minus lever arm); covariance reset to ``P0``
+    with position, velocity and attitude sigmas of at least the re-init values."""
+    n = lay[L_N]
+    if not closed:
+        # open loop: fold the estimated errors into the state first
+        apply_correction_s(nav, x, lay)
+        for j in range(lay[L_BG], n):
+            est[j] += x[j]
+    for j in range(n):
+        x[j] = 0.0
+    cl = np.empty(3)
+    for i in range(3):
+        cl[i] = (C[i, 0] * fopts[FO_LEVER_GNSS] + C[i, 1] * fopts[FO_LEVER_GNSS + 1]
+                 + C[i, 2] * fopts[FO_LEVER_GNSS + 2])
+    h = data[2] + cl[2]
+    rm, rn = earth.radii_s(data[0])
+    lat = data[0] - cl[0] / (rm + h)
+    nav[0] = lat
+    nav[1] = data[1] - cl[1] / ((rn + h) * np.cos(lat))
+    nav[2] = h
+    P[:, :] = P0
+    PI = lay[L_P]
+    VI = lay[L_V]
+    AI = lay[L_PHI]
+    for i in range(3):
+        ps = max(ropts[RO_REINIT_POS_STD], data[3 + i])
+        for j in range(n):
+            P[PI + i, j] = 0.0
+            P[j, PI + i] = 0.0
+            P[VI + i, j] = 0.0
+            P[j, VI + i] = 0.0
+            P[AI + i, j] = 0.0
+            P[j, AI + i] = 0.0
+        P[PI + i, PI + i] = max(P0[PI + i, PI + i], ps * ps)
+        P[VI + i, VI + i] = max(P0[VI + i, VI + i], ropts[RO_REINIT_VEL_STD] ** 2)
+        P[AI + i, AI + i] = max(P0[AI + i, AI + i], ropts[RO_REINIT_ATT_STD] ** 2)
+    for i in range(n):
+        for j in range(n):
+            Phi[i, j] = 0.0
+        Phi[i, i] = 1.0
+
+
+@njit(cache=True)
+def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, rows, cols, ins_opts,
+               iopts, fopts, ropts, ev_t, ev_type, ev_data, out_nav, out_std, out_flag, upd, hl,
+               sm_Pm, sm_Pp, sm_dx, sm_Phi):
+    """Run the integration filter over IMU samples ``[k0, k1)``, resuming from a state.
+
+    Parameters
+    ----------
+    t, dth, dv : IMU times [s] and increments [rad, m/s] (row k over (t[k-1], t[k]]).
+    iflag : (N,) int64 input flags per sample (``IF_SATURATED``, ``IF_STUCK``).
+    k0, k1 : the samples to process.
+    sv, sm, si : the :class:`FilterState` arrays, updated in place.
+    P0 : (n, n) initial covariance (used by re-initialization).
+    ev_t, ev_type, ev_data : time-ordered events; those with ``ev_t <= t[k1 - 1]`` are
+        processed (events earlier than the state's time are applied at once).
+    out_nav, out_std, out_flag : outputs of sample k at row ``k - k0``.
+    upd : (E, U_EST + 2n) update log rows; hl : (H, HL_COLS) health-log rows.
+    sm_* : smoother storage per update (length 0 when not smoothing).
+
+    Returns
+    -------
+    (n_upd, n_health, n_events_consumed)
     """
-    N = t.shape[0]
     n = lay[L_N]
     E = ev_t.shape[0]
     closed = iopts[IO_CLOSED_LOOP] != 0
     cov_every = iopts[IO_COV_EVERY]
     smooth = iopts[IO_SMOOTH] != 0
-    nav = nav0.copy()
-    est = est0.copy()
-    P = P0.copy()
-    x = np.zeros(n)
+    # contiguous working copies of the state (written back at the end)
+    nav = sv[SV_NAV:SV_NAV + 10].copy()
+    est = sv[SV_EST:SV_EST + n].copy()
+    x = sv[SV_EST + n:SV_EST + 2 * n].copy()
+    mem = sv[SV_MEM:SV_MEM + 6].copy()
+    g_p = sv[SV_GP:SV_GP + 3].copy()
+    a_p = sv[SV_AP:SV_AP + 3].copy()
+    w_b = sv[SV_WB:SV_WB + 3].copy()
+    f_b = sv[SV_FB:SV_FB + 3].copy()
+    a_n = sv[SV_AN:SV_AN + 3].copy()
+    P = sm[SM_P].copy()
+    Phi = sm[SM_PHI].copy()
+    Fsum = sm[SM_FSUM].copy()
     F = np.zeros((n, n))
-    Fsum = np.zeros((n, n))
     tmp = np.zeros((n, n))
     xtmp = np.zeros(n)
-    Phi = np.eye(n)
     C = np.empty((3, 3))
-    mem = np.zeros(6)
     fn = np.zeros(3)
     f_n = np.zeros(3)
-    f_b = np.zeros(3)
-    w_b = np.zeros(3)
-    a_n = np.zeros(3)
     g_c = np.zeros(3)
     a_c = np.zeros(3)
-    g_p = np.zeros(3)
-    a_p = np.zeros(3)
     rem_g = np.zeros(3)
     rem_a = np.zeros(3)
     part_g = np.zeros(3)
@@ -105,40 +343,76 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
     y = np.zeros(3)
     H = np.zeros((3, n))
     R = np.zeros((3, 3))
+    P_bak = np.zeros((n, n))
+    x_bak = np.zeros(n)
     thr = fopts[FO_THR:FO_THR + 4]
     BG = lay[L_BG]
     BA = lay[L_BA]
     SG = lay[L_SG]
     SA = lay[L_SA]
+    PI = lay[L_P]
+    VI = lay[L_V]
+    AI = lay[L_PHI]
     zero3 = np.zeros(3)
     bg = est[BG:BG + 3]
     ba = est[BA:BA + 3]
-    pending_T = 0.0
-    pending_cnt = 0
+    sg = est[SG:SG + 3] if SG >= 0 else zero3
+    sa = est[SA:SA + 3] if SA >= 0 else zero3
+    pending_T = sv[SV_PENDT]
+    pending_Tq = sv[SV_PENDTQ]
+    pending_cnt = si[SI_PENDCNT]
+    t_now = sv[SV_TNOW]
+    started = si[SI_STARTED] != 0
+    check_every = int(ropts[RO_CHECK_EVERY])
+    reinit_after = int(ropts[RO_REINIT_AFTER])
+    nis_alpha = ropts[RO_NIS_ALPHA]
+    gap_bound = ropts[RO_GAP_DEGRADED]
+    si[SI_HL_COUNT] = 0
     ei = 0
     n_upd = 0
-    first_done = np.zeros(6, dtype=np.int64)
-    # "previous" increments for coning/sculling: row 0's
-    dt0 = t[1] - t[0]
-    compensate_s(dth[0], dv[0], dt0, bg, ba, est[SG:SG + 3] if SG >= 0 else zero3,
-                 est[SA:SA + 3] if SA >= 0 else zero3, g_p, a_p)
-    for j in range(3):
-        w_b[j] = g_p[j] / dt0
-        f_b[j] = a_p[j] / dt0
     quat_to_dcm_s(nav[6:10], C)
-    t_now = t[0]
 
-    for k in range(0, N):
+    for k in range(k0, k1):
+        kg = si[SI_K]
         t_end = t[k]
-        if k > 0:
+        flag = 0
+        if not started:
+            t_now = t_end
+        qs = 1.0
+        if iflag[k] & IF_SATURATED:
+            qs = ropts[RO_SAT_Q_SCALE]
+            flag |= FL_SATURATED
+            if si[SI_N_SAT] == 0 or (k > k0 and (iflag[k - 1] & IF_SATURATED) == 0):
+                _log_health(hl, si, t_end, HE_IMU_SATURATED, 0.0, kg, -1)
+            si[SI_N_SAT] += 1
+        if iflag[k] & IF_STUCK:
+            flag |= FL_STUCK
+            if si[SI_N_STUCK] == 0 or (k > k0 and (iflag[k - 1] & IF_STUCK) == 0):
+                _log_health(hl, si, t_end, HE_IMU_STUCK, 0.0, kg, -1)
+            si[SI_N_STUCK] += 1
+        if started:
             for j in range(3):
                 rem_g[j] = dth[k, j]
                 rem_a[j] = dv[k, j]
+            gap = t_end - t_now
+            if gap > gap_bound:
+                # long IMU gap: the increments are held over it; inflate the covariance by
+                # the unknown specific force and rate over the gap
+                sa2 = (ropts[RO_GAP_ACC_SIGMA] * gap) ** 2
+                sw2 = (ropts[RO_GAP_RATE_SIGMA] * gap) ** 2
+                for i in range(3):
+                    P[PI + i, PI + i] += 0.25 * sa2 * gap * gap
+                    P[VI + i, VI + i] += sa2
+                    P[AI + i, AI + i] += sw2
+                flag |= FL_IMU_GAP
+                si[SI_DEGRADED] = 1
+                si[SI_N_GAP] += 1
+                _log_health(hl, si, t_end, HE_IMU_GAP, gap, kg, -1)
         # events up to the end of this interval
         while True:
             last = ei >= E or ev_t[ei] > t_end
             if last:
-                if k == 0:
+                if not started:
                     break
                 t_target = t_end
             else:
@@ -146,7 +420,7 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                 if t_target < t_now:
                     t_target = t_now  # late event: applied now
             # propagate from t_now to t_target using the matching share of the increment
-            if k > 0 and t_target > t_now:
+            if started and t_target > t_now:
                 span = t_end - t_now
                 lam = 1.0 if span <= 0.0 else (t_target - t_now) / span
                 if lam > 1.0:
@@ -157,8 +431,7 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                     rem_g[j] -= part_g[j]
                     rem_a[j] -= part_a[j]
                 dtp = t_target - t_now
-                compensate_s(part_g, part_a, dtp, bg, ba, est[SG:SG + 3] if SG >= 0 else zero3,
-                             est[SA:SA + 3] if SA >= 0 else zero3, g_c, a_c)
+                compensate_s(part_g, part_a, dtp, bg, ba, sg, sa, g_c, a_c)
                 v_old0 = nav[3]
                 v_old1 = nav[4]
                 v_old2 = nav[5]
@@ -176,7 +449,7 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                 fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau)
                 if cov_every <= 1:
                     propagate_cov_s(P, F, rows, cols, dtp, tmp)
-                    add_process_noise_s(P, lay, C, q_diag, dtp)
+                    add_process_noise_s(P, lay, C, q_diag, dtp * qs)
                     if smooth:
                         # Phi <- (I + F dt) Phi
                         for i in range(n):
@@ -192,6 +465,7 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                         for j in range(n):
                             Fsum[i, j] += F[i, j] * dtp
                     pending_T += dtp
+                    pending_Tq += dtp * qs
                     pending_cnt += 1
                 if not closed:
                     propagate_state_s(x, F, rows, cols, dtp, xtmp)
@@ -208,46 +482,90 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                         Ph[i, j] += tmp[i, j]
                     Ph[i, i] += 1.0
                 P[:, :] = Ph @ P @ Ph.T
-                add_process_noise_s(P, lay, C, q_diag, pending_T)
+                add_process_noise_s(P, lay, C, q_diag, pending_Tq)
                 if smooth:
                     Phi[:, :] = Ph @ Phi
                 for i in range(n):
                     for j in range(n):
                         Fsum[i, j] = 0.0
                 pending_T = 0.0
+                pending_Tq = 0.0
                 pending_cnt = 0
             if last:
                 break
             # ---- measurement update at t_now
             et = ev_type[ei]
+            if et == GNSS_POS and si[SI_NEED_REINIT] != 0:
+                _reinit_from_gnss(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est)
+                quat_to_dcm_s(nav[6:10], C)
+                si[SI_NEED_REINIT] = 0
+                si[SI_N_REINIT] += 1
+                si[SI_FIRST + GNSS_POS] = 0
+                si[SI_FIRST + GNSS_VEL] = 0
+                si[SI_DEGRADED] = 1
+                flag |= FL_REINIT | FL_DEGRADED
+                _log_health(hl, si, t_now, HE_REINIT_GNSS, 0.0, kg, et)
             m = build_measurement_s(et, ev_data[ei], nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             if m > 0:
                 ym = y[:m].copy()
                 Hm = H[:m, :].copy()
                 Rm = R[:m, :m].copy()
-                force = iopts[IO_FORCE_FIRST] > first_done[et]
+                force = iopts[IO_FORCE_FIRST] > si[SI_FIRST + et]
                 if smooth:
                     sm_Pm[n_upd] = P
                     sm_Phi[n_upd] = Phi
-                x_before = x.copy()
+                for j in range(n):
+                    x_bak[j] = x[j]
+                    for c in range(n):
+                        P_bak[j, c] = P[j, c]
                 nis, ok, sd = update_s(x, P, ym, Hm, Rm, thr[m], force)
+                if not np.isfinite(nis):
+                    si[SI_N_EV_INVALID] += 1
+                    _log_health(hl, si, t_now, HE_EVENT_INVALID, et, kg, et)
+                elif ok and not _state_finite(nav, est, x, P):
+                    for j in range(n):
+                        x[j] = x_bak[j]
+                        for c in range(n):
+                            P[j, c] = P_bak[j, c]
+                    ok = False
+                    si[SI_N_UPD_NONFINITE] += 1
+                    _log_health(hl, si, t_now, HE_UPDATE_NONFINITE, et, kg, et)
                 if ok:
-                    first_done[et] += 1
-                upd_t[n_upd] = t_now
-                upd_type[n_upd] = et
-                upd_nis[n_upd] = nis
-                upd_ok[n_upd] = ok
-                upd_k[n_upd] = k
+                    si[SI_FIRST + et] += 1
+                    si[SI_REJRUN + et] = 0
+                    if et == GNSS_POS:
+                        si[SI_DEGRADED] = 0
+                else:
+                    si[SI_REJRUN + et] += 1
+                if np.isfinite(nis):
+                    r = nis / m
+                    if r > 10.0:
+                        r = 10.0
+                    ema = sv[SV_NIS + et] + nis_alpha * (r - sv[SV_NIS + et])
+                    sv[SV_NIS + et] = ema
+                    if si[SI_NISHIGH + et] == 0 and ema > ropts[RO_NIS_HIGH]:
+                        si[SI_NISHIGH + et] = 1
+                        si[SI_N_NIS_HIGH] += 1
+                        _log_health(hl, si, t_now, HE_NIS_HIGH, ema, kg, et)
+                    elif si[SI_NISHIGH + et] != 0 and ema < 0.8 * ropts[RO_NIS_HIGH]:
+                        si[SI_NISHIGH + et] = 0
+                        _log_health(hl, si, t_now, HE_NIS_NORMAL, ema, kg, et)
+                row = upd[n_upd]
+                row[U_T] = t_now
+                row[U_TYPE] = et
+                row[U_NIS] = nis
+                row[U_OK] = 1.0 if ok else 0.0
+                row[U_K] = kg
                 for j in range(m):
-                    upd_y[n_upd, j] = ym[j]
-                    upd_s[n_upd, j] = sd[j]
+                    row[U_Y + j] = ym[j]
+                    row[U_S + j] = sd[j]
                 for j in range(m, 3):
-                    upd_y[n_upd, j] = np.nan
-                    upd_s[n_upd, j] = np.nan
+                    row[U_Y + j] = np.nan
+                    row[U_S + j] = np.nan
                 if smooth:
                     sm_Pp[n_upd] = P
                     for j in range(n):
-                        sm_dx[n_upd, j] = x[j] - x_before[j]
+                        sm_dx[n_upd, j] = x[j] - x_bak[j]
                     for i in range(n):
                         for j in range(n):
                             Phi[i, j] = 0.0
@@ -260,21 +578,183 @@ def run_filter(t, dth, dv, nav0, est0, P0, q_diag, inv_tau, lay, rows, cols, ins
                         x[j] = 0.0
                     quat_to_dcm_s(nav[6:10], C)
                 for j in range(n):
-                    upd_est[n_upd, j] = est[j] if closed else est[j] + x[j]
-                    upd_std[n_upd, j] = np.sqrt(max(P[j, j], 0.0))
+                    row[U_EST + j] = est[j] if closed else est[j] + x[j]
+                    row[U_EST + n + j] = np.sqrt(max(P[j, j], 0.0))
                 n_upd += 1
+                if (et == GNSS_POS and not ok and reinit_after > 0
+                        and si[SI_REJRUN + GNSS_POS] >= reinit_after and np.isfinite(nis)):
+                    # NIS persistently out of bounds: the INS has left the GNSS track
+                    _log_health(hl, si, t_now, HE_REINIT_GNSS, si[SI_REJRUN + GNSS_POS], kg, et)
+                    _reinit_from_gnss(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est)
+                    quat_to_dcm_s(nav[6:10], C)
+                    si[SI_REJRUN + GNSS_POS] = 0
+                    si[SI_N_REINIT] += 1
+                    si[SI_FIRST + GNSS_POS] = 0
+                    si[SI_FIRST + GNSS_VEL] = 0
+                    si[SI_DEGRADED] = 1
+                    flag |= FL_REINIT | FL_DEGRADED
             ei += 1
-        # ---- output at t[k]
+        if not started:
+            started = True
+            si[SI_STARTED] = 1
+        # ---- health, then output at t[k]
         symmetrize_s(P)
+        si[SI_SINCE_CHECK] += 1
+        full = si[SI_SINCE_CHECK] >= check_every
+        if full:
+            si[SI_SINCE_CHECK] = 0
+        for j in range(10):
+            if not np.isfinite(nav[j]):
+                full = True
+        if full:
+            flag |= _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
+            quat_to_dcm_s(nav[6:10], C)
+        if si[SI_DEGRADED] != 0:
+            flag |= FL_DEGRADED
+        ko = k - k0
         if closed:
             for j in range(10):
-                out_nav[k, j] = nav[j]
+                out_nav[ko, j] = nav[j]
         else:
             for j in range(10):
                 out_tmp[j] = nav[j]
             apply_correction_s(out_tmp, x, lay)
             for j in range(10):
-                out_nav[k, j] = out_tmp[j]
+                out_nav[ko, j] = out_tmp[j]
         for j in range(9):
-            out_std[k, j] = np.sqrt(max(P[j, j], 0.0))
-    return n_upd
+            out_std[ko, j] = np.sqrt(max(P[j, j], 0.0))
+        out_flag[ko] = flag
+        si[SI_K] = kg + 1
+    sv[SV_NAV:SV_NAV + 10] = nav
+    sv[SV_EST:SV_EST + n] = est
+    sv[SV_EST + n:SV_EST + 2 * n] = x
+    sv[SV_MEM:SV_MEM + 6] = mem
+    sv[SV_GP:SV_GP + 3] = g_p
+    sv[SV_AP:SV_AP + 3] = a_p
+    sv[SV_WB:SV_WB + 3] = w_b
+    sv[SV_FB:SV_FB + 3] = f_b
+    sv[SV_AN:SV_AN + 3] = a_n
+    sm[SM_P] = P
+    sm[SM_PHI] = Phi
+    sm[SM_FSUM] = Fsum
+    sv[SV_PENDT] = pending_T
+    sv[SV_PENDTQ] = pending_Tq
+    sv[SV_TNOW] = t_now
+    si[SI_PENDCNT] = pending_cnt
+    return n_upd, si[SI_HL_COUNT], ei
+
+
+class FilterState:
+    """Every loop-carried quantity of :func:`run_filter`, in three flat arrays.
+
+    ``sv`` (float64): navigation state, mechanization memory, latest rates, time,
+    pending propagation, NIS averages, last good copies, estimates ``est`` and error
+    state ``x`` (offsets ``SV_*``); ``sm`` (float64, (4, n, n)): covariance ``P``,
+    smoother transition ``Phi``, pending ``F`` sum, last good ``P``; ``si`` (int64):
+    flags and counters (offsets ``SI_*``). Copying the three arrays copies the filter;
+    :mod:`terranav.checkpoint` saves them.
+    """
+
+    __slots__ = ("sv", "sm", "si")
+
+    def __init__(self, sv: np.ndarray, sm: np.ndarray, si: np.ndarray):
+        self.sv = sv
+        self.sm = sm
+        self.si = si
+
+    @classmethod
+    def initial(cls, nav0: np.ndarray, est0: np.ndarray, P0: np.ndarray) -> "FilterState":
+        n = P0.shape[0]
+        sv = np.zeros(sv_size(n))
+        sv[SV_NAV:SV_NAV + 10] = nav0
+        sv[SV_NAVGOOD:SV_NAVGOOD + 10] = nav0
+        sv[SV_EST:SV_EST + n] = est0
+        sv[SV_EST + 2 * n:SV_EST + 3 * n] = est0
+        sv[SV_NIS:SV_NIS + 6] = 1.0
+        sm = np.zeros((SM_SIZE, n, n))
+        sm[SM_P] = P0
+        sm[SM_PHI] = np.eye(n)
+        sm[SM_PGOOD] = P0
+        si = np.zeros(SI_SIZE, np.int64)
+        return cls(sv, sm, si)
+
+    def prime(self, t0: float, t1: float, dth0: np.ndarray, dv0: np.ndarray, lay: np.ndarray) -> None:
+        """Set the "previous" increments of the coning/sculling terms from the first IMU
+        row (compensated with the initial estimates over the first interval t1 - t0)."""
+        n = self.n
+        dt0 = float(t1 - t0)
+        est = self.sv[SV_EST:SV_EST + n]
+        zero3 = np.zeros(3)
+        sg = est[lay[L_SG]:lay[L_SG] + 3] if lay[L_SG] >= 0 else zero3
+        sa = est[lay[L_SA]:lay[L_SA] + 3] if lay[L_SA] >= 0 else zero3
+        g_p = np.zeros(3)
+        a_p = np.zeros(3)
+        compensate_s(np.ascontiguousarray(dth0, dtype=float), np.ascontiguousarray(dv0, dtype=float), dt0,
+                     np.ascontiguousarray(est[lay[L_BG]:lay[L_BG] + 3]),
+                     np.ascontiguousarray(est[lay[L_BA]:lay[L_BA] + 3]), np.ascontiguousarray(sg),
+                     np.ascontiguousarray(sa), g_p, a_p)
+        self.sv[SV_GP:SV_GP + 3] = g_p
+        self.sv[SV_AP:SV_AP + 3] = a_p
+        self.sv[SV_WB:SV_WB + 3] = g_p / dt0
+        self.sv[SV_FB:SV_FB + 3] = a_p / dt0
+
+    def copy(self) -> "FilterState":
+        return FilterState(self.sv.copy(), self.sm.copy(), self.si.copy())
+
+    def assign(self, other: "FilterState") -> None:
+        """Overwrite this state with ``other`` (in place, no allocation)."""
+        self.sv[:] = other.sv
+        self.sm[:] = other.sm
+        self.si[:] = other.si
+
+    @property
+    def n(self) -> int:
+        return self.sm.shape[1]
+
+    @property
+    def nav(self) -> np.ndarray:
+        """(10,) navigation state (a view)."""
+        return self.sv[SV_NAV:SV_NAV + 10]
+
+    @property
+    def est(self) -> np.ndarray:
+        """(n,) total estimates of the non-navigation states (a view)."""
+        return self.sv[SV_EST:SV_EST + self.n]
+
+    @property
+    def x(self) -> np.ndarray:
+        """(n,) error state (zero in closed loop between updates; a view)."""
+        return self.sv[SV_EST + self.n:SV_EST + 2 * self.n]
+
+    @property
+    def P(self) -> np.ndarray:
+        """(n, n) error-state covariance (a view)."""
+        return self.sm[SM_P]
+
+    @property
+    def t_s(self) -> float:
+        """Time the state refers to [s]."""
+        return float(self.sv[SV_TNOW])
+
+    @property
+    def started(self) -> bool:
+        return bool(self.si[SI_STARTED])
+
+    @property
+    def samples(self) -> int:
+        """IMU samples processed so far."""
+        return int(self.si[SI_K])
+
+    def counters(self) -> dict:
+        """Health counters kept by the kernel."""
+        s = self.si
+        return {"reinit_gnss": int(s[SI_N_REINIT]), "imu_gap": int(s[SI_N_GAP]),
+                "cov_repaired": int(s[SI_N_REPAIR]), "state_restored": int(s[SI_N_RESTORE]),
+                "update_nonfinite": int(s[SI_N_UPD_NONFINITE]), "event_invalid": int(s[SI_N_EV_INVALID]),
+                "imu_saturated": int(s[SI_N_SAT]), "imu_stuck": int(s[SI_N_STUCK]),
+                "nis_high": int(s[SI_N_NIS_HIGH]), "health_rows_dropped": int(s[SI_HL_DROPPED])}
+
+    def equal(self, other: "FilterState") -> bool:
+        """Bit-identical (NaN-aware) comparison."""
+        return (np.array_equal(self.sv, other.sv, equal_nan=True) and np.array_equal(self.sm, other.sm, equal_nan=True)
+                and np.array_equal(self.si, other.si))

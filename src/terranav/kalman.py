@@ -146,3 +146,51 @@ def rts_error_state(P_minus, P_plus, dx_plus, Phi):
         Pk = P_plus[k] + C @ (Ps[k + 1] - Pm) @ C.T
         Ps[k] = 0.5 * (Pk + Pk.T)
     return e_minus, e_plus, Ps
+
+
+@njit(cache=True)
+def cholesky_ok_s(P, L):
+    """True when the symmetric ``P`` is finite and positive definite.
+
+    Runs an in-place Cholesky factorization into the scratch matrix ``L`` (same
+    shape as ``P``) and fails at the first non-positive or non-finite pivot; O(n^3/6),
+    no allocation.
+    """
+    n = P.shape[0]
+    for j in range(n):
+        s = P[j, j]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not (s > 0.0) or not np.isfinite(s):
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            s = P[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = s / d
+    return True
+
+
+@njit(cache=True)
+def repair_covariance_s(P, min_eig):
+    """Make a finite symmetric ``P`` positive definite in place: symmetrize, then clip
+    its eigenvalues to at least ``min_eig`` times its largest diagonal element (and to
+    an absolute floor of 1e-30). Returns the smallest eigenvalue found before the
+    repair (the measure of how indefinite ``P`` was)."""
+    symmetrize_s(P)
+    w, V = np.linalg.eigh(P)
+    dmax = 0.0
+    for i in range(P.shape[0]):
+        if P[i, i] > dmax:
+            dmax = P[i, i]
+    floor = max(min_eig * dmax, 1e-30)
+    wmin = w[0]
+    for i in range(w.shape[0]):
+        if w[i] < floor:
+            w[i] = floor
+    Pn = (V * w) @ V.T
+    P[:, :] = Pn
+    symmetrize_s(P)
+    return wmin

@@ -18,16 +18,18 @@ from numba import njit
 from . import rotation
 from .errors import StateLayout, sparsity_pattern
 from .exceptions import InputError
-from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE,
-                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE,
-                            apply_correction_s, run_filter)
+from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS,
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST, U_K,
+                            U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y, FilterState, apply_correction_s, run_filter,
+                            upd_cols)
+from .health import HealthConfig, HealthLog, flag_counts
 from .ins import NAV_SIZE, increments, validate_nav
 from .kalman import chi2_thresholds, rts_error_state
 from .types import GnssData, ImuData, OdometerData, Trajectory
 from .events import build_events
 from .filter_config import D2R, FilterConfig, ImuNoise, _vec3
 
-__all__ = ["Navigator", "Solution", "UpdateLog", "FilterConfig", "ImuNoise", "build_events", "D2R"]
+__all__ = ["Navigator", "Solution", "UpdateLog", "FilterConfig", "ImuNoise", "HealthConfig", "build_events", "D2R"]
 
 
 @dataclass
@@ -53,6 +55,13 @@ class UpdateLog:
                              "rejected": int((~self.accepted[sel]).sum())}
         return out
 
+    @classmethod
+    def from_rows(cls, upd: np.ndarray, n: int, names: list) -> "UpdateLog":
+        """From the kernel's packed update rows (``U_*`` columns)."""
+        return cls(upd[:, U_T].copy(), upd[:, U_TYPE].astype(np.int64), upd[:, U_Y:U_Y + 3].copy(),
+                   upd[:, U_S:U_S + 3].copy(), upd[:, U_NIS].copy(), upd[:, U_OK] != 0.0,
+                   upd[:, U_EST:U_EST + n].copy(), upd[:, U_EST + n:U_EST + 2 * n].copy(), names)
+
 
 @dataclass
 class Solution:
@@ -67,6 +76,9 @@ class Solution:
     smoothed_std: np.ndarray | None = None
     time_base: str = ""
     info: dict = field(default_factory=dict)
+    #: (N,) int64 health flag bits per IMU epoch (``filter_kernel.FL_*``, names in
+    #: ``filter_kernel.FLAG_NAMES``); the events themselves are in ``info["health"]``
+    flags: np.ndarray | None = None
 
     def trajectory(self, smoothed: bool = False) -> Trajectory:
         nav = self.smoothed_nav if smoothed else self.nav
@@ -128,42 +140,64 @@ def _initial_covariance(cfg: FilterConfig, lay: StateLayout):
     return P0, q, inv_tau
 
 
-class Navigator:
-    """GNSS/INS(/odometry) integration filter.
+def _rates(imu: ImuData, dth: np.ndarray, dv: np.ndarray, health: HealthConfig):
+    """Angular rate [rad/s] and specific force [m/s^2] per row for the range checks (the
+    increments themselves when no range is configured: the stuck test needs no rates)."""
+    if imu.kind == "rate" or (health.gyro_range_rps is None and health.accel_range_mps2 is None):
+        return (imu.gyro, imu.accel) if imu.kind == "rate" else (dth, dv)
+    dt = np.diff(imu.t)
+    dt = np.r_[dt[0], dt][:, None]
+    return dth / dt, dv / dt
 
-    Examples
-    --------
-    >>> nav = Navigator(FilterConfig(lever_arm_gnss_b=[0.1, 0.0, -0.2]))   # doctest: +SKIP
-    >>> sol = nav.run(imu, nav0, gnss=gnss)                                 # doctest: +SKIP
-    >>> sol.trajectory()                                                    # doctest: +SKIP
-    """
 
-    def __init__(self, config: FilterConfig | None = None):
-        self.config = config or FilterConfig()
+@dataclass
+class KernelOutputs:
+    """Preallocated output arrays of one :func:`run_filter` call."""
 
-    def run(self, imu: ImuData, nav0, gnss: GnssData | None = None, odometer: OdometerData | None = None,
-            gnss_mask=None, extra_events=None, est0=None) -> Solution:
-        """Run the filter over the whole IMU record, starting from ``nav0`` at ``imu.t[0]``.
+    nav: np.ndarray
+    std: np.ndarray
+    flags: np.ndarray
+    upd: np.ndarray
+    hl: np.ndarray
+    sm_Pm: np.ndarray
+    sm_Pp: np.ndarray
+    sm_dx: np.ndarray
+    sm_Phi: np.ndarray
 
-        Parameters
-        ----------
-        imu : ImuData
-        nav0 : (10,) initial navigation state (``ins.nav_from``) or a Trajectory row.
-        gnss, odometer : optional aiding streams (their times on the IMU's time base).
-        gnss_mask : optional bool array: fixes to use (False = removed, e.g. outages).
-        extra_events : optional list of (t, type, data) event blocks.
-        est0 : optional (n,) initial estimates of the non-navigation states.
-        """
-        cfg = self.config
+
+@dataclass
+class KernelInputs:
+    """Everything :func:`run_filter` needs besides the data and the state: the layout,
+    initial covariance, noise, sparsity pattern and option vectors of a configuration.
+    Shared by the batch (:meth:`Navigator.run`) and the streaming navigator."""
+
+    cfg: FilterConfig
+    health: HealthConfig
+    lay: StateLayout
+    lay_arr: np.ndarray
+    nav0: np.ndarray
+    est0: np.ndarray
+    P0: np.ndarray
+    q: np.ndarray
+    inv_tau: np.ndarray
+    rows: np.ndarray
+    cols: np.ndarray
+    ins_opts: np.ndarray
+    iopts: np.ndarray
+    fopts: np.ndarray
+    ropts: np.ndarray
+
+    @classmethod
+    def build(cls, cfg: FilterConfig, health: HealthConfig, nav0, est0=None) -> "KernelInputs":
         lay = cfg.layout()
         n = lay.n
         nav0 = validate_nav(nav0)
         if cfg.cov_every < 1:
             raise InputError("cov_every must be >= 1", field="cov_every")
-        dth, dv = increments(imu)
-        ev_t, ev_type, ev_data = build_events(imu, cfg, gnss, odometer, gnss_mask, extra_events)
         P0, q, inv_tau = _initial_covariance(cfg, lay)
         est = np.zeros(n) if est0 is None else np.array(est0, dtype=float)
+        if est.shape != (n,):
+            raise InputError(f"est0 must have {n} values, got shape {est.shape}", field="est0")
         est[lay.BG_ID:lay.BG_ID + 3] = cfg.init_gyro_bias
         est[lay.BA_ID:lay.BA_ID + 3] = cfg.init_accel_bias
         if lay.MA_ID >= 0:
@@ -178,39 +212,96 @@ class Navigator:
         fopts[FO_LEVER_GNSS:FO_LEVER_GNSS + 3] = _vec3(cfg.lever_arm_gnss_b, "lever_arm_gnss_b")
         fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3] = _vec3(cfg.lever_arm_odo_b, "lever_arm_odo_b")
         fopts[FO_THR:FO_THR + 4] = chi2_thresholds(cfg.gate_probability, 3)
+        return cls(cfg, health, lay, lay.to_array(), nav0, est, P0, q, inv_tau, rows, cols, cfg.ins.to_array(),
+                   iopts, fopts, health.to_array())
+
+    def initial_state(self) -> FilterState:
+        return FilterState.initial(self.nav0, self.est0, self.P0)
+
+    def outputs(self, N: int, E: int, H: int) -> KernelOutputs:
+        n = self.lay.n
+        Ks = E if self.cfg.smoother else 0
+        return KernelOutputs(np.empty((N, NAV_SIZE)), np.empty((N, 9)), np.empty(N, np.int64),
+                             np.empty((E, upd_cols(n))), np.empty((H, HL_COLS)), np.empty((Ks, n, n)),
+                             np.empty((Ks, n, n)), np.empty((Ks, n)), np.empty((Ks, n, n)))
+
+    def run(self, t, dth, dv, iflag, k0, k1, state: FilterState, ev_t, ev_type, ev_data, out: KernelOutputs):
+        return run_filter(t, dth, dv, iflag, k0, k1, state.sv, state.sm, state.si, self.P0, self.q, self.inv_tau,
+                          self.lay_arr, self.rows, self.cols, self.ins_opts, self.iopts, self.fopts, self.ropts,
+                          ev_t, ev_type, ev_data, out.nav, out.std, out.flags, out.upd, out.hl,
+                          out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi)
+
+    def solution(self, t, out: KernelOutputs, n_upd: int, n_hl: int, state: FilterState, time_base: str,
+                 smooth_fn=None, extra_info: dict | None = None, health_log: HealthLog | None = None) -> Solution:
+        """Assemble a :class:`Solution` from kernel outputs (all rows of ``out.nav``)."""
+        lay = self.lay
+        log = UpdateLog.from_rows(out.upd[:n_upd], lay.n, lay.names())
+        sol = Solution(t, out.nav, out.std, log, lay, time_base=time_base, flags=out.flags)
+        if not np.all(np.isfinite(out.nav)):
+            bad = int(np.argmax(~np.isfinite(out.nav).all(axis=1)))
+            raise FloatingPointError(f"filter produced a non-finite state at IMU sample {bad} "
+                                     f"(t = {t[bad]!r}); this is a bug, please report it")
+        if self.cfg.smoother and n_upd > 1 and smooth_fn is not None:
+            smooth_fn(sol, out.sm_Pm[:n_upd], out.sm_Pp[:n_upd], out.sm_dx[:n_upd], out.sm_Phi[:n_upd])
+        hlog = health_log if health_log is not None else HealthLog()
+        if health_log is None:
+            hlog.add_kernel_rows(out.hl[:n_hl])
+        info = dict(extra_info or {})
+        info["updates"] = log.counts()
+        info["health"] = hlog.to_dict()
+        info["health"]["counters"] = state.counters()
+        info["health"]["flags"] = flag_counts(out.flags)
+        sol.info = info
+        return sol
+
+
+class Navigator:
+    """GNSS/INS(/odometry) integration filter.
+
+    Examples
+    --------
+    >>> nav = Navigator(FilterConfig(lever_arm_gnss_b=[0.1, 0.0, -0.2]))   # doctest: +SKIP
+    >>> sol = nav.run(imu, nav0, gnss=gnss)                                 # doctest: +SKIP
+    >>> sol.trajectory()                                                    # doctest: +SKIP
+    """
+
+    def __init__(self, config: FilterConfig | None = None, health: HealthConfig | None = None):
+        self.config = config or FilterConfig()
+        self.health = health or HealthConfig()
+
+    def run(self, imu: ImuData, nav0, gnss: GnssData | None = None, odometer: OdometerData | None = None,
+            gnss_mask=None, extra_events=None, est0=None) -> Solution:
+        """Run the filter over the whole IMU record, starting from ``nav0`` at ``imu.t[0]``.
+
+        Parameters
+        ----------
+        imu : ImuData
+        nav0 : (10,) initial navigation state (``ins.nav_from``) or a Trajectory row.
+        gnss, odometer : optional aiding streams (their times on the IMU's time base).
+        gnss_mask : optional bool array: fixes to use (False = removed, e.g. outages).
+        extra_events : optional list of (t, type, data) event blocks.
+        est0 : optional (n,) initial estimates of the non-navigation states.
+
+        Returns
+        -------
+        Solution
+            With ``flags`` (health bits per epoch) and ``info["health"]`` (the health
+            log: every gap, covariance repair, restore and re-initialization).
+        """
+        kin = KernelInputs.build(self.config, self.health, nav0, est0)
+        dth, dv = increments(imu)
+        dth = np.ascontiguousarray(dth)
+        dv = np.ascontiguousarray(dv)
+        ev_t, ev_type, ev_data = build_events(imu, self.config, gnss, odometer, gnss_mask, extra_events)
+        state = kin.initial_state()
+        state.prime(imu.t[0], imu.t[1], dth[0], dv[0], kin.lay_arr)
+        iflag, _ = self.health.imu_flags(*_rates(imu, dth, dv, self.health))
         N = len(imu.t)
         E = len(ev_t)
-        out_nav = np.empty((N, NAV_SIZE))
-        out_std = np.empty((N, 9))
-        upd_t = np.empty(E)
-        upd_type = np.empty(E, np.int64)
-        upd_y = np.empty((E, 3))
-        upd_s = np.empty((E, 3))
-        upd_nis = np.empty(E)
-        upd_ok = np.empty(E, np.bool_)
-        upd_est = np.empty((E, n))
-        upd_std = np.empty((E, n))
-        upd_k = np.empty(E, np.int64)
-        Ks = E if cfg.smoother else 0
-        sm_Pm = np.empty((Ks, n, n))
-        sm_Pp = np.empty((Ks, n, n))
-        sm_dx = np.empty((Ks, n))
-        sm_Phi = np.empty((Ks, n, n))
-        n_upd = run_filter(imu.t, np.ascontiguousarray(dth), np.ascontiguousarray(dv), nav0, est, P0, q,
-                           inv_tau, lay.to_array(), rows, cols, cfg.ins.to_array(), iopts, fopts,
-                           ev_t, ev_type, ev_data, out_nav, out_std, upd_t, upd_type, upd_y, upd_s,
-                           upd_nis, upd_ok, upd_est, upd_std, upd_k, sm_Pm, sm_Pp, sm_dx, sm_Phi)
-        log = UpdateLog(upd_t[:n_upd], upd_type[:n_upd], upd_y[:n_upd], upd_s[:n_upd], upd_nis[:n_upd],
-                        upd_ok[:n_upd], upd_est[:n_upd], upd_std[:n_upd], lay.names())
-        sol = Solution(imu.t, out_nav, out_std, log, lay, time_base=imu.time_base)
-        if not np.all(np.isfinite(out_nav)):
-            bad = int(np.argmax(~np.isfinite(out_nav).all(axis=1)))
-            raise FloatingPointError(f"filter produced a non-finite state at IMU sample {bad} "
-                                     f"(t = {imu.t[bad]!r}); this is a bug, please report it")
-        if cfg.smoother and n_upd > 1:
-            self._smooth(sol, sm_Pm[:n_upd], sm_Pp[:n_upd], sm_dx[:n_upd], sm_Phi[:n_upd])
-        sol.info = {"imu_samples": N, "events": E, "updates": log.counts()}
-        return sol
+        out = kin.outputs(N, E, max(4096, E + 64))
+        n_upd, n_hl, _ = kin.run(imu.t, dth, dv, iflag, 0, N, state, ev_t, ev_type, ev_data, out)
+        return kin.solution(imu.t, out, n_upd, n_hl, state, imu.time_base, self._smooth,
+                            extra_info={"imu_samples": N, "events": E})
 
     @staticmethod
     def _smooth(sol: Solution, Pm, Pp, dx, Phi):

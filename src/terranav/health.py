@@ -1,0 +1,227 @@
+"""Filter health supervision settings and the health log (issue 7).
+
+:class:`HealthConfig` holds the thresholds of the supervision done inside the compiled
+loop (:mod:`terranav.filter_kernel`: IMU gaps, covariance positive definiteness,
+non-finite states, NIS monitoring, re-initialization from GNSS) and by the streaming
+front end (:mod:`terranav.streaming`: bad samples, timing faults, late measurements).
+:class:`HealthLog` is the record of every such event; a solution carries it in
+``Solution.info["health"]`` (as plain dicts and lists, so that reports and JSON can
+show it) and the per-sample flag bits in ``Solution.flags``.
+
+References
+----------
+.. [1] P. D. Groves, *Principles of GNSS, Inertial, and Multisensor Integrated
+       Navigation Systems*, 2nd ed., 2013, section 17.3 (integrity monitoring,
+       innovation-based fault detection).
+.. [2] Y. Bar-Shalom, X. R. Li, T. Kirubarajan, *Estimation with Applications to
+       Tracking and Navigation*, 2001, section 5.4 (NIS consistency tests).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import ConfigError
+from .filter_kernel import (FLAG_NAMES, HL_COLS, KERNEL_HEALTH_NAMES, RO_CHECK_EVERY, RO_GAP_ACC_SIGMA,
+                            RO_GAP_DEGRADED, RO_GAP_RATE_SIGMA, RO_MIN_EIG, RO_NIS_ALPHA, RO_NIS_HIGH,
+                            RO_REINIT_AFTER, RO_REINIT_ATT_STD, RO_REINIT_POS_STD, RO_REINIT_VEL_STD,
+                            RO_SAT_Q_SCALE, ROPTS_SIZE, IF_SATURATED, IF_STUCK)
+from .measurements import EVENT_NAMES
+
+D2R = np.pi / 180.0
+
+
+@dataclass
+class HealthConfig:
+    """Thresholds of the filter's health supervision (SI units).
+
+    Attributes
+    ----------
+    gap_degraded_s : an IMU interval longer than this is a long gap: the held
+        increments propagate across it, the covariance is inflated and the solution
+        is flagged ``degraded`` until the next accepted GNSS position [s].
+    gap_accel_sigma_mps2, gap_rate_sigma_rps : the unknown specific force [m/s^2] and
+        angular rate [rad/s] over a long gap (1-sigma) that inflate the covariance.
+    max_gap_s : (streaming) an IMU time step longer than this, or backwards, is not a
+        data gap but a timing fault: a clock jump if it persists, a glitch otherwise [s].
+    clock_confirm : (streaming) consecutive samples that must continue from a jumped
+        time stamp before the jump is accepted as a clock jump.
+    gyro_range_rps, accel_range_mps2 : sensor range; a sample with a component at
+        (99.9 % of) the range is flagged saturated (None: not checked).
+    saturation_q_scale : process-noise factor for saturated samples.
+    stuck_samples : this many bit-identical consecutive IMU samples mark the IMU as
+        stuck (frozen output), flagged until the output changes.
+    reinit_after : consecutive rejected GNSS positions after which the position is
+        re-initialized from GNSS (0: never).
+    nis_window : length of the NIS moving average (per measurement type).
+    nis_high : bound on the moving average of NIS / m (its expectation is 1).
+    check_every : full positive-definiteness check of the covariance every N IMU
+        samples (also whenever the state is not finite).
+    min_eig_rel : eigenvalue floor of the covariance repair, relative to the largest
+        variance.
+    reinit_pos_std_m, reinit_vel_std_mps, reinit_att_std_rad : sigmas after a
+        re-initialization (at least those of the initial covariance; the position
+        sigma is at least the fix's).
+    latency_s : (streaming) measurements up to this much older than the newest IMU
+        sample are applied at their own epoch by re-processing from a stored state;
+        older ones are rejected and counted.
+    snapshot_every : (streaming) IMU samples between stored states.
+    gnss_stuck_fixes : (streaming) bit-identical consecutive GNSS positions while the
+        INS moves faster than ``stuck_speed_mps`` after which the receiver is
+        considered stuck and its fixes rejected.
+    stuck_speed_mps : see ``gnss_stuck_fixes``.
+    """
+
+    gap_degraded_s: float = 0.5
+    gap_accel_sigma_mps2: float = 1.0
+    gap_rate_sigma_rps: float = 3.0 * D2R
+    max_gap_s: float = 5.0
+    clock_confirm: int = 5
+    gyro_range_rps: float | None = None
+    accel_range_mps2: float | None = None
+    saturation_q_scale: float = 100.0
+    stuck_samples: int = 50
+    reinit_after: int = 10
+    nis_window: int = 20
+    nis_high: float = 3.0
+    check_every: int = 100
+    min_eig_rel: float = 1e-15
+    reinit_pos_std_m: float = 0.0
+    reinit_vel_std_mps: float = 1.0
+    reinit_att_std_rad: float = 2.0 * D2R
+    latency_s: float = 1.0
+    snapshot_every: int = 10
+    gnss_stuck_fixes: int = 3
+    stuck_speed_mps: float = 1.0
+
+    def validate(self) -> "HealthConfig":
+        def pos(name, strict=True):
+            v = getattr(self, name)
+            if v is None or not np.isfinite(v) or (v <= 0 if strict else v < 0):
+                raise ConfigError(f"health.{name} must be {'positive' if strict else 'non-negative'}, got {v!r}")
+
+        for name in ("gap_degraded_s", "max_gap_s", "saturation_q_scale", "nis_high", "latency_s"):
+            pos(name)
+        for name in ("gap_accel_sigma_mps2", "gap_rate_sigma_rps", "min_eig_rel", "reinit_pos_std_m",
+                     "reinit_vel_std_mps", "reinit_att_std_rad", "stuck_speed_mps"):
+            pos(name, strict=False)
+        for name in ("clock_confirm", "stuck_samples", "nis_window", "check_every", "snapshot_every",
+                     "gnss_stuck_fixes"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f"health.{name} must be >= 1, got {getattr(self, name)!r}")
+        if int(self.reinit_after) < 0:
+            raise ConfigError(f"health.reinit_after must be >= 0, got {self.reinit_after!r}")
+        if self.max_gap_s < self.gap_degraded_s:
+            raise ConfigError("health.max_gap_s must be >= health.gap_degraded_s")
+        for name in ("gyro_range_rps", "accel_range_mps2"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise ConfigError(f"health.{name} must be positive or None, got {v!r}")
+        return self
+
+    def to_array(self) -> np.ndarray:
+        """The kernel's float option vector (``RO_*`` offsets)."""
+        self.validate()
+        r = np.zeros(ROPTS_SIZE)
+        r[RO_GAP_DEGRADED] = self.gap_degraded_s
+        r[RO_GAP_ACC_SIGMA] = self.gap_accel_sigma_mps2
+        r[RO_GAP_RATE_SIGMA] = self.gap_rate_sigma_rps
+        r[RO_SAT_Q_SCALE] = self.saturation_q_scale
+        r[RO_REINIT_AFTER] = int(self.reinit_after)
+        r[RO_NIS_ALPHA] = 1.0 / int(self.nis_window)
+        r[RO_NIS_HIGH] = self.nis_high
+        r[RO_CHECK_EVERY] = int(self.check_every)
+        r[RO_MIN_EIG] = self.min_eig_rel
+        r[RO_REINIT_POS_STD] = self.reinit_pos_std_m
+        r[RO_REINIT_VEL_STD] = self.reinit_vel_std_mps
+        r[RO_REINIT_ATT_STD] = self.reinit_att_std_rad
+        return r
+
+    def imu_flags(self, gyro_rate: np.ndarray, accel: np.ndarray, prev_gyro=None, prev_accel=None,
+                  stuck_run: int = 0) -> tuple[np.ndarray, int]:
+        """Input flags (saturated, stuck) for IMU rows.
+
+        ``gyro_rate`` [rad/s] and ``accel`` [m/s^2] are rates (or increments: the
+        identical-sample test does not care; the range test needs rates).
+        ``prev_*`` is the row before the first one and ``stuck_run`` the length of the
+        run of identical rows it ended (for chunked use). Returns the flags and the
+        run length at the last row.
+        """
+        N = len(gyro_rate)
+        flags = np.zeros(N, np.int64)
+        if self.gyro_range_rps is not None:
+            flags[(np.abs(gyro_rate) >= 0.999 * self.gyro_range_rps).any(axis=1)] |= IF_SATURATED
+        if self.accel_range_mps2 is not None:
+            flags[(np.abs(accel) >= 0.999 * self.accel_range_mps2).any(axis=1)] |= IF_SATURATED
+        if N == 0:
+            return flags, stuck_run
+        same = np.zeros(N, bool)
+        if N > 1:
+            same[1:] = (gyro_rate[1:] == gyro_rate[:-1]).all(axis=1) & (accel[1:] == accel[:-1]).all(axis=1)
+        if prev_gyro is not None:
+            same[0] = bool(np.all(gyro_rate[0] == prev_gyro) and np.all(accel[0] == prev_accel))
+        # run length of identical rows ending at each row (the row itself counts)
+        idx = np.arange(N)
+        last_reset = np.maximum.accumulate(np.where(~same, idx, -1))
+        run = np.where(last_reset >= 0, idx - last_reset + 1, stuck_run + idx + 1)
+        r = int(run[-1])
+        flags[run >= int(self.stuck_samples)] |= IF_STUCK
+        return flags, r
+
+
+class HealthLog:
+    """Every health event of a run: kernel events (from its ``hl`` rows) and front-end
+    events (bad samples, timing faults), with counts per kind.
+
+    ``events`` is a list of dicts ``{"t_s", "kind", "value", "sample", "measurement"}``
+    (``measurement`` is the event type name or ``""``); ``counts`` a Counter of kinds.
+    At most ``max_events`` events are kept (the counts stay complete).
+    """
+
+    def __init__(self, max_events: int = 10_000):
+        self.events: list[dict] = []
+        self.counts: Counter = Counter()
+        self.max_events = int(max_events)
+        self.dropped = 0
+
+    def add(self, t_s: float, kind: str, value: float = 0.0, sample: int = -1, measurement: str = "",
+            count: int = 1) -> None:
+        self.counts[kind] += count
+        if len(self.events) < self.max_events:
+            self.events.append({"t_s": float(t_s), "kind": kind, "value": float(value), "sample": int(sample),
+                                "measurement": measurement})
+        else:
+            self.dropped += 1
+
+    def add_kernel_rows(self, hl: np.ndarray) -> None:
+        """Append the kernel's health rows (columns t, code, value, k, event type)."""
+        assert hl.ndim == 2 and hl.shape[1] == HL_COLS
+        for t_s, code, value, k, et in hl:
+            et = int(et)
+            self.add(t_s, KERNEL_HEALTH_NAMES[int(code)], value, int(k), EVENT_NAMES[et] if et >= 0 else "")
+
+    def truncate_after(self, t_s: float, kernel_kinds_only: bool = True) -> None:
+        """Drop kernel events later than ``t_s`` (re-processing from a stored state
+        writes them again); their counts are decremented."""
+        keep = []
+        for e in self.events:
+            if e["t_s"] > t_s and (not kernel_kinds_only or e["kind"] in KERNEL_HEALTH_NAMES):
+                self.counts[e["kind"]] -= 1
+                if self.counts[e["kind"]] <= 0:
+                    del self.counts[e["kind"]]
+            else:
+                keep.append(e)
+        self.events = keep
+
+    def to_dict(self) -> dict:
+        return {"counts": dict(sorted(self.counts.items())), "events": list(self.events),
+                "events_dropped": self.dropped}
+
+
+def flag_counts(flags: np.ndarray) -> dict:
+    """Number of samples with each flag bit set (``FLAG_NAMES``)."""
+    flags = np.asarray(flags, np.int64)
+    return {name: int(((flags >> b) & 1).sum()) for b, name in enumerate(FLAG_NAMES)}
