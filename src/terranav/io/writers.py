@@ -228,3 +228,27 @@ def write_solution(path, traj: Trajectory, **kw) -> None:
     if suf not in WRITERS:
         raise InputError(f"unknown output format {suf!r}; expected one of {sorted(WRITERS)}", str(path))
     WRITERS[suf](path, traj, **kw)
+
+
+def write_kfgins_imu(path, imu) -> None:
+    """IMU increments in the KF-GINS text format (7 columns: time [s], angle increments
+    x, y, z [rad], velocity increments x, y, z [m/s]; FRD), atomically. Rates are not
+    accepted (convert them to increments first)."""
+    if imu.kind != "increment":
+        raise InputError("the KF-GINS IMU format holds increments; got rates", imu.source, field="kind")
+    mat = np.column_stack([imu.t, imu.gyro, imu.accel])
+    with atomic_open(path) as f:
+        for row in mat:
+            f.write("%.4f %.12e %.12e %.12e %.12e %.12e %.12e\n" % tuple(row))
+
+
+def write_kfgins_gnss(path, gnss) -> None:
+    """GNSS fixes in the KF-GINS text format (7 columns: time [s], lat, lon [deg], height
+    [m], std north, east, down [m]), atomically."""
+    if gnss.std_ned is None:
+        raise InputError("the KF-GINS GNSS format needs position sigmas (std_ned)", gnss.source, field="std_ned")
+    lat, lon = np.degrees(gnss.lla[:, 0]), np.degrees(gnss.lla[:, 1])
+    with atomic_open(path) as f:
+        for k in range(len(gnss)):
+            f.write("%.3f %.10f %.10f %.4f %.4f %.4f %.4f\n" % (gnss.t[k], lat[k], lon[k], gnss.lla[k, 2],
+                                                                 *gnss.std_ned[k]))
