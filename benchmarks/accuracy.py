@@ -36,6 +36,8 @@ Usage::
     python benchmarks/accuracy.py --only comma2k19,cpet --json out.json
 
 Exit status 0 when every row with a target meets it, 1 otherwise (the table says which).
+Rows marked "(control)" are negative controls expected to miss (fixes as stamped on
+comma2k19; GNSS/INS without NHC on CPET) and do not count.
 """
 
 from __future__ import annotations
@@ -89,6 +91,7 @@ class Row:
     met: bool | None              #: None: no target for this row (informative)
     offset_removed: dict = field(default_factory=dict)   #: fwd/smooth/gnss RMSE after offset removal
     info: dict = field(default_factory=dict)
+    control: bool = False         #: a negative control: expected to miss the target (not counted)
 
     def to_dict(self) -> dict:
         return ev.to_jsonable(self.__dict__)
@@ -136,7 +139,7 @@ def score(sol, reference, gnss: GnssData, *, gnss_lever_arm_b=None, t_from: floa
     return out
 
 
-def _row(dataset, configuration, s, target, met, info=None) -> Row:
+def _row(dataset, configuration, s, target, met, info=None, control=False) -> Row:
     sm = s.get("smooth", {})
     off = {}
     if "offset_removed_rmse_m" in s["fwd"]:
@@ -146,7 +149,7 @@ def _row(dataset, configuration, s, target, met, info=None) -> Row:
                "fwd_offset_ne_m": s["fwd"]["offset_ne_m"], "gnss_offset_ne_m": s["gnss"]["offset_ne_m"]}
     return Row(dataset, configuration, s["fwd"]["horizontal_rmse_m"], s["fwd"]["horizontal_max_m"],
                s["fwd"].get("yaw_rmse_deg", float("nan")), sm.get("horizontal_rmse_m", float("nan")),
-               s["gnss"]["gnss_horizontal_rmse_m"], target, met, off, dict(info or {}, scores=s))
+               s["gnss"]["gnss_horizontal_rmse_m"], target, met, off, dict(info or {}, scores=s), control)
 
 
 # --------------------------------------------------------------------------------------
@@ -222,7 +225,8 @@ def comma2k19_rows(quick: bool = False, folder=None) -> list[Row]:
     cfg = comma2k19_config()
     sol = Navigator(cfg).run(imu, nav0, gnss=gnss)
     s = score(sol, ref, gnss, offset_window=win)
-    rows.append(_row("comma2k19 (real)", "GNSS/INS, fixes as stamped (t_boot on arrival)", s, *_comma_target(s)))
+    rows.append(_row("comma2k19 (real)", "GNSS/INS, fixes as stamped (t_boot on arrival)", s, *_comma_target(s),
+                     control=True))
 
     sol = Navigator(comma2k19_config(estimate_time_offset=True)).run(imu, nav0, gnss=gnss)
     lay = sol.layout
@@ -343,7 +347,7 @@ def cpet_rows(quick: bool = False, folder=None) -> list[Row]:
         met = bool(s["fwd"]["horizontal_rmse_m"] < s["gnss"]["gnss_horizontal_rmse_m"])
         rows.append(_row("CPET run3 (real)", f"{label}, IMU start from IMU+GPS "
                          f"({info['imu_start_minus_provenance_s']:+.2f} s vs PROVENANCE xcorr)", s,
-                         "fwd < GPS", met, info))
+                         "fwd < GPS", met, info, control=not nhc))
     return rows
 
 
@@ -414,6 +418,8 @@ def format_table(rows: list[Row]) -> str:
     lines = [head, "|" + "---|" * 9]
     for r in rows:
         met = "-" if r.met is None else ("yes" if r.met else "**no**")
+        if r.control:
+            met += " (control)"
         lines.append(f"| {r.dataset} | {r.configuration} | {r.fwd_rmse_m:.4f} | {r.fwd_max_m:.4f} | "
                      f"{r.fwd_yaw_rmse_deg:.4f} | {r.smooth_rmse_m:.4f} | {r.gnss_rmse_m:.4f} | {r.target} | {met} |")
     off = [r for r in rows if r.offset_removed]
@@ -450,7 +456,7 @@ def main(argv=None) -> int:
     print(format_table(rows))
     if a.json:
         ev.atomic_write(a.json, json.dumps([r.to_dict() for r in rows], indent=2, allow_nan=False) + "\n")
-    return 0 if all(r.met is not False for r in rows) else 1
+    return 0 if all(r.met is not False for r in rows if not r.control) else 1
 
 
 if __name__ == "__main__":
