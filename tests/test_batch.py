@@ -319,3 +319,43 @@ def test_kitti_sweep_ranks_and_writes_a_reusable_best_config(client, tmp_path, s
     by = {(r["params"]["filter"]["gate_probability"], r["params"]["filter"]["cov_every"]): r for r in res.rows}
     assert by[(0.9999, 1)]["metrics"][metric] != by[(0.9999, 4)]["metrics"][metric]
     assert math.isfinite(vals[-1])
+
+
+# --------------------------------------------------------------------------------------
+# command line
+# --------------------------------------------------------------------------------------
+def test_cli_batch_montecarlo_and_sweep_in_process(tmp_path):
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+
+    bf = tmp_path / "toy.toml"
+    bf.write_text('[batch]\nkind = "test_batch:noisy_estimate"\nname = "toy"\n[batch.params]\nn = 300\n')
+    runner = CliRunner()
+    r = runner.invoke(app, ["batch", str(bf), "--out", str(tmp_path / "b"), "--seeds", "3", "--in-process",
+                            "--vary", "bias=uniform(0, 1)", "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    assert out["ok"] == 3 and out["failed"] == 0
+    # a failing run: listed, exit code 1, the other runs still done
+    r = runner.invoke(app, ["batch", str(bf), "--out", str(tmp_path / "b"), "--seeds", "3", "--in-process",
+                            "--vary", "bias=uniform(0, 1)", "--set", "fail=true", "--quiet"])
+    assert r.exit_code == 1 and "FAILED" in r.output and "requested failure" in r.output
+    r = runner.invoke(app, ["montecarlo", str(bf), "--out", str(tmp_path / "mc"), "--runs", "5", "--in-process",
+                            "--metric", "mean", "--metric", "abs_p95"])
+    assert r.exit_code == 0, r.output
+    x = np.array([noisy_estimate(s, 300)["mean"] for s in range(5)])
+    line = next(ln for ln in r.output.splitlines() if ln.startswith("mean "))
+    assert f"{np.median(x):.4g}" in line and f"{np.percentile(x, 95):.4g}" in line
+    r = runner.invoke(app, ["sweep", str(bf), "--out", str(tmp_path / "sw"), "--metric", "mean", "--in-process",
+                            "--grid", "bias=0.0,0.5,-0.5", "--grid", "n=100,200", "--set", "seed=1"])
+    assert r.exit_code == 0, r.output
+    best = tomllib.loads((tmp_path / "sw" / "best_config.toml").read_text())["batch"]
+    assert best["params"]["bias"] == -0.5
+    # bad input: one line, exit 2
+    r = runner.invoke(app, ["montecarlo", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "x"),
+                            "--in-process"])
+    assert r.exit_code == 2 and "not found" in r.output
+    r = runner.invoke(app, ["sweep", str(bf), "--out", str(tmp_path / "x"), "--metric", "mean", "--in-process",
+                            "--random", "bias=gauss(0, 1)"])
+    assert r.exit_code == 2 and "unknown" in r.output

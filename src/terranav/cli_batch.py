@@ -125,7 +125,7 @@ def batch_command(
         if seeds:
             dist = _assignments(vary)
             specs = [m for s in specs for m in montecarlo_specs(s, seeds, seed0=seed0, vary=dist)]
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         res = _run_plain(specs, out, kw)
     except TerranavError as exc:
         _fail(exc)
@@ -152,7 +152,7 @@ def montecarlo_command(
 
     try:
         base = _one_spec(item, sets)
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         res = run_montecarlo(base, runs, out, seed0=seed0, vary=_assignments(vary), metrics=metric or None, **kw)
     except TerranavError as exc:
         _fail(exc)
@@ -189,7 +189,7 @@ def sweep_command(
         if bool(grid) == bool(random):
             raise TerranavError("give --grid KEY=V1,V2,... or --random KEY=DISTRIBUTION (not both)")
         base = _one_spec(item, sets)
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         if grid:
             axes = {}
             for g in grid:

@@ -146,12 +146,13 @@ def flatten(d, prefix: str = "") -> dict:
     return out
 
 
-_FIXED = ("run_id", "name", "kind", "status", "error", "wall_time_s", "worker", "started_unix_s", "skipped")
+_FIXED = ("run_id", "name", "kind", "status", "error", "wall_time_s", "cpu_time_s", "worker", "started_unix_s",
+          "skipped")
 
 
 def rows_to_table(rows):
     """Result rows -> a :class:`pyarrow.Table`: the fixed columns (``run_id``, ``name``,
-    ``kind``, ``status``, ``error``, ``wall_time_s``, ``worker``, ``started_unix_s``,
+    ``kind``, ``status``, ``error``, ``wall_time_s``, ``cpu_time_s``, ``worker``, ``started_unix_s``,
     ``skipped``), then ``param.<name>`` and ``metric.<name>`` (flattened). A column whose
     values are all numbers (or missing) is float64 (int64 if all integers), all booleans
     is bool, anything else string (lists and tables as JSON)."""
@@ -404,7 +405,7 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                     row = {"run_id": rid, "name": specs[i].name, "kind": specs[i].kind, "params": specs[i].params,
                            "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                            "traceback": "", "worker": "", "started_unix_s": float("nan"),
-                           "wall_time_s": float("nan"), "metrics": {}}
+                           "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "metrics": {}}
                 fut.release()
                 _store(out_dir, row)
                 rows_by_id[rid] = row

@@ -223,6 +223,7 @@ def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> di
     dict
         ``run_id``, ``name``, ``kind``, ``params``, ``status`` (``"ok"``/``"failed"``),
         ``error`` (``"ExceptionType: message"`` or ``""``), ``traceback``, ``wall_time_s``,
+        ``cpu_time_s`` (CPU time of the worker process during the run),
         ``worker`` (host:pid), ``started_unix_s``, ``metrics`` (JSON-ready dict; ``{}`` on
         failure).
     """
@@ -231,6 +232,7 @@ def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> di
            "error": "", "traceback": "", "worker": f"{socket.gethostname()}:{os.getpid()}",
            "started_unix_s": time.time(), "metrics": {}}
     t0 = time.perf_counter()
+    c0 = time.process_time()
     try:
         if out_dir is not None:
             Path(out_dir).mkdir(parents=True, exist_ok=True)
@@ -247,6 +249,7 @@ def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> di
         row["traceback"] = traceback.format_exc(limit=20)
         row["metrics"] = {}
     row["wall_time_s"] = time.perf_counter() - t0
+    row["cpu_time_s"] = time.process_time() - c0
     if not math.isfinite(row["wall_time_s"]):  # pragma: no cover - defensive
         row["wall_time_s"] = float("nan")
     return row
