@@ -45,3 +45,25 @@ def test_malformed_gt(shared_data, tmp_path):
     with pytest.raises(InputError) as e:
         cpet.read_ground_truth(p)
     assert e.value.line == 11 and e.value.field == "yaw_enu_deg"
+
+
+def test_estimate_imu_start_from_imu_and_gps_only(shared_data):
+    """The heading-vs-course match recovers the lost IMU start without the ground truth;
+    PROVENANCE's value (from the ground-truth yaw rate) is independent of it."""
+    d = shared_data(RUN)
+    imu, _ = cpet.read_imu(d / "imu.csv")
+    gps, _ = cpet.read_gps(d / "gps.csv")
+    est = cpet.estimate_imu_start(imu, gps)
+    assert abs(est.t0_unix - cpet.IMU_T0_UNIX_ESTIMATE) < 1.0
+    assert est.score > 0.8 and est.score > 2.5 * np.nanmedian(est.scores)
+    # a candidate 20 s away is clearly worse
+    far = np.abs(est.grid_s - (est.t0_unix - gps.t[0] + 20.0)) < 0.13
+    assert np.nanmax(est.scores[far]) < est.score - 0.1
+
+
+def test_estimate_imu_start_needs_motion(shared_data):
+    d = shared_data(RUN)
+    imu, _ = cpet.read_imu(d / "imu.csv")
+    gps, _ = cpet.read_gps(d / "gps.csv")
+    with pytest.raises(InputError, match="course samples"):
+        cpet.estimate_imu_start(imu, gps, min_speed=50.0)
