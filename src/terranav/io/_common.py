@@ -247,8 +247,9 @@ def check_increasing(t: np.ndarray, source: str, first_line: int, name: str = "t
 
 
 def report_gaps(t: np.ndarray, report: ReadReport, *, factor: float = 1.5, min_gap: float = 0.0,
-                line_of=None, first_line: int = 1, max_listed: int = 20) -> np.ndarray:
-    """Count and describe steps longer than ``max(factor * median, min_gap)``; returns their indices."""
+                line_of=None, first_line: int = 1, max_listed: int = 20, what: str = "line") -> np.ndarray:
+    """Count and describe steps longer than ``max(factor * median, min_gap)``; returns their indices.
+    ``what`` names the record unit in the messages ("line", "message", "row")."""
     if len(t) < 3:
         return np.zeros(0, dtype=int)
     d = np.diff(t)
@@ -258,7 +259,7 @@ def report_gaps(t: np.ndarray, report: ReadReport, *, factor: float = 1.5, min_g
     for n, i in enumerate(idx):
         line = line_of(i + 1) if line_of else first_line + i + 1
         if n < max_listed:
-            report.add("gap", f"line {line}: {d[i] * 1e3:.1f} ms step after t = {t[i]:.6f} "
+            report.add("gap", f"{what} {line}: {d[i] * 1e3:.1f} ms step after t = {t[i]:.6f} "
                               f"(median {med * 1e3:.2f} ms, missing samples: about {max(round(d[i] / med) - 1, 0)}); "
                               "kept, the data are not interpolated")
         else:
@@ -266,6 +267,71 @@ def report_gaps(t: np.ndarray, report: ReadReport, *, factor: float = 1.5, min_g
     if len(idx) > max_listed:
         report.issues.append(f"gap: ... and {len(idx) - max_listed} more gaps")
     return idx
+
+
+def enforce_increasing(t, vals: dict, line_no, policy: str, src: str, label: str, report: ReadReport,
+                       what_line: str = "line"):
+    """Make ``t`` strictly increasing, or raise.
+
+    ``policy="raise"``: the first non-increasing step raises :class:`InputError` at the line
+    (``line_no[i]``) of the later record. ``policy="drop"``: a record equal in every value
+    to its predecessor is dropped (``duplicate_dropped``); a single record out of sequence
+    -- the one whose removal leaves both neighbours in order, the more regular spacing
+    deciding when both qualify -- is dropped (``out_of_sequence_dropped``); anything else
+    (a block going back) still raises. Every drop is counted and listed. ``vals`` (dict of
+    per-record arrays) and ``line_no`` are filtered alike; returns ``(t, vals, line_no)``.
+    """
+    n_listed = 0
+
+    def drop(i, kind, why):
+        nonlocal t, vals, line_no, n_listed
+        if n_listed < 20:
+            report.issues.append(f"{kind}: {what_line} {int(line_no[i])} ({why}); dropped")
+        report.counts[kind] += 1
+        n_listed += 1
+        m = np.ones(len(t), bool)
+        m[i] = False
+        t = t[m]
+        vals = {f: x[m] for f, x in vals.items()}
+        line_no = line_no[m]
+
+    for _ in range(len(t) + 1):
+        d = np.diff(t)
+        badi = np.nonzero(~(d > 0))[0]
+        if len(badi) == 0:
+            break
+        i = int(badi[0])           # t[i+1] <= t[i]
+        what = "duplicate time stamp" if d[i] == 0 else "time goes backwards"
+        if policy == "raise":
+            raise InputError(f"{what}: {t[i]:.9g} ({what_line} {int(line_no[i])}) then {t[i + 1]:.9g} "
+                             f"(step {d[i]:+.6g} s)", src, line=int(line_no[i + 1]), field=label)
+        if d[i] == 0 and all(np.array_equal(x[i], x[i + 1]) for x in vals.values()):
+            drop(i + 1, "duplicate_dropped", f"same values as {what_line} {int(line_no[i])}")
+            continue
+        n = len(t)
+        cands = []
+        if i == 0 or t[i - 1] < t[i + 1]:
+            cands.append(i)
+        if i + 2 >= n or t[i] < t[i + 2]:
+            cands.append(i + 1)
+        if not cands:
+            raise InputError(f"{what} over more than one row (step {d[i]:+.6g} s at {what_line} "
+                             f"{int(line_no[i + 1])}): not a single out-of-sequence row, cannot be repaired", src,
+                             line=int(line_no[i + 1]), field=label)
+        pos = d[d > 0]
+        med = float(np.median(pos)) if len(pos) else 0.0
+
+        def irregularity(k):
+            tt = np.delete(t, k)
+            lo, hi = max(k - 2, 0), min(k + 2, len(tt))
+            seg = np.diff(tt[lo:hi])
+            return float(np.max(np.abs(seg - med))) if len(seg) else 0.0
+
+        k = min(cands, key=irregularity)
+        drop(k, "out_of_sequence_dropped", f"t = {t[k]:.9g} out of sequence between its neighbours")
+    if len(t) < 1:
+        raise InputError("no rows left", src)
+    return t, vals, line_no
 
 
 # --- atomic writing -------------------------------------------------------------------

@@ -86,7 +86,7 @@ import pandas as pd
 from .. import earth, rotation
 from ..exceptions import ConfigError, InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ._common import ReadReport, read_text, report_gaps
+from ._common import ReadReport, enforce_increasing, read_text, report_gaps
 from .kitti import S_FLU_FRD, T_NED_ENU
 
 KINDS = ("imu", "gnss", "odometer", "reference")
@@ -840,7 +840,7 @@ def read_mapped(path, spec: TableSpec, *, text=None):
         t = wk * 604800.0 + t
     t = t + spec.time_offset_s
     vals["t"] = t
-    t, vals, line_no = _check_time(t, vals, line_no, spec, src, labels["t"], report)
+    t, vals, line_no = enforce_increasing(t, vals, line_no, spec.on_time_error, src, labels["t"], report)
     report.n_returned = len(t)
     report_gaps(t, report, factor=spec.gap_factor, line_of=lambda i: int(line_no[i]))
     tb = spec.time_base or _describe_time(spec)
@@ -874,62 +874,6 @@ def _describe_time(spec: TableSpec) -> str:
     if spec.time_offset_s:
         s += f" + {spec.time_offset_s:.6f} s (time_offset_s)"
     return s
-
-
-def _check_time(t, vals, line_no, spec, src, label, report):
-    """Strictly increasing time; ``on_time_error='drop'`` removes duplicates and single
-    out-of-sequence rows (each listed)."""
-    n_listed = 0
-
-    def drop(i, kind, why):
-        nonlocal t, vals, line_no, n_listed
-        if n_listed < 20:
-            report.issues.append(f"{kind}: line {int(line_no[i])} ({why}); dropped")
-        report.counts[kind] += 1
-        n_listed += 1
-        m = np.ones(len(t), bool)
-        m[i] = False
-        t = t[m]
-        vals = {f: x[m] for f, x in vals.items()}
-        line_no = line_no[m]
-
-    for _ in range(len(t) + 1):
-        d = np.diff(t)
-        badi = np.nonzero(~(d > 0))[0]
-        if len(badi) == 0:
-            break
-        i = int(badi[0])           # t[i+1] <= t[i]
-        what = "duplicate time stamp" if d[i] == 0 else "time goes backwards"
-        if spec.on_time_error == "raise":
-            raise InputError(f"{what}: {t[i]:.9g} (line {int(line_no[i])}) then {t[i + 1]:.9g} (step {d[i]:+.6g} s)", src,
-                             line=int(line_no[i + 1]), field=label)
-        if d[i] == 0 and all(np.array_equal(x[i], x[i + 1]) for x in vals.values()):
-            drop(i + 1, "duplicate_dropped", f"same values as line {int(line_no[i])}")
-            continue
-        n = len(t)
-        cands = []
-        if i == 0 or t[i - 1] < t[i + 1]:
-            cands.append(i)
-        if i + 2 >= n or t[i] < t[i + 2]:
-            cands.append(i + 1)
-        if not cands:
-            raise InputError(f"{what} over more than one row (step {d[i]:+.6g} s at line {int(line_no[i + 1])}): "
-                             "not a single out-of-sequence row, cannot be repaired", src, line=int(line_no[i + 1]),
-                             field=label)
-        pos = d[d > 0]
-        med = float(np.median(pos)) if len(pos) else 0.0
-
-        def irregularity(k):
-            tt = np.delete(t, k)
-            lo, hi = max(k - 2, 0), min(k + 2, len(tt))
-            seg = np.diff(tt[lo:hi])
-            return float(np.max(np.abs(seg - med))) if len(seg) else 0.0
-
-        k = min(cands, key=irregularity)
-        drop(k, "out_of_sequence_dropped", f"t = {t[k]:.9g} out of sequence between its neighbours")
-    if len(t) < 1:
-        raise InputError("no rows left", src)
-    return t, vals, line_no
 
 
 # --- stream builders ----------------------------------------------------------------------

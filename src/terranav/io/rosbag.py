@@ -1,0 +1,495 @@
+"""ROS1 (``.bag``) and ROS2 (bag folder, sqlite3 or mcap) recordings -> terranav streams,
+read with the :mod:`rosbags` package (no ROS installation needed).
+
+Supported message types (ROS1 and ROS2 names are the same after rosbags' normalisation):
+
+=============================================  ===============================================
+``sensor_msgs/msg/Imu``                        :attr:`BagStreams.imu` (``ImuData``, rates) and
+                                               ``imu_orientation`` (the sensor's own estimate)
+``sensor_msgs/msg/NavSatFix``                  :attr:`BagStreams.gnss` (``GnssData``)
+``nav_msgs/msg/Odometry``                      :attr:`BagStreams.odometer` (forward speed =
+                                               ``twist.twist.linear.x``) and ``odom_pose``
+``geometry_msgs/msg/TwistStamped``,            :attr:`BagStreams.odometer` (``linear.x``)
+``geometry_msgs/msg/TwistWithCovarianceStamped``
+=============================================  ===============================================
+
+Topics are chosen by message type when not given; two topics of the same type are
+ambiguous and raise an InputError listing them (give ``imu_topic=`` etc.).
+
+Frames (ROS REP 103 / REP 145)
+------------------------------
+* The IMU data stay in the **message's own frame** (``header.frame_id``, e.g. ``imu_link``)
+  unless a conversion is asked for: ``imu_mount_rpy_deg`` rotates sensor vectors into the
+  body frame (``v_body = Rz(yaw) Ry(pitch) Rx(roll) v_sensor``, the
+  ``static_transform_publisher ... yaw pitch roll`` of the sensor in ``base_link``) and
+  ``imu_axes = "flu"`` then converts the ROS body convention (x forward, y left, z up) to
+  terranav's FRD with ``(x, -y, -z)``. Nothing is rotated silently: the report says which
+  frame the returned vectors are in. (The run configuration's ``inputs.imu.rotation_deg``
+  does the same job on the raw frame in FRD terms.)
+* NavSatFix ``position_covariance`` is row-major ENU [m^2] (REP 145): ``std_ned =
+  sqrt(diag)[(1, 0, 2)]``. ``altitude`` is defined as height above the WGS-84 ellipsoid by
+  the message, but drivers fed by NMEA GGA often publish the MSL altitude; the bag cannot
+  tell, the report notes it. Fixes with ``status.status < 0`` (no fix) or a NaN field are
+  dropped and counted; ``position_covariance_type = 0`` (unknown) needs ``gnss_std_ned``.
+* ``odom_pose`` is the odometry pose in the ``odom`` frame (x, y, z [m], yaw [rad] about z
+  *up*, counter-clockwise, ROS convention) -- a dead-reckoning output for comparisons, not
+  a terranav navigation frame.
+
+Time: ``time="header"`` (default) stamps each message with ``header.stamp`` (the sensor's
+time); ``"bag"`` with the recording (receive) time. Both are UNIX seconds on a live system
+(simulated clocks start near 0). Non-increasing stamps raise, unless ``on_time_error =
+"drop"`` (exact duplicates and single out-of-sequence messages dropped, counted and listed).
+Error messages name ``<bag>:<topic>``, the 1-based message index on that topic ("line")
+and the message field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import rotation
+from ..exceptions import InputError
+from ..types import GnssData, ImuData, OdometerData
+from ._common import ReadReport, enforce_increasing, report_gaps
+
+IMU_TYPES = ("sensor_msgs/msg/Imu",)
+GNSS_TYPES = ("sensor_msgs/msg/NavSatFix",)
+ODOM_TYPES = ("nav_msgs/msg/Odometry",)
+TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/TwistWithCovarianceStamped")
+
+
+@dataclass
+class OdomPose:
+    """Odometry pose in its own frame (``frame_id``, e.g. ``odom``; x, y, z [m]; ``yaw``
+    [rad], counter-clockwise about z up; ``q_xyzw`` as in the message)."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    yaw: np.ndarray
+    q_xyzw: np.ndarray
+    frame_id: str = ""
+    child_frame_id: str = ""
+    source: str = ""
+    time_base: str = ""
+
+    def __len__(self):
+        return len(self.t)
+
+
+@dataclass
+class BagStreams:
+    """What :func:`read_bag` found. Streams not in the bag (or not asked for) are None.
+
+    ``reports`` maps "imu"/"gnss"/"odometer" to their :class:`ReadReport`; ``topics`` and
+    ``frames`` map them to the topic and ``header.frame_id`` used; ``imu_orientation``
+    (N, 4, scalar first) is the IMU's own orientation estimate in its frame (None when the
+    messages mark it absent, covariance[0] = -1); ``available`` lists every topic of the bag
+    with its type and message count.
+    """
+
+    imu: ImuData | None = None
+    gnss: GnssData | None = None
+    odometer: OdometerData | None = None
+    odom_pose: OdomPose | None = None
+    imu_orientation: np.ndarray | None = None
+    reports: dict = field(default_factory=dict)
+    topics: dict = field(default_factory=dict)
+    frames: dict = field(default_factory=dict)
+    available: list = field(default_factory=list)
+    source: str = ""
+
+    @property
+    def report(self) -> ReadReport:
+        """All stream reports merged into one."""
+        r = ReadReport(self.source, n_read=sum(x.n_read for x in self.reports.values()),
+                       n_returned=sum(x.n_returned for x in self.reports.values()))
+        for x in self.reports.values():
+            r.merge(x)
+        return r
+
+
+def _open(path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    p = Path(path)
+    if not p.exists():
+        raise InputError("file or folder not found", str(p))
+    try:
+        reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
+        reader.open()
+    except Exception as e:  # rosbags raises its own reader errors (AnyReaderError, ReaderError, ...)
+        raise InputError(f"not a readable ROS1/ROS2 bag ({type(e).__name__}: {e})", str(p)) from None
+    return reader
+
+
+def _choose(reader, types, given, stream, src):
+    conns = [c for c in reader.connections if c.msgtype in types]
+    if given is not None:
+        sel = [c for c in reader.connections if c.topic == given]
+        if not sel:
+            raise InputError(f"topic {given!r} not in the bag; topics: "
+                             + ", ".join(sorted({c.topic for c in reader.connections})), src, field=f"{stream}_topic")
+        if sel[0].msgtype not in types:
+            raise InputError(f"topic {given!r} is {sel[0].msgtype}, expected {' or '.join(types)}", src,
+                             field=f"{stream}_topic")
+        return sel
+    topics = sorted({c.topic for c in conns})
+    if len(topics) > 1:
+        raise InputError(f"{len(topics)} {stream} topics ({', '.join(topics)}): choose one with {stream}_topic=", src,
+                         field=f"{stream}_topic")
+    return conns
+
+
+def _messages(reader, conns, src_topic):
+    """Deserialised messages of the connections (one topic) with their bag time [ns]."""
+    out = []
+    for k, (conn, t_bag, raw) in enumerate(reader.messages(connections=conns)):
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as e:  # corrupt payloads surface as various rosbags/struct errors
+            raise InputError(f"cannot deserialize the message ({type(e).__name__}: {e})", src_topic,
+                             line=k + 1) from None
+        out.append((t_bag, msg))
+    return out
+
+
+def _stamp(msg) -> int:
+    s = msg.header.stamp
+    return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+
+def _times(msgs, time, src, report):
+    ns = np.array([_stamp(m) if time == "header" else tb for tb, m in msgs], dtype=np.int64)
+    if time == "header" and np.any(ns == 0):
+        i = int(np.argmax(ns == 0))
+        raise InputError("header.stamp is zero (not set by the driver): use time='bag'", src, line=i + 1,
+                         field="header.stamp")
+    t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
+    if time == "header":
+        tb = np.array([tb for tb, _ in msgs], dtype=np.int64)
+        lat = (tb - ns) * 1e-9
+        report.note(f"time: header.stamp; recording time - stamp: median {np.median(lat) * 1e3:.1f} ms, "
+                    f"range {lat.min() * 1e3:.1f}..{lat.max() * 1e3:.1f} ms")
+    return t
+
+
+def _time_base(t, time):
+    what = "header.stamp" if time == "header" else "bag recording time"
+    if t[0] > 946684800.0:
+        return f"UNIX seconds ({what})"
+    return f"{what} seconds (not UNIX: a simulated or boot clock)"
+
+
+def _vec(v):
+    return (float(v.x), float(v.y), float(v.z))
+
+
+def _check_finite(arr, names, src, first_msg_line):
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        r, j = (int(x) for x in np.argwhere(bad)[0])
+        raise InputError(f"non-finite value {arr[r, j]!r}", src, line=first_msg_line[r], field=names[j])
+
+
+def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
+    topic = conns[0].topic
+    s = f"{src}:{topic}"
+    rep = ReadReport(s)
+    msgs = _messages(reader, conns, s)
+    rep.n_read = len(msgs)
+    if len(msgs) < 2:
+        raise InputError(f"{len(msgs)} IMU messages, need at least 2", s, field="topic")
+    t = _times(msgs, time, s, rep)
+    gyro = np.array([_vec(m.angular_velocity) for _, m in msgs])
+    accel = np.array([_vec(m.linear_acceleration) for _, m in msgs])
+    q = np.array([(m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z) for _, m in msgs], float)
+    gcov0 = np.array([float(m.angular_velocity_covariance[0]) for _, m in msgs])
+    acov0 = np.array([float(m.linear_acceleration_covariance[0]) for _, m in msgs])
+    ocov0 = np.array([float(m.orientation_covariance[0]) for _, m in msgs])
+    lines = np.arange(1, len(msgs) + 1)
+    for arr, name in ((gcov0, "angular_velocity"), (acov0, "linear_acceleration")):
+        if np.any(arr == -1.0):
+            i = int(np.argmax(arr == -1.0))
+            raise InputError(f"{name}_covariance[0] = -1: the message says {name} is not provided", s, line=i + 1,
+                             field=f"{name}_covariance")
+    _check_finite(np.column_stack([gyro, accel]), ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z",
+                                                   "linear_acceleration.x", "linear_acceleration.y",
+                                                   "linear_acceleration.z"], s, lines)
+    frames = sorted({m.header.frame_id for _, m in msgs})
+    vals = {"gyro": gyro, "accel": accel, "q": q}
+    t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
+                                        else "bag time", rep, what_line="message")
+    gyro, accel, q = vals["gyro"], vals["accel"], vals["q"]
+    frame_desc = f"the message frame {', '.join(frames)!s} as recorded (no rotation applied)"
+    if mount is not None:
+        R = rotation.euler_to_dcm(np.radians(np.asarray(mount, float)))
+        gyro, accel = gyro @ R.T, accel @ R.T
+        frame_desc = f"body frame ({axes.upper()}) after imu_mount_rpy_deg = {list(mount)}"
+    if axes == "flu":
+        gyro = gyro * np.array([1.0, -1.0, -1.0])
+        accel = accel * np.array([1.0, -1.0, -1.0])
+        frame_desc += "; ROS FLU converted to FRD (x, -y, -z)"
+    rep.note(f"IMU vectors in {frame_desc}")
+    if np.all(ocov0 == -1.0):
+        q = None
+        rep.note("IMU orientation absent (orientation_covariance[0] = -1)")
+    else:
+        rep.note("imu_orientation: the sensor's own estimate (quaternion, message frame), not used by the filter")
+    tb = _time_base(t, time)
+    rep.note(f"time base: {tb}")
+    rep.n_returned = len(t)
+    report_gaps(t, rep, factor=gap_factor, line_of=lambda i: int(lines[i]), what="message")
+    imu = ImuData(t, gyro, accel, kind="rate", source=s, time_base=tb)
+    return imu, q, rep, ",".join(frames)
+
+
+def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor):
+    topic = conns[0].topic
+    s = f"{src}:{topic}"
+    rep = ReadReport(s)
+    msgs = _messages(reader, conns, s)
+    rep.n_read = len(msgs)
+    if not msgs:
+        raise InputError("no NavSatFix messages", s, field="topic")
+    t_all = _times(msgs, time, s, rep)
+    keep, lat, lon, alt, std = [], [], [], [], []
+    n_nofix = n_nan = 0
+    n_unknown_cov = 0
+    for k, (_, m) in enumerate(msgs):
+        if int(m.status.status) < 0:
+            n_nofix += 1
+            if n_nofix <= 20:
+                rep.issues.append(f"no_fix: message {k + 1}: status {int(m.status.status)} (no fix); dropped")
+            continue
+        vals = (float(m.latitude), float(m.longitude), float(m.altitude))
+        if not all(math.isfinite(v) for v in vals):
+            n_nan += 1
+            if n_nan <= 20:
+                bad = ("latitude", "longitude", "altitude")[[math.isfinite(v) for v in vals].index(False)]
+                rep.issues.append(f"nan_fix: message {k + 1}: {bad} is NaN; dropped")
+            continue
+        if not (-90.0 <= vals[0] <= 90.0):
+            raise InputError(f"latitude {vals[0]!r} outside +-90 deg", s, line=k + 1, field="latitude")
+        if not (-180.0 <= vals[1] <= 360.0):
+            raise InputError(f"longitude {vals[1]!r} outside -180..360 deg", s, line=k + 1, field="longitude")
+        if not (-1000.0 <= vals[2] <= 1e5):
+            raise InputError(f"altitude {vals[2]!r} m implausible", s, line=k + 1, field="altitude")
+        ctype = int(m.position_covariance_type)
+        c = np.asarray(m.position_covariance, float).reshape(3, 3)
+        if ctype == 0:
+            n_unknown_cov += 1
+            if gnss_std_ned is None:
+                raise InputError("position_covariance_type 0 (unknown): give gnss_std_ned for such fixes", s,
+                                 line=k + 1, field="position_covariance_type")
+            sd = tuple(float(x) for x in gnss_std_ned)
+        else:
+            dg = np.diag(c)
+            if not (np.all(np.isfinite(dg)) and np.all(dg > 0)):
+                raise InputError(f"position covariance diagonal {dg.tolist()} must be positive", s, line=k + 1,
+                                 field="position_covariance")
+            sd = (math.sqrt(dg[1]), math.sqrt(dg[0]), math.sqrt(dg[2]))     # ENU -> N, E, D
+        keep.append(k)
+        lat.append(vals[0])
+        lon.append(vals[1] - 360.0 if vals[1] > 180.0 else vals[1])
+        alt.append(vals[2])
+        std.append(sd)
+    for name, n in (("no_fix", n_nofix), ("nan_fix", n_nan)):
+        if n:
+            rep.counts[name] += n
+            if n > 20:
+                rep.issues.append(f"{name}: ... and {n - 20} more")
+    if not keep:
+        raise InputError(f"no usable fix among {len(msgs)} messages (no fix {n_nofix}, NaN {n_nan})", s, line=1,
+                         field="status")
+    lines = np.array(keep) + 1
+    t = t_all[keep]
+    vals = {"lla": np.column_stack([np.radians(lat), np.radians(lon), alt]), "std": np.array(std)}
+    t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
+                                        else "bag time", rep, what_line="message")
+    if n_unknown_cov:
+        rep.note(f"{n_unknown_cov} fixes with unknown covariance: std_ned = {list(gnss_std_ned)} m (gnss_std_ned)")
+    rep.note("std_ned from the ENU position covariance diagonal (sqrt of the N, E, U variances)")
+    rep.note("altitude as published: NavSatFix defines it above the WGS-84 ellipsoid, but NMEA-fed drivers often "
+             "publish the MSL altitude; the bag does not say which")
+    tb = _time_base(t, time)
+    rep.note(f"time base: {tb}")
+    rep.n_returned = len(t)
+    report_gaps(t, rep, factor=gap_factor, line_of=lambda i: int(lines[i]), what="message")
+    frames = ",".join(sorted({msgs[k][1].header.frame_id for k in keep}))
+    return GnssData(t, vals["lla"], vals["std"], source=s, time_base=tb), rep, frames
+
+
+def _yaw_from_q(q_xyzw):
+    x, y, z, w = q_xyzw.T
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
+    topic = conns[0].topic
+    msgtype = conns[0].msgtype
+    s = f"{src}:{topic}"
+    rep = ReadReport(s)
+    msgs = _messages(reader, conns, s)
+    rep.n_read = len(msgs)
+    if len(msgs) < 2:
+        raise InputError(f"{len(msgs)} odometry messages, need at least 2", s, field="topic")
+    t = _times(msgs, time, s, rep)
+    lines = np.arange(1, len(msgs) + 1)
+    if msgtype in ODOM_TYPES:
+        v = np.array([float(m.twist.twist.linear.x) for _, m in msgs])
+        var = np.array([float(m.twist.covariance[0]) for _, m in msgs])
+        lat = np.array([float(m.twist.twist.linear.y) for _, m in msgs])
+        pos = np.array([_vec(m.pose.pose.position) for _, m in msgs])
+        q = np.array([(m.pose.pose.orientation.x, m.pose.pose.orientation.y, m.pose.pose.orientation.z,
+                       m.pose.pose.orientation.w) for _, m in msgs], float)
+        child = sorted({m.child_frame_id for _, m in msgs})
+        rep.note(f"speed = twist.twist.linear.x in {', '.join(child)} (forward, signed)")
+    else:
+        tw = [m.twist.twist if msgtype.endswith("WithCovarianceStamped") else m.twist for _, m in msgs]
+        v = np.array([float(x.linear.x) for x in tw])
+        lat = np.array([float(x.linear.y) for x in tw])
+        var = (np.array([float(m.twist.covariance[0]) for _, m in msgs]) if msgtype.endswith("WithCovarianceStamped")
+               else np.zeros(len(msgs)))
+        pos = q = None
+        child = sorted({m.header.frame_id for _, m in msgs})
+        rep.note(f"speed = twist.linear.x in {', '.join(child)} (forward, signed)")
+    _check_finite(v[:, None], ["twist.linear.x"], s, lines)
+    bad = np.abs(v) > 150.0
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise InputError(f"speed {v[i]!r} m/s implausible", s, line=i + 1, field="twist.linear.x")
+    vals = {"v": v, "var": var}
+    if pos is not None:
+        _check_finite(np.column_stack([pos, q]), ["pose.position.x", "pose.position.y", "pose.position.z",
+                                                  "pose.orientation.x", "pose.orientation.y", "pose.orientation.z",
+                                                  "pose.orientation.w"], s, lines)
+        vals.update(pos=pos, q=q)
+    t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
+                                        else "bag time", rep, what_line="message")
+    var = vals["var"]
+    if speed_std is not None:
+        std = np.full(len(t), float(speed_std))
+        rep.note(f"speed std {speed_std:g} m/s from the argument")
+    elif np.all(var > 0) and np.all(np.isfinite(var)):
+        std = np.sqrt(var)
+        rep.note("speed std from the twist covariance[0] (as published; wheel odometry drivers often use "
+                 "fixed values)")
+    else:
+        std = None
+        rep.note("no usable twist covariance: speed std left to the filter configuration")
+    if np.any(np.abs(lat) > 1e-9):
+        rep.note(f"lateral twist (linear.y) nonzero at {int(np.sum(np.abs(lat) > 1e-9))} messages: ignored "
+                 "(only the forward speed is used)")
+    tb = _time_base(t, time)
+    rep.note(f"time base: {tb}")
+    rep.n_returned = len(t)
+    report_gaps(t, rep, factor=gap_factor, line_of=lambda i: int(lines[i]), what="message")
+    odo = OdometerData(t, vals["v"], std, source=s, time_base=tb)
+    pose = None
+    if pos is not None:
+        qn = vals["q"] / np.linalg.norm(vals["q"], axis=1)[:, None]
+        frame = ",".join(sorted({m.header.frame_id for _, m in msgs}))
+        pose = OdomPose(t, vals["pos"][:, 0], vals["pos"][:, 1], vals["pos"][:, 2], _yaw_from_q(qn), qn, frame,
+                        ",".join(child), s, tb)
+    return odo, pose, rep, ",".join(child)
+
+
+def read_bag(path, *, imu_topic: str | None = None, gnss_topic: str | None = None,
+             odom_topic: str | None = None, twist_topic: str | None = None, topics=None,
+             streams=("imu", "gnss", "odometer"), time: str = "header", imu_axes: str = "raw",
+             imu_mount_rpy_deg=None, gnss_std_ned=None, speed_std: float | None = None,
+             on_time_error: str = "raise", gap_factor: float = 1.5) -> BagStreams:
+    """Read IMU, GNSS and odometry streams from a ROS1 or ROS2 bag (module docstring).
+
+    Parameters
+    ----------
+    path : ROS1 ``.bag`` file or ROS2 bag folder.
+    imu_topic, gnss_topic, odom_topic, twist_topic : topics; None = by message type (the
+        odometer comes from ``odom_topic`` (nav_msgs/Odometry) or else ``twist_topic``).
+    topics : alternatively a list of topics; each is assigned to its stream by type.
+    streams : which streams to read.
+    time : "header" (header.stamp) or "bag" (recording time).
+    imu_axes : "raw" (message frame as is) or "flu" (ROS body convention -> FRD, applied
+        after ``imu_mount_rpy_deg``).
+    imu_mount_rpy_deg : sensor -> body rotation [roll, pitch, yaw] in degrees.
+    gnss_std_ned : sigmas [m] for fixes with unknown covariance (type 0).
+    speed_std : odometer sigma [m/s] overriding the message covariance.
+    on_time_error : "raise" or "drop" (see :func:`terranav.io._common.enforce_increasing`).
+
+    Raises
+    ------
+    InputError
+        Naming ``<bag>:<topic>``, the message index and the field.
+    """
+    if time not in ("header", "bag"):
+        raise InputError(f"time must be 'header' or 'bag', got {time!r}", field="time")
+    if imu_axes not in ("raw", "flu"):
+        raise InputError(f"imu_axes must be 'raw' or 'flu', got {imu_axes!r}", field="imu_axes")
+    if on_time_error not in ("raise", "drop"):
+        raise InputError(f"on_time_error must be 'raise' or 'drop', got {on_time_error!r}", field="on_time_error")
+    for s in streams:
+        if s not in ("imu", "gnss", "odometer"):
+            raise InputError(f"unknown stream {s!r} (imu, gnss, odometer)", field="streams")
+    if imu_mount_rpy_deg is not None:
+        m = np.asarray(imu_mount_rpy_deg, float)
+        if m.shape != (3,) or not np.all(np.isfinite(m)):
+            raise InputError("imu_mount_rpy_deg must be 3 finite numbers", field="imu_mount_rpy_deg")
+    src = str(path)
+    reader = _open(path)
+    out = BagStreams(source=src)
+    try:
+        out.available = [(c.topic, c.msgtype, c.msgcount) for c in reader.connections]
+        if topics is not None:
+            want = list(topics)
+            have = {c.topic: c.msgtype for c in reader.connections}
+            for tp in want:
+                if tp not in have:
+                    raise InputError(f"topic {tp!r} not in the bag; topics: {', '.join(sorted(have))}", src,
+                                     field="topics")
+                ty = have[tp]
+                if ty in IMU_TYPES:
+                    imu_topic = tp
+                elif ty in GNSS_TYPES:
+                    gnss_topic = tp
+                elif ty in ODOM_TYPES:
+                    odom_topic = tp
+                elif ty in TWIST_TYPES:
+                    twist_topic = tp
+                else:
+                    raise InputError(f"topic {tp!r} has unsupported type {ty}", src, field="topics")
+            streams = tuple(s for s, tp in (("imu", imu_topic), ("gnss", gnss_topic),
+                                            ("odometer", odom_topic or twist_topic)) if tp is not None)
+        if "imu" in streams:
+            conns = _choose(reader, IMU_TYPES, imu_topic, "imu", src)
+            if conns:
+                out.imu, out.imu_orientation, rep, fr = _read_imu(reader, conns, src, time, imu_axes,
+                                                                  imu_mount_rpy_deg, on_time_error, gap_factor)
+                out.reports["imu"], out.topics["imu"], out.frames["imu"] = rep, conns[0].topic, fr
+        if "gnss" in streams:
+            conns = _choose(reader, GNSS_TYPES, gnss_topic, "gnss", src)
+            if conns:
+                out.gnss, rep, fr = _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor)
+                out.reports["gnss"], out.topics["gnss"], out.frames["gnss"] = rep, conns[0].topic, fr
+        if "odometer" in streams:
+            conns = []
+            if twist_topic is None:
+                conns = _choose(reader, ODOM_TYPES, odom_topic, "odom", src)
+            if not conns and odom_topic is None:
+                conns = _choose(reader, TWIST_TYPES, twist_topic, "twist", src)
+            if conns:
+                out.odometer, out.odom_pose, rep, fr = _read_odom(reader, conns, src, time, on_time_error,
+                                                                  gap_factor, speed_std)
+                out.reports["odometer"], out.topics["odometer"], out.frames["odometer"] = rep, conns[0].topic, fr
+    finally:
+        reader.close()
+    if not out.reports:
+        raise InputError("no IMU, NavSatFix, Odometry or Twist topic in the bag; topics: "
+                         + ", ".join(f"{t} ({ty})" for t, ty, _ in out.available), src, field="topics")
+    return out
