@@ -305,3 +305,82 @@ def test_simulate_odometer(drive42):
     n1 = kitti.simulate_odometer(ref, noise_std=0.1, seed=3)
     n2 = kitti.simulate_odometer(ref, noise_std=0.1, seed=3)
     assert np.array_equal(n1.speed, n2.speed)
+
+
+# --- more glitches and the downloaded-zip layout ----------------------------------------------
+def test_duplicate_time_stamp_with_new_data_repaired(sync_copy):
+    """A zero step (the stamp of frame 50 repeats frame 49) with data in sequence: the stamp
+    is repaired to the neighbours' midpoint, counted and listed."""
+    ts = sync_copy / "oxts" / "timestamps.txt"
+    lines = ts.read_text().splitlines()
+    exact = kitti.parse_timestamp_ns(lines[50])
+    lines[50] = lines[49]
+    ts.write_text("\n".join(lines) + "\n")
+    k = kitti.read_oxts(sync_copy)
+    assert k.report.counts["timestamp_repaired"] == 1 and len(k.imu) == 144
+    assert any("frame 50" in s and "line 51" in s for s in k.report.issues)
+    assert abs(int(k.t_ns[50]) - exact) < 5_000_000
+    assert np.all(np.diff(k.t_ns) > 0)
+
+
+def test_gap_reported_not_filled(sync_copy):
+    ts = sync_copy / "oxts" / "timestamps.txt"
+    lines = ts.read_text().splitlines()
+    d = sync_copy / "oxts" / "data"
+    # remove frames 70..72 and renumber the rest (a recording that lost three packets)
+    keep = [i for i in range(len(lines)) if i not in (70, 71, 72)]
+    texts = [(d / f"{i:010d}.txt").read_text() for i in keep]
+    for p in d.glob("*.txt"):
+        p.unlink()
+    for j, txt in enumerate(texts):
+        (d / f"{j:010d}.txt").write_text(txt)
+    ts.write_text("\n".join(lines[i] for i in keep) + "\n")
+    k = kitti.read_oxts(sync_copy)
+    assert len(k.imu) == 141 and k.report.counts["gap"] == 1
+    assert any("line 71 of timestamps.txt" in s and "missing samples: about 3" in s for s in k.report.issues)
+
+
+def test_downloaded_zip_layout_of_the_extract_drive(drive42, tmp_path):
+    """KITTI's download: <date>/<drive>/{image_00,velodyne_points,oxts}/... with several
+    timestamps.txt; the reader takes the oxts one and handles the real glitch the same way."""
+    from conftest import DATA
+    src = DATA / EXTRACT
+    zp = tmp_path / "2011_10_03_drive_0042_extract.zip"
+    base = "2011_10_03/2011_10_03_drive_0042_extract/"
+    with zipfile.ZipFile(zp, "w", compression=zipfile.ZIP_STORED) as z:
+        z.writestr(base + "image_00/timestamps.txt", "2011-10-03 14:34:18.000000000\n")
+        z.writestr(base + "velodyne_points/timestamps_start.txt", "2011-10-03 14:34:18.000000000\n")
+        for p in sorted((src / "oxts").rglob("*")):
+            if p.is_file():
+                z.write(p, base + "oxts/" + p.relative_to(src / "oxts").as_posix())
+    k = kitti.read_oxts(zp)
+    assert np.array_equal(k.t_ns, drive42.t_ns) and np.array_equal(k.frames, drive42.frames)
+    assert np.array_equal(k.imu.gyro, drive42.imu.gyro)
+    assert k.report.counts == drive42.report.counts
+    assert any("frame 9991" in s for s in k.report.issues)
+
+
+def test_zip_with_two_drives_needs_drive(shared_data, tmp_path):
+    zp = tmp_path / "two.zip"
+    with zipfile.ZipFile(zp, "w") as z:
+        for name in (SYNC, CITY):
+            src = shared_data(name)
+            for p in sorted((src / "oxts").rglob("*")):
+                if p.is_file():
+                    z.write(p, f"2011_09_26/{name}/oxts/" + p.relative_to(src / "oxts").as_posix())
+    with pytest.raises(InputError) as e:
+        kitti.read_oxts(zp)
+    assert "2 drives" in e.value.message
+    k = kitti.read_oxts(zp, drive="0013_sync")
+    assert k.variant == "sync" and len(k.imu) == 144
+    with pytest.raises(InputError):
+        kitti.read_oxts(zp, drive="0099")
+
+
+def test_windows_line_endings(sync_copy):
+    ts = sync_copy / "oxts" / "timestamps.txt"
+    ts.write_bytes(ts.read_bytes().replace(b"\n", b"\r\n"))
+    p = sync_copy / "oxts" / "data" / "0000000000.txt"
+    p.write_bytes(p.read_bytes().replace(b"\n", b"\r\n"))
+    k = kitti.read_oxts(sync_copy)
+    assert len(k.imu) == 144 and k.report.clean
