@@ -1,10 +1,15 @@
-"""Filter throughput on one core: 1 hour of 100 Hz IMU increments with 1 Hz GNSS
-position and velocity, the solution kept at IMU rate.
+"""Filter throughput and memory on one core: 1 hour of 100 Hz IMU increments with 1 Hz
+GNSS position and velocity (the shared synthetic bench hour), the solution (state and
+sigmas) kept at every IMU sample.
 
-Prints IMU samples per second (median of 5 runs after a warm-up) and the peak traced
-memory of a run, for: 15 states with the covariance propagated at every IMU sample
-(target >= 300,000 samples/s), 21 states, and 15 states with the covariance
-propagated every 10 samples. Exits non-zero when the 15-state target is missed.
+Cases: 15 states with the covariance propagated at every IMU sample (target
+>= 300,000 IMU samples/s), 21 states (scale factors), and 15 states with the covariance
+propagated every 10 samples. Each case runs in its own process pinned to one CPU with
+NUMBA_NUM_THREADS=1: one warm-up run (compilation / cache load), then ``--runs`` timed
+runs (median reported), then one run under tracemalloc (peak of the Python/numpy
+allocations of the run) and the growth of the process's peak resident set during a run
+(``ru_maxrss`` after minus resident set before; numba's and numpy's own allocations
+included). Exits non-zero when the 15-state target is missed.
 
 Usage: python benchmarks/bench_filter.py [--runs 5]
 """
@@ -12,7 +17,10 @@ Usage: python benchmarks/bench_filter.py [--runs 5]
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import resource
+import subprocess
 import sys
 import time
 import tracemalloc
@@ -29,45 +37,89 @@ from terranav.navigator import FilterConfig, ImuNoise, Navigator  # noqa: E402
 
 D2R = np.pi / 180.0
 TARGET_15 = 300_000
+CASES = [("15 states, P every sample", dict(scale_factors=False, cov_every=1)),
+         ("21 states, P every sample", dict(scale_factors=True, cov_every=1)),
+         ("15 states, P every 10 samples", dict(scale_factors=False, cov_every=10))]
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=5)
-    a = ap.parse_args()
+def _rss_now_kb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024.0
+
+
+def run_case(index: int, runs: int) -> dict:
+    """Measure one case in this process (called in a child)."""
+    try:
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    except (AttributeError, OSError):
+        pass
     folder = generate(3600, rate=100)
     imu, gnss, truth = load(folder)
     gnss = add_gnss_velocity(gnss, truth)
     nav0 = ins.nav_from([truth[0, 2] * D2R, truth[0, 3] * D2R, truth[0, 4]], truth[0, 5:8], truth[0, 8:11] * D2R)
     noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, gyro_scale_ppm=300,
                                     accel_scale_ppm=300, corr_time_h=1.0)
-    cases = [("15 states, P every sample", dict(scale_factors=False, cov_every=1)),
-             ("21 states, P every sample", dict(scale_factors=True, cov_every=1)),
-             ("15 states, P every 10 samples", dict(scale_factors=False, cov_every=10))]
-    n = len(imu.t)
-    print(f"IMU samples: {n} ({n / 100 / 3600:.2f} h at 100 Hz), GNSS epochs: {len(gnss)} (position + velocity)")
-    print(f"{'case':34s} {'samples/s':>12s} {'run [s]':>9s} {'peak MB':>9s} {'B/sample':>9s}")
+    name, kw = CASES[index]
+    cfg = FilterConfig(noise=noise, lever_arm_gnss_b=np.array([0.136, -0.301, -0.184]),
+                       ins=ins.InsOptions(gravity_model="grs80_series"), **kw)
+    nav = Navigator(cfg)
+    sol = nav.run(imu, nav0, gnss=gnss)  # warm-up (compilation / cache load)
+    n_upd = len(sol.updates.t)
+    del sol
+    times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        sol = nav.run(imu, nav0, gnss=gnss)
+        times.append(time.perf_counter() - t0)
+        del sol
+    rss0 = _rss_now_kb()
+    sol = nav.run(imu, nav0, gnss=gnss)
+    peak1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    del sol
+    tracemalloc.start()
+    sol = nav.run(imu, nav0, gnss=gnss)
+    _, traced = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    out_bytes = sol.nav.nbytes + sol.std.nbytes
+    med = float(np.median(times))
+    return {"name": name, "n": len(imu.t), "gnss": len(gnss), "updates": n_upd, "rate": len(imu.t) / med,
+            "run_s": med, "runs": runs, "traced_mb": traced / 1e6,
+            # every run has the same footprint, so the process peak after this run minus the
+            # resident set before it is the run's growth even when an earlier run set the peak
+            "rss_growth_mb": max(peak1 - rss0, 0.0) / 1024.0,
+            "output_mb": out_bytes / 1e6, "states": cfg.layout().n, "cov_every": cfg.cov_every}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=5)
+    ap.add_argument("--case", type=int, default=None, help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.case is not None:
+        print(json.dumps(run_case(a.case, a.runs)))
+        return 0
+    generate(3600, rate=100)  # once, before the children (cached)
+    rows = []
+    for i in range(len(CASES)):
+        p = subprocess.run([sys.executable, __file__, "--case", str(i), "--runs", str(a.runs)], check=True,
+                           stdout=subprocess.PIPE, text=True)
+        rows.append(json.loads(p.stdout.strip().splitlines()[-1]))
+    r0 = rows[0]
+    print(f"IMU samples: {r0['n']} ({r0['n'] / 100 / 3600:.2f} h at 100 Hz), GNSS epochs: {r0['gnss']} "
+          f"(position + velocity, {r0['updates']} updates); solution kept at every IMU sample; "
+          f"one core, median of {a.runs} runs")
+    hdr = (f"| {'case':30s} | {'states':>6s} | {'IMU samples/s':>13s} | {'run [s]':>7s} | {'traced peak MB':>14s} "
+           f"| {'RSS growth MB':>13s} | {'output MB':>9s} |")
+    print(hdr)
+    print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
     ok = True
-    for name, kw in cases:
-        cfg = FilterConfig(noise=noise, lever_arm_gnss_b=np.array([0.136, -0.301, -0.184]),
-                           ins=ins.InsOptions(gravity_model="grs80_series"), **kw)
-        nav = Navigator(cfg)
-        nav.run(imu, nav0, gnss=gnss)  # warm-up (compilation / cache load)
-        times = []
-        for _ in range(a.runs):
-            t0 = time.perf_counter()
-            nav.run(imu, nav0, gnss=gnss)
-            times.append(time.perf_counter() - t0)
-        tracemalloc.start()
-        nav.run(imu, nav0, gnss=gnss)
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        med = float(np.median(times))
-        rate = n / med
-        print(f"{name:34s} {rate:12,.0f} {med:9.3f} {peak / 1e6:9.1f} {peak / n:9.0f}")
-        if kw["cov_every"] == 1 and not kw["scale_factors"] and rate < TARGET_15:
+    for r in rows:
+        print(f"| {r['name']:30s} | {r['states']:6d} | {r['rate']:13,.0f} | {r['run_s']:7.3f} | {r['traced_mb']:14.1f} "
+              f"| {r['rss_growth_mb']:13.1f} | {r['output_mb']:9.1f} |")
+        if r["states"] == 15 and r["cov_every"] == 1 and r["rate"] < TARGET_15:
             ok = False
-    print("target: 15 states, P every sample >= 300,000 samples/s:", "met" if ok else "MISSED")
+    print("output = nav (N, 10) + sigmas (N, 9) float64 at IMU rate")
+    print("target: 15 states, P every sample >= 300,000 IMU samples/s:", "met" if ok else "MISSED")
     return 0 if ok else 1
 
 
