@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from typer.testing import CliRunner
 
 from terranav.cli import app
@@ -41,3 +43,52 @@ def test_bad_input_exits_2_without_traceback(tmp_path):
     assert res.exit_code == 2, res.output
     assert "Traceback" not in res.output
     assert "line 3" in res.output
+
+
+def test_kitti_command_is_deterministic_and_writes_everything(tmp_path, shared_data):
+    drive = shared_data("kitti_raw_2011_09_26_drive_0001_extract")
+    outs = []
+    for k, seed in enumerate((0, 0, 1)):
+        out = tmp_path / f"k{k}"
+        res = runner.invoke(app, ["kitti", str(drive), "--out", str(out), "--seed", str(seed), "--json",
+                                  "--no-report" if k else "--smoother"])
+        assert res.exit_code == 0, res.output
+        outs.append(json.loads(res.output))
+    assert outs[0]["horizontal_rmse_m"] == outs[1]["horizontal_rmse_m"]      # same seed, same result
+    assert outs[0]["horizontal_rmse_m"] != outs[2]["horizontal_rmse_m"]
+    m = outs[0]
+    assert m["mode"] == "gnss-ins-odo" and m["gnss_rate_hz"] == 1.0 and m["gnss_sigma_v_m"] == 5.0
+    assert m["odometer_scale_error"] == 0.005 and m["init"] == "reference" and m["outages"] == []
+    for f in ("solution.csv", "metrics.json", "report.html", "trajectory_map.png", "position_error.png"):
+        assert (tmp_path / "k0" / f).stat().st_size > 0, f
+    assert json.loads((tmp_path / "k0" / "metrics.json").read_text())["horizontal_rmse_m"] == m["horizontal_rmse_m"]
+    # GNSS/INS/odometry beats its own (simulated) GNSS input by far on this 12 s drive
+    assert m["horizontal_rmse_m"] < 0.5 * m["gnss_horizontal_rmse_m"]
+
+
+def test_config_example_and_check(tmp_path):
+    import tomllib
+    res = runner.invoke(app, ["config", "--example"])
+    assert res.exit_code == 0
+    tomllib.loads(res.output)
+    p = tmp_path / "ex.toml"
+    p.write_text(res.output)
+    res = runner.invoke(app, ["config", "--check", str(p)])
+    assert res.exit_code == 0 and "valid" in res.output
+
+
+def test_evaluate_and_convert(tmp_path, shared_data):
+    drive = shared_data("kitti_raw_2011_09_26_drive_0013_sync")
+    out = tmp_path / "k"
+    assert runner.invoke(app, ["kitti", str(drive), "--out", str(out), "--mode", "gnss-ins", "-q",
+                               "--no-report"]).exit_code == 0
+    res = runner.invoke(app, ["evaluate", str(out / "solution.csv"), str(drive), "--json"])
+    assert res.exit_code == 0, res.output
+    ev = json.loads(res.output)
+    ref = json.loads((out / "metrics.json").read_text())
+    # the solution read back from solution.csv scores as the run scored itself
+    assert ev["horizontal_rmse_m"] == pytest.approx(ref["horizontal_rmse_m"], rel=1e-6)
+    for suffix in (".kml", ".geojson", ".nav", ".parquet"):
+        res = runner.invoke(app, ["convert", str(out / "solution.csv"), str(tmp_path / f"s{suffix}"), "-q"])
+        assert res.exit_code == 0, res.output
+        assert (tmp_path / f"s{suffix}").stat().st_size > 0

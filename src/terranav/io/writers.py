@@ -96,7 +96,7 @@ def write_csv(path, traj: Trajectory, *, include_extra: bool = False, precision:
     """CSV with a header row (columns in the module docstring); NaN written as ``nan``."""
     _check_core_finite(traj)
     cols = solution_columns(traj, include_extra)
-    fmt = {"time_s": "%.6f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}
+    fmt = {"time_s": "%.9f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}
     fmts = [fmt.get(nm, f"%.{precision}g") for nm, _ in cols]
     mat = np.column_stack([c[1] for c in cols])
     with atomic_open(path) as f:
