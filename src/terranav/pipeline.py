@@ -116,16 +116,19 @@ def _table(path, spec_dict, stream):
 
 
 def _rosbag(path, topic, stream):
+    """One stream of a ROS1/ROS2 bag (:func:`terranav.io.rosbag.read_bag`)."""
     try:
         from .io import rosbag as _bag
     except ImportError:
         raise ConfigError(f"inputs.{stream}.format = 'rosbag' needs terranav.io.rosbag, which this installation "
                           "does not have") from None
-    res = _bag.read_bag(path, topics=[topic])
-    data = res.get(topic) if isinstance(res, dict) else getattr(res, stream, None)
+    kw = {"imu": "imu_topic", "gnss": "gnss_topic", "odometer": "odom_topic"}
+    res = _bag.read_bag(path, streams=(stream,), **{kw[stream]: topic})
+    data = getattr(res, stream, None)
     if data is None:
-        raise InputError(f"topic {topic!r} not found or not convertible to {stream}", str(path), field="topic")
-    return _first(data)
+        raise InputError(f"topic {topic!r} not found or not convertible to {stream} (bag topics: "
+                         f"{', '.join(str(a) for a in (res.available or []))})", str(path), field="topic")
+    return data, res.reports.get(stream)
 
 
 def load_inputs(cfg: RunConfig) -> Inputs:
