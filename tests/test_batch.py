@@ -359,3 +359,29 @@ def test_cli_batch_montecarlo_and_sweep_in_process(tmp_path):
     r = runner.invoke(app, ["sweep", str(bf), "--out", str(tmp_path / "x"), "--metric", "mean", "--in-process",
                             "--random", "bias=gauss(0, 1)"])
     assert r.exit_code == 2 and "unknown" in r.output
+
+
+@pytest.mark.slow
+def test_config_runs_sweep_and_best_config_is_a_loadable_run_configuration(client, tmp_path, shared_data):
+    """``config`` runs: the KITTI example run configuration (its paths point at ../shared) with
+    overrides, on the cluster; the best configuration is a complete run configuration whose
+    inputs resolve from another folder."""
+    from terranav.config import load_config
+
+    shared_data(KITTI)
+    example = os.path.join(os.path.dirname(__file__), "..", "examples", "kitti_0042_highway.toml")
+    base = RunSpec("config", {"config": os.path.abspath(example),
+                              "set": {"output": {"report": False, "formats": ["csv"]}, "run.smoother": False,
+                                      "run.time_offset": 0.0}})
+    metric = "outage_horizontal_error_max_rms_m"
+    res = run_sweep(base, tmp_path / "cfg", metric=metric, grid={"filter.cov_every": [1, 10]}, client=client,
+                    progress=False)
+    assert res.n_ok == 2, [r["error"] for r in res.failed]
+    vals = sorted(flatten(r["metrics"])[metric] for r in res.rows)
+    assert vals[0] < vals[1]
+    cfg = load_config(res.extra["best_config"])
+    assert cfg.filter.cov_every == res.extra["best"]["params"]["set"]["filter"]["cov_every"]
+    assert os.path.isabs(str(cfg.path_of("imu"))) and os.path.exists(str(cfg.path_of("imu")))
+    # the stored run's output folder holds the pipeline's files
+    rid = res.extra["best"]["run_id"]
+    assert (tmp_path / "cfg" / "runs" / rid / "metrics.json").exists()

@@ -316,11 +316,27 @@ def toml_dumps(data: dict, header: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def _absolute_paths(d: dict, base: Path) -> dict:
+    """Relative file paths (keys ``path``, ``*_path``, ``*_dir``) that exist relative to
+    ``base`` made absolute, so the configuration works from any folder."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out[k] = _absolute_paths(v, base)
+        elif (isinstance(v, str) and (k == "path" or k.endswith("_path") or k.endswith("_dir"))
+              and v and not Path(v).is_absolute() and (base / v).exists()):
+            out[k] = str((base / v).resolve())
+        else:
+            out[k] = v
+    return out
+
+
 def write_best_config(path, best: dict, metric: str, *, minimize: bool = True) -> Path:
     """Write the best run of a sweep as TOML (atomically).
 
     For a ``config`` run it is the run configuration file with the winning overrides
-    applied (a complete configuration to use as is); for other kinds a batch file whose
+    applied and its relative input paths made absolute (a complete configuration to use as
+    is, from any folder); for other kinds a batch file whose
     ``[batch]`` table holds the kind and ``[batch.params]`` the winning parameters (usable with
     ``terranav batch``, :func:`terranav.batch.items.expand_items`). The header comments state the metric and its value.
     """
@@ -336,7 +352,9 @@ def write_best_config(path, best: dict, metric: str, *, minimize: bool = True) -
     if best.get("kind") == "config":
         with open(params["config"], "rb") as f:
             data = tomllib.load(f)
-        text = toml_dumps(_apply_sets(data, params.get("set") or {}), header)
+        data = _absolute_paths(_apply_sets(data, params.get("set") or {}), Path(params["config"]).resolve().parent)
+        header += f"\nfrom {params['config']} (relative input paths made absolute)"
+        text = toml_dumps(data, header)
     else:
         text = toml_dumps({"batch": {"kind": best.get("kind"), "name": best.get("name", ""), "params": params}},
                           header)

@@ -167,8 +167,10 @@ def _apply_sets(data: dict, sets: dict) -> dict:
 
 def config_task(params: dict, out_dir: str | None) -> dict:
     """``kind="config"``: :func:`terranav.pipeline.run_config` on the TOML run configuration
-    ``params["config"]`` with the dotted overrides ``params["set"]``; returns the run's
-    metrics dict."""
+    ``params["config"]`` with the dotted overrides ``params["set"]`` (configuration keys,
+    e.g. ``{"filter": {"gate_probability": 0.999}}`` or ``{"filter.gate_probability": 0.999}``);
+    returns the run's metrics (``RunResult.metrics``; its ``summary`` when the run has no
+    reference). Without ``out_dir`` the run writes into a temporary folder."""
     import tomllib
 
     try:
@@ -187,8 +189,15 @@ def config_task(params: dict, out_dir: str | None) -> dict:
         data = tomllib.load(f)
     data = _apply_sets(data, params.get("set") or {})
     cfg = tn_config.parse_config(data, base_dir=Path(path).resolve().parent, source=path)
-    res = pipeline.run_config(cfg, out_dir)
-    mets = getattr(res, "metrics", res)
+    if out_dir is None:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="terranav-run-") as tmp:
+            res = pipeline.run_config(cfg, tmp)
+    else:
+        res = pipeline.run_config(cfg, out_dir)
+    # without a reference there are no accuracy metrics: the run's summary is its result
+    mets = res.metrics if res.metrics is not None else res.summary
     if not isinstance(mets, dict):
         raise TypeError(f"pipeline.run_config returned {type(res).__name__} without a metrics dict")
     return mets
