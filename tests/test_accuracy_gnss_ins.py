@@ -110,8 +110,8 @@ def test_kitti_reference_init_targets(kitti_rows):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit): fwd 1.965 m "
-                   "(target 1.2), smoother 0.733 m (0.7), yaw 1.938 deg (0.3), scored from 10 s")
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit): fwd 1.967 m "
+                   "(target 1.2), smoother 0.733 m (0.7), yaw 1.940 deg (0.3), scored from 10 s")
 def test_kitti_self_initialized_targets(kitti_rows):
     assert len(kitti_rows) == 2
     ok = _kitti_check(kitti_rows[1])
