@@ -130,8 +130,10 @@ def test_comma2k19_gnss_speed_course(shared_data):
     g, rep = read_mapped(d / "gnss_ublox_fix.csv", TableSpec.from_dict(m))
     v = np.genfromtxt(d / "gnss_ublox_fix.csv", delimiter=",", names=True)
     b = np.radians(v["bearing_deg"])
-    assert np.allclose(g.vel_n[:, 0], v["speed_mps"] * np.cos(b)) and np.allclose(g.vel_n[:, 1], v["speed_mps"] * np.sin(b))
-    assert np.all(g.vel_n[:, 2] == 0) and np.allclose(g.vel_std, [0.2, 0.2, 1.0]) and np.allclose(g.std_ned, [1.5, 1.5, 3])
+    assert np.allclose(g.vel_n[:, 0], v["speed_mps"] * np.cos(b))
+    assert np.allclose(g.vel_n[:, 1], v["speed_mps"] * np.sin(b))
+    assert np.all(g.vel_n[:, 2] == 0) and np.allclose(g.vel_std, [0.2, 0.2, 1.0])
+    assert np.allclose(g.std_ned, [1.5, 1.5, 3])
     assert rep.counts["gap"] == 19
     ref, _ = comma2k19.read_gnss_fix(d / "gnss_ublox_fix.csv")
     assert np.array_equal(ref.lla, g.lla) and np.array_equal(ref.t, g.t)
@@ -252,9 +254,10 @@ def test_odometer_kmh_and_wrong_unit(tmp_path):
     t = np.arange(0, 10, 0.1)
     v = 50.0 + 10 * np.sin(t)                       # km/h
     p = _write_csv(tmp_path / "odo.csv", ["t", "v_kmh"], [t, v])
-    o, _ = read_mapped(p, spec({"kind": "odometer", "columns": {"t": "t", "speed": "v_kmh"}, "units": {"speed": "km/h"}}))
+    o, _ = read_mapped(p, spec({"kind": "odometer", "columns": {"t": "t", "speed": "v_kmh"},
+                                "units": {"speed": "km/h"}}))
     assert np.allclose(o.speed, v / 3.6)
-    p2 = _write_csv(tmp_path / "odo2.csv", ["t", "v"], [t, v * 3.6])       # m/s column holding m/h-ish values
+    p2 = _write_csv(tmp_path / "odo2.csv", ["t", "v"], [t, v * 3.6])       # far too fast for m/s
     with pytest.raises(InputError) as e:
         read_mapped(p2, spec({"kind": "odometer", "columns": {"t": "t", "speed": "v"}}))
     assert e.value.field == "v" and e.value.line >= 2 and "km/h" in e.value.message
@@ -273,8 +276,8 @@ def test_parquet_equals_csv(comma_imu, tmp_path):
     # native timestamps with time unit iso8601
     ts = pa.array((v["t_boot_s"] * 1e9).astype("int64") + 1_500_000_000 * 10**9, pa.timestamp("ns"))
     pq.write_table(tab.append_column("stamp", ts), tmp_path / "imu_ts.parquet")
-    imu2, _ = read_mapped(tmp_path / "imu_ts.parquet", spec({**COMMA_IMU, "columns": {**COMMA_IMU["columns"], "t": "stamp"}},
-                                                           units={"t": "iso8601"}))
+    s_ts = spec({**COMMA_IMU, "columns": {**COMMA_IMU["columns"], "t": "stamp"}}, units={"t": "iso8601"})
+    imu2, _ = read_mapped(tmp_path / "imu_ts.parquet", s_ts)
     assert np.allclose(imu2.t - 1.5e9, ref.t, atol=2e-6)
     # a text value in a numeric column and a null: row (1-based) and column named
     col = [str(x) for x in v["gyro_r_radps"]]
@@ -317,7 +320,8 @@ def test_iso_times_headerless_whitespace_comments(tmp_path):
         read_mapped(p, s)
     assert e.value.line == 6 and e.value.field == "0" and "ISO 8601" in e.value.message
     p.write_text("junk line\n" + txt)
-    g, _ = read_mapped(p, TableSpec.from_dict({**s.__dict__, "skip_rows": 1, "units": {"t": "iso8601", "lat": "deg", "lon": "deg"}}))
+    s1 = TableSpec.from_dict({**s.__dict__, "skip_rows": 1, "units": {"t": "iso8601", "lat": "deg", "lon": "deg"}})
+    g, _ = read_mapped(p, s1)
     assert len(g) == 3
 
 

@@ -314,12 +314,14 @@ class TableSpec:
             except (TypeError, ValueError):
                 raise _cfg_error(f"{k}.{name}", f"must be a list of {n} numbers, got {v!r}") from None
             if len(t) != n or not all(math.isfinite(x) and (x > 0 or not positive) for x in t):
-                raise _cfg_error(f"{k}.{name}", f"must be {n} finite{' positive' if positive else ''} numbers, got {v!r}")
+                raise _cfg_error(f"{k}.{name}",
+                                 f"must be {n} finite{' positive' if positive else ''} numbers, got {v!r}")
             setattr(self, name, t)
         if self.yaw_reference == "utm_grid":
             z = self.utm_zone
             if isinstance(z, bool) or not isinstance(z, int) or not 1 <= z <= 60:
-                raise _cfg_error(f"{k}.utm_zone", f"yaw_reference 'utm_grid' needs an integer UTM zone 1..60, got {z!r}")
+                raise _cfg_error(f"{k}.utm_zone",
+                                 f"yaw_reference 'utm_grid' needs an integer UTM zone 1..60, got {z!r}")
         elif self.utm_zone is not None:
             raise _cfg_error(f"{k}.utm_zone", "only used with yaw_reference = 'utm_grid'")
         if not isinstance(self.columns, dict) or not self.columns:
@@ -456,19 +458,6 @@ class TableSpec:
 
 
 # --- raw column access ------------------------------------------------------------------
-class _Cols:
-    """The mapped columns of a file: raw token arrays (str) or numbers, row line numbers."""
-
-    def __init__(self, src, lines, names, get):
-        self.src = src
-        self.line = lines            # (N,) int: line (CSV) or row (Parquet) of each row
-        self.names = names           # field -> column label (for messages)
-        self._get = get              # field -> ndarray (float or object)
-
-    def __getitem__(self, f):
-        return self._get(f)
-
-
 def _split_line(line: str, delim: str) -> list[str]:
     if delim == "whitespace":
         return line.split()
@@ -531,7 +520,7 @@ def _read_csv(path, spec: TableSpec, text, bad: dict):
         labels[f] = "+".join(str(header_names[j] if header_names else j) for j in idx)
     # field counts
     delim = spec.delimiter
-    quoted = any('"' in lines[j] for j in data_idx[:1000]) or '"' in txt
+    quoted = '"' in txt
     good = []
     for j in data_idx:
         s = lines[j]
@@ -661,14 +650,14 @@ def _to_float(vals, f, label, line_no, bad: dict, what="not a number"):
     if vals.dtype != object:
         x = np.asarray(vals, dtype=np.float64)
         nf = ~np.isfinite(x)
-        for r in np.nonzero(nf)[0][:1000]:
+        for r in np.nonzero(nf)[0]:
             bad.setdefault(int(line_no[r]), ("empty (null) value" if np.isnan(x[r]) else f"non-finite value {x[r]!r}",
                                              label))
         return x
     s = pd.Series(vals).str.strip()
     x = pd.to_numeric(s, errors="coerce").to_numpy(dtype=np.float64)
     nf = ~np.isfinite(x)
-    for r in np.nonzero(nf)[0][:1000]:
+    for r in np.nonzero(nf)[0]:
         tok = s.iloc[r]
         if tok == "":
             msg = "empty field"
@@ -696,7 +685,7 @@ def _to_time_iso(vals, label, line_no, bad: dict) -> np.ndarray:
         vals_s = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000) * 1e-9
         idx = np.nonzero(rest)[0]
         out[idx[ok]] = vals_s[ok]
-        for r in idx[~ok][:1000]:
+        for r in idx[~ok]:
             bad.setdefault(int(line_no[r]), (f"not an ISO 8601 date-time: {s.iloc[r][:40]!r}", label))
     return out
 
@@ -758,7 +747,8 @@ def read_mapped(path, spec: TableSpec, *, text=None):
         src, line_no, labels, get = _read_parquet(path, spec)
     if spec.name:
         src = f"{spec.name} ({src})"
-    report = ReadReport(source=src, n_read=len(line_no) + sum(1 for ln in bad if ln not in set(line_no.tolist())))
+    parsed = set(line_no.tolist())
+    report = ReadReport(source=src, n_read=len(line_no) + sum(1 for ln in bad if ln not in parsed))
     n = len(line_no)
     u = spec.units
     vals: dict[str, np.ndarray] = {}
@@ -781,7 +771,7 @@ def read_mapped(path, spec: TableSpec, *, text=None):
         factor = UNITS[dim][unit]
         if dim.endswith("_var"):
             neg = x < 0
-            for r in np.nonzero(neg)[0][:1000]:
+            for r in np.nonzero(neg)[0]:
                 bad.setdefault(int(line_no[r]), (f"negative variance {x[r]!r}", lab))
             x = np.sqrt(np.abs(x) * factor)
         else:
@@ -797,7 +787,7 @@ def read_mapped(path, spec: TableSpec, *, text=None):
             outside = (x < lo) | (x > hi)
             if key in ("std", "vstd"):
                 outside |= x <= 0
-        for r in np.nonzero(outside)[0][:1000]:
+        for r in np.nonzero(outside)[0]:
             bad.setdefault(int(line_no[r]), (f"value {x[r]:.6g} (SI, converted from {u.get(f)!r}) outside the "
                                              f"plausible range [{lo:.6g}, {hi:.6g}] ({hint})", labels[f]))
     # bad rows: raise or drop
