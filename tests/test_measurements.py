@@ -86,10 +86,24 @@ CASES = {
 }
 
 
+def _consistent_speed(truth):
+    """Odometer reading of the state ``truth`` (the scale column of H is evaluated at
+    the predicted reading, which equals the measured one only at a consistent state)."""
+    nav, est, w_b, _, fopts = truth
+    C = rotation.quat_to_dcm(nav[6:10])
+    v_pt = C.T @ nav[3:6] + np.cross(w_b, fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3])
+    C_vb = rotation.euler_to_dcm([0.0, est[LAY.MA_ID], est[LAY.MA_ID + 1]]).T
+    return (C_vb @ v_pt)[0] / (1.0 + est[LAY.OS_ID])
+
+
 @pytest.mark.parametrize("name", list(CASES))
 def test_jacobian_matches_finite_differences(name):
     etype, data = CASES[name]
-    H, J, R = _fd_jacobian(etype, data, _truth())
+    truth = _truth()
+    data = data.copy()
+    if etype == ODO:
+        data[0] = _consistent_speed(truth)
+    H, J, R = _fd_jacobian(etype, data, truth)
     assert H.shape == J.shape and H.shape[0] >= 1
     scale = np.maximum(np.abs(J), 1.0)
     np.testing.assert_allclose(H / scale, J / scale, atol=2e-6, err_msg=name)
@@ -100,7 +114,7 @@ def test_jacobian_navigation_frame_form():
     """Thesis form: H = [0 I 0] (+ scale-factor and mounting columns); the attitude and
     lever-arm terms are neglected by construction, everything else matches."""
     truth = _truth(1)
-    data = _row(c0=13.7, c1=0.05, c2=0.3, c3=0.2)
+    data = _row(c0=_consistent_speed(truth), c1=0.05, c2=0.3, c3=0.2)
     data[ED_FORM] = FORM_NAV
     H, J, R = _fd_jacobian(ODO, data, truth)
     assert H.shape == (3, LAY.n)

@@ -59,6 +59,57 @@ def imu_standstill_mask(imu: ImuData, cfg: FilterConfig) -> np.ndarray:
     return mask
 
 
+def decimate_odometer(odometer: OdometerData, max_rate_hz: float) -> OdometerData:
+    """Average an odometer stream into consecutive blocks of ``ceil(rate / max_rate_hz)``
+    samples (speed and time stamp both averaged, so each block mean is stamped at its own
+    mean epoch).
+
+    Wheel-speed errors are correlated over tens of milliseconds (quantization, CAN
+    filtering, tyre deformation), so treating every sample of an 80 Hz stream as an
+    independent measurement makes the filter overconfident; block averages at about
+    10 Hz are closer to independent. A block's ``std`` is the mean of its samples' std
+    (no sqrt(k) reduction, for the same reason). Blocks never span a gap longer than
+    three median intervals.
+    """
+    if not max_rate_hz > 0:
+        raise ConfigError(f"odometer_max_rate must be > 0, got {max_rate_hz!r}")
+    t = np.asarray(odometer.t, float)
+    if len(t) < 2:
+        return odometer
+    dt = float(np.median(np.diff(t)))
+    k = int(np.ceil(1.0 / (max_rate_hz * dt) - 1e-9))
+    if k <= 1:
+        return odometer
+    # block ids: restart at gaps
+    gap = np.concatenate([[False], np.diff(t) > 3.0 * dt])
+    seg = np.cumsum(gap)
+    pos = np.arange(len(t)) - np.searchsorted(seg, seg)  # index inside the segment
+    blk = np.cumsum(np.concatenate([[0], (np.diff(seg) != 0) | (np.diff(pos // k) != 0)]))
+    cnt = np.bincount(blk).astype(float)
+    tb = np.bincount(blk, t) / cnt
+    vb = np.bincount(blk, odometer.speed) / cnt
+    sb = None if odometer.std is None else np.bincount(blk, odometer.std) / cnt
+    return OdometerData(tb, vb, sb, source=odometer.source + f" (block means of {k})",
+                        time_base=odometer.time_base, simulated=odometer.simulated)
+
+
+def _gyro_quiet(imu: ImuData, ts, max_rate: float, window_s: float = 1.0) -> np.ndarray:
+    """Bool per time in ``ts``: the mean gyro magnitude over the centred ``window_s``
+    is below ``max_rate`` [rad/s]."""
+    from .ins import increments
+
+    if len(ts) == 0:
+        return np.zeros(0, bool)
+    dth, _ = increments(imu)
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(dth[1:], axis=1))])
+    a = np.interp(np.asarray(ts) - 0.5 * window_s, imu.t, cum)
+    b = np.interp(np.asarray(ts) + 0.5 * window_s, imu.t, cum)
+    ta = np.clip(np.asarray(ts) - 0.5 * window_s, imu.t[0], imu.t[-1])
+    tb = np.clip(np.asarray(ts) + 0.5 * window_s, imu.t[0], imu.t[-1])
+    span = np.maximum(tb - ta, 1e-9)
+    return (b - a) / span < max_rate
+
+
 def _rows(n):
     return np.zeros((n, EVENT_DATA_COLS))
 
@@ -118,15 +169,24 @@ def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
     def standstill(ts):
         z = _rows(len(ts))
         z[:, 0] = cfg.zupt_sigma
-        za = _rows(len(ts))
+        t_list.append(ts)
+        type_list.append(np.full(len(ts), ZUPT))
+        data_list.append(z)
+        # no zero-rate update while turning on the spot (a skid-steered robot stands
+        # still with a yaw rate): the 1 s mean gyro magnitude must be small
+        quiet = _gyro_quiet(imu, ts, cfg.zaru_max_rate)
+        tz = ts[quiet]
+        za = _rows(len(tz))
         za[:, 0] = cfg.zaru_sigma
-        t_list.extend([ts, ts])
-        type_list.extend([np.full(len(ts), ZUPT), np.full(len(ts), ZARU)])
-        data_list.extend([z, za])
+        t_list.append(tz)
+        type_list.append(np.full(len(tz), ZARU))
+        data_list.append(za)
 
     imu_static = None
     if cfg.zupt and cfg.zupt_source in ("imu", "both"):
         imu_static = imu_standstill_mask(imu, cfg)
+    if odometer is not None and len(odometer) and cfg.odometer_max_rate:
+        odometer = decimate_odometer(odometer, cfg.odometer_max_rate)
     if odometer is not None and len(odometer):
         sig = odometer.std if odometer.std is not None else np.full(len(odometer), cfg.odometer_sigma)
         sig = np.maximum(sig, cfg.odometer_sigma_min)

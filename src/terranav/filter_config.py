@@ -110,6 +110,7 @@ class FilterConfig:
     odometer_sigma: float = 0.1            #: odometer speed sigma when the stream has none [m/s]
     odometer_sigma_min: float = 0.0        #: floor on the odometer sigma [m/s]
     odometer_time_offset: float = 0.0      #: odometer stamp minus true time (its lag) [s]
+    odometer_max_rate: float | None = None  #: average the odometer into blocks of at most this rate [Hz]
     nhc_sigma_lateral: float = 0.5         #: lateral vehicle velocity sigma [m/s] (<= 0: not used)
     nhc_sigma_vertical: float = 0.2        #: vertical vehicle velocity sigma [m/s] (<= 0: not used)
     nhc_rate: float = 10.0                 #: NHC pseudo-measurement rate when no odometer [Hz]
@@ -131,6 +132,7 @@ class FilterConfig:
     zupt_imu_min_duration_s: float = 1.0   #: shortest IMU-detected standstill [s]
     zupt_imu_accel_std: float = 0.05       #: per-axis rms std of a static specific force [m/s^2]
     zupt_imu_gyro_std: float = 0.005       #: per-axis rms std of a static angular rate [rad/s]
+    zaru_max_rate: float = 0.02            #: no ZARU where the 1 s mean |gyro| exceeds this [rad/s] (turning in place)
 
     def layout(self) -> StateLayout:
         return StateLayout(scale_factors=self.scale_factors, time_offset=self.estimate_time_offset,

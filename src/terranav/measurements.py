@@ -120,7 +120,9 @@ def _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R):
     ``v_v = [(1 + s) v_odo, 0, 0]`` with the odometer scale-factor error ``s`` (state
     ``OS``, ``v_true = (1 + s) v_meas``); lateral and vertical components are the
     non-holonomic constraints. ``C_vb`` comes from the mounting pitch and yaw (state
-    ``MA`` or configured).
+    ``MA`` or configured). The scale-factor column of H is evaluated at the predicted
+    reading ``v_v,x / (1 + s)`` (equal to the measured speed at the truth, but free of its
+    noise, which would otherwise bias the estimate).
 
     Body form (``data[ED_FORM] == FORM_BODY``): one scalar row per used vehicle axis,
     with the attitude, gyro-bias (lever arm), mounting and scale-factor terms in H [1]_.
@@ -168,6 +170,11 @@ def _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R):
     scale = 1.0
     if OS >= 0:
         scale = 1.0 + est[OS]
+    # the odometer reading the INS predicts, v_v,x / (1 + s): the scale-factor column of H
+    # is evaluated there, not at the noisy measured speed -- with the measured speed in H
+    # the noise enters the gain and the correction alike and biases the scale estimate
+    # towards smaller values by about P_s sigma_v^2 / S per update (errors in variables)
+    v_pred = v_v[0] / scale
     # which vehicle axes are constrained, with what value and sigma
     sig = np.zeros(3)
     aid = np.zeros(3)
@@ -208,7 +215,7 @@ def _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R):
                 for k in range(3):
                     R[i, j] += Cnv[i, k] * sig[k] * sig[k] * Cnv[j, k]
             if OS >= 0 and used[0]:
-                H[i, OS] = Cnv[i, 0] * data[ED_SPEED]
+                H[i, OS] = Cnv[i, 0] * v_pred
             if MA >= 0:
                 H[i, MA] = m_th[i]
                 H[i, MA + 1] = m_ps[i]
@@ -239,7 +246,7 @@ def _vehicle_velocity_s(etype, data, nav, est, lay, C, w_b, fopts, y, H, R):
             H[m, MA] = -dv_th[i]
             H[m, MA + 1] = -dv_ps[i]
         if i == 0 and OS >= 0:
-            H[m, OS] = data[ED_SPEED]
+            H[m, OS] = v_pred
         m += 1
     return m
 
