@@ -287,9 +287,31 @@ def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, es
 
 
 @njit(cache=True)
+def _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T, pending_Tq,
+                 pending_cnt, t_now):
+    """Store the loop's working variables into the state arrays."""
+    sv[SV_NAV:SV_NAV + 10] = nav
+    sv[SV_EST:SV_EST + n] = est
+    sv[SV_EST + n:SV_EST + 2 * n] = x
+    sv[SV_MEM:SV_MEM + 6] = mem
+    sv[SV_GP:SV_GP + 3] = g_p
+    sv[SV_AP:SV_AP + 3] = a_p
+    sv[SV_WB:SV_WB + 3] = w_b
+    sv[SV_FB:SV_FB + 3] = f_b
+    sv[SV_AN:SV_AN + 3] = a_n
+    sm[SM_P] = P
+    sm[SM_PHI] = Phi
+    sm[SM_FSUM] = Fsum
+    sv[SV_PENDT] = pending_T
+    sv[SV_PENDTQ] = pending_Tq
+    sv[SV_TNOW] = t_now
+    si[SI_PENDCNT] = pending_cnt
+
+
+@njit(cache=True)
 def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, rows, cols, ins_opts,
                iopts, fopts, ropts, ev_t, ev_type, ev_data, out_nav, out_std, out_flag, upd, hl,
-               sm_Pm, sm_Pp, sm_dx, sm_Phi):
+               sm_Pm, sm_Pp, sm_dx, sm_Phi, snap_every, snap_sv, snap_sm, snap_si, snap_k):
     """Run the integration filter over IMU samples ``[k0, k1)``, resuming from a state.
 
     Parameters
@@ -304,10 +326,14 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     out_nav, out_std, out_flag : outputs of sample k at row ``k - k0``.
     upd : (E, U_EST + 2n) update log rows; hl : (H, HL_COLS) health-log rows.
     sm_* : smoother storage per update (length 0 when not smoothing).
+    snap_every, snap_* : when ``snap_every > 0``, a copy of the state is written to
+        ``snap_sv/sm/si[j]`` after every sample whose global index g has
+        ``(g + 1) % snap_every == 0`` (at most ``len(snap_k)`` of them); ``snap_k[j]``
+        holds (g, events consumed, update rows written) at that point.
 
     Returns
     -------
-    (n_upd, n_health, n_events_consumed)
+    (n_upd, n_health, n_events_consumed, n_snapshots)
     """
     n = lay[L_N]
     E = ev_t.shape[0]
@@ -370,6 +396,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     si[SI_HL_COUNT] = 0
     ei = 0
     n_upd = 0
+    n_snap = 0
     quat_to_dcm_s(nav[6:10], C)
 
     for k in range(k0, k1):
@@ -625,23 +652,19 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
             out_std[ko, j] = np.sqrt(max(P[j, j], 0.0))
         out_flag[ko] = flag
         si[SI_K] = kg + 1
-    sv[SV_NAV:SV_NAV + 10] = nav
-    sv[SV_EST:SV_EST + n] = est
-    sv[SV_EST + n:SV_EST + 2 * n] = x
-    sv[SV_MEM:SV_MEM + 6] = mem
-    sv[SV_GP:SV_GP + 3] = g_p
-    sv[SV_AP:SV_AP + 3] = a_p
-    sv[SV_WB:SV_WB + 3] = w_b
-    sv[SV_FB:SV_FB + 3] = f_b
-    sv[SV_AN:SV_AN + 3] = a_n
-    sm[SM_P] = P
-    sm[SM_PHI] = Phi
-    sm[SM_FSUM] = Fsum
-    sv[SV_PENDT] = pending_T
-    sv[SV_PENDTQ] = pending_Tq
-    sv[SV_TNOW] = t_now
-    si[SI_PENDCNT] = pending_cnt
-    return n_upd, si[SI_HL_COUNT], ei
+        if snap_every > 0 and (kg + 1) % snap_every == 0 and n_snap < snap_k.shape[0]:
+            _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T,
+                         pending_Tq, pending_cnt, t_now)
+            snap_sv[n_snap] = sv
+            snap_sm[n_snap] = sm
+            snap_si[n_snap] = si
+            snap_k[n_snap, 0] = kg
+            snap_k[n_snap, 1] = ei
+            snap_k[n_snap, 2] = n_upd
+            n_snap += 1
+    _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T, pending_Tq,
+                 pending_cnt, t_now)
+    return n_upd, si[SI_HL_COUNT], ei, n_snap
 
 
 class FilterState:

@@ -150,6 +150,9 @@ def _rates(imu: ImuData, dth: np.ndarray, dv: np.ndarray, health: HealthConfig):
     return dth / dt, dv / dt
 
 
+_NO_SNAPS = (0, np.zeros((0, 1)), np.zeros((0, 1, 1, 1)), np.zeros((0, 1), np.int64), np.zeros((0, 3), np.int64))
+
+
 @dataclass
 class KernelOutputs:
     """Preallocated output arrays of one :func:`run_filter` call."""
@@ -225,11 +228,16 @@ class KernelInputs:
                              np.empty((E, upd_cols(n))), np.empty((H, HL_COLS)), np.empty((Ks, n, n)),
                              np.empty((Ks, n, n)), np.empty((Ks, n)), np.empty((Ks, n, n)))
 
-    def run(self, t, dth, dv, iflag, k0, k1, state: FilterState, ev_t, ev_type, ev_data, out: KernelOutputs):
+    def run(self, t, dth, dv, iflag, k0, k1, state: FilterState, ev_t, ev_type, ev_data, out: KernelOutputs,
+            snaps=None):
+        """One :func:`run_filter` call; ``snaps`` = (every, sv, sm, si, k) snapshot
+        buffers (streaming). Returns (n_upd, n_health, n_events, n_snapshots)."""
+        if snaps is None:
+            snaps = _NO_SNAPS
         return run_filter(t, dth, dv, iflag, k0, k1, state.sv, state.sm, state.si, self.P0, self.q, self.inv_tau,
                           self.lay_arr, self.rows, self.cols, self.ins_opts, self.iopts, self.fopts, self.ropts,
                           ev_t, ev_type, ev_data, out.nav, out.std, out.flags, out.upd, out.hl,
-                          out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi)
+                          out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi, *snaps)
 
     def solution(self, t, out: KernelOutputs, n_upd: int, n_hl: int, state: FilterState, time_base: str,
                  smooth_fn=None, extra_info: dict | None = None, health_log: HealthLog | None = None) -> Solution:
@@ -299,7 +307,7 @@ class Navigator:
         N = len(imu.t)
         E = len(ev_t)
         out = kin.outputs(N, E, max(4096, E + 64))
-        n_upd, n_hl, _ = kin.run(imu.t, dth, dv, iflag, 0, N, state, ev_t, ev_type, ev_data, out)
+        n_upd, n_hl, _, _ = kin.run(imu.t, dth, dv, iflag, 0, N, state, ev_t, ev_type, ev_data, out)
         return kin.solution(imu.t, out, n_upd, n_hl, state, imu.time_base, self._smooth,
                             extra_info={"imu_samples": N, "events": E})
 

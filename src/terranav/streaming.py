@@ -1,0 +1,872 @@
+"""Streaming (real-time) navigation: IMU, GNSS and odometer samples pushed one at a
+time (or in blocks) as they arrive, the solution returned at IMU rate (issue 7).
+
+:class:`StreamNavigator` drives the same compiled loop as the batch
+:meth:`terranav.navigator.Navigator.run` (:func:`terranav.filter_kernel.run_filter`),
+on the samples received since the last call, so that on the same data, delivered in
+time order, both give the same numbers. What the streaming front end adds:
+
+* **Late and out-of-order measurements.** A measurement stamped at or before the
+  newest processed IMU sample is applied at its own epoch: the filter rolls back to
+  the newest stored state before it (states are stored every
+  ``HealthConfig.snapshot_every`` samples, kept for ``latency_s``), inserts it, and
+  re-processes the buffered IMU samples. Older measurements are rejected and counted.
+* **IMU timing faults.** Duplicate stamps and backward or far-forward stamps are
+  rejected; a step that persists for ``clock_confirm`` samples is a clock jump: the
+  IMU clock is re-based (an offset applied to it and to the aiding stamps) and the
+  event logged. Gaps up to ``max_gap_s`` are propagated with the held increments; the
+  kernel inflates the covariance and flags those longer than ``gap_degraded_s``.
+* **Bad values.** NaN/inf, out-of-range positions, non-positive sigmas, duplicates, a
+  GNSS receiver repeating its last fix while the vehicle moves, saturated or frozen
+  IMU output: detected, rejected (or flagged), counted in :attr:`rejections` and in
+  the health log. The filter's own supervision (gating, positive definiteness,
+  re-initialization from GNSS) runs inside the kernel.
+
+Time stamps of the aiding streams are on the IMU's time base (as for the batch run).
+
+Examples
+--------
+>>> sn = StreamNavigator(cfg, nav0, imu_kind="increment")            # doctest: +SKIP
+>>> for m in source:                                                  # doctest: +SKIP
+...     out = sn.push(m)      # ImuSample / GnssFix / OdometerSample   # doctest: +SKIP
+>>> sol = sn.solution()       # the whole run as a batch Solution     # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import rotation
+from .events import build_events
+from .exceptions import ConfigError, InputError
+from .filter_config import FilterConfig
+from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, U_K, FilterState)
+from .health import HealthConfig, HealthLog
+from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
+from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
+from .types import GnssData, ImuData, OdometerData
+
+__all__ = ["StreamNavigator", "ImuSample", "GnssFix", "OdometerSample", "AidingEvent", "NavOutput"]
+
+_INF = float("inf")
+
+
+# ---- pushed measurement types --------------------------------------------------------------
+@dataclass
+class ImuSample:
+    """One IMU sample: rates [rad/s, m/s^2] or increments [rad, m/s] over (t_prev, t_s]
+    depending on the navigator's ``imu_kind``."""
+
+    t_s: float
+    gyro: tuple | np.ndarray
+    accel: tuple | np.ndarray
+
+
+@dataclass
+class GnssFix:
+    """One GNSS fix of the antenna: ``lla`` [rad, rad, m]; optional ``std_ned`` [m],
+    ``vel_n`` [m/s] and ``vel_std`` [m/s]."""
+
+    t_s: float
+    lla: tuple | np.ndarray
+    std_ned: tuple | np.ndarray | None = None
+    vel_n: tuple | np.ndarray | None = None
+    vel_std: tuple | np.ndarray | None = None
+
+
+@dataclass
+class OdometerSample:
+    """Forward vehicle speed [m/s] with optional 1-sigma ``std`` [m/s]."""
+
+    t_s: float
+    speed: float
+    std: float | None = None
+
+
+@dataclass
+class AidingEvent:
+    """A raw event-table row (``measurements`` type code and data columns)."""
+
+    t_s: float
+    kind: int
+    data: tuple | np.ndarray
+
+
+@dataclass
+class NavOutput:
+    """The solution at one IMU epoch.
+
+    ``nav``: (10,) lat, lon [rad], h [m], v_n [m/s], q_bn; ``std``: (9,) 1-sigma of
+    the NED position [m], velocity [m/s] and attitude error [rad]; ``flags``: health
+    bits (``filter_kernel.FL_*``); ``sample``: index of the IMU sample in the stream;
+    ``initializing``: True for the first sample (the filter starts at the second).
+    """
+
+    t_s: float
+    nav: np.ndarray
+    std: np.ndarray
+    flags: int
+    sample: int
+    initializing: bool = False
+
+    @property
+    def lla(self) -> np.ndarray:
+        return self.nav[0:3]
+
+    @property
+    def v_n(self) -> np.ndarray:
+        return self.nav[3:6]
+
+    @property
+    def rpy(self) -> np.ndarray:
+        return rotation.quat_to_euler(self.nav[6:10])
+
+    @property
+    def degraded(self) -> bool:
+        return bool(self.flags & FL_DEGRADED)
+
+
+class _Growable:
+    """An array that grows by doubling along axis 0 (history storage)."""
+
+    def __init__(self, tail: tuple, dtype=float, cap: int = 1024):
+        self.a = np.empty((cap,) + tail, dtype)
+        self.n = 0
+
+    def reserve(self, n: int) -> None:
+        if n > len(self.a):
+            b = np.empty((max(n, 2 * len(self.a)),) + self.a.shape[1:], self.a.dtype)
+            b[:self.n] = self.a[:self.n]
+            self.a = b
+
+    def put(self, i0: int, rows: np.ndarray) -> None:
+        """Write ``rows`` at ``i0`` (overwriting rows from there) and truncate after them."""
+        i1 = i0 + len(rows)
+        self.reserve(i1)
+        self.a[i0:i1] = rows
+        self.n = i1
+
+    def view(self) -> np.ndarray:
+        return self.a[:self.n]
+
+
+class StreamNavigator:
+    """Real-time GNSS/INS(/odometry) navigation on pushed samples.
+
+    Parameters
+    ----------
+    config : FilterConfig
+        As for :class:`~terranav.navigator.Navigator`. Not supported while streaming
+        (ConfigError): IMU-detected standstill (``zupt`` with ``zupt_source`` "imu" or
+        "both": the detector uses a centred window) and odometer block averaging
+        (``odometer_max_rate``).
+    nav0 : (10,) initial navigation state at the first IMU sample.
+    imu_kind : "rate" or "increment" (as :class:`~terranav.types.ImuData.kind`).
+    health : HealthConfig, optional.
+    est0 : optional initial estimates of the non-navigation states.
+    keep_history : keep every output, update and smoother record so that
+        :meth:`solution` can return the whole run (memory grows with the run);
+        False keeps only the latency window (constant memory).
+    nhc_pseudo : generate non-holonomic pseudo-measurements at ``config.nhc_rate``
+        (the batch run does so when ``use_nhc`` is set and no odometer is given).
+    """
+
+    def __init__(self, config: FilterConfig | None, nav0, imu_kind: str = "rate",
+                 health: HealthConfig | None = None, est0=None, keep_history: bool = True,
+                 nhc_pseudo: bool = False):
+        cfg = config or FilterConfig()
+        self.config = cfg
+        self.health = (health or HealthConfig()).validate()
+        if imu_kind not in ("rate", "increment"):
+            raise InputError(f"imu_kind must be 'rate' or 'increment', got {imu_kind!r}", field="imu_kind")
+        if cfg.zupt and cfg.zupt_source != "odometer":
+            raise ConfigError("streaming supports zupt_source = 'odometer' only (the IMU standstill detector "
+                              "uses a centred window)")
+        if cfg.odometer_max_rate:
+            raise ConfigError("streaming does not support odometer_max_rate (block averaging)")
+        self.imu_kind = imu_kind
+        self.keep_history = bool(keep_history)
+        self.nhc_pseudo = bool(nhc_pseudo and cfg.use_nhc)
+        self.kin = KernelInputs.build(cfg, self.health, nav0, est0)
+        self.state: FilterState = self.kin.initial_state()
+        self.n = self.kin.lay.n
+        self._templates = _event_templates(cfg)
+        self.rejections: Counter = Counter()   #: rejected / flagged inputs by kind
+        self.accepted: Counter = Counter()     #: inputs taken, by kind
+        self.health_log = HealthLog()
+        self.rollbacks = 0
+        self.reprocessed_samples = 0
+        self._seq = 0
+        # IMU time handling
+        self._clock_offset = 0.0
+        self._t_last = None            # internal (re-based) time of the newest accepted IMU sample
+        self._raw_last = None          # its raw gyro/accel (duplicates, rate-kind increments)
+        self._dt_nominal = None
+        self._suspects: list = []
+        self._stuck_run = 0
+        self._first = None             # (t, dth, dv, flag) of the first sample until the second arrives
+        # event queues: pending (not yet processed) and processed inside the window
+        self._pending: list = []       # sorted keys (t, type, seq, data)
+        self._window: list = []        # processed events (same keys), t > oldest snapshot time
+        self._nhc_next = 1
+        self._t0 = None
+        self._gnss_prev = None
+        self._gnss_same = 0
+        self._gnss_times: deque = deque(maxlen=64)
+        # ring buffer of IMU rows for re-processing
+        self._cap = 0
+        self._ring_t = self._ring_dth = self._ring_dv = self._ring_fl = None
+        self._snaps: deque = deque()   # (g_after, t_after, FilterState)
+        # reusable 1-row kernel buffers
+        self._out1 = self.kin.outputs(1, 16, 64)
+        self._snap1 = None  # set when the state size is known (below)
+        self._no_ev = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, EVENT_DATA_COLS)))
+        self._last_out: NavOutput | None = None
+        self._flag_cache: dict = {}
+        self._out_cache: dict = {}
+        st = self.state
+        self._snap1 = (int(self.health.snapshot_every), np.empty((1, len(st.sv))), np.empty((1,) + st.sm.shape),
+                       np.empty((1, len(st.si)), np.int64), np.empty((1, 3), np.int64))
+        # history
+        self._h_t = _Growable(())
+        self._h_nav = _Growable((10,))
+        self._h_std = _Growable((9,))
+        self._h_flag = _Growable((), np.int64)
+        self._h_upd: list = []         # (update rows, smoother rows or None); column U_K = sample index
+        self._h_hl: list = []          # kernel health rows
+        self._upd_counts_final: Counter = Counter()
+
+    # ------------------------------------------------------------------ public API
+    def push(self, m) -> NavOutput | None:
+        """Push one measurement (:class:`ImuSample`, :class:`GnssFix`,
+        :class:`OdometerSample` or :class:`AidingEvent`); returns the current solution
+        (None before the first IMU sample)."""
+        if isinstance(m, ImuSample):
+            return self.push_imu(m.t_s, m.gyro, m.accel)
+        if isinstance(m, GnssFix):
+            return self.push_gnss(m.t_s, m.lla, m.std_ned, m.vel_n, m.vel_std)
+        if isinstance(m, OdometerSample):
+            return self.push_odometer(m.t_s, m.speed, m.std)
+        if isinstance(m, AidingEvent):
+            return self.push_event(m.t_s, m.kind, m.data)
+        raise InputError(f"cannot push a {type(m).__name__}: expected ImuSample, GnssFix, OdometerSample "
+                         "or AidingEvent", field="measurement")
+
+    @property
+    def current(self) -> NavOutput | None:
+        """The solution at the newest IMU sample."""
+        return self._last_out
+
+    def push_imu(self, t_s, gyro, accel) -> NavOutput | None:
+        """Push one IMU sample (rates or increments per ``imu_kind``)."""
+        try:
+            t_s = float(t_s)
+            g0, g1, g2 = float(gyro[0]), float(gyro[1]), float(gyro[2])
+            a0, a1, a2 = float(accel[0]), float(accel[1]), float(accel[2])
+        except (TypeError, ValueError, IndexError):
+            self._reject("imu_malformed", t_s if isinstance(t_s, float) else math.nan)
+            return self._last_out
+        vals = (g0, g1, g2, a0, a1, a2)
+        if not (math.isfinite(t_s) and all(math.isfinite(v) for v in vals)):
+            self._reject("imu_nonfinite", t_s)
+            return self._last_out
+        self._imu_timing(t_s, vals)
+        return self._last_out
+
+    def push_imu_block(self, t_s, gyro, accel) -> NavOutput | None:
+        """Push many IMU samples; clean, in-order blocks go through the kernel in one
+        call (same result as pushing them one by one). Returns the solution at the last."""
+        t_s = np.asarray(t_s, float)
+        gyro = np.asarray(gyro, float).reshape(-1, 3)
+        accel = np.asarray(accel, float).reshape(-1, 3)
+        if not (len(t_s) == len(gyro) == len(accel)):
+            raise InputError("t, gyro and accel lengths differ", field="imu block")
+        if len(t_s) == 0:
+            return self._last_out
+        clean = (self._t_last is not None and not self._suspects and self._first is None
+                 and math.isfinite(float(gyro.sum()) + float(accel.sum())))
+        if clean:
+            tt = t_s + self._clock_offset if self._clock_offset else t_s
+            d0 = float(tt[0]) - self._t_last
+            d = tt[1:] - tt[:-1]
+            clean = bool(0.0 < d0 <= self.health.max_gap_s and (len(d) == 0 or (d.min() > 0
+                                                                              and d.max() <= self.health.max_gap_s)))
+        if not clean:
+            for i in range(len(t_s)):
+                self.push_imu(t_s[i], gyro[i], accel[i])
+            return self._last_out
+        self._process_block(tt, gyro, accel)
+        return self._last_out
+
+    def push_gnss(self, t_s, lla, std_ned=None, vel_n=None, vel_std=None) -> NavOutput | None:
+        """Push one GNSS fix (position and optional velocity)."""
+        cfg = self.config
+        try:
+            t_s = float(t_s)
+            lla = np.asarray(lla, float).reshape(3)
+            std = np.asarray(cfg.gnss_sigma_ned if std_ned is None else std_ned, float).reshape(3)
+            vel = None if vel_n is None else np.asarray(vel_n, float).reshape(3)
+            vstd = (None if vel is None else
+                    np.asarray(np.full(3, cfg.gnss_vel_sigma) if vel_std is None else vel_std, float).reshape(3))
+        except (TypeError, ValueError):
+            self._reject("gnss_malformed", math.nan)
+            return self._last_out
+        if not (math.isfinite(t_s) and np.isfinite(lla).all() and np.isfinite(std).all()
+                and (vel is None or (np.isfinite(vel).all() and np.isfinite(vstd).all()))):
+            self._reject("gnss_nonfinite", t_s)
+            return self._last_out
+        if (abs(lla[0]) > np.pi / 2 or abs(lla[1]) > 2 * np.pi or not (-1000.0 < lla[2] < 100_000.0)
+                or not (std > 0).all() or (vstd is not None and not (vstd > 0).all())):
+            self._reject("gnss_out_of_range", t_s)
+            return self._last_out
+        if t_s in self._gnss_times:
+            self._reject("gnss_duplicate", t_s)
+            return self._last_out
+        # a receiver repeating its last fix while the INS moves: stuck
+        if self._gnss_prev is not None and np.array_equal(lla, self._gnss_prev):
+            self._gnss_same += 1
+        else:
+            self._gnss_same = 0
+        self._gnss_prev = lla
+        if self._gnss_same >= self.health.gnss_stuck_fixes - 1 and self._last_out is not None:
+            speed = float(np.linalg.norm(self._last_out.nav[3:6]))
+            if speed > self.health.stuck_speed_mps:
+                self._reject("gnss_stuck", t_s)
+                return self._last_out
+        self._gnss_times.append(t_s)
+        te = t_s - cfg.time_offset + self._clock_offset
+        rows = []
+        d = self._templates[GNSS_POS].copy()
+        d[0:3] = lla
+        d[3:6] = std
+        rows.append((GNSS_POS, d))
+        if cfg.use_gnss_velocity and vel is not None:
+            dvv = self._templates[GNSS_VEL].copy()
+            dvv[0:3] = vel
+            dvv[3:6] = vstd
+            rows.append((GNSS_VEL, dvv))
+        self._add_events(te, rows, "gnss")
+        return self._last_out
+
+    def push_odometer(self, t_s, speed, std=None) -> NavOutput | None:
+        """Push one odometer speed [m/s]."""
+        cfg = self.config
+        try:
+            t_s = float(t_s)
+            speed = float(speed)
+            sig = float(cfg.odometer_sigma if std is None else std)
+        except (TypeError, ValueError):
+            self._reject("odometer_malformed", math.nan)
+            return self._last_out
+        if not (math.isfinite(t_s) and math.isfinite(speed) and math.isfinite(sig)):
+            self._reject("odometer_nonfinite", t_s)
+            return self._last_out
+        if abs(speed) > 150.0 or not sig > 0:
+            self._reject("odometer_out_of_range", t_s)
+            return self._last_out
+        sig = max(sig, cfg.odometer_sigma_min)
+        te = t_s - cfg.odometer_time_offset + self._clock_offset
+        if cfg.zupt and abs(speed) < cfg.standstill_speed:
+            rows = [(ZUPT, self._templates[ZUPT].copy()), (ZARU, self._templates[ZARU].copy())]
+        else:
+            d = self._templates[ODO].copy()
+            d[0] = speed
+            d[1] = sig
+            rows = [(ODO, d)]
+        self._add_events(te, rows, "odometer")
+        return self._last_out
+
+    def push_event(self, t_s, kind, data) -> NavOutput | None:
+        """Push a raw event row (type code of :mod:`terranav.measurements`)."""
+        d = np.zeros(EVENT_DATA_COLS)
+        try:
+            dd = np.asarray(data, float).ravel()
+            d[:len(dd)] = dd
+            t_s = float(t_s)
+            kind = int(kind)
+        except (TypeError, ValueError):
+            self._reject("event_malformed", math.nan)
+            return self._last_out
+        if not (math.isfinite(t_s) and np.isfinite(d).all()) or kind not in (GNSS_POS, GNSS_VEL, ODO, NHC,
+                                                                              ZUPT, ZARU):
+            self._reject("event_invalid", t_s)
+            return self._last_out
+        self._add_events(t_s + self._clock_offset, [(kind, d)], "event")
+        return self._last_out
+
+    def flush(self) -> NavOutput | None:
+        """Nothing is held back except measurements later than the newest IMU sample
+        (they wait for it); returns the current solution. Provided for symmetry."""
+        return self._last_out
+
+    # ------------------------------------------------------------------ results
+    def solution(self) -> Solution:
+        """The whole run so far as a batch :class:`Solution` (needs ``keep_history``;
+        smoothed when ``config.smoother``)."""
+        if not self.keep_history:
+            raise ConfigError("solution() needs keep_history=True")
+        N = self._h_t.n
+        if N == 0:
+            raise InputError("no IMU sample has been processed yet", field="imu")
+        n = self.n
+        from .filter_kernel import upd_cols
+        upd = np.concatenate([u for u, _ in self._h_upd]) if self._h_upd else np.zeros((0, upd_cols(n)))
+        if self.config.smoother and self._h_upd:
+            Pm, Pp, dx, Ph = (np.concatenate([sm[i] for _, sm in self._h_upd]) for i in range(4))
+        else:
+            Pm = Pp = Ph = np.zeros((0, n, n))
+            dx = np.zeros((0, n))
+        out = KernelOutputs(self._h_nav.view().copy(), self._h_std.view().copy(), self._h_flag.view().copy(),
+                            upd, np.zeros((0, HL_COLS)), Pm, Pp, dx, Ph)
+        hlog = HealthLog()
+        for e in self.health_log.events:
+            hlog.add(e["t_s"], e["kind"], e["value"], e["sample"], e["measurement"])
+        if self._h_hl:
+            hlog.add_kernel_rows(np.concatenate(self._h_hl))
+        hlog.events.sort(key=lambda e: e["t_s"])
+        sol = self.kin.solution(self._h_t.view().copy(), out, len(upd), 0, self.state, "", Navigator._smooth,
+                                extra_info=self._info(), health_log=hlog)
+        return sol
+
+    def report(self) -> dict:
+        """Counts of everything taken, rejected and done (for reports and logs)."""
+        return self._info()
+
+    def _info(self) -> dict:
+        return {"imu_samples": int(self.state.si[SI_K]) + (1 if self._first is not None else 0),
+                "accepted_inputs": dict(self.accepted), "rejected_inputs": dict(sorted(self.rejections.items())),
+                "rollbacks": self.rollbacks, "reprocessed_samples": self.reprocessed_samples,
+                "kernel_counters": self.state.counters(), "clock_offset_s": self._clock_offset,
+                "pending_events": len(self._pending)}
+
+    # ------------------------------------------------------------------ IMU timing
+    def _reject(self, kind: str, t_s: float, value: float = 0.0) -> None:
+        self.rejections[kind] += 1
+        self.health_log.add(t_s, kind, value, self.state.samples)
+
+    def _imu_timing(self, t_raw: float, vals: tuple) -> None:
+        t = t_raw + self._clock_offset
+        if self._t_last is None:
+            self._accept_imu(t, vals)
+            return
+        dt = t - self._t_last
+        hc = self.health
+        if dt == 0.0:
+            self._reject("imu_duplicate" if vals == self._raw_last else "imu_duplicate_time", t_raw)
+            return
+        if 0.0 < dt <= hc.max_gap_s:
+            if self._suspects:
+                self.rejections["imu_time_glitch"] += len(self._suspects)
+                self.health_log.add(self._suspects[0][0], "imu_time_glitch", len(self._suspects),
+                                    self.state.samples)
+                self._suspects = []
+            self._accept_imu(t, vals)
+            return
+        # a step backwards or too far forwards: a glitch, or a clock jump if it persists
+        if self._suspects:
+            dts = t_raw - self._suspects[-1][0]
+            if 0.0 < dts <= hc.max_gap_s:
+                self._suspects.append((t_raw, vals))
+            else:
+                self.rejections["imu_time_glitch"] += len(self._suspects)
+                self.health_log.add(self._suspects[0][0], "imu_time_glitch", len(self._suspects),
+                                    self.state.samples)
+                self._suspects = [(t_raw, vals)]
+        else:
+            self._suspects = [(t_raw, vals)]
+        if len(self._suspects) >= hc.clock_confirm:
+            step = self._dt_nominal or 0.01
+            jump = (self._suspects[0][0] + self._clock_offset) - (self._t_last + step)
+            self._clock_offset -= jump
+            self.rejections["imu_clock_jump"] += 1
+            self.health_log.add(self._t_last, "imu_clock_jump", jump, self.state.samples)
+            sus = self._suspects
+            self._suspects = []
+            for tr, v in sus:
+                self._accept_imu(tr + self._clock_offset, v)
+
+    def _accept_imu(self, t: float, vals: tuple) -> None:
+        """An IMU sample with a valid, increasing (internal) time stamp."""
+        g = vals[0:3]
+        a = vals[3:6]
+        flag = 0
+        hc = self.health
+        if self._raw_last is not None and vals == self._raw_last:
+            self._stuck_run += 1
+        else:
+            self._stuck_run = 1
+        if self._stuck_run >= hc.stuck_samples:
+            flag |= IF_STUCK
+        prev = self._raw_last
+        t_prev = self._t_last
+        self._raw_last = vals
+        self._t_last = t
+        if t_prev is not None:
+            dt = t - t_prev
+            if dt <= hc.gap_degraded_s:
+                self._dt_nominal = dt
+        if t_prev is not None and self._saturated(g, a, t - t_prev):
+            flag |= IF_SATURATED
+        self.accepted["imu"] += 1
+        if t_prev is None:
+            self._t0 = t
+            self._first = (t, np.array(g, float), np.array(a, float), flag)
+            st = self.state
+            self._last_out = NavOutput(t, st.nav.copy(), np.sqrt(np.maximum(np.diag(st.P)[:9], 0.0)), 0, 0, True)
+            return
+        if self.imu_kind == "rate":
+            dt = t - t_prev
+            dth = np.array([0.5 * (g[i] + prev[i]) * dt for i in range(3)])
+            dv = np.array([0.5 * (a[i] + prev[i + 3]) * dt for i in range(3)])
+        else:
+            dth = np.array(g, float)
+            dv = np.array(a, float)
+        if self._first is not None:
+            # the filter starts now: row 0 is the first sample (its increment = the
+            # first interval's for rates, as ins.increments does)
+            t0, g0, a0, f0 = self._first
+            self._first = None
+            d0g, d0a = (dth, dv) if self.imu_kind == "rate" else (g0, a0)
+            if self._saturated(g0, a0, t - t0):
+                f0 |= IF_SATURATED
+            self.state.prime(t0, t, d0g, d0a, self.kin.lay_arr)
+            self._init_ring(t - t0)
+            self._snaps.append((-1, -_INF, self.state.copy()))
+            self._run_rows(np.array([t0, t]), np.vstack([d0g, dth]), np.vstack([d0a, dv]),
+                           np.array([f0, flag], np.int64), store=True)
+            return
+        self._run_rows(np.array([t]), dth.reshape(1, 3), dv.reshape(1, 3), np.array([flag], np.int64), store=True)
+
+    def _saturated(self, g, a, dt: float) -> bool:
+        """A component at the sensor range (rates; increments divided by ``dt``)."""
+        hc = self.health
+        s = 1.0 if self.imu_kind == "rate" else 1.0 / dt
+        if hc.gyro_range_rps is not None and max(abs(v) for v in g) * s >= 0.999 * hc.gyro_range_rps:
+            return True
+        return hc.accel_range_mps2 is not None and max(abs(v) for v in a) * s >= 0.999 * hc.accel_range_mps2
+
+    def _process_block(self, tt, gyro, accel) -> None:
+        """Clean in-order block: increments, flags, then one kernel call."""
+        hc = self.health
+        N = len(tt)
+        prev = self._raw_last
+        pg = np.array(prev[0:3])
+        pa = np.array(prev[3:6])
+        if self.imu_kind == "rate":
+            dt = np.diff(tt, prepend=self._t_last)[:, None]
+            gp = np.vstack((pg, gyro[:-1]))
+            ap = np.vstack((pa, accel[:-1]))
+            dth = 0.5 * (gyro + gp) * dt
+            dv = 0.5 * (accel + ap) * dt
+        else:
+            dt = None
+            dth = np.ascontiguousarray(gyro)
+            dv = np.ascontiguousarray(accel)
+            gp = ap = None
+        flags = self._flag_cache.get(N)
+        if flags is None:
+            flags = self._flag_cache.setdefault(N, np.zeros(N, np.int64))
+        flags[:] = 0
+        if hc.gyro_range_rps is not None or hc.accel_range_mps2 is not None:
+            if dt is None:
+                dt = np.diff(tt, prepend=self._t_last)[:, None]
+            rg, ra = (gyro, accel) if self.imu_kind == "rate" else (gyro / dt, accel / dt)
+            if hc.gyro_range_rps is not None:
+                flags[(np.abs(rg) >= 0.999 * hc.gyro_range_rps).any(axis=1)] |= IF_SATURATED
+            if hc.accel_range_mps2 is not None:
+                flags[(np.abs(ra) >= 0.999 * hc.accel_range_mps2).any(axis=1)] |= IF_SATURATED
+        # frozen output: only rows equal to their predecessor matter (cheap pre-test on
+        # one axis, exact test in imu_flags)
+        g_last = gyro[-1]
+        a_last = accel[-1]
+        maybe = float(gyro[0, 0]) == prev[0] or (N > 1 and bool((gyro[1:, 0] == gyro[:-1, 0]).any()))
+        if maybe:
+            sflags, self._stuck_run = hc.imu_flags(gyro, accel, pg, pa, self._stuck_run)
+            flags |= sflags & IF_STUCK
+        else:
+            self._stuck_run = 1
+        dtl = float(tt[-1] - (tt[-2] if N > 1 else self._t_last))
+        if dtl <= hc.gap_degraded_s:
+            self._dt_nominal = dtl
+        self._t_last = float(tt[-1])
+        self._raw_last = (float(g_last[0]), float(g_last[1]), float(g_last[2]),
+                          float(a_last[0]), float(a_last[1]), float(a_last[2]))
+        self.accepted["imu"] += N
+        self._run_rows(tt, dth, dv, flags, store=True)
+
+    # ------------------------------------------------------------------ events
+    def _add_events(self, te: float, rows: list, source: str) -> None:
+        started = self.state.started
+        t_new = self.state.t_s if started else -_INF
+        if started and te <= t_new:
+            # late: applied at its own epoch by re-processing from a stored state
+            snap = self._snapshot_before(te)
+            if snap is None:
+                self._reject(f"{source}_too_late", te, t_new - te)
+                return
+            for kind, d in rows:
+                self._seq += 1
+                bisect.insort(self._pending, (te, kind, self._seq, d))
+            self.accepted[source] += 1
+            self._rollback(snap)
+            return
+        for kind, d in rows:
+            self._seq += 1
+            bisect.insort(self._pending, (te, kind, self._seq, d))
+        self.accepted[source] += 1
+
+    def _nhc_until(self, t_end: float) -> None:
+        """Queue NHC pseudo-measurements at t0 + j / rate up to ``t_end``."""
+        if not self.nhc_pseudo or self._t0 is None:
+            return
+        step = 1.0 / self.config.nhc_rate
+        start = self._t0 + step
+        while True:
+            tn = start + (self._nhc_next - 1) * step  # the batch's np.arange values
+            if tn > t_end:
+                break
+            self._seq += 1
+            bisect.insort(self._pending, (tn, NHC, self._seq, self._templates[NHC].copy()))
+            self._nhc_next += 1
+
+    def _due_events(self, t_end: float):
+        """Pop the pending events up to ``t_end`` as kernel arrays (and keep them in the window)."""
+        p = self._pending
+        if not p or p[0][0] > t_end:
+            return self._no_ev, []
+        i = bisect.bisect_right(p, (t_end, _INF))
+        due = p[:i]
+        del p[:i]
+        ev_t = np.array([e[0] for e in due])
+        ev_ty = np.array([e[1] for e in due], np.int64)
+        ev_d = np.array([e[3] for e in due])
+        return (ev_t, ev_ty, ev_d), due
+
+    # ------------------------------------------------------------------ kernel calls
+    def _init_ring(self, dt0: float) -> None:
+        hc = self.health
+        dt0 = dt0 if dt0 > 0 else 0.01
+        self._cap = int(math.ceil(hc.latency_s / dt0 * 2.0)) + 4 * hc.snapshot_every + 16
+        self._ring_t = np.empty(self._cap)
+        self._ring_dth = np.empty((self._cap, 3))
+        self._ring_dv = np.empty((self._cap, 3))
+        self._ring_fl = np.empty(self._cap, np.int64)
+
+    def _snap_buffers(self, N: int):
+        every = int(self.health.snapshot_every)
+        S = N // every + 1
+        if S == 1:
+            return self._snap1
+        b = self._out_cache.get(("snap", S))
+        if b is None:
+            b = self._out_cache[("snap", S)] = (
+                every, np.empty((S, len(self.state.sv))), np.empty((S,) + self.state.sm.shape),
+                np.empty((S, len(self.state.si)), np.int64), np.empty((S, 3), np.int64))
+        return b
+
+    def _run_rows(self, t, dth, dv, fl, store: bool) -> None:
+        """Run the kernel over rows that follow the current state (one call), store them
+        in the ring, and keep the states the kernel stored every ``snapshot_every``."""
+        N = len(t)
+        if self.nhc_pseudo:
+            self._nhc_until(float(t[-1]))
+        g0 = self.state.samples
+        ev, due = self._due_events(float(t[-1]))
+        E = len(ev[0])
+        if N == 1 and E <= 16:
+            out = self._out1
+        else:
+            key = (N, max(16, E))
+            out = self._out_cache.get(key)
+            if out is None:
+                if len(self._out_cache) > 32:
+                    self._out_cache.clear()
+                out = self._out_cache[key] = self.kin.outputs(N, key[1], 4 * (N + key[1]) + 16)
+        snaps = self._snap_buffers(N)
+        n_upd, n_hl, n_used, n_snap = self.kin.run(t, dth, dv, fl, 0, N, self.state, ev[0], ev[1], ev[2], out,
+                                                   snaps)
+        if n_used < len(due):  # cannot happen (all due events are <= t[-1]); keep them pending
+            for e in due[n_used:]:
+                bisect.insort(self._pending, e)
+            due = due[:n_used]
+        self._window.extend(due)
+        if store:
+            if N == 1:
+                i = g0 % self._cap
+                self._ring_t[i] = t[0]
+                self._ring_dth[i] = dth[0]
+                self._ring_dv[i] = dv[0]
+                self._ring_fl[i] = fl[0]
+            elif g0 % self._cap + N <= self._cap:
+                i = g0 % self._cap
+                self._ring_t[i:i + N] = t
+                self._ring_dth[i:i + N] = dth
+                self._ring_dv[i:i + N] = dv
+                self._ring_fl[i:i + N] = fl
+            else:
+                idx = (g0 + np.arange(N)) % self._cap
+                self._ring_t[idx] = t
+                self._ring_dth[idx] = dth
+                self._ring_dv[idx] = dv
+                self._ring_fl[idx] = fl
+        self._record(g0, t, out, n_upd, n_hl)
+        if n_snap:
+            _, ssv, ssm, ssi, sk = snaps
+            for j in range(n_snap):
+                g = int(sk[j, 0])
+                self._snaps.append((g, float(t[g - g0]), FilterState(ssv[j].copy(), ssm[j].copy(), ssi[j].copy())))
+            self._trim_window()
+
+    def _record(self, g0, t, out: KernelOutputs, n_upd, n_hl) -> None:
+        N = len(t)
+        k = N - 1
+        self._last_out = NavOutput(float(t[k]), out.nav[k].copy(), out.std[k].copy(), int(out.flags[k]),
+                                   g0 + k)
+        if n_hl:
+            rows = out.hl[:n_hl].copy()
+            self._h_hl.append(rows)
+        if n_upd:
+            sm = None
+            if self.config.smoother and self.keep_history:
+                sm = (out.sm_Pm[:n_upd].copy(), out.sm_Pp[:n_upd].copy(), out.sm_dx[:n_upd].copy(),
+                      out.sm_Phi[:n_upd].copy())
+            self._h_upd.append((out.upd[:n_upd].copy(), sm))
+        if self.keep_history:
+            self._h_t.put(g0, t)
+            self._h_nav.put(g0, out.nav[:N])
+            self._h_std.put(g0, out.std[:N])
+            self._h_flag.put(g0, out.flags[:N])
+
+    def _trim_window(self) -> None:
+        """Drop snapshots older than the latency window and the events / records before them."""
+        if not self._snaps:
+            return
+        t_newest = self._snaps[-1][1]
+        g_newest = self._snaps[-1][0]
+        keep_t = t_newest - self.health.latency_s
+        while len(self._snaps) > 1 and (self._snaps[1][1] <= keep_t or g_newest - self._snaps[0][0] >= self._cap - 1):
+            self._snaps.popleft()
+        g_old, t_old, _ = self._snaps[0]
+        w = self._window
+        if w and w[0][0] <= t_old:
+            i = bisect.bisect_right(w, (t_old, _INF))
+            del w[:i]
+        if not self.keep_history and len(self._h_upd) + len(self._h_hl) > 64:
+            self._finalize_before(g_old)
+
+    def _finalize_before(self, g_old: int) -> None:
+        """Without history: fold update / health rows of samples <= g_old into counts."""
+        from .measurements import EVENT_NAMES
+        keep = []
+        for u, sm in self._h_upd:
+            old = u[:, U_K] <= g_old
+            if old.any():
+                for row in u[old]:
+                    name = EVENT_NAMES[int(row[1])]
+                    self._upd_counts_final[(name, "accepted" if row[3] else "rejected")] += 1
+                if (~old).any():
+                    keep.append((u[~old], None))
+            else:
+                keep.append((u, sm))
+        self._h_upd = keep
+        keep_h = []
+        for h in self._h_hl:
+            old = h[:, 3] <= g_old
+            if old.any():
+                self.health_log.add_kernel_rows(h[old])
+                if (~old).any():
+                    keep_h.append(h[~old])
+            else:
+                keep_h.append(h)
+        self._h_hl = keep_h
+
+    def update_counts(self) -> dict:
+        """Processed / accepted / rejected updates per measurement type so far."""
+        from .measurements import EVENT_NAMES
+        c = Counter(self._upd_counts_final)
+        for u, _ in self._h_upd:
+            for row in u:
+                c[(EVENT_NAMES[int(row[1])], "accepted" if row[3] else "rejected")] += 1
+        out = {}
+        for (name, what), v in c.items():
+            d = out.setdefault(name, {"processed": 0, "accepted": 0, "rejected": 0})
+            d[what] += v
+            d["processed"] += v
+        return out
+
+    def _snapshot_before(self, te: float):
+        """Newest stored state strictly before ``te`` whose samples are still in the ring."""
+        for snap in reversed(self._snaps):
+            if snap[1] < te:
+                return snap
+        return None
+
+    def _rollback(self, snap) -> None:
+        """Restore ``snap`` and re-process the buffered IMU samples after it with every
+        event after its time (the processed ones in the window and the pending ones)."""
+        g_s, t_s, st = snap
+        g_new = self.state.samples - 1
+        # events processed after the snapshot go back to pending
+        w = self._window
+        i = bisect.bisect_right(w, (t_s, _INF))
+        for e in w[i:]:
+            bisect.insort(self._pending, e)
+        del w[i:]
+        # records after the snapshot are dropped (re-written by the re-run)
+        kept = []
+        for u, sm in self._h_upd:
+            m = u[:, U_K] <= g_s
+            if m.all():
+                kept.append((u, sm))
+            elif m.any():
+                kept.append((u[m], None if sm is None else tuple(a[m] for a in sm)))
+        self._h_upd = kept
+        self._h_hl = [h[h[:, 3] <= g_s] for h in self._h_hl]
+        self._h_hl = [h for h in self._h_hl if len(h)]
+        # snapshots after it are invalid
+        while self._snaps and self._snaps[-1][0] > g_s:
+            self._snaps.pop()
+        self.state.assign(st)
+        self.rollbacks += 1
+        idx = np.arange(g_s + 1, g_new + 1) % self._cap
+        self.reprocessed_samples += len(idx)
+        t = self._ring_t[idx]
+        dth = self._ring_dth[idx]
+        dv = self._ring_dv[idx]
+        fl = self._ring_fl[idx]
+        if len(idx):
+            self._run_rows(t, dth, dv, fl, store=False)
+
+
+def _event_templates(cfg: FilterConfig) -> dict:
+    """One event row per type with every configuration-dependent column filled, built
+    by :func:`terranav.events.build_events` itself on minimal synthetic streams (so
+    that streamed rows equal batch rows); measured columns are overwritten per sample."""
+    from dataclasses import replace
+
+    c = replace(cfg, zupt=True, zupt_source="odometer", odometer_max_rate=None, use_gnss_velocity=True,
+                time_offset=0.0, odometer_time_offset=0.0)
+    t = np.array([0.0, 0.01, 0.02])
+    imu = ImuData(t, np.zeros((3, 3)), np.tile([0.0, 0.0, -9.8], (3, 1)), kind="rate")
+    gnss = GnssData(np.array([0.01]), np.array([[0.5, 0.5, 100.0]]), std_ned=np.ones((1, 3)),
+                    vel_n=np.zeros((1, 3)), vel_std=np.ones((1, 3)))
+    odo = OdometerData(np.array([0.005, 0.015]), np.array([10.0, 0.0]), np.ones(2))
+    ev_t, ev_ty, ev_d = build_events(imu, c, gnss, odo)
+    tpl = {}
+    for ty, d in zip(ev_ty, ev_d):
+        tpl.setdefault(int(ty), d.copy())
+    # NHC rows (no odometer) carry the vehicle-row constants without speed
+    c2 = replace(c, use_nhc=True, nhc_rate=100.0, zupt=False)
+    imu2 = ImuData(np.linspace(0.0, 0.05, 6), np.zeros((6, 3)), np.tile([0.0, 0.0, -9.8], (6, 1)), kind="rate")
+    e2 = build_events(imu2, replace(c2, use_nhc=cfg.use_nhc))
+    nhc = [d for ty, d in zip(e2[1], e2[2]) if ty == NHC]
+    tpl[NHC] = nhc[0].copy() if nhc else np.zeros(EVENT_DATA_COLS)
+    for k in (GNSS_POS, GNSS_VEL, ODO, ZUPT, ZARU):
+        if k not in tpl:
+            raise ConfigError(f"could not build the event template of type {k}")
+    return tpl
