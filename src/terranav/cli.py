@@ -354,7 +354,7 @@ def config_cmd(example: bool = typer.Option(False, "--example", help="print a co
 @app.command()
 def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output folder"),
          seconds: float = typer.Option(30.0, help="length of the free-inertial (INS-only) part [s]"),
-         quiet: bool = typer.Option(False, "--quiet", help="print nothing but errors"),
+         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
          as_json: bool = typer.Option(False, "--json", help="print a JSON summary")):
     """Run the demo on the packaged real comma2k19 sample (phone IMU, u-blox GNSS, CAN
     speed): INS-only drift over the first SECONDS, then the full GNSS/INS/odometry filter
