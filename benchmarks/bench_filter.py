@@ -5,11 +5,11 @@ sigmas) kept at every IMU sample.
 Cases: 15 states with the covariance propagated at every IMU sample (target
 >= 300,000 IMU samples/s), 21 states (scale factors), and 15 states with the covariance
 propagated every 10 samples. Each case runs in its own process pinned to one CPU with
-NUMBA_NUM_THREADS=1: one warm-up run (compilation / cache load), then ``--runs`` timed
-runs (median reported), then one run under tracemalloc (peak of the Python/numpy
-allocations of the run) and the growth of the process's peak resident set during a run
-(``ru_maxrss`` after minus resident set before; numba's and numpy's own allocations
-included). Exits non-zero when the 15-state target is missed.
+NUMBA_NUM_THREADS=1: a warm-up on the first minute (compilation / cache load), one full
+run whose peak resident-set growth is measured (VmHWM, reset just before the run, minus
+the resident set before it: every allocation, numba's included), ``--runs`` timed runs
+(median reported), and one run under tracemalloc (peak of the traced Python/numpy
+allocations). Exits non-zero when the 15-state target is missed.
 
 Usage: python benchmarks/bench_filter.py [--runs 5]
 """
@@ -47,6 +47,40 @@ def _rss_now_kb() -> float:
         return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 1024.0
 
 
+def _trim_heap() -> None:
+    """Return freed heap pages to the OS (glibc ``malloc_trim``), so that a later run's
+    allocations show in the resident set instead of reusing pages freed by the loader."""
+    import gc
+    gc.collect()
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
+
+
+def _reset_peak_rss() -> bool:
+    """Reset the kernel's peak-RSS counter (VmHWM) of this process (Linux >= 4.0)."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss_kb() -> float:
+    """VmHWM [kB] (peak resident set since the last reset), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1])
+    except OSError:
+        pass
+    return float(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+
+
 def run_case(index: int, runs: int) -> dict:
     """Measure one case in this process (called in a child)."""
     try:
@@ -63,7 +97,15 @@ def run_case(index: int, runs: int) -> dict:
     cfg = FilterConfig(noise=noise, lever_arm_gnss_b=np.array([0.136, -0.301, -0.184]),
                        ins=ins.InsOptions(gravity_model="grs80_series"), **kw)
     nav = Navigator(cfg)
-    sol = nav.run(imu, nav0, gnss=gnss)  # warm-up (compilation / cache load)
+    # compile / load the cache on the first minute only, so that the memory of the first
+    # full run is measured in a process that has not yet held a full run's arrays
+    short = imu.slice_time(imu.t[0], imu.t[0] + 60.0)
+    nav.run(short, nav0, gnss=gnss, gnss_mask=gnss.t <= short.t[-1])
+    _trim_heap()
+    reset = _reset_peak_rss()
+    rss0 = _rss_now_kb()
+    sol = nav.run(imu, nav0, gnss=gnss)
+    peak1 = _peak_rss_kb()
     n_upd = len(sol.updates.t)
     del sol
     times = []
@@ -72,10 +114,6 @@ def run_case(index: int, runs: int) -> dict:
         sol = nav.run(imu, nav0, gnss=gnss)
         times.append(time.perf_counter() - t0)
         del sol
-    rss0 = _rss_now_kb()
-    sol = nav.run(imu, nav0, gnss=gnss)
-    peak1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    del sol
     tracemalloc.start()
     sol = nav.run(imu, nav0, gnss=gnss)
     _, traced = tracemalloc.get_traced_memory()
@@ -84,9 +122,9 @@ def run_case(index: int, runs: int) -> dict:
     med = float(np.median(times))
     return {"name": name, "n": len(imu.t), "gnss": len(gnss), "updates": n_upd, "rate": len(imu.t) / med,
             "run_s": med, "runs": runs, "traced_mb": traced / 1e6,
-            # every run has the same footprint, so the process peak after this run minus the
-            # resident set before it is the run's growth even when an earlier run set the peak
-            "rss_growth_mb": max(peak1 - rss0, 0.0) / 1024.0,
+            # peak resident set during the first full run (counter reset before it) minus the
+            # resident set before it; without the reset the process-lifetime peak (over-estimate)
+            "rss_growth_mb": max(peak1 - rss0, 0.0) / 1024.0, "rss_peak_reset": reset,
             "output_mb": out_bytes / 1e6, "states": cfg.layout().n, "cov_every": cfg.cov_every}
 
 
@@ -118,7 +156,9 @@ def main() -> int:
               f"| {r['rss_growth_mb']:13.1f} | {r['output_mb']:9.1f} |")
         if r["states"] == 15 and r["cov_every"] == 1 and r["rate"] < TARGET_15:
             ok = False
-    print("output = nav (N, 10) + sigmas (N, 9) float64 at IMU rate")
+    print("output = nav (N, 10) + sigmas (N, 9) float64 at IMU rate; RSS growth = peak resident set during "
+          "one run minus the resident set before it" + ("" if all(r["rss_peak_reset"] for r in rows)
+                                                         else " (peak NOT reset: process-lifetime peak)"))
     print("target: 15 states, P every sample >= 300,000 IMU samples/s:", "met" if ok else "MISSED")
     return 0 if ok else 1
 
