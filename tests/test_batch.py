@@ -240,6 +240,14 @@ def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_p
     # resume on the cluster: nothing of the finished work is submitted again
     res2 = run_batch(specs[:4], tmp_path / "dask", client=client, progress=False, report=False)
     assert res2.n_skipped == 4 and res2.warm_up == []
+    # an existing cluster named by its scheduler address (as --scheduler does)
+    addr = client.scheduler.address
+    assert addr.startswith("tcp://127.0.0.1:")
+    extra = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 50}), 2, seed0=500)
+    res3 = run_batch(extra, tmp_path / "addr", scheduler=addr, progress=False, report=False)
+    assert res3.scheduler == addr and res3.workers == 2 and res3.n_ok == 2
+    from terranav.evaluate import to_jsonable
+    assert res3.rows[1]["metrics"] == to_jsonable(noisy_estimate(501, 50))
 
 
 def test_expand_items(tmp_path, shared_data):
