@@ -433,6 +433,18 @@ class StreamNavigator:
                                 extra_info=self._info(), health_log=hlog)
         return sol
 
+    def save(self, path):
+        """Write a checkpoint of the complete navigator (atomic; :mod:`terranav.checkpoint`)."""
+        from .checkpoint import save_stream
+        return save_stream(path, self)
+
+    @classmethod
+    def resume(cls, path, config: FilterConfig, health: HealthConfig | None = None) -> "StreamNavigator":
+        """Re-create a navigator from a checkpoint written by :meth:`save` with the same
+        configuration; pushing the rest of the data continues the run exactly."""
+        from .checkpoint import load_stream
+        return load_stream(path, config, health)
+
     def report(self) -> dict:
         """Counts of everything taken, rejected and done (for reports and logs)."""
         return self._info()
@@ -605,7 +617,7 @@ class StreamNavigator:
         t_new = self.state.t_s if started else -_INF
         if started and te <= t_new:
             # late: applied at its own epoch by re-processing from a stored state
-            snap = self._snapshot_before(te)
+            snap = self._snapshot_before(te) if t_new - te <= self.health.latency_s else None
             if snap is None:
                 self._reject(f"{source}_too_late", te, t_new - te)
                 return
@@ -870,3 +882,120 @@ def _event_templates(cfg: FilterConfig) -> dict:
         if k not in tpl:
             raise ConfigError(f"could not build the event template of type {k}")
     return tpl
+
+
+# ---- checkpoint support (file format in terranav.checkpoint) ----------------------------------
+def _events_to_arrays(evs: list, prefix: str) -> dict:
+    return {f"{prefix}_t": np.array([e[0] for e in evs], float),
+            f"{prefix}_kind": np.array([e[1] for e in evs], np.int64),
+            f"{prefix}_seq": np.array([e[2] for e in evs], np.int64),
+            f"{prefix}_data": np.array([e[3] for e in evs], float).reshape(len(evs), EVENT_DATA_COLS)}
+
+
+def _events_from_arrays(a: dict, prefix: str) -> list:
+    return [(float(t), int(k), int(q), d.copy()) for t, k, q, d in
+            zip(a[f"{prefix}_t"], a[f"{prefix}_kind"], a[f"{prefix}_seq"], a[f"{prefix}_data"])]
+
+
+def stream_state(sn: StreamNavigator) -> tuple[dict, dict]:
+    """Everything a :class:`StreamNavigator` needs to continue exactly: (arrays, meta)."""
+    st = sn.state
+    arrays = {"sv": st.sv, "sm": st.sm, "si": st.si}
+    S = len(sn._snaps)
+    arrays["snap_g"] = np.array([s[0] for s in sn._snaps], np.int64)
+    arrays["snap_t"] = np.array([s[1] for s in sn._snaps], float)
+    arrays["snap_sv"] = np.array([s[2].sv for s in sn._snaps]).reshape(S, len(st.sv))
+    arrays["snap_sm"] = np.array([s[2].sm for s in sn._snaps]).reshape((S,) + st.sm.shape)
+    arrays["snap_si"] = np.array([s[2].si for s in sn._snaps], np.int64).reshape(S, len(st.si))
+    arrays.update(_events_to_arrays(sn._pending, "pending"))
+    arrays.update(_events_to_arrays(sn._window, "window"))
+    if sn._ring_t is not None:
+        arrays.update(ring_t=sn._ring_t, ring_dth=sn._ring_dth, ring_dv=sn._ring_dv, ring_fl=sn._ring_fl)
+    from .filter_kernel import upd_cols
+    n = sn.n
+    ups = [u for u, _ in sn._h_upd]
+    arrays["h_upd"] = np.concatenate(ups) if ups else np.zeros((0, upd_cols(n)))
+    arrays["h_upd_len"] = np.array([len(u) for u in ups], np.int64)
+    if sn.config.smoother and sn.keep_history and sn._h_upd:
+        for i, name in enumerate(("h_sm_pm", "h_sm_pp", "h_sm_dx", "h_sm_phi")):
+            arrays[name] = np.concatenate([sm[i] for _, sm in sn._h_upd])
+    arrays["h_hl"] = np.concatenate(sn._h_hl) if sn._h_hl else np.zeros((0, HL_COLS))
+    if sn.keep_history:
+        arrays.update(h_t=sn._h_t.view(), h_nav=sn._h_nav.view(), h_std=sn._h_std.view(), h_flag=sn._h_flag.view())
+    lo = sn._last_out
+    first = sn._first
+    meta = {
+        "imu_kind": sn.imu_kind, "keep_history": sn.keep_history, "nhc_pseudo": sn.nhc_pseudo,
+        "clock_offset": sn._clock_offset, "t_last": sn._t_last,
+        "raw_last": None if sn._raw_last is None else list(sn._raw_last),
+        "dt_nominal": sn._dt_nominal, "suspects": [[t, list(v)] for t, v in sn._suspects],
+        "stuck_run": sn._stuck_run,
+        "first": None if first is None else [first[0], first[1].tolist(), first[2].tolist(), int(first[3])],
+        "nhc_next": sn._nhc_next, "t0": sn._t0,
+        "gnss_prev": None if sn._gnss_prev is None else sn._gnss_prev.tolist(), "gnss_same": sn._gnss_same,
+        "gnss_times": list(sn._gnss_times), "seq": sn._seq, "cap": sn._cap,
+        "rollbacks": sn.rollbacks, "reprocessed_samples": sn.reprocessed_samples,
+        "rejections": dict(sn.rejections), "accepted": dict(sn.accepted),
+        "health_events": sn.health_log.events, "health_counts": dict(sn.health_log.counts),
+        "health_dropped": sn.health_log.dropped,
+        "upd_counts_final": [[k[0], k[1], v] for k, v in sn._upd_counts_final.items()],
+        "last_out": None if lo is None else [lo.t_s, lo.nav.tolist(), lo.std.tolist(), lo.flags, lo.sample,
+                                              lo.initializing],
+    }
+    return arrays, meta
+
+
+def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict) -> None:
+    """Inverse of :func:`stream_state` on a freshly constructed navigator (same config)."""
+    sn.state = FilterState(arrays["sv"].copy(), arrays["sm"].copy(), arrays["si"].copy())
+    sn._snaps = deque((int(g), float(t), FilterState(a.copy(), b.copy(), c.copy())) for g, t, a, b, c in
+                      zip(arrays["snap_g"], arrays["snap_t"], arrays["snap_sv"], arrays["snap_sm"], arrays["snap_si"]))
+    sn._pending = _events_from_arrays(arrays, "pending")
+    sn._window = _events_from_arrays(arrays, "window")
+    sn._cap = int(meta["cap"])
+    if "ring_t" in arrays:
+        sn._ring_t = arrays["ring_t"].copy()
+        sn._ring_dth = arrays["ring_dth"].copy()
+        sn._ring_dv = arrays["ring_dv"].copy()
+        sn._ring_fl = arrays["ring_fl"].copy()
+    ups, i = [], 0
+    sm_all = [arrays.get(k) for k in ("h_sm_pm", "h_sm_pp", "h_sm_dx", "h_sm_phi")]
+    for L in arrays["h_upd_len"]:
+        L = int(L)
+        sm = None if sm_all[0] is None else tuple(a[i:i + L].copy() for a in sm_all)
+        ups.append((arrays["h_upd"][i:i + L].copy(), sm))
+        i += L
+    sn._h_upd = ups
+    sn._h_hl = [arrays["h_hl"].copy()] if len(arrays["h_hl"]) else []
+    if meta["keep_history"]:
+        for name, g in (("h_t", sn._h_t), ("h_nav", sn._h_nav), ("h_std", sn._h_std), ("h_flag", sn._h_flag)):
+            g.put(0, arrays[name])
+    sn._clock_offset = float(meta["clock_offset"])
+    sn._t_last = meta["t_last"]
+    sn._raw_last = None if meta["raw_last"] is None else tuple(float(v) for v in meta["raw_last"])
+    sn._dt_nominal = meta["dt_nominal"]
+    sn._suspects = [(float(t), tuple(float(x) for x in v)) for t, v in meta["suspects"]]
+    sn._stuck_run = int(meta["stuck_run"])
+    f = meta["first"]
+    sn._first = None if f is None else (float(f[0]), np.array(f[1]), np.array(f[2]), int(f[3]))
+    sn._nhc_next = int(meta["nhc_next"])
+    sn._t0 = meta["t0"]
+    sn._gnss_prev = None if meta["gnss_prev"] is None else np.array(meta["gnss_prev"])
+    sn._gnss_same = int(meta["gnss_same"])
+    sn._gnss_times = deque((float(t) for t in meta["gnss_times"]), maxlen=64)
+    sn._seq = int(meta["seq"])
+    sn.rollbacks = int(meta["rollbacks"])
+    sn.reprocessed_samples = int(meta["reprocessed_samples"])
+    sn.rejections = Counter(meta["rejections"])
+    sn.accepted = Counter(meta["accepted"])
+    sn.health_log = HealthLog()
+    sn.health_log.events = list(meta["health_events"])
+    sn.health_log.counts = Counter(meta["health_counts"])
+    sn.health_log.dropped = int(meta["health_dropped"])
+    sn._upd_counts_final = Counter({(a, b): int(v) for a, b, v in meta["upd_counts_final"]})
+    lo = meta["last_out"]
+    sn._last_out = None if lo is None else NavOutput(float(lo[0]), np.array(lo[1]), np.array(lo[2]), int(lo[3]),
+                                                     int(lo[4]), bool(lo[5]))
+    st = sn.state
+    sn._snap1 = (int(sn.health.snapshot_every), np.empty((1, len(st.sv))), np.empty((1,) + st.sm.shape),
+                 np.empty((1, len(st.si)), np.int64), np.empty((1, 3), np.int64))
