@@ -241,8 +241,168 @@ def comma_main():
     return table
 
 
+# ---------------------------------------------------------------------------------------
+# Husky (robot_localization test1.bag)
+# ---------------------------------------------------------------------------------------
+HUSKY_GPS_S = 60.0
+#: the robotics package's EKF (odom + IMU) regression end point in its odom frame [m]
+RL_END_ODOM = np.array([-40.0454, -76.9988])
+
+
+def _rot_x(a):
+    c, s_ = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s_], [0.0, s_, c]])
+
+
+def _rot_z(a):
+    c, s_ = np.cos(a), np.sin(a)
+    return np.array([[c, -s_, 0.0], [s_, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def _read_csv(path):
+    """The PROVENANCE's one-CSV-per-topic conversion of test1.bag (terranav.io.rosbag is
+    not in the tree yet; the CSV columns are the bag's message fields)."""
+    return np.genfromtxt(path, delimiter=",", names=True)
+
+
+def husky_inputs(data_dir=DATA / HUSKY, gps_seconds: float = HUSKY_GPS_S):
+    """IMU rotated into the vehicle frame (FRD of base_link) with the extrinsic of the
+    package's test launch file, odometer speed from the odometry pose increments, GPS,
+    the initial state, and the odom-frame alignment (rotation fitted on the GPS of the
+    first ``gps_seconds`` only)."""
+    from terranav import earth
+    from terranav.demo import level_from_specific_force
+    from terranav.odometry import speed_from_poses
+    from terranav.types import GnssData, ImuData, OdometerData
+
+    ic = _read_csv(data_dir / "imu.csv")
+    oc = _read_csv(data_dir / "wheel_odom.csv")
+    gc = _read_csv(data_dir / "gps_fix.csv")
+    # static_transform_publisher 0 -0.3 0.52 -pi/2 0 pi/2 base_link imu_link (x y z yaw pitch roll):
+    # v_base(FLU) = Rz(yaw) Ry(pitch) Rx(roll) v_imu; FLU -> FRD flips y and z
+    C_v_imu = np.diag([1.0, -1.0, -1.0]) @ _rot_z(-np.pi / 2) @ _rot_x(np.pi / 2)
+    lever_imu_flu = np.array([0.0, -0.3, 0.52])
+    lever_odo_b = np.diag([1.0, -1.0, -1.0]) @ (-lever_imu_flu)   # base_link origin from the IMU, FRD
+    t = ic["t_header_s"]
+    w = np.column_stack([ic["w_x_radps"], ic["w_y_radps"], ic["w_z_radps"]]) @ C_v_imu.T
+    f = np.column_stack([ic["a_x_mps2"], ic["a_y_mps2"], ic["a_z_mps2"]]) @ C_v_imu.T
+    imu = ImuData(t, w, f, kind="rate", source="husky /imu/data (rotated to base_link FRD)", time_base="unix")
+    to, x, y = oc["t_header_s"], oc["x_m"], oc["y_m"]
+    yaw_o = 2.0 * np.arctan2(oc["q_z"], oc["q_w"])
+    t_mid, v = speed_from_poses(to, x, y, yaw_o)
+    odo = OdometerData(t_mid, v, np.full(len(v), 0.05), source="husky odometry pose increments", time_base="unix")
+    tg = gc["t_header_s"]
+    lla = np.column_stack([np.radians(gc["lat_deg"]), np.radians(gc["lon_deg"]), gc["alt_m"]])
+    # the fixes' errors are about 2 m and correlated over seconds (PROVENANCE): 1 Hz, 2 m
+    one_hz = np.r_[True, np.diff(np.floor(tg - t[0])) > 0]
+    gnss = GnssData(tg[one_hz], lla[one_hz], np.tile([2.0, 2.0, 4.0], (int(one_hz.sum()), 1)),
+                    source="husky /fix (1 Hz)", time_base="unix")
+    t0 = t[0]
+    use = gnss.t < t0 + gps_seconds
+    # odom frame -> local E/N: 2-D rotation fitted to the first gps_seconds of GPS
+    ne_g = earth.lla_to_local_ne(gnss.lla, gnss.lla[0])
+    m = use
+    A = np.column_stack([np.interp(gnss.t[m], to, x), np.interp(gnss.t[m], to, y)])
+    B = np.column_stack([ne_g[m, 1], ne_g[m, 0]])
+    A0, B0 = A - A.mean(0), B - B.mean(0)
+    H = A0.T @ B0
+    th = float(np.arctan2(H[0, 1] - H[1, 0], H[0, 0] + H[1, 1]))
+    yaw_enu0 = float(np.interp(t0, to, np.unwrap(yaw_o))) + th
+    psi0 = np.pi / 2 - yaw_enu0
+    roll, pitch = level_from_specific_force(f[t < t0 + 1.0].mean(axis=0))
+    lla0 = np.array([np.interp(t0, gnss.t[:5], gnss.lla[:5, j]) for j in range(3)])
+    v0 = float(np.interp(t0, odo.t, odo.speed))
+    nav0 = ins.nav_from(lla0, [v0 * np.cos(psi0), v0 * np.sin(psi0), 0.0], [roll, pitch, psi0])
+    align = {"theta_odom_to_enu": th, "odom_xy0": np.array([np.interp(t0, to, x), np.interp(t0, to, y)]),
+             "wheel_odom_end": np.array([x[-1], y[-1]]), "psi0": psi0}
+    return imu, gnss, use, odo, nav0, lever_odo_b, align
+
+
+def husky_config(imu, lever_odo_b) -> FilterConfig:
+    """IMU white noise from the covariances in the IMU messages (0.02 rad/s, 0.098 m/s^2
+    per 30 Hz sample); biases loose; odometer, NHC, scale and mounting; the 10 Hz
+    pose-increment speeds jitter by about 0.2 m/s with alternating sign, so they are
+    averaged into 2 Hz blocks."""
+    fs = 1.0 / float(np.median(np.diff(imu.t)))
+    noise = ImuNoise(gyro_arw=0.02 / np.sqrt(fs), accel_vrw=0.098 / np.sqrt(fs),
+                     gyro_bias_sigma=np.radians(100.0 / 3600.0), accel_bias_sigma=0.05,
+                     gyro_bias_tau=1800.0, accel_bias_tau=1800.0)
+    return FilterConfig(noise=noise, init_pos_std=np.array([2.0, 2.0, 4.0]), init_vel_std=np.full(3, 0.05),
+                        init_att_std=np.radians([1.0, 1.0, 10.0]), use_gnss_velocity=False,
+                        gnss_sigma_ned=np.array([2.0, 2.0, 4.0]), use_nhc=True, estimate_odometer_scale=True,
+                        estimate_mounting=True, mounting_sigma=np.radians(3.0), lever_arm_odo_b=lever_odo_b,
+                        nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1, standstill_speed=0.01,
+                        odometer_sigma=0.05, odometer_max_rate=2.0)
+
+
+def _end_vs_gps(traj, gnss, window_s=10.0):
+    """Horizontal error at the last GPS fix and over the fixes of the last ``window_s``;
+    the solution's horizontal 1-sigma at the end."""
+    from terranav import earth
+
+    ne_s = earth.lla_to_local_ne(traj.lla, gnss.lla[0])
+    ne_g = earth.lla_to_local_ne(gnss.lla, gnss.lla[0])
+    late = gnss.t > gnss.t[-1] - window_s
+    n = np.interp(gnss.t[late], traj.t, ne_s[:, 0])
+    e = np.interp(gnss.t[late], traj.t, ne_s[:, 1])
+    err = np.hypot(n - ne_g[late, 0], e - ne_g[late, 1])
+    sig = float(np.hypot(*traj.std["pos_ned"][-1, :2])) if traj.std and "pos_ned" in traj.std else float("nan")
+    return float(err[-1]), float(err.mean()), sig, ne_s[-1, :2]
+
+
+def husky_runs(inputs=None):
+    from terranav import earth
+
+    imu, gnss, use, odo, nav0, lever, align = inputs or husky_inputs()
+    cfg = husky_config(imu, lever)
+    base = replace(cfg, use_nhc=False, estimate_odometer_scale=False, estimate_mounting=False)
+    run = run_baselines(imu, nav0, base, gnss=gnss, odometer=odo, gnss_mask=use, odometry_cfg=cfg,
+                        which=("INS only", "odometry only", "INS/odometry", "INS/GNSS",
+                               "INS/GNSS/odometry (centralized)", "INS/GNSS/odometry (decentralized)"))
+    m = odo.t > imu.t[0] + HUSKY_GPS_S
+    dist = float(np.sum(np.abs(odo.speed[m]) * np.gradient(odo.t)[m]))
+    ne_g = earth.lla_to_local_ne(gnss.lla, gnss.lla[0])
+    ne0 = earth.lla_to_local_ne(nav0[None, 0:3], gnss.lla[0])[0]
+    th = align["theta_odom_to_enu"]
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+
+    def to_odom(ne):
+        return align["odom_xy0"] + R.T @ (np.array([ne[1], ne[0]]) - np.array([ne0[1], ne0[0]]))
+
+    rows = []
+    for name, tr in run.trajectories.items():
+        e_last, e_mean, sig, ne_end = _end_vs_gps(tr, gnss)
+        rows.append({"name": name, "end_error_m": e_last, "end_error_mean10_m": e_mean, "sigma_h_m": sig,
+                     "percent": 100.0 * e_last / dist, "end_odom_xy": to_odom(ne_end)})
+    sol = run.solutions["INS/GNSS/odometry (centralized)"]
+    return {"rows": rows, "distance_m": dist, "gps_end_odom_xy": to_odom(ne_g[-1, :2]),
+            "rl_end_odom_xy": RL_END_ODOM, "wheel_odom_end": align["wheel_odom_end"],
+            "states": _states(sol, ("odo_scale", "mount_pitch", "mount_yaw", "bg_z")),
+            "theta_deg": float(np.degrees(th)), "run": run}
+
+
 def husky_main():
-    print("husky: not implemented yet")
+    print("=" * 100)
+    print(f"Husky (robot_localization test1.bag): real wheel odometry, IMU, SBAS GPS; GPS for the first "
+          f"{HUSKY_GPS_S:.0f} s only,\nthen IMU + wheel odometry + NHC alone; scored against the last GPS fixes "
+          "(no other reference; GPS error about 2 m)")
+    w = time.perf_counter()
+    r = husky_runs()
+    d = r["distance_m"]
+    print(f"distance driven without GPS (wheel odometry): {d:.1f} m; odom->ENU rotation fitted on the first "
+          f"{HUSKY_GPS_S:.0f} s of GPS: {r['theta_deg']:.2f} deg")
+    print(f"{'configuration':36s} {'end m':>7s} {'mean10 m':>9s} {'1sigma m':>9s} {'% dist':>7s}   end in odom frame")
+    for row in r["rows"]:
+        print(f"{row['name']:36s} {row['end_error_m']:7.2f} {row['end_error_mean10_m']:9.2f} {row['sigma_h_m']:9.2f} "
+              f"{row['percent']:7.2f}   x {row['end_odom_xy'][0]:+7.2f} y {row['end_odom_xy'][1]:+7.2f}")
+    g, rl, wo = r["gps_end_odom_xy"], r["rl_end_odom_xy"], r["wheel_odom_end"]
+    print(f"last GPS fix in the odom frame: x {g[0]:+.2f} y {g[1]:+.2f}; wheel odometry alone ends at "
+          f"x {wo[0]:+.2f} y {wo[1]:+.2f} ({np.hypot(*(wo - g)):.1f} m from the GPS)")
+    print(f"robotics package EKF (odom + IMU with its magnetic yaw) ends at x {rl[0]:+.2f} y {rl[1]:+.2f}: "
+          f"{np.hypot(*(rl - g)):.1f} m from the GPS")
+    print("  centralized filter estimates: " + _fmt_states(r["states"]))
+    print(f"[Husky wall time {time.perf_counter() - w:.1f} s]")
+    return r
 
 
 def main(argv) -> int:

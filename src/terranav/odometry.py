@@ -47,7 +47,7 @@ from .earth import local_ne_to_lla
 from .exceptions import InputError
 from .types import ImuData, OdometerData, Trajectory
 
-__all__ = ["meters_per_tick", "ticks_to_speed", "axle_speed", "wheel_yaw_rate", "gyro_yaw_rate",
+__all__ = ["meters_per_tick", "ticks_to_speed", "speed_from_poses", "axle_speed", "wheel_yaw_rate", "gyro_yaw_rate",
            "DeadReckoning", "dead_reckon", "differential_drive", "bicycle", "min_turn_radius",
            "odometry_navigator"]
 
@@ -108,6 +108,29 @@ def ticks_to_speed(t, ticks, meters_per_tick_m: float | None = None, *, ticks_pe
     else:
         raise InputError(f"stamp must be 'end' or 'mid', got {stamp!r}", field="stamp")
     return to, v
+
+
+def speed_from_poses(t, x, y, yaw):
+    """Forward speed from successive 2-D odometry poses (e.g. a wheel-odometry topic's
+    integrated pose): the displacement between poses projected on the mid-interval
+    heading, over the interval, stamped at the interval middle.
+
+    Useful when an odometry message's twist is filtered (a rolling mean lags) while its
+    pose is integrated at the sensor rate. ``x, y`` [m] in any planar frame with ``yaw``
+    [rad] counter-clockwise from its x axis (ROS ``odom``); returns ``(t_mid, speed)``,
+    length N-1, signed (negative when reversing).
+    """
+    t = np.asarray(t, float)
+    x, y, yaw = (np.asarray(a, float) for a in (x, y, yaw))
+    if not (len(t) == len(x) == len(y) == len(yaw)) or len(t) < 2:
+        raise InputError("t, x, y, yaw must have the same length >= 2", field="poses")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise InputError("time stamps must increase", field="t", line=int(np.argmax(dt <= 0)) + 2)
+    yu = np.unwrap(yaw)
+    mid = yu[:-1] + 0.5 * np.diff(yu)
+    v = (np.diff(x) * np.cos(mid) + np.diff(y) * np.sin(mid)) / dt
+    return 0.5 * (t[1:] + t[:-1]), v
 
 
 def axle_speed(v_left, v_right):
@@ -268,7 +291,7 @@ def min_turn_radius(wheelbase_m: float, max_steering_rad: float) -> float:
 def odometry_navigator(imu: ImuData, odometer: OdometerData, nav0, *, C_vb=None, gyro_bias_z: float = 0.0,
                        source: str = "odometry only (wheel speed + z-gyro heading)") -> Trajectory:
     """Standalone odometry navigator with the IMU z-gyro heading (the "odometry only"
-    baseline): speed = odometer interpolated to the IMU epochs inside its span, yaw rate
+    baseline): speed = odometer interpolated to the IMU epochs up to its end, yaw rate
     = :func:`gyro_yaw_rate` with the start roll/pitch of ``nav0`` (minus
     ``gyro_bias_z``), heading and position from ``nav0``; height held.
 
@@ -281,8 +304,10 @@ def odometry_navigator(imu: ImuData, odometer: OdometerData, nav0, *, C_vb=None,
     C_vb_ = np.eye(3) if C_vb is None else np.asarray(C_vb, float)
     C_vn0 = C_bn0 @ C_vb_.T  # vehicle -> n
     rpy_v = rotation.dcm_to_euler(C_vn0)
-    m = (imu.t >= odometer.t[0]) & (imu.t <= odometer.t[-1])
-    if m.sum() < 2:
+    # from the start state at imu.t[0] (the speed before the first odometer sample is
+    # that sample's) to the last odometer sample
+    m = imu.t <= odometer.t[-1]
+    if m.sum() < 2 or odometer.t[-1] < imu.t[0]:
         raise InputError("the odometer does not overlap the IMU record", odometer.source, field="time")
     w_all = (np.asarray(imu.gyro, float) if imu.kind == "rate" else
              imu.gyro / np.maximum(np.diff(imu.t, prepend=imu.t[0] - imu.dt_median), 1e-9)[:, None])
