@@ -205,8 +205,11 @@ def _initial_state(imu, ref, init, cfg, gnss, odometer):
         except ImportError:
             raise ConfigError("init = 'self' needs terranav.align (self-initialization), which this "
                               "installation does not have; use init = 'reference'") from None
+        if gnss is None:
+            raise ConfigError("init = 'self' needs GNSS (position and heading); use a mode with GNSS or "
+                              "init = 'reference'")
         res = align.initialize(imu, gnss=gnss, odometer=odometer, config=cfg)
-        return res.nav0, {"init": "self", **getattr(res, "info", {})}, res
+        return res.nav0, {"init": "self", "alignment": res.to_dict()}, res
     raise ConfigError(f"init: expected 'reference' or 'self', got {init!r}")
 
 
@@ -318,7 +321,18 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
     uses_odo = mode in ("odo", "ins-odo", "gnss-ins-odo")
     gnss = run.gnss if uses_gnss else None
     odo = run.odometer if uses_odo else None
-    nav0, init_info, _ = _initial_state(imu, ref, init, cfg, gnss, odo)
+    nav0, init_info, al = _initial_state(imu, ref, init, cfg, gnss if gnss is not None else run.gnss, odo)
+    if al is not None:                      # self-initialized: start at the alignment epoch
+        imu = imu.slice_time(al.t0_s)
+        cfg = al.apply(cfg)
+        if odo is not None:
+            k = odo.t > al.t0_s
+            odo = OdometerData(odo.t[k], odo.speed[k], None if odo.std is None else odo.std[k], odo.source,
+                               odo.time_base, odo.simulated)
+        if gnss is not None:
+            m = al.gnss_mask(gnss)
+            gnss = GnssData(gnss.t[m], gnss.lla[m], gnss.std_ned[m], source=gnss.source, time_base=gnss.time_base,
+                            simulated=True)
     offset_info = None
     if time_offset is not None and time_offset != 0.0:
         from . import timecal

@@ -431,12 +431,15 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
             except ImportError:
                 raise ConfigError("run.init = 'self' needs terranav.align, which this installation does not have; "
                                   "use init = 'gnss' or 'reference'") from None
+            if inp.gnss is None:
+                raise ConfigError("run.init = 'self' needs [inputs.gnss]")
             res = align.initialize(imu, gnss=inp.gnss, odometer=inp.odometer, config=fcfg)
             nav0 = res.nav0
-            info = {"init": "self", **(getattr(res, "info", {}) or {})}
-            if getattr(res, "t0", None) is not None:
-                imu = imu.slice_time(float(res.t0), np.inf)
-                nav0 = res.nav0
+            info = {"init": "self", "alignment": res.to_dict()}
+            imu = imu.slice_time(float(res.t0_s), np.inf)
+            fcfg = res.apply(fcfg)
+            m = res.gnss_mask(inp.gnss)
+            gnss_mask = m if gnss_mask is None else (gnss_mask & m)
         # time offset
         if r.time_offset == "estimate" or (isinstance(r.time_offset, float) and r.time_offset != 0.0):
             from . import timecal
@@ -450,6 +453,15 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
                 offset = float(r.time_offset)
                 info["time_offset"] = {"offset_s": offset, "method": "configured"}
             imu = timecal.apply_offset(imu, offset)
+
+    if imu is not None and mode != "gnss":
+        # aiding before the (possibly later) start epoch is not used: the filter starts at imu.t[0]
+        t_first = float(imu.t[0])
+        if odo is not None and odo.t[0] <= t_first:
+            odo = _crop_stream(odo, np.nextafter(t_first, np.inf), np.inf)
+        if gnss is not None and gnss.t[0] <= t_first:
+            m = gnss.t > t_first
+            gnss_mask = m if gnss_mask is None else (gnss_mask & m)
 
     step("running the filter", 0.4)
     sol = None
