@@ -722,7 +722,10 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     start = [iv for iv in intervals if iv[0] <= imu.t[0] + start_within_s and iv[1] > t_first]
     if not start:
         # moving start
-        t_a = float(gnss.t[np.searchsorted(gnss.t, imu.t[0])])
+        k_a = int(np.searchsorted(gnss.t, imu.t[0]))
+        if k_a >= len(gnss):
+            raise InputError("no GNSS fix after the first IMU sample", gnss.source, field="t")
+        t_a = float(gnss.t[k_a])
         al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma, accel_bias_sigma=ba,
                            state_at=state_at)
         al.info.update(info)
@@ -776,7 +779,9 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     nav0 = nav_from(lla0, np.zeros(3), rpy=rpy)
     # attitude sigma in NED: tilt (isotropic) and heading
     std_att = np.array([s_tilt, s_tilt, s_yaw])
-    std_pos = np.sqrt(np.mean(std**2, axis=0) / g_in.size)
+    # one fix's sigma, not the mean's: the filter starts at the standstill and uses these
+    # fixes again, and GNSS errors are correlated over a standstill anyway
+    std_pos = np.sqrt(np.mean(std**2, axis=0))
     info.update({"yaw_deg": yaw / D2R})
     k_s = int(np.searchsorted(imu.t, ts))
     return Alignment(float(imu.t[k_s]), nav0, std_att, std_pos, np.full(3, 0.02), method, info)
