@@ -73,6 +73,10 @@ class HealthConfig:
         INS moves faster than ``stuck_speed_mps`` after which the receiver is
         considered stuck and its fixes rejected.
     stuck_speed_mps : see ``gnss_stuck_fixes``.
+    hold_increments : increment-type IMU data: an interval longer than 1.5 times the
+        nominal one means lost samples (their increments are gone), so the sample's
+        increment is scaled by interval / nominal (its rate held over the gap). False:
+        increments accumulate over gaps (the IMU integrates through them).
     """
 
     gap_degraded_s: float = 0.5
@@ -96,6 +100,7 @@ class HealthConfig:
     snapshot_every: int = 10
     gnss_stuck_fixes: int = 3
     stuck_speed_mps: float = 1.0
+    hold_increments: bool = True
 
     def validate(self) -> "HealthConfig":
         def pos(name, strict=True):
@@ -170,6 +175,18 @@ class HealthConfig:
         r = int(run[-1])
         flags[run >= int(self.stuck_samples)] |= IF_STUCK
         return flags, r
+
+
+def hold_increments_over_gaps(dt: np.ndarray, dth: np.ndarray, dv: np.ndarray, dt_nominal: float):
+    """Scale the increment rows whose interval ``dt`` exceeds 1.5 ``dt_nominal`` by
+    ``dt / dt_nominal`` (in place; lost samples filled with the held rate). Returns the
+    number of rows scaled."""
+    gap = dt > 1.5 * dt_nominal
+    if gap.any():
+        f = (dt[gap] / dt_nominal)[:, None]
+        dth[gap] *= f
+        dv[gap] *= f
+    return int(gap.sum())
 
 
 class HealthLog:

@@ -22,7 +22,7 @@ from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FO
                             IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST, U_K,
                             U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y, FilterState, apply_correction_s, run_filter,
                             upd_cols)
-from .health import HealthConfig, HealthLog, flag_counts
+from .health import HealthConfig, HealthLog, flag_counts, hold_increments_over_gaps
 from .ins import NAV_SIZE, increments, validate_nav
 from .kalman import chi2_thresholds, rts_error_state
 from .types import GnssData, ImuData, OdometerData, Trajectory
@@ -300,6 +300,11 @@ class Navigator:
         dth, dv = increments(imu)
         dth = np.ascontiguousarray(dth)
         dv = np.ascontiguousarray(dv)
+        if imu.kind == "increment" and self.health.hold_increments:
+            dt = np.diff(imu.t)
+            dth = dth.copy()
+            dv = dv.copy()
+            hold_increments_over_gaps(dt, dth[1:], dv[1:], float(np.median(dt)))
         ev_t, ev_type, ev_data = build_events(imu, self.config, gnss, odometer, gnss_mask, extra_events)
         state = kin.initial_state()
         state.prime(imu.t[0], imu.t[1], dth[0], dv[0], kin.lay_arr)

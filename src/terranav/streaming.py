@@ -46,7 +46,7 @@ from .events import build_events
 from .exceptions import ConfigError, InputError
 from .filter_config import FilterConfig
 from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, U_K, FilterState)
-from .health import HealthConfig, HealthLog
+from .health import HealthConfig, HealthLog, hold_increments_over_gaps
 from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
 from .types import GnssData, ImuData, OdometerData
@@ -518,9 +518,10 @@ class StreamNavigator:
         t_prev = self._t_last
         self._raw_last = vals
         self._t_last = t
+        nominal = self._dt_nominal
         if t_prev is not None:
             dt = t - t_prev
-            if dt <= hc.gap_degraded_s:
+            if nominal is None or dt <= 1.5 * nominal:
                 self._dt_nominal = dt
         if t_prev is not None and self._saturated(g, a, t - t_prev):
             flag |= IF_SATURATED
@@ -538,6 +539,10 @@ class StreamNavigator:
         else:
             dth = np.array(g, float)
             dv = np.array(a, float)
+            dt = t - t_prev
+            if hc.hold_increments and nominal and dt > 1.5 * nominal:
+                dth *= dt / nominal
+                dv *= dt / nominal
         if self._first is not None:
             # the filter starts now: row 0 is the first sample (its increment = the
             # first interval's for rates, as ins.increments does)
@@ -580,6 +585,12 @@ class StreamNavigator:
             dth = np.ascontiguousarray(gyro)
             dv = np.ascontiguousarray(accel)
             gp = ap = None
+            if hc.hold_increments and self._dt_nominal:
+                d_all = np.diff(tt, prepend=self._t_last)
+                if d_all.max() > 1.5 * self._dt_nominal:
+                    dth = dth.copy()
+                    dv = dv.copy()
+                    hold_increments_over_gaps(d_all, dth, dv, self._dt_nominal)
         flags = self._flag_cache.get(N)
         if flags is None:
             flags = self._flag_cache.setdefault(N, np.zeros(N, np.int64))
@@ -603,7 +614,7 @@ class StreamNavigator:
         else:
             self._stuck_run = 1
         dtl = float(tt[-1] - (tt[-2] if N > 1 else self._t_last))
-        if dtl <= hc.gap_degraded_s:
+        if self._dt_nominal is None or dtl <= 1.5 * self._dt_nominal:
             self._dt_nominal = dtl
         self._t_last = float(tt[-1])
         self._raw_last = (float(g_last[0]), float(g_last[1]), float(g_last[2]),

@@ -1,0 +1,243 @@
+"""Robustness of the streaming and batch navigators under timing faults, sensor faults and
+bad data (issue 7): every bad input is detected, rejected or flagged, counted and
+reported; no solution is lost (no NaN, bounded error against the simulated truth)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from terranav import earth, ins
+from terranav.filter_config import FilterConfig
+from terranav.filter_kernel import (FL_COV_REPAIRED, FL_DEGRADED, FL_IMU_GAP, FL_REINIT, FL_RESTORED,
+                                    FL_SATURATED, FL_STUCK, SM_P, SV_NAV)
+from terranav.health import HealthConfig
+from terranav.imu import IMU_PRESETS, filter_noise
+from terranav.navigator import Navigator
+from terranav.sim.gnss import simulate_gnss
+from terranav.sim.imu import corrupt_imu, ideal_imu
+from terranav.sim.odometer import simulate_odometer
+from terranav.sim.trajectory import demo_drive
+from terranav.streaming import StreamNavigator
+from terranav.types import GnssData, ImuData
+
+
+@pytest.fixture(scope="module")
+def drive():
+    traj = demo_drive(180.0)
+    imu0, truth = ideal_imu(traj, 100.0)
+    imu, _ = corrupt_imu(imu0, IMU_PRESETS["tactical"], seed=11)
+    gnss = simulate_gnss(traj, 5.0, velocity=True, seed=12).data
+    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.05, seed=13).data
+    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
+    return imu, gnss, odo, truth, nav0
+
+
+def config(**kw):
+    base = dict(noise=filter_noise("tactical", scale_factors=False), init_att_std=np.radians([0.1, 0.1, 0.5]),
+                init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1))
+    base.update(kw)
+    return FilterConfig(**base)
+
+
+def horizontal_error(nav, truth_lla):
+    ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
+    return np.hypot(ne[:, 0], ne[:, 1])
+
+
+def test_fault_campaign_streaming(drive):
+    """One run with every fault kind injected; the table of what was tried and caught."""
+    imu, gnss, odo, truth, nav0 = drive
+    rng = np.random.default_rng(0)
+    N = len(imu.t)
+    t = imu.t
+    # ---- IMU stream with faults: (arrival time, order, kind, payload)
+    nan_rows = set(rng.choice(np.arange(1000, 2000), 20, replace=False).tolist())
+    dup_rows = set(rng.choice(np.arange(2000, 3000), 15, replace=False).tolist())
+    glitch_rows = set(rng.choice(np.arange(3000, 4000), 10, replace=False).tolist())
+    gap = set(range(5000, 5150))                          # 1.5 s IMU gap
+    stuck = range(6000, 6080)                             # frozen output for 0.8 s
+    jump_from = 9000                                      # IMU and aiding clock +1000 s from here
+    JUMP = 1000.0
+    msgs = []
+    for k in range(N):
+        if k in gap:
+            continue
+        g, a = imu.gyro[k].copy(), imu.accel[k].copy()
+        if k in stuck:
+            g, a = imu.gyro[stuck[0]].copy(), imu.accel[stuck[0]].copy()
+        tk = t[k] + (JUMP if k >= jump_from else 0.0)
+        if k in nan_rows:
+            (g if k % 2 else a)[k % 3] = np.nan if k % 4 else np.inf
+        msgs.append((tk, 1, "imu", (tk, g, a)))
+        if k in dup_rows:
+            msgs.append((tk, 1, "imu", (tk, g, a)))
+        if k in glitch_rows:
+            msgs.append((tk, 1, "imu", (tk - 5.0, g, a)))
+    # ---- GNSS with faults
+    lla = gnss.lla.copy()
+    M = len(gnss)
+    outl = rng.choice(np.arange(50, 300), 15, replace=False)
+    rm = float(earth.radii(lla[0, 0])[0])
+    lla[outl, 0] += 40.0 / rm                              # multipath outliers, 40 m north
+    jump = (gnss.t >= 100.0) & (gnss.t < 115.0)
+    lla[jump, 0] += 60.0 / rm                              # receiver jump, 60 m for 15 s
+    stuck_g = (gnss.t >= 130.0) & (gnss.t < 132.0)
+    i0 = int(np.argmax(stuck_g))
+    lla[stuck_g] = lla[i0 - 1]                             # receiver repeating its last fix
+    late = (gnss.t >= 140.0) & (gnss.t < 150.0)
+    too_late = (gnss.t >= 150.0) & (gnss.t < 152.0)
+    for i in range(M):
+        ti = gnss.t[i] + (JUMP if gnss.t[i] >= t[jump_from] else 0.0)
+        arr = ti + (0.3 if late[i] else 2.5 if too_late[i] else 0.0)
+        msgs.append((arr, 0, "gnss", (ti, lla[i], gnss.std_ned[i], gnss.vel_n[i], gnss.vel_std[i])))
+    bad_gnss = [("nan", (50.0, [np.nan, lla[0, 1], 100.0])), ("range", (51.0, [2.0, lla[0, 1], 100.0])),
+                ("sigma", (52.0, lla[0], [0.0, 1.0, 1.0])), ("dup", (gnss.t[300], lla[300], gnss.std_ned[300]))]
+    for _, (ti, l, *rest) in bad_gnss:
+        msgs.append((ti + 0.001, 0, "gnss", (ti, np.asarray(l, float), *(rest or [None]))))
+    # ---- odometer with wheel slip and bad values
+    sp = odo.speed.copy()
+    slip = (odo.t >= 60.0) & (odo.t < 63.0)
+    sp[slip] *= 1.6
+    for i in range(len(odo)):
+        ti = odo.t[i] + (JUMP if odo.t[i] >= t[jump_from] else 0.0)
+        msgs.append((ti, 0, "odo", (ti, sp[i], None if odo.std is None else odo.std[i])))
+    msgs.append((70.0, 0, "odo", (70.0, np.nan, 0.1)))
+    msgs.append((71.0, 0, "odo", (71.0, 1e4, 0.1)))
+    msgs.sort(key=lambda m: (m[0], m[1]))
+
+    hc = HealthConfig(gyro_range_rps=0.25, latency_s=1.0)
+    sn = StreamNavigator(config(), nav0, imu_kind="increment", health=hc)
+    for _, _, kind, p in msgs:
+        if kind == "imu":
+            sn.push_imu(*p)
+        elif kind == "gnss":
+            sn.push_gnss(*p)
+        else:
+            sn.push_odometer(*p)
+    sol = sn.solution()
+    rej = sn.rejections
+    counts = sol.updates.counts()
+    kc = sn.state.counters()
+    flags = sol.flags
+    table = {
+        "imu_nonfinite": (len(nan_rows), rej["imu_nonfinite"]),
+        "imu_duplicate": (len(dup_rows), rej["imu_duplicate"]),
+        "imu_time_glitch": (len(glitch_rows), rej["imu_time_glitch"]),
+        "imu_clock_jump": (1, rej["imu_clock_jump"]),
+        "imu_gap (1.5 s)": (1, kc["imu_gap"]),
+        "gnss bad values": (3, rej["gnss_nonfinite"] + rej["gnss_out_of_range"]),
+        "gnss_duplicate": (1, rej["gnss_duplicate"]),
+        "gnss_too_late": (int(too_late.sum()), rej["gnss_too_late"]),
+        "odometer bad values": (2, rej["odometer_nonfinite"] + rej["odometer_out_of_range"]),
+    }
+    print("\nfault                      injected  detected")
+    for k, (inj, det) in table.items():
+        print(f"{k:26s} {inj:8d} {det:9d}")
+        assert det == inj, k
+    # frozen IMU output flagged, saturated samples flagged
+    assert kc["imu_stuck"] >= len(stuck) - hc.stuck_samples
+    assert (flags & FL_STUCK).any() and (flags & FL_SATURATED).any()
+    # the stuck receiver (the fix before the window and the window's fixes are identical):
+    # from the gnss_stuck_fixes-th identical fix on, rejected
+    assert rej["gnss_stuck"] == int(stuck_g.sum()) + 1 - (hc.gnss_stuck_fixes - 1)
+    # long gap flagged degraded until the next GNSS fix
+    assert ((flags & FL_IMU_GAP) > 0).sum() == 1 and (flags & FL_DEGRADED).any()
+    # multipath outliers gated; the 60 m jump: gated, then re-initialization (twice: onto
+    # the jumped track and back)
+    g = counts["gnss_pos"]
+    assert g["rejected"] >= len(outl)
+    assert kc["reinit_gnss"] == 2
+    assert ((flags & FL_REINIT) > 0).sum() == 2
+    # wheel slip: odometer updates rejected by the innovation gate
+    ok_odo = sol.updates.accepted[(sol.updates.kind == 2) & (sol.updates.t >= 60.0) & (sol.updates.t < 63.0)]
+    assert (~ok_odo).sum() >= 10
+    # late fixes (0.3 s) re-processed from stored states
+    assert sn.rollbacks >= int(late.sum())
+    # no solution lost: every epoch finite, and the error back to metres after the faults
+    assert np.isfinite(sol.nav).all() and np.isfinite(sol.std).all()
+    kept = np.array([k for k in range(N) if k not in gap and k not in nan_rows])
+    assert len(sol.t) == len(kept)
+    err = horizontal_error(sol.nav, truth.lla[kept])
+    t_k = t[kept]
+    assert err[(t_k > 20) & (t_k < 95)].max() < 6.0
+    assert err[t_k > 165].max() < 6.0
+    # everything is in the health log of the solution
+    h = sol.info["health"]
+    for kind in ("imu_nonfinite", "imu_clock_jump", "imu_gap", "reinit_gnss", "gnss_too_late", "imu_stuck"):
+        assert h["counts"].get(kind, 0) > 0, kind
+
+
+def test_batch_run_reports_gap_and_reinit(drive):
+    """The batch run has the same supervision: gap flag, re-initialization, health log."""
+    imu, gnss, _, truth, nav0 = drive
+    keep = (imu.t < 50.0) | (imu.t > 52.0)
+    imu_g = ImuData(imu.t[keep], imu.gyro[keep], imu.accel[keep], kind="increment")
+    lla = gnss.lla.copy()
+    j = (gnss.t >= 100.0) & (gnss.t < 130.0)
+    lla[j, 1] += 80.0 / (float(earth.radii(lla[0, 0])[1]) * np.cos(lla[0, 0]))
+    g2 = GnssData(gnss.t, lla, gnss.std_ned, gnss.vel_n, gnss.vel_std)
+    sol = Navigator(config()).run(imu_g, nav0, gnss=g2)
+    h = sol.info["health"]
+    assert h["counters"]["imu_gap"] == 1 and h["counters"]["reinit_gnss"] >= 2
+    assert h["flags"]["imu_gap"] == 1 and h["flags"]["reinit"] >= 2
+    ev = [e for e in h["events"] if e["kind"] == "reinit_gnss"]
+    assert 100.0 <= ev[0]["t_s"] < 104.0 and ev[0]["measurement"] == "gnss_pos"
+    # std grows over the gap
+    k = int(np.searchsorted(sol.t, 52.0))
+    assert sol.std[k, 3] > 3 * sol.std[k - 1, 3]
+    assert np.isfinite(sol.nav).all()
+
+
+def test_short_gap_not_flagged(drive):
+    imu, gnss, _, _, nav0 = drive
+    keep = (imu.t < 50.0) | (imu.t > 50.3)
+    imu_g = ImuData(imu.t[keep], imu.gyro[keep], imu.accel[keep], kind="increment")
+    sol = Navigator(config()).run(imu_g, nav0, gnss=gnss)
+    assert sol.info["health"]["counters"]["imu_gap"] == 0 and not (sol.flags & FL_IMU_GAP).any()
+
+
+def test_indefinite_covariance_repaired_and_nan_state_restored(drive):
+    """Faults inside the filter state: a covariance made indefinite, then a NaN state."""
+    imu, gnss, _, truth, nav0 = drive
+    hc = HealthConfig(check_every=10)
+    sn = StreamNavigator(config(), nav0, imu_kind="increment", health=hc)
+    gi = 0
+
+    def push_until(t_end):
+        nonlocal gi
+        for k in np.nonzero((imu.t > (sn.current.t_s if sn.current else -1)) & (imu.t <= t_end))[0]:
+            while gi < len(gnss) and gnss.t[gi] <= imu.t[k]:
+                sn.push_gnss(gnss.t[gi], gnss.lla[gi], gnss.std_ned[gi], gnss.vel_n[gi], gnss.vel_std[gi])
+                gi += 1
+            sn.push_imu(imu.t[k], imu.gyro[k], imu.accel[k])
+
+    push_until(30.0)
+    P = sn.state.sm[SM_P]
+    P[3, 4] = P[4, 3] = 10.0 * np.sqrt(P[3, 3] * P[4, 4])   # |correlation| = 10: not PD
+    push_until(31.0)
+    assert sn.state.counters()["cov_repaired"] == 1
+    assert np.linalg.eigvalsh(sn.state.P).min() > 0
+    sn.state.sv[SV_NAV + 3] = np.nan                          # velocity becomes NaN
+    push_until(60.0)
+    kc = sn.state.counters()
+    assert kc["state_restored"] == 1 and kc["reinit_gnss"] == 1
+    sol = sn.solution()
+    assert ((sol.flags & FL_COV_REPAIRED) > 0).sum() == 1 and ((sol.flags & FL_RESTORED) > 0).sum() == 1
+    assert np.isfinite(sol.nav).all()
+    err = horizontal_error(sol.nav, truth.lla[:len(sol.t)])
+    assert err[-100:].max() < 6.0
+
+
+def test_nan_measurement_through_raw_event_path_is_rejected(drive):
+    """A NaN that gets past the front end (raw event rows) is caught in the kernel."""
+    imu, gnss, _, _, nav0 = drive
+    sn = StreamNavigator(config(), nav0, imu_kind="increment")
+    assert sn.push_event(1.0, 0, [np.nan, 0.0, 0.0, 1.0, 1.0, 1.0]) is None
+    assert sn.rejections["event_invalid"] == 1
+    n = 3000
+    sol = Navigator(config()).run(ImuData(imu.t[:n], imu.gyro[:n], imu.accel[:n], kind="increment"), nav0,
+                                  extra_events=[(np.array([5.0]), np.array([0]),
+                                                 np.array([[np.nan, 0.0, 0.0, 1.0, 1.0, 1.0]]))])
+    assert sol.info["health"]["counters"]["event_invalid"] == 1
+    assert not sol.updates.accepted.any() and np.isfinite(sol.nav).all()
