@@ -4,9 +4,10 @@ Monte Carlo
     :func:`montecarlo_specs` repeats one run with seeds ``seed0 .. seed0 + n - 1`` (the
     run's own simulated GNSS and odometer noise) and, optionally, per-run random parameters
     drawn from :class:`Distribution` s (e.g. an odometer scale error ``normal(0, 0.005)`` or
-    a randomly placed GNSS outage ``outage(length=30, start=10:80)``). The draws come from
-    ``numpy.random.default_rng([seed, 0x7E77A])``, so the spec list -- and therefore every
-    run id -- is the same each time. :func:`distribution_summary` gives median, 95th
+    a randomly placed GNSS outage ``outage(length=30, start=10:80)``). Each parameter is
+    drawn from its own stream ``numpy.random.default_rng([seed, 0x7E77A, crc32(name)])``, so
+    the spec list -- and therefore every run id -- is the same each time, and two studies
+    that vary different sets of parameters share the draws of the common ones. :func:`distribution_summary` gives median, 95th
     percentile, mean, std, min and max of every metric over the successful runs.
 Sweeps
     :func:`grid_specs` (Cartesian product) or :func:`random_specs` (independent draws) over
@@ -23,6 +24,7 @@ import itertools
 import json
 import math
 import re
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,6 +144,13 @@ def parse_distribution(text) -> Distribution:
     return Distribution(kind, (a, b))
 
 
+def _stream_of(name: str) -> int:
+    """A stable 32-bit stream number per parameter name (CRC-32), so that every varied
+    parameter has its own random stream: adding or removing one leaves the others' draws
+    unchanged (common random numbers across studies)."""
+    return zlib.crc32(name.encode("utf-8"))
+
+
 def montecarlo_specs(base: RunSpec, runs: int, *, seed0: int = 0, seed_param: str | None = None,
                      vary: dict | None = None) -> list[RunSpec]:
     """``runs`` copies of ``base`` with ``seed_param = seed0 + i`` and the ``vary``
@@ -156,10 +165,9 @@ def montecarlo_specs(base: RunSpec, runs: int, *, seed0: int = 0, seed_param: st
     label = base.name or base.kind
     for i in range(runs):
         seed = int(seed0) + i
-        rng = np.random.default_rng([seed, _MC_STREAM])
         upd = {seed_param: seed}
         for k in sorted(dists):
-            upd[k] = dists[k].sample(rng)
+            upd[k] = dists[k].sample(np.random.default_rng([seed, _MC_STREAM, _stream_of(k)]))
         out.append(base.with_params(name=f"{label} seed {seed}", **upd))
     return out
 
@@ -182,17 +190,17 @@ def grid_specs(base: RunSpec, grid: dict) -> list[RunSpec]:
 
 def random_specs(base: RunSpec, space: dict, samples: int, *, seed: int = 0) -> list[RunSpec]:
     """``samples`` random points of ``space`` (dotted name -> :class:`Distribution` or text),
-    drawn with ``numpy.random.default_rng(seed)``."""
+    each parameter from its own stream ``numpy.random.default_rng([seed, crc32(name)])``."""
     if not (isinstance(samples, int) and samples >= 1):
         raise ConfigError(f"random search samples must be a positive integer, got {samples!r}")
     dists = {k: parse_distribution(v) for k, v in space.items()}
     if not dists:
         raise ConfigError("random search space is empty")
-    rng = np.random.default_rng(seed)
+    rngs = {k: np.random.default_rng([int(seed), _stream_of(k)]) for k in dists}
     out = []
     label = base.name or base.kind
     for j in range(samples):
-        upd = {k: dists[k].sample(rng) for k in sorted(dists)}
+        upd = {k: dists[k].sample(rngs[k]) for k in sorted(dists)}
         out.append(base.with_params(name=f"{label} sample {j}", **upd))
     return out
 
