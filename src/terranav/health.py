@@ -60,8 +60,8 @@ class HealthConfig:
     nis_high : bound on the moving average of NIS / m (its expectation is 1).
     check_every : full positive-definiteness check of the covariance every N IMU
         samples (also whenever the state is not finite).
-    min_eig_rel : eigenvalue floor of the covariance repair, relative to the largest
-        variance.
+    min_eig_rel : eigenvalue floor of the covariance repair, on the correlation matrix
+        (at least 1e-12).
     reinit_pos_std_m, reinit_vel_std_mps, reinit_att_std_rad : sigmas after a
         re-initialization (at least those of the initial covariance; the position
         sigma is at least the fix's).
@@ -92,7 +92,7 @@ class HealthConfig:
     nis_window: int = 20
     nis_high: float = 3.0
     check_every: int = 100
-    min_eig_rel: float = 1e-15
+    min_eig_rel: float = 1e-9
     reinit_pos_std_m: float = 0.0
     reinit_vel_std_mps: float = 1.0
     reinit_att_std_rad: float = 2.0 * D2R

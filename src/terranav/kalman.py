@@ -175,22 +175,37 @@ def cholesky_ok_s(P, L):
 
 @njit(cache=True)
 def repair_covariance_s(P, min_eig):
-    """Make a finite symmetric ``P`` positive definite in place: symmetrize, then clip
-    its eigenvalues to at least ``min_eig`` times its largest diagonal element (and to
-    an absolute floor of 1e-30). Returns the smallest eigenvalue found before the
-    repair (the measure of how indefinite ``P`` was)."""
+    """Make a finite symmetric ``P`` positive definite in place.
+
+    The repair works on the correlation form ``R = D^-1 P D^-1`` (``D`` = standard
+    deviations from the diagonal, floored), so that states with very different
+    variances (metres squared next to rad^2/s^2 biases) keep their scale: the
+    eigenvalues of ``R`` are clipped to at least ``min_eig`` and ``P = D R D`` rebuilt.
+    Returns the smallest eigenvalue of ``R`` before the repair (how indefinite it was).
+    """
     symmetrize_s(P)
-    w, V = np.linalg.eigh(P)
+    n = P.shape[0]
+    d = np.empty(n)
     dmax = 0.0
-    for i in range(P.shape[0]):
-        if P[i, i] > dmax:
-            dmax = P[i, i]
-    floor = max(min_eig * dmax, 1e-30)
+    for i in range(n):
+        a = abs(P[i, i])
+        if a > dmax:
+            dmax = a
+    for i in range(n):
+        d[i] = np.sqrt(max(abs(P[i, i]), 1e-30 * max(dmax, 1e-300), 1e-300))
+    Rc = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            Rc[i, j] = P[i, j] / (d[i] * d[j])
+    w, V = np.linalg.eigh(Rc)
     wmin = w[0]
-    for i in range(w.shape[0]):
+    floor = max(min_eig, 1e-12)
+    for i in range(n):
         if w[i] < floor:
             w[i] = floor
-    Pn = (V * w) @ V.T
-    P[:, :] = Pn
+    Rn = (V * w) @ V.T
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = Rn[i, j] * d[i] * d[j]
     symmetrize_s(P)
     return wmin
