@@ -115,3 +115,33 @@ def test_navego_gnss_only(shared_data, tmp_path):
     assert 1.0 < m["gnss_horizontal_rmse_m"] < 2.5
     assert m["cep95_m"] == pytest.approx(2.9, abs=0.3)
     assert m["imu_samples"] == 0
+
+
+@pytest.mark.slow
+def test_husky_with_nmea_gnss_equals_the_table_run(shared_data, tmp_path):
+    """The same run with the GPS read from an NMEA log (GGA+GST+ZDA written from the bag's
+    /fix) instead of the CSV table: same fixes in, same trajectory out."""
+    import re
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import _nmea_writer as w
+
+    husky = shared_data("robot_localization_husky_test1")
+    text, rows = w.husky_nmea(husky / "gps_fix.csv")
+    nmea_path = tmp_path / "fix.nmea"
+    nmea_path.write_text(text)
+    toml = (EXAMPLES / "husky_outdoor.toml").read_text().replace("../../shared/data", str(husky.parent))
+    toml = re.sub(r"\[inputs\.gnss\]\nformat = \"table\"\npath = [^\n]*\n\[inputs\.gnss\.table\]\n[^\n]*\n[^\n]*\n",
+                  f'[inputs.gnss]\nformat = "nmea"\npath = "{nmea_path}"\n', toml)
+    assert 'format = "nmea"' in toml
+    cfg_path = tmp_path / "husky_nmea.toml"
+    cfg_path.write_text(toml)
+    res_nmea = run_config(load_config(cfg_path), tmp_path / "nmea")
+    cfg_table = tmp_path / "husky_table.toml"
+    cfg_table.write_text((EXAMPLES / "husky_outdoor.toml").read_text().replace("../../shared/data", str(husky.parent)))
+    res_table = run_config(load_config(cfg_table), tmp_path / "table")
+    assert len(res_nmea.inputs.gnss) == len(res_table.inputs.gnss) == len(rows)
+    # NMEA carries 1e-8 deg (1 mm) positions and 1 us times: the trajectories agree to centimetres
+    d = np.abs(res_nmea.solution.lla - res_table.solution.lla)
+    assert d[:, 0].max() * 6.4e6 < 0.05 and d[:, 1].max() * 6.4e6 < 0.05 and d[:, 2].max() < 0.05

@@ -209,7 +209,8 @@ def load_inputs(cfg: RunConfig) -> Inputs:
             except ImportError:
                 raise ConfigError("inputs.gnss.format = 'nmea' needs terranav.io.nmea, which this installation "
                                   "does not have") from None
-            gn, rep = _first(nmea.read_nmea(p))
+            res = nmea.read_nmea(p)
+            gn, rep = res.gnss, res.report
         elif spec.format == "table":
             gn, rep = _table(p, spec.table, "gnss")
         else:
