@@ -8,7 +8,8 @@ propagated every 10 samples. Each case runs in its own process pinned to one CPU
 NUMBA_NUM_THREADS=1: a warm-up on the first minute (compilation / cache load), one full
 run whose peak resident-set growth is measured (VmHWM, reset just before the run, minus
 the resident set before it: every allocation, numba's included), ``--runs`` timed runs
-(median reported), and one run under tracemalloc (peak of the traced Python/numpy
+(median of the process CPU time and of the wall time reported; the target is judged on
+CPU time, as other processes share the cores), and one run under tracemalloc (peak of the traced Python/numpy
 allocations). Exits non-zero when the 15-state target is missed.
 
 Usage: python benchmarks/bench_filter.py [--runs 5]
@@ -108,10 +109,12 @@ def run_case(index: int, runs: int) -> dict:
     peak1 = _peak_rss_kb()
     n_upd = len(sol.updates.t)
     del sol
-    times = []
+    times, cpu = [], []
     for _ in range(runs):
         t0 = time.perf_counter()
+        c0 = time.process_time()
         sol = nav.run(imu, nav0, gnss=gnss)
+        cpu.append(time.process_time() - c0)
         times.append(time.perf_counter() - t0)
         del sol
     tracemalloc.start()
@@ -120,8 +123,9 @@ def run_case(index: int, runs: int) -> dict:
     tracemalloc.stop()
     out_bytes = sol.nav.nbytes + sol.std.nbytes
     med = float(np.median(times))
+    med_cpu = float(np.median(cpu))
     return {"name": name, "n": len(imu.t), "gnss": len(gnss), "updates": n_upd, "rate": len(imu.t) / med,
-            "run_s": med, "runs": runs, "traced_mb": traced / 1e6,
+            "rate_cpu": len(imu.t) / med_cpu, "cpu_s": med_cpu, "load": os.getloadavg()[0], "run_s": med, "runs": runs, "traced_mb": traced / 1e6,
             # peak resident set during the first full run (counter reset before it) minus the
             # resident set before it; without the reset the process-lifetime peak (over-estimate)
             "rss_growth_mb": max(peak1 - rss0, 0.0) / 1024.0, "rss_peak_reset": reset,
@@ -146,20 +150,24 @@ def main() -> int:
     print(f"IMU samples: {r0['n']} ({r0['n'] / 100 / 3600:.2f} h at 100 Hz), GNSS epochs: {r0['gnss']} "
           f"(position + velocity, {r0['updates']} updates); solution kept at every IMU sample; "
           f"one core, median of {a.runs} runs")
-    hdr = (f"| {'case':30s} | {'states':>6s} | {'IMU samples/s':>13s} | {'run [s]':>7s} | {'traced peak MB':>14s} "
-           f"| {'RSS growth MB':>13s} | {'output MB':>9s} |")
+    hdr = (f"| {'case':30s} | {'states':>6s} | {'IMU samples/CPU-s':>17s} | {'CPU [s]':>7s} | {'samples/wall-s':>14s} "
+           f"| {'wall [s]':>8s} | {'traced peak MB':>14s} | {'RSS growth MB':>13s} | {'output MB':>9s} |")
     print(hdr)
     print("|" + "|".join("-" * (len(c)) for c in hdr.split("|")[1:-1]) + "|")
     ok = True
     for r in rows:
-        print(f"| {r['name']:30s} | {r['states']:6d} | {r['rate']:13,.0f} | {r['run_s']:7.3f} | {r['traced_mb']:14.1f} "
-              f"| {r['rss_growth_mb']:13.1f} | {r['output_mb']:9.1f} |")
-        if r["states"] == 15 and r["cov_every"] == 1 and r["rate"] < TARGET_15:
+        print(f"| {r['name']:30s} | {r['states']:6d} | {r['rate_cpu']:17,.0f} | {r['cpu_s']:7.3f} | {r['rate']:14,.0f} "
+              f"| {r['run_s']:8.3f} | {r['traced_mb']:14.1f} | {r['rss_growth_mb']:13.1f} | {r['output_mb']:9.1f} |")
+        if r["states"] == 15 and r["cov_every"] == 1 and r["rate_cpu"] < TARGET_15:
             ok = False
     print("output = nav (N, 10) + sigmas (N, 9) float64 at IMU rate; RSS growth = peak resident set during "
           "one run minus the resident set before it" + ("" if all(r["rss_peak_reset"] for r in rows)
                                                          else " (peak NOT reset: process-lifetime peak)"))
-    print("target: 15 states, P every sample >= 300,000 IMU samples/s:", "met" if ok else "MISSED")
+    loads = ", ".join(f"{r['load']:.1f}" for r in rows)
+    print(f"load average during the runs: {loads} (2-core machine); the "
+          "target is judged on the process's CPU time (time.process_time), which time-slicing by other "
+          "processes does not inflate; wall-clock equals it on an idle core")
+    print("target: 15 states, P every sample >= 300,000 IMU samples per CPU-second:", "met" if ok else "MISSED")
     return 0 if ok else 1
 
 
