@@ -130,19 +130,20 @@ def perturbed_nav0(truth, rng):
     return ins.nav_from(lla, truth.v_n[0] + dv, q_bn=rotation.dcm_to_quat(C[None])[0])
 
 
-def monte_carlo(drive, model, noise: ImuNoise, scale_factors: bool = False, runs: int = RUNS, seed: int = 1000):
+def monte_carlo(drive, model, noise: ImuNoise, scale_factors: bool = False, runs: int = RUNS, seed: int = 1000,
+                cov_every: int = 1, gnss_velocity: bool = True):
     traj, imu0, truth = drive
     cfg = FilterConfig(noise=noise, scale_factors=scale_factors, lever_arm_gnss_b=LEVER, init_pos_std=POS_STD,
                        init_vel_std=VEL_STD, init_att_std=ATT_STD, gnss_sigma_ned=GNSS_SIGMA,
-                       gate_probability=1.0, smoother=True)
+                       gate_probability=1.0, smoother=True, cov_every=cov_every)
     nav = Navigator(cfg)
     out = {k: [] for k in ("pos", "vel", "att", "s_pos", "s_vel", "s_att", "nis_pos", "nis_vel")}
     rmse = {k: [] for k in ("h", "s_h", "yaw", "s_yaw", "vel", "s_vel")}
     for r in range(runs):
         rng = np.random.default_rng(seed + r)
         imu, _ = corrupt_imu(imu0, model, seed=rng)
-        gnss = simulate_gnss(traj, 1.0, t_start=1.0, sigma_ned=GNSS_SIGMA, velocity=True, vel_sigma=GNSS_VEL_SIGMA,
-                             lever_arm_b=LEVER, seed=rng).data
+        gnss = simulate_gnss(traj, 1.0, t_start=1.0, sigma_ned=GNSS_SIGMA, velocity=gnss_velocity,
+                             vel_sigma=GNSS_VEL_SIGMA, lever_arm_b=LEVER, seed=rng).data
         sol = nav.run(imu, perturbed_nav0(truth, rng), gnss=gnss)
         for pre, smoothed in (("", False), ("s_", True)):
             es = compare(sol.trajectory(smoothed=smoothed), truth)
@@ -158,7 +159,7 @@ def monte_carlo(drive, model, noise: ImuNoise, scale_factors: bool = False, runs
         out["nis_vel"].append(u.nis[u.kind == GNSS_VEL])
     k = truth.t >= T_SCORE
     avg = {name: np.mean(v, axis=0)[k] if not name.startswith("nis") else np.mean(v, axis=0)
-           for name, v in out.items()}
+           for name, v in out.items() if np.size(v)}
     return avg, {name: float(np.mean(v)) for name, v in rmse.items()}
 
 
@@ -198,6 +199,18 @@ def test_mems_21_states_consistent(drive):
 def test_tactical_15_states_consistent(drive):
     avg, rmse = monte_carlo(drive, matched_model("tactical", False), filter_noise("tactical"))
     check_consistent(avg, "tactical/15")
+    assert rmse["s_h"] < 0.7 * rmse["h"], rmse
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cov_every, gnss_velocity", [(10, True), (1, False)])
+def test_mems_15_states_consistent_cov_every_10_and_position_only(drive, cov_every, gnss_velocity):
+    """The covariance propagated every 10 IMU samples (the fast mode of
+    benchmarks/bench_filter.py), and GNSS positions without velocities."""
+    avg, rmse = monte_carlo(drive, matched_model("mems", False), filter_noise("mems"), cov_every=cov_every,
+                            gnss_velocity=gnss_velocity)
+    assert ("nis_vel" in avg) == gnss_velocity
+    check_consistent(avg, f"mems/15 cov_every={cov_every} gnss_vel={gnss_velocity}")
     assert rmse["s_h"] < 0.7 * rmse["h"], rmse
 
 
