@@ -232,9 +232,9 @@ def comma2k19_rows(quick: bool = False, folder=None) -> list[Row]:
     lay = sol.layout
     tau, tau_std = float(sol.updates.estimates[-1][lay.TD_ID]), float(sol.updates.std[-1][lay.TD_ID])
     s = score(sol, ref, gnss, offset_window=win)
-    rows.append(_row("comma2k19 (real)", f"GNSS/INS + GNSS time-offset state (final {-1e3 * tau:.0f} "
+    rows.append(_row("comma2k19 (real)", f"GNSS/INS + GNSS time-offset state (final {1e3 * tau:.0f} "
                      f"+- {1e3 * tau_std:.0f} ms latency)", s, *_comma_target(s),
-                     {"gnss_latency_state_s": -tau, "gnss_latency_state_std_s": tau_std}))
+                     {"gnss_latency_state_s": tau, "gnss_latency_state_std_s": tau_std}))
     try:
         from terranav import timecal
     except ImportError:

@@ -128,3 +128,28 @@ def test_kitti_imu_latency_estimated_from_the_data(shared_data):
     skew = timecal.estimate_time_offset(timecal.apply_offset(k.imu, res.offset_s), gnss, nav0, cfg,
                                         channels="gyro", search_s=(-0.05, 0.05))
     assert abs(skew.offset_s) < 0.015, skew.summary()
+
+
+def test_time_offset_state_and_configured_offset_share_one_sign(sim_drive):
+    """GNSS fixes stamped 80 ms late: the configured ``time_offset`` (+0.08) and the state
+    (its estimate beyond the configured value) both mean latency = stamp - true time."""
+    from dataclasses import replace
+
+    from terranav.navigator import Navigator
+    from terranav.types import GnssData
+
+    imu, gnss, nav0, cfg = sim_drive
+    late = GnssData(gnss.t + 0.08, gnss.lla, std_ned=gnss.std_ned, simulated=True)
+    for configured in (0.0, 0.05):
+        c = replace(cfg, estimate_time_offset=True, time_offset=configured, time_offset_sigma=0.2)
+        sol = Navigator(c).run(imu, nav0, gnss=late)
+        i = sol.layout.TD_ID
+        est, sd = sol.updates.estimates[-1, i], sol.updates.std[-1, i]
+        total = configured + est
+        assert abs(total - 0.08) < max(3 * sd, 0.005), (configured, est, sd)
+    # the configured value alone removes the latency: as good as fixes stamped on time
+    on_time = Navigator(cfg).run(imu, nav0, gnss=gnss)
+    shifted = Navigator(replace(cfg, time_offset=0.08)).run(imu, nav0, gnss=late)
+    # (to rounding: the event epochs differ by the last bit of t + 0.08 - 0.08)
+    np.testing.assert_allclose(shifted.nav[:, :2], on_time.nav[:, :2], rtol=0, atol=1e-12)   # rad
+    np.testing.assert_allclose(shifted.nav[:, 2], on_time.nav[:, 2], rtol=0, atol=1e-6)      # m

@@ -2,3 +2,59 @@
 INS/odometry with non-holonomic constraints, error-state Kalman filtering)."""
 
 __version__ = "0.1.0"
+
+
+def _numba_source_digest(pkg) -> str:
+    """SHA-1 (16 hex digits) of the package's modules that use numba (path and bytes)."""
+    import hashlib
+    from pathlib import Path
+
+    pkg = Path(pkg)
+    h = hashlib.sha1()
+    for p in sorted(pkg.rglob("*.py")):
+        src = p.read_bytes()
+        if b"numba" in src:
+            h.update(p.relative_to(pkg).as_posix().encode())
+            h.update(src)
+    return h.hexdigest()[:16]
+
+
+def _configure_numba_cache(keep: int = 8) -> None:
+    """Key numba's on-disk cache by the package's source.
+
+    numba invalidates a cached function only when *its own* file changes, not when a
+    jitted function it calls from another module does (the compiled filter loop in
+    ``filter_kernel`` inlines the measurement models of ``measurements``, the
+    mechanization of ``ins``, ...). A stale cache then runs old code silently. The cache
+    therefore lives in a folder named by a digest of the package's numba-compiled sources
+    (every module that uses numba),
+    under ``$NUMBA_CACHE_DIR`` when set, else ``~/.cache/terranav/numba``; the newest
+    ``keep`` such folders are kept.
+    """
+    import os
+    import shutil
+    from pathlib import Path
+
+    try:
+        import numba
+    except ImportError:          # pragma: no cover - numba is a hard dependency
+        return
+    digest = _numba_source_digest(Path(__file__).resolve().parent)
+    base = Path(os.environ.get("NUMBA_CACHE_DIR") or Path.home() / ".cache" / "terranav" / "numba")
+    target = base / f"terranav-{__version__}-{digest}"
+    try:
+        target.mkdir(parents=True, exist_ok=True)
+        os.utime(target)
+    except OSError:              # read-only home: numba's default (__pycache__) stays in force
+        return
+    numba.config.CACHE_DIR = str(target)
+    try:
+        old = sorted((d for d in base.glob("terranav-*") if d.is_dir() and d != target),
+                     key=lambda d: d.stat().st_mtime, reverse=True)
+        for d in old[keep - 1:]:
+            shutil.rmtree(d, ignore_errors=True)
+    except OSError:
+        pass
+
+
+_configure_numba_cache()

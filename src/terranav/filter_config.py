@@ -83,9 +83,11 @@ class FilterConfig:
 
     noise: ImuNoise = field(default_factory=ImuNoise)
     scale_factors: bool = False            #: 21-state form with gyro/accel scale factors
-    estimate_time_offset: bool = False     #: state for the aiding-vs-IMU time offset
+    estimate_time_offset: bool = False     #: state for the GNSS latency left after ``time_offset``
     time_offset_sigma: float = 0.1         #: its initial 1-sigma [s]
-    time_offset: float = 0.0               #: initial value [s] (aiding stamp = IMU time - offset)
+    time_offset: float = 0.0               #: GNSS latency [s]: fix stamp minus true (IMU) time; fixes are
+    #: applied at ``stamp - time_offset``, and the state (if any) estimates the latency beyond it, so
+    #: the total latency is ``time_offset + estimate`` (the same sign as ``odometer_time_offset``)
     closed_loop: bool = True
     cov_every: int = 1                     #: propagate the covariance every N IMU samples
     smoother: bool = False

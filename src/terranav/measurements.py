@@ -289,11 +289,13 @@ def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             R[i, i] = data[3 + i] * data[3 + i]
         _skew_into(cl, H, 0, A, 1.0)
         if TD >= 0:
+            # tau = GNSS latency beyond cfg.time_offset (stamp minus true time): the fix
+            # describes t - tau, so the prediction is r(t) - v tau
             tau = est[TD]
             for i in range(3):
-                y[i] += nav[3 + i] * tau
-                H[i, TD] = -nav[3 + i]
-                H[i, V + i] = tau
+                y[i] -= nav[3 + i] * tau
+                H[i, TD] = nav[3 + i]
+                H[i, V + i] = -tau
         return 3
     if etype == GNSS_VEL:
         l = np.empty(3)
@@ -338,8 +340,8 @@ def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
         if TD >= 0:
             tau = est[TD]
             for i in range(3):
-                y[i] += a_n[i] * tau
-                H[i, TD] = -a_n[i]
+                y[i] -= a_n[i] * tau
+                H[i, TD] = a_n[i]
         return 3
     if etype == ZUPT:
         for i in range(3):
