@@ -7,10 +7,15 @@ The workload is the real one: Monte Carlo runs of the KITTI 2011_10_03_drive_004
 error per seed; each run reads the drive, simulates the aiding, filters and scores).
 
 Timing: every configuration first runs one warm-up run (numba kernels loaded, imports
-done; the cluster's workers are warmed by ``client.run(warm_up)``), then ``--runs`` runs
-with distinct seeds; the time is from the start of ``run_batch`` (run ids, submission,
-results stored, runs.parquet written; no HTML report) to its return. Cluster start-up
-is reported separately. Peak memory: resident set of this process and of each worker.
+done; the cluster's workers are warmed by ``client.run(warm_up)``), then batches of
+``--runs`` runs with distinct seeds, ``--repeat`` times, the three configurations
+interleaved (this machine is shared, so its load changes; the median is shown and every
+time is printed). A Dask batch is timed from the start of ``run_batch`` (run ids,
+submission, results stored, runs.parquet written; no HTML report) to its return. CPU per
+run is that of this process (client and, for a LocalCluster, the scheduler) plus the
+workers' CPU time during the runs, which a busy machine inflates less than wall time.
+Cluster start-up is reported separately. Peak memory: resident set of this process and
+of each worker.
 
 Usage: ``.venv/bin/python benchmarks/bench_batch.py [--runs 16] [--drive PATH]``
 """
@@ -18,12 +23,15 @@ Usage: ``.venv/bin/python benchmarks/bench_batch.py [--runs 16] [--drive PATH]``
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import resource
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
 DEFAULT_DRIVE = REPO.parent / "shared" / "data" / "kitti_raw_2011_10_03_drive_0042_extract"
@@ -42,6 +50,7 @@ def _worker_peak_rss_mib() -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=16, help="timed runs per configuration")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions (the median is shown)")
     ap.add_argument("--drive", type=Path, default=DEFAULT_DRIVE)
     args = ap.parse_args(argv)
     if not args.drive.exists():
@@ -58,61 +67,80 @@ def main(argv=None) -> int:
     results = {}
     load0 = os.getloadavg()
 
-    # ---- in process -------------------------------------------------------------------
-    execute(warm_spec, run_id(warm_spec), None)
-    specs = montecarlo_specs(base, n, seed0=0, vary=vary)
-    ids = [run_id(s) for s in specs]  # fingerprints cached, as in run_batch after its first call
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    rows = [execute(s, rid, None) for s, rid in zip(specs, ids)]
-    t_in = time.perf_counter() - t0
-    cpu_in = time.process_time() - c0
-    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
-    results["in-process"] = {"seconds": t_in, "cpu_s": cpu_in, "per_run_s": t_in / n, "runs_per_min": 60.0 * n / t_in}
-    reference = {r["run_id"]: r["metrics"]["outage_horizontal_error_max_rms_m"] for r in rows}
+    def in_process_once():
+        specs = montecarlo_specs(base, n, seed0=0, vary=vary)
+        ids = [run_id(s) for s in specs]  # fingerprints cached, as in run_batch after its first call
+        t0, c0 = time.perf_counter(), time.process_time()
+        rows = [execute(s, rid, None) for s, rid in zip(specs, ids)]
+        t, c = time.perf_counter() - t0, time.process_time() - c0
+        assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
+        return t, c, {r["run_id"]: r["metrics"]["outage_horizontal_error_max_rms_m"] for r in rows}
 
-    # ---- Dask, 1 and 2 workers ---------------------------------------------------------
-    for workers in (1, 2):
-        t_c = time.perf_counter()
-        with local_cluster(workers) as cluster, Client(cluster, set_as_default=False) as client:
+    execute(warm_spec, run_id(warm_spec), None)
+    samples = {"in-process": [], "dask 1 worker(s)": [], "dask 2 worker(s)": []}
+    reference = None
+    info = {}
+    clusters = {}
+    stack = contextlib.ExitStack()
+    with stack, tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
+        for workers in (1, 2):
+            t_c = time.perf_counter()
+            cluster = stack.enter_context(local_cluster(workers))
+            client = stack.enter_context(Client(cluster, set_as_default=False))
             startup = time.perf_counter() - t_c
-            with tempfile.TemporaryDirectory(prefix="bench_batch_") as tmp:
-                t_w = time.perf_counter()
-                run_batch([warm_spec], Path(tmp) / "warm", client=client, progress=False, report=False)
-                warm_s = time.perf_counter() - t_w
+            t_w = time.perf_counter()
+            run_batch([warm_spec], Path(tmp) / f"warm{workers}", client=client, progress=False, report=False)
+            clusters[workers] = client
+            info[f"dask {workers} worker(s)"] = {"cluster_start_s": startup, "first_batch_s": time.perf_counter() - t_w}
+        same = True
+        for rep in range(args.repeat):  # interleaved, so that a change of the machine's load hits every configuration
+            t, c, ref = in_process_once()
+            reference = reference or ref
+            samples["in-process"].append({"seconds": t, "client_cpu_s": c, "worker_cpu_s": 0.0})
+            for workers, client in clusters.items():
                 specs = montecarlo_specs(base, n, seed0=0, vary=vary)
-                t0 = time.perf_counter()
-                res = run_batch(specs, Path(tmp) / "timed", client=client, progress=False, report=False,
-                                warm=False)
-                t = time.perf_counter() - t0
+                t0, c0 = time.perf_counter(), time.process_time()
+                res = run_batch(specs, Path(tmp) / f"timed{workers}_{rep}", client=client, progress=False,
+                                report=False, warm=False)
+                t, c = time.perf_counter() - t0, time.process_time() - c0
                 assert res.n_ok == n, [r["error"] for r in res.failed]
-                same = all(r["metrics"]["outage_horizontal_error_max_rms_m"] == reference[r["run_id"]]
-                           for r in res.rows)
-                worker_rss = client.run(_worker_peak_rss_mib)
-                run_wall = sum(r["wall_time_s"] for r in res.rows)
-                run_cpu = sum(r["cpu_time_s"] for r in res.rows)
-        results[f"dask {workers} worker(s)"] = {
-            "seconds": t, "per_run_s": t / n, "runs_per_min": 60.0 * n / t, "cluster_start_s": startup,
-            "first_batch_s": warm_s, "worker_run_time_s": run_wall, "worker_cpu_time_s": run_cpu, "same_metrics_as_in_process": same,
-            "worker_peak_rss_mib": max(worker_rss.values())}
+                same &= all(r["metrics"]["outage_horizontal_error_max_rms_m"] == reference[r["run_id"]]
+                            for r in res.rows)
+                samples[f"dask {workers} worker(s)"].append(
+                    {"seconds": t, "client_cpu_s": c, "worker_cpu_s": sum(r["cpu_time_s"] for r in res.rows),
+                     "worker_wall_s": sum(r["wall_time_s"] for r in res.rows)})
+        for workers, client in clusters.items():
+            info[f"dask {workers} worker(s)"]["worker_peak_rss_mib"] = max(client.run(_worker_peak_rss_mib).values())
+            info[f"dask {workers} worker(s)"]["same_metrics_as_in_process"] = same
+    for name, ss in samples.items():
+        t = float(np.median([x["seconds"] for x in ss]))
+        cpu = float(np.median([x["client_cpu_s"] + x["worker_cpu_s"] for x in ss]))
+        conc = float(np.median([x.get("worker_wall_s", x["seconds"]) / x["seconds"] for x in ss]))
+        run_wall = float(np.median([x.get("worker_wall_s", x["seconds"]) / n for x in ss]))
+        results[name] = {"seconds": t, "per_run_s": t / n, "runs_per_min": 60.0 * n / t, "cpu_per_run_s": cpu / n,
+                         "concurrency": conc, "run_wall_s": run_wall,
+                         "all_seconds": [x["seconds"] for x in ss], **info.get(name, {})}
 
     # ---- report ----------------------------------------------------------------------------
-    print(f"terranav batch benchmark: {n} KITTI Monte Carlo runs per configuration, {os.cpu_count()} cores")
-    print(f"{'configuration':22s} {'time [s]':>9s} {'s/run':>7s} {'runs/min':>9s} {'cluster start [s]':>18s} "
-          f"{'worker peak RSS [MiB]':>22s} {'same metrics':>13s}")
+    print(f"terranav batch benchmark: {n} KITTI Monte Carlo runs per batch, {args.repeat} interleaved repeats "
+          f"(median shown), {os.cpu_count()} cores")
+    print(f"{'configuration':18s} {'time [s]':>9s} {'s/run':>7s} {'runs/min':>9s} {'CPU s/run':>10s} "
+          f"{'cluster start [s]':>18s} {'worker RSS [MiB]':>17s} {'same metrics':>13s}  all times [s]")
     for name, r in results.items():
-        print(f"{name:22s} {r['seconds']:9.2f} {r['per_run_s']:7.3f} {r['runs_per_min']:9.1f} "
-              f"{r.get('cluster_start_s', float('nan')):18.2f} {r.get('worker_peak_rss_mib', float('nan')):22.0f} "
-              f"{str(r.get('same_metrics_as_in_process', '-')):>13s}")
+        print(f"{name:18s} {r['seconds']:9.2f} {r['per_run_s']:7.3f} {r['runs_per_min']:9.1f} {r['cpu_per_run_s']:10.3f} "
+              f"{r.get('cluster_start_s', float('nan')):18.2f} {r.get('worker_peak_rss_mib', float('nan')):17.0f} "
+              f"{str(r.get('same_metrics_as_in_process', '-')):>13s}  "
+              + " ".join(f"{x:.2f}" for x in r["all_seconds"]))
     r1, r2, ri = results["dask 1 worker(s)"], results["dask 2 worker(s)"], results["in-process"]
-    print(f"scaling ratio (2 workers / 1 worker, runs per minute): {r2['runs_per_min'] / r1['runs_per_min']:.2f}")
-    print(f"overhead per run (Dask 1 worker minus in process): {1000 * (r1['per_run_s'] - ri['per_run_s']):.0f} ms "
-          f"(in process {1000 * ri['per_run_s']:.0f} ms/run, Dask 1 worker {1000 * r1['per_run_s']:.0f} ms/run)")
     for name in ("dask 1 worker(s)", "dask 2 worker(s)"):
         r = results[name]
-        print(f"{name}: summed run wall time on the workers {r['worker_run_time_s']:.2f} s, their CPU time "
-              f"{r['worker_cpu_time_s']:.2f} s, batch time {r['seconds']:.2f} s")
-    print(f"in process: CPU time {ri['cpu_s']:.2f} s of {ri['seconds']:.2f} s")
+        print(f"{name}: runs in flight on average {r['concurrency']:.2f} (summed run wall time / batch time), "
+              f"wall time of one run on a worker {1000 * r['run_wall_s']:.0f} ms (in process {1000 * ri['per_run_s']:.0f} ms)")
+    print(f"scaling ratio (2 workers / 1 worker, runs per minute): {r2['runs_per_min'] / r1['runs_per_min']:.2f}")
+    print(f"overhead per run, wall (Dask 1 worker minus in process): {1000 * (r1['per_run_s'] - ri['per_run_s']):.0f} ms "
+          f"(in process {1000 * ri['per_run_s']:.0f} ms/run, Dask 1 worker {1000 * r1['per_run_s']:.0f} ms/run)")
+    print(f"overhead per run, CPU (client+scheduler+worker CPU, Dask 1 worker minus in process): "
+          f"{1000 * (r1['cpu_per_run_s'] - ri['cpu_per_run_s']):.0f} ms")
     print(f"load average (1 min) at start {load0[0]:.2f}, at end {os.getloadavg()[0]:.2f} "
           f"(other processes share the {os.cpu_count()} cores)")
     print(f"peak RSS of this process: {_peak_rss_mib():.0f} MiB")

@@ -251,7 +251,13 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
     kwargs.setdefault("dashboard_address", None)
     kwargs.setdefault("processes", True)
     kwargs.setdefault("silence_logs", 40)
-    return LocalCluster(n_workers=n, threads_per_worker=threads_per_worker, env=env or None, **kwargs)
+    import warnings
+
+    with warnings.catch_warnings():
+        # without a dashboard the scheduler still serves /health and /metrics; when the default
+        # port 8787 is taken (another cluster on this machine) it picks a free port and warns
+        warnings.filterwarnings("ignore", message="Port 8787 is already in use")
+        return LocalCluster(n_workers=n, threads_per_worker=threads_per_worker, env=env or None, **kwargs)
 
 
 def _finish(specs, ids, first, rows_by_id, out_dir, t_start, *, report, workers, scheduler, warm, skipped,
@@ -389,7 +395,7 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
         futures = {}
         for i in todo:
             rid = ids[i]
-            fut = client.submit(execute, specs[i].to_dict(), rid, str(out_dir / RUNS_DIR / rid),
+            fut = client.submit(execute, specs[i].to_dict(), rid, str(out_dir.resolve() / RUNS_DIR / rid),
                                 key=f"terranav-run-{rid}", pure=False)
             futures[fut] = i
         n_ok = n_fail = 0
@@ -401,7 +407,10 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                 if fut.status == "finished":
                     row = fut.result()
                 else:
-                    exc = fut.exception()
+                    try:
+                        exc = fut.exception()
+                    except BaseException as e:  # noqa: BLE001 - e.g. CancelledError: still a failed run
+                        exc = e
                     row = {"run_id": rid, "name": specs[i].name, "kind": specs[i].kind, "params": specs[i].params,
                            "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                            "traceback": "", "worker": "", "started_unix_s": float("nan"),
