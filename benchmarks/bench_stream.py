@@ -12,8 +12,10 @@ delivery modes are timed (each after a warm-up, median of ``--runs``):
 * ``late GNSS``: per-sample IMU with every GNSS fix arriving 150 ms after its epoch
   (each one re-processed from a stored state).
 
-Target: >= 100,000 IMU samples/s in the packet mode with K = 10; the script exits
-non-zero when it is missed. The per-sample numbers are printed as measured.
+Target: >= 100,000 IMU samples per CPU-second in the packet mode with K = 10 (CPU
+time, as bench_filter.py, so that other processes on the machine do not inflate it;
+wall-clock rates are printed beside it); the script exits non-zero when it is missed.
+The per-sample numbers are printed as measured.
 
 Usage: python benchmarks/bench_stream.py [--seconds 600] [--runs 3]
 """
@@ -66,7 +68,8 @@ def run_mode(cfg, nav0, imu, aid, mode, K=10, delay=0.0):
     arr.sort()
     ai = 0
     t, g, a = imu.t, imu.gyro, imu.accel
-    tl, gl, al = t.tolist(), g.tolist(), a.tolist()
+    tl = t.tolist()
+    gl, al = (g.tolist(), a.tolist()) if mode != "block" else (None, None)
     N = len(t)
     sig = [3.0, 3.0, 5.0]
     vs = [0.1, 0.1, 0.1]
@@ -82,10 +85,11 @@ def run_mode(cfg, nav0, imu, aid, mode, K=10, delay=0.0):
             ai += 1
 
     t0 = time.perf_counter()
+    c0 = time.process_time()
     if mode == "block":
         for k0 in range(0, N, K):
             k1 = min(N, k0 + K)
-            push_aid(tl[k1 - 1] if k0 else tl[0])
+            push_aid(tl[k1 - 1])
             sn.push_imu_block(t[k0:k1], g[k0:k1], a[k0:k1])
     else:
         for k in range(N):
@@ -95,9 +99,10 @@ def run_mode(cfg, nav0, imu, aid, mode, K=10, delay=0.0):
             if delay > 0.0:
                 push_aid(tl[k])
     el = time.perf_counter() - t0
+    cpu = time.process_time() - c0
     out = sn.current
     assert np.all(np.isfinite(out.nav)), "non-finite output"
-    return N / el, sn
+    return N / cpu, N / el, sn
 
 
 def main() -> int:
@@ -118,24 +123,29 @@ def main() -> int:
              ("packets of 10 (push_imu_block)", dict(mode="block", K=10)),
              ("packets of 100 (push_imu_block)", dict(mode="block", K=100)),
              ("per-sample, GNSS 150 ms late", dict(mode="sample", delay=0.15))]
-    print(f"{'mode':34s} {'IMU samples/s':>14s} {'rollbacks':>10s} {'re-run samples':>15s}")
+    print(f"{'mode':34s} {'IMU samples/CPU-s':>18s} {'samples/wall-s':>15s} {'rollbacks':>10s} "
+          f"{'re-run samples':>15s}")
     ok = True
     for name, kw in modes:
         run_mode(cfg, nav0, imu.slice_time(-np.inf, imu.t[0] + 5.0), aid, **kw)  # warm-up
-        rates = []
+        rates, walls = [], []
         sn = None
         for _ in range(a.runs):
-            r, sn = run_mode(cfg, nav0, imu, aid, **kw)
+            r, w, sn = run_mode(cfg, nav0, imu, aid, **kw)
             rates.append(r)
+            walls.append(w)
         med = float(np.median(rates))
-        print(f"{name:34s} {med:14,.0f} {sn.rollbacks:10d} {sn.reprocessed_samples:15d}")
+        print(f"{name:34s} {med:18,.0f} {float(np.median(walls)):15,.0f} {sn.rollbacks:10d} "
+              f"{sn.reprocessed_samples:15d}")
         if kw.get("mode") == "block" and kw.get("K") == 10 and med < TARGET:
             ok = False
         counts = sn.update_counts()
         if not counts.get("gnss_pos", {}).get("accepted"):
             print("no GNSS update accepted: the run is not meaningful")
             ok = False
-    print(f"target: packets of 10 >= {TARGET:,} IMU samples/s:", "met" if ok else "MISSED")
+    print(f"load average: {', '.join(f'{x:.1f}' for x in os.getloadavg())} (2-core machine); the target is judged "
+          "on the process's CPU time (time.process_time)")
+    print(f"target: packets of 10 >= {TARGET:,} IMU samples per CPU-second:", "met" if ok else "MISSED")
     return 0 if ok else 1
 
 

@@ -228,6 +228,9 @@ class StreamNavigator:
         self._no_ev = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, EVENT_DATA_COLS)))
         self._last_out: NavOutput | None = None
         self._flag_cache: dict = {}
+        self._gnss_buf = np.zeros(12)
+        self._gnss_sigma = np.asarray(cfg.gnss_sigma_ned, float).reshape(3)
+        self._gnss_vsigma = np.full(3, float(cfg.gnss_vel_sigma))
         self._out_cache: dict = {}
         st = self.state
         self._snap1 = (int(self.health.snapshot_every), np.empty((1, len(st.sv))), np.empty((1,) + st.sm.shape),
@@ -294,61 +297,60 @@ class StreamNavigator:
             tt = t_s + self._clock_offset if self._clock_offset else t_s
             d0 = float(tt[0]) - self._t_last
             d = tt[1:] - tt[:-1]
-            clean = bool(0.0 < d0 <= self.health.max_gap_s and (len(d) == 0 or (d.min() > 0
-                                                                              and d.max() <= self.health.max_gap_s)))
+            dmax = max(d0, float(d.max())) if len(d) else d0
+            clean = bool(0.0 < d0 and (len(d) == 0 or d.min() > 0) and dmax <= self.health.max_gap_s)
         if not clean:
             for i in range(len(t_s)):
                 self.push_imu(t_s[i], gyro[i], accel[i])
             return self._last_out
-        self._process_block(tt, gyro, accel)
+        self._process_block(tt, gyro, accel, dmax)
         return self._last_out
 
     def push_gnss(self, t_s, lla, std_ned=None, vel_n=None, vel_std=None) -> NavOutput | None:
         """Push one GNSS fix (position and optional velocity)."""
         cfg = self.config
+        use_vel = vel_n is not None
+        v = self._gnss_buf
         try:
             t_s = float(t_s)
-            lla = np.asarray(lla, float).reshape(3)
-            std = np.asarray(cfg.gnss_sigma_ned if std_ned is None else std_ned, float).reshape(3)
-            vel = None if vel_n is None else np.asarray(vel_n, float).reshape(3)
-            vstd = (None if vel is None else
-                    np.asarray(np.full(3, cfg.gnss_vel_sigma) if vel_std is None else vel_std, float).reshape(3))
+            v[0:3] = lla
+            v[3:6] = self._gnss_sigma if std_ned is None else std_ned
+            if use_vel:
+                v[6:9] = vel_n
+                v[9:12] = self._gnss_vsigma if vel_std is None else vel_std
         except (TypeError, ValueError):
             self._reject("gnss_malformed", math.nan)
             return self._last_out
-        if not (math.isfinite(t_s) and np.isfinite(lla).all() and np.isfinite(std).all()
-                and (vel is None or (np.isfinite(vel).all() and np.isfinite(vstd).all()))):
-            self._reject("gnss_nonfinite", t_s)
-            return self._last_out
-        if (abs(lla[0]) > np.pi / 2 or abs(lla[1]) > 2 * np.pi or not (-1000.0 < lla[2] < 100_000.0)
-                or not (std > 0).all() or (vstd is not None and not (vstd > 0).all())):
+        m = 12 if use_vel else 6
+        if not (math.isfinite(t_s) and math.isfinite(float(v[:m].sum()))):
+            if not (math.isfinite(t_s) and np.isfinite(v[:m]).all()):
+                self._reject("gnss_nonfinite", t_s)
+                return self._last_out
+        lat, lon, h = float(v[0]), float(v[1]), float(v[2])
+        if (abs(lat) > np.pi / 2 or abs(lon) > 2 * np.pi or not (-1000.0 < h < 100_000.0)
+                or not (v[3:6].min() > 0) or (use_vel and not v[9:12].min() > 0)):
             self._reject("gnss_out_of_range", t_s)
             return self._last_out
         if t_s in self._gnss_times:
             self._reject("gnss_duplicate", t_s)
             return self._last_out
         # a receiver repeating its last fix while the INS moves: stuck
-        if self._gnss_prev is not None and np.array_equal(lla, self._gnss_prev):
-            self._gnss_same += 1
-        else:
-            self._gnss_same = 0
-        self._gnss_prev = lla
+        key = (lat, lon, h)
+        self._gnss_same = self._gnss_same + 1 if key == self._gnss_prev else 0
+        self._gnss_prev = key
         if self._gnss_same >= self.health.gnss_stuck_fixes - 1 and self._last_out is not None:
-            speed = float(np.linalg.norm(self._last_out.nav[3:6]))
-            if speed > self.health.stuck_speed_mps:
+            nv = self._last_out.nav
+            if math.sqrt(nv[3] * nv[3] + nv[4] * nv[4] + nv[5] * nv[5]) > self.health.stuck_speed_mps:
                 self._reject("gnss_stuck", t_s)
                 return self._last_out
         self._gnss_times.append(t_s)
         te = t_s - cfg.time_offset + self._clock_offset
-        rows = []
         d = self._templates[GNSS_POS].copy()
-        d[0:3] = lla
-        d[3:6] = std
-        rows.append((GNSS_POS, d))
-        if cfg.use_gnss_velocity and vel is not None:
+        d[0:6] = v[0:6]
+        rows = [(GNSS_POS, d)]
+        if use_vel and cfg.use_gnss_velocity:
             dvv = self._templates[GNSS_VEL].copy()
-            dvv[0:3] = vel
-            dvv[3:6] = vstd
+            dvv[0:6] = v[6:12]
             rows.append((GNSS_VEL, dvv))
         self._add_events(te, rows, "gnss")
         return self._last_out
@@ -567,14 +569,15 @@ class StreamNavigator:
             return True
         return hc.accel_range_mps2 is not None and max(abs(v) for v in a) * s >= 0.999 * hc.accel_range_mps2
 
-    def _process_block(self, tt, gyro, accel) -> None:
-        """Clean in-order block: increments, flags, then one kernel call."""
+    def _process_block(self, tt, gyro, accel, dmax: float) -> None:
+        """Clean in-order block (``dmax``: its longest interval): increments, flags, then
+        one kernel call."""
         hc = self.health
         N = len(tt)
         prev = self._raw_last
-        pg = np.array(prev[0:3])
-        pa = np.array(prev[3:6])
         if self.imu_kind == "rate":
+            pg = np.array(prev[0:3])
+            pa = np.array(prev[3:6])
             dt = np.diff(tt, prepend=self._t_last)[:, None]
             gp = np.vstack((pg, gyro[:-1]))
             ap = np.vstack((pa, accel[:-1]))
@@ -585,12 +588,11 @@ class StreamNavigator:
             dth = np.ascontiguousarray(gyro)
             dv = np.ascontiguousarray(accel)
             gp = ap = None
-            if hc.hold_increments and self._dt_nominal:
+            if hc.hold_increments and self._dt_nominal and dmax > 1.5 * self._dt_nominal:
                 d_all = np.diff(tt, prepend=self._t_last)
-                if d_all.max() > 1.5 * self._dt_nominal:
-                    dth = dth.copy()
-                    dv = dv.copy()
-                    hold_increments_over_gaps(d_all, dth, dv, self._dt_nominal)
+                dth = dth.copy()
+                dv = dv.copy()
+                hold_increments_over_gaps(d_all, dth, dv, self._dt_nominal)
         flags = self._flag_cache.get(N)
         if flags is None:
             flags = self._flag_cache.setdefault(N, np.zeros(N, np.int64))
@@ -609,7 +611,8 @@ class StreamNavigator:
         a_last = accel[-1]
         maybe = float(gyro[0, 0]) == prev[0] or (N > 1 and bool((gyro[1:, 0] == gyro[:-1, 0]).any()))
         if maybe:
-            sflags, self._stuck_run = hc.imu_flags(gyro, accel, pg, pa, self._stuck_run)
+            sflags, self._stuck_run = hc.imu_flags(gyro, accel, np.array(prev[0:3]), np.array(prev[3:6]),
+                                                   self._stuck_run)
             flags |= sflags & IF_STUCK
         else:
             self._stuck_run = 1
@@ -617,8 +620,7 @@ class StreamNavigator:
         if self._dt_nominal is None or dtl <= 1.5 * self._dt_nominal:
             self._dt_nominal = dtl
         self._t_last = float(tt[-1])
-        self._raw_last = (float(g_last[0]), float(g_last[1]), float(g_last[2]),
-                          float(a_last[0]), float(a_last[1]), float(a_last[2]))
+        self._raw_last = tuple(g_last.tolist() + a_last.tolist())
         self.accepted["imu"] += N
         self._run_rows(tt, dth, dv, flags, store=True)
 
@@ -779,23 +781,28 @@ class StreamNavigator:
         if w and w[0][0] <= t_old:
             i = bisect.bisect_right(w, (t_old, _INF))
             del w[:i]
-        if not self.keep_history and len(self._h_upd) + len(self._h_hl) > 64:
+        if not self.keep_history and len(self._h_upd) + len(self._h_hl) > 256:
             self._finalize_before(g_old)
 
     def _finalize_before(self, g_old: int) -> None:
         """Without history: fold update / health rows of samples <= g_old into counts."""
         from .measurements import EVENT_NAMES
         keep = []
+        old_blocks = []
         for u, sm in self._h_upd:
-            old = u[:, U_K] <= g_old
-            if old.any():
-                for row in u[old]:
-                    name = EVENT_NAMES[int(row[1])]
-                    self._upd_counts_final[(name, "accepted" if row[3] else "rejected")] += 1
-                if (~old).any():
-                    keep.append((u[~old], None))
+            if u[-1, U_K] <= g_old:
+                old_blocks.append(u)
+            elif u[0, U_K] <= g_old:
+                old = u[:, U_K] <= g_old
+                old_blocks.append(u[old])
+                keep.append((u[~old], None))
             else:
                 keep.append((u, sm))
+        if old_blocks:
+            uo = np.concatenate(old_blocks)
+            code = uo[:, 1].astype(np.int64) * 2 + (uo[:, 3] != 0)
+            for c, v in zip(*np.unique(code, return_counts=True)):
+                self._upd_counts_final[(EVENT_NAMES[c // 2], "accepted" if c % 2 else "rejected")] += int(v)
         self._h_upd = keep
         keep_h = []
         for h in self._h_hl:
@@ -943,7 +950,7 @@ def stream_state(sn: StreamNavigator) -> tuple[dict, dict]:
         "stuck_run": sn._stuck_run,
         "first": None if first is None else [first[0], first[1].tolist(), first[2].tolist(), int(first[3])],
         "nhc_next": sn._nhc_next, "t0": sn._t0,
-        "gnss_prev": None if sn._gnss_prev is None else sn._gnss_prev.tolist(), "gnss_same": sn._gnss_same,
+        "gnss_prev": None if sn._gnss_prev is None else list(sn._gnss_prev), "gnss_same": sn._gnss_same,
         "gnss_times": list(sn._gnss_times), "seq": sn._seq, "cap": sn._cap,
         "rollbacks": sn.rollbacks, "reprocessed_samples": sn.reprocessed_samples,
         "rejections": dict(sn.rejections), "accepted": dict(sn.accepted),
@@ -991,7 +998,7 @@ def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict) -> None:
     sn._first = None if f is None else (float(f[0]), np.array(f[1]), np.array(f[2]), int(f[3]))
     sn._nhc_next = int(meta["nhc_next"])
     sn._t0 = meta["t0"]
-    sn._gnss_prev = None if meta["gnss_prev"] is None else np.array(meta["gnss_prev"])
+    sn._gnss_prev = None if meta["gnss_prev"] is None else tuple(float(x) for x in meta["gnss_prev"])
     sn._gnss_same = int(meta["gnss_same"])
     sn._gnss_times = deque((float(t) for t in meta["gnss_times"]), maxlen=64)
     sn._seq = int(meta["seq"])
