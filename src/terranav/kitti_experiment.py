@@ -213,6 +213,40 @@ def _initial_state(imu, ref, init, cfg, gnss, odometer):
     raise ConfigError(f"init: expected 'reference' or 'self', got {init!r}")
 
 
+_OXTS_CACHE: dict = {}
+_OXTS_CACHE_SIZE = 2
+
+
+def _drive_key(drive_dir) -> tuple:
+    """A cheap identity of a drive on disk: resolved path plus size and modification time
+    of the folder's time-stamp and data entries (or of the zip)."""
+    p = Path(drive_dir).resolve()
+    if p.is_file():
+        st = p.stat()
+        return (str(p), st.st_size, st.st_mtime_ns)
+    parts = [str(p)]
+    for sub in (p, p / "oxts", p / "oxts" / "data", p / "oxts" / "timestamps.txt", p / "oxts.csv"):
+        if sub.exists():
+            st = sub.stat()
+            parts.append((sub.name, st.st_size, st.st_mtime_ns))
+    return tuple(parts)
+
+
+def read_drive(drive_dir):
+    """:func:`terranav.io.kitti.read_oxts`, memoized per process for the last two drives
+    (Monte Carlo and sweep runs re-use the same drive; reading it is most of a run). The
+    cache is keyed by path, size and modification times, so an edited drive is read again.
+    The returned object is shared: treat it as read-only."""
+    key = _drive_key(drive_dir)
+    ox = _OXTS_CACHE.pop(key, None)
+    if ox is None:
+        ox = read_oxts(drive_dir)
+    _OXTS_CACHE[key] = ox
+    while len(_OXTS_CACHE) > _OXTS_CACHE_SIZE:
+        _OXTS_CACHE.pop(next(iter(_OXTS_CACHE)))
+    return ox
+
+
 def prepare_kitti(drive_dir, *, gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
                   odometer_scale_error: float = 0.005, odometer_rate: float = 10.0,
                   odometer_noise: float = 0.05, outages=None, seed: int = 0) -> KittiRun:
@@ -228,7 +262,7 @@ def prepare_kitti(drive_dir, *, gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
     seed = int(seed)
     if seed < 0:
         raise ConfigError(f"seed: expected a non-negative integer, got {seed}")
-    ox = read_oxts(drive_dir)
+    ox = read_drive(drive_dir)
     imu, ref = ox.imu, ox.reference
     out = resolve_outages(outages, float(imu.t[0]), float(imu.t[-1]))
     g_all = simulate_gnss(ref, gnss_rate, gnss_sigma, gnss_sigma * 5.0 / 3.0, seed)
