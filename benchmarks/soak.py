@@ -83,7 +83,10 @@ def main() -> int:
     mem = {}
     t_start = time.perf_counter()
     t_push = 0.0
+    carry = []      # aiding arriving after the end of its chunk: (absolute arrival, kind, payload)
+    traj = None
     for hour in range(a.hours):
+        del traj    # free the previous hour before building the next
         traj = demo_drive(3600.0, lla0=tuple(lla0), yaw0=yaw0)
         t_end_h = np.floor(traj.duration * RATE) / RATE
         if sn is None:
@@ -147,16 +150,17 @@ def main() -> int:
                 if ti in g_nan:
                     lla_i[0] = np.nan
                     injected["gnss_nonfinite"] += 1
-                arrivals.append((arr, 0, (ti, lla_i, gvel[i])))
+                arrivals.append((arr + t_off, 0, (ti + t_off, lla_i, gvel[i])))
                 sp = ospeed[i]
                 if slip[0] <= ti < slip[1]:
                     sp += 3.0   # wheel spin: 3 m/s more than the ground speed
                 if ti in o_nan:
                     sp = np.nan
                     injected["odometer_nonfinite"] += 1
-                arrivals.append((ti + 0.005, 1, (ti + 0.005, sp)))
+                arrivals.append((ti + 0.005 + t_off, 1, (ti + 0.005 + t_off, sp)))
             if slip[0] > t0c and slip[0] <= t1c:
                 injected["wheel_slip"] += 1
+            arrivals = carry + arrivals
             arrivals.sort(key=lambda x: x[0])
             ai = 0
             # IMU with faults, in packets of 10
@@ -168,12 +172,12 @@ def main() -> int:
             tp0 = time.perf_counter()
             for j0 in range(0, len(tt), 10):
                 j1 = min(len(tt), j0 + 10)
-                while ai < len(arrivals) and arrivals[ai][0] + t_off <= tt_abs[j1 - 1]:
+                while ai < len(arrivals) and arrivals[ai][0] <= tt_abs[j1 - 1]:
                     _, kind, p = arrivals[ai]
                     if kind == 0:
-                        sn.push_gnss(p[0] + t_off, p[1], None, p[2], None)
+                        sn.push_gnss(p[0], p[1], None, p[2], None)
                     else:
-                        sn.push_odometer(p[0] + t_off, p[1], 0.1)
+                        sn.push_odometer(p[0], p[1], 0.1)
                     ai += 1
                 ks = k_h[j0:j1]
                 special = [j for j in range(j0, j1) if int(k_h[j]) in f_nan or int(k_h[j]) in f_dup
@@ -197,6 +201,7 @@ def main() -> int:
                             injected["imu_time_glitch"] += 1
                 del ks
             t_push += time.perf_counter() - tp0
+            carry = arrivals[ai:]
             n_imu += len(tt)
             # 1 Hz check against the truth over this chunk (current solution at whole seconds)
             out = sn.current
