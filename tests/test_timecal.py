@@ -153,3 +153,4 @@ def test_time_offset_state_and_configured_offset_share_one_sign(sim_drive):
     # (to rounding: the event epochs differ by the last bit of t + 0.08 - 0.08)
     np.testing.assert_allclose(shifted.nav[:, :2], on_time.nav[:, :2], rtol=0, atol=1e-12)   # rad
     np.testing.assert_allclose(shifted.nav[:, 2], on_time.nav[:, 2], rtol=0, atol=1e-6)      # m
+

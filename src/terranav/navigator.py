@@ -295,6 +295,9 @@ class Navigator:
         Solution
             With ``flags`` (health bits per epoch) and ``info["health"]`` (the health
             log: every gap, covariance repair, restore and re-initialization).
+            Aiding stamped before the first or after the last IMU sample cannot be applied
+            at its own epoch; it is not used, and ``info["events_outside_imu_span"]``
+            counts it per event type.
         """
         kin = KernelInputs.build(self.config, self.health, nav0, est0)
         dth, dv = increments(imu)
@@ -306,6 +309,15 @@ class Navigator:
             dv = dv.copy()
             hold_increments_over_gaps(dt, dth[1:], dv[1:], float(np.median(dt)))
         ev_t, ev_type, ev_data = build_events(imu, self.config, gnss, odometer, gnss_mask, extra_events)
+        # aiding outside the IMU record cannot be applied at its own epoch: dropped and counted
+        inside = (ev_t >= imu.t[0]) & (ev_t <= imu.t[-1])
+        outside = {}
+        if not inside.all():
+            for code in np.unique(ev_type[~inside]):
+                sel = ~inside & (ev_type == code)
+                outside[EVENT_NAMES[int(code)]] = {"before": int((sel & (ev_t < imu.t[0])).sum()),
+                                                   "after": int((sel & (ev_t > imu.t[-1])).sum())}
+            ev_t, ev_type, ev_data = ev_t[inside], ev_type[inside], np.ascontiguousarray(ev_data[inside])
         state = kin.initial_state()
         state.prime(imu.t[0], imu.t[1], dth[0], dv[0], kin.lay_arr)
         iflag, _ = self.health.imu_flags(*_rates(imu, dth, dv, self.health))
@@ -314,7 +326,7 @@ class Navigator:
         out = kin.outputs(N, E, max(4096, E + 64))
         n_upd, n_hl, _, _ = kin.run(imu.t, dth, dv, iflag, 0, N, state, ev_t, ev_type, ev_data, out)
         return kin.solution(imu.t, out, n_upd, n_hl, state, imu.time_base, self._smooth,
-                            extra_info={"imu_samples": N, "events": E})
+                            extra_info={"imu_samples": N, "events": E, "events_outside_imu_span": outside})
 
     @staticmethod
     def _smooth(sol: Solution, Pm, Pp, dx, Phi):
