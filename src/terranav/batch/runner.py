@@ -288,19 +288,7 @@ def run_sequential(specs, out_dir, *, resume: bool = True, retry_failed: bool = 
     :func:`run_batch`)."""
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    specs, ids, first = _prepare(specs, out_dir)
-    done = _cached(out_dir, resume, retry_failed)
-    rows_by_id, skipped = {}, set()
-    todo = []
-    for i, rid in enumerate(ids):
-        if first[rid] != i:
-            continue
-        if rid in done:
-            rows_by_id[rid] = done[rid]
-            skipped.add(rid)
-        else:
-            todo.append(i)
+    specs, ids, first, rows_by_id, skipped, todo = _plan(specs, out_dir, resume, retry_failed)
     with _progress(progress, len(todo), "runs") as bar:
         task = bar.add_task("runs (in process)", total=len(todo), status="") if bar else None
         for i in todo:
@@ -322,6 +310,27 @@ def _cached(out_dir: Path, resume: bool, retry_failed: bool) -> dict:
         done = {k: v for k, v in done.items() if v.get("status") == "ok"}
     return done
 
+
+
+def _plan(specs, out_dir: Path, resume: bool, retry_failed: bool):
+    """Runs to do: unique specs (first occurrence of each run id) not finished before.
+
+    Returns (specs, ids, first index of each id, rows of the finished runs re-used, their
+    ids, indices of the runs to do).
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    specs, ids, first = _prepare(specs, out_dir)
+    done = _cached(out_dir, resume, retry_failed)
+    rows_by_id, skipped, todo = {}, set(), []
+    for i, rid in enumerate(ids):
+        if first[rid] != i:
+            continue
+        if rid in done:
+            rows_by_id[rid] = done[rid]
+            skipped.add(rid)
+        else:
+            todo.append(i)
+    return specs, ids, first, rows_by_id, skipped, todo
 
 def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | None = None, client=None,
               threads_per_worker: int = 1, resume: bool = True, retry_failed: bool = True, report: bool = True,
@@ -361,18 +370,7 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    specs, ids, first = _prepare(specs, out_dir)
-    done = _cached(out_dir, resume, retry_failed)
-    rows_by_id, skipped, todo = {}, set(), []
-    for i, rid in enumerate(ids):
-        if first[rid] != i:
-            continue
-        if rid in done:
-            rows_by_id[rid] = done[rid]
-            skipped.add(rid)
-        else:
-            todo.append(i)
+    specs, ids, first, rows_by_id, skipped, todo = _plan(specs, out_dir, resume, retry_failed)
 
     from distributed import Client, as_completed
 
