@@ -204,11 +204,8 @@ def load_inputs(cfg: RunConfig) -> Inputs:
         elif spec.format == "kfgins":
             gn, rep = kfgins.read_gnss(p)
         elif spec.format == "nmea":
-            try:
-                from .io import nmea
-            except ImportError:
-                raise ConfigError("inputs.gnss.format = 'nmea' needs terranav.io.nmea, which this installation "
-                                  "does not have") from None
+            from .io import nmea
+
             res = nmea.read_nmea(p)
             gn, rep = res.gnss, res.report
         elif spec.format == "table":
