@@ -393,3 +393,16 @@ def test_config_runs_sweep_and_best_config_is_a_loadable_run_configuration(clien
     # the stored run's output folder holds the pipeline's files
     rid = res.extra["best"]["run_id"]
     assert (tmp_path / "cfg" / "runs" / rid / "metrics.json").exists()
+
+
+def test_run_id_fingerprint_cache_gives_the_same_ids(tmp_path):
+    from terranav.batch.spec import RunSpec, run_id
+
+    d = tmp_path / "drive"
+    d.mkdir()
+    (d / "a.txt").write_text("1 2 3\n")
+    specs = [RunSpec("kitti", {"drive_dir": str(d), "seed": s}) for s in range(3)]
+    cache: dict = {}
+    with_cache = [run_id(s, cache=cache) for s in specs]
+    assert with_cache == [run_id(s) for s in specs]
+    assert len(set(with_cache)) == 3 and list(cache) == [str(d)]

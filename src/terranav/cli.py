@@ -387,7 +387,23 @@ def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output f
         typer.echo(f"report: {fus['report']}")
 
 
+def _tidy_help(typer_app: typer.Typer) -> None:
+    """Command help from docstrings as paragraphs: rich keeps every source line break, so
+    the single line breaks of a wrapped docstring are joined (blank lines are kept)."""
+    import inspect
+    import re
+
+    for info in typer_app.registered_commands:
+        doc = info.help or (info.callback.__doc__ if info.callback else None)
+        if doc:
+            info.help = re.sub(r"(?<!\n)\n(?!\n)", " ", inspect.cleandoc(doc))
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            _tidy_help(group.typer_instance)
+
+
 _mount_subcommands()
+_tidy_help(app)
 
 
 def main():  # pragma: no cover

@@ -217,7 +217,8 @@ def _prepare(specs, out_dir: Path):
     specs = [s if isinstance(s, RunSpec) else RunSpec.from_dict(s) for s in specs]
     if not specs:
         raise ConfigError("the batch has no run")
-    ids = [compute_run_id(s) for s in specs]
+    fingerprints: dict = {}           # inputs shared by the runs of this batch are hashed once
+    ids = [compute_run_id(s, cache=fingerprints) for s in specs]
     first = {}
     for i, rid in enumerate(ids):
         first.setdefault(rid, i)

@@ -275,12 +275,24 @@ def _fingerprint_or_missing(p: str) -> str:
     return fingerprint_path(p) if os.path.exists(p) else "missing"
 
 
-def run_id(spec: RunSpec, *, length: int = 20) -> str:
+def run_id(spec: RunSpec, *, length: int = 20, cache: dict | None = None) -> str:
     """The run's key: hex SHA-256 (first ``length`` digits) of kind, parameters, terranav
-    version and the content fingerprints of its inputs (:func:`input_paths`)."""
+    version and the content fingerprints of its inputs (:func:`input_paths`).
+
+    ``cache`` (path -> fingerprint) lets the runs of one batch share the fingerprint of a
+    common input (a Monte Carlo study hashes its drive once, not once per seed); it must
+    not outlive the batch, since inputs may change between batches.
+    """
     from .. import __version__
 
     paths = sorted(set(input_paths(spec)) | set(_config_inputs(spec) if spec.kind == "config" else []))
-    doc = {"kind": spec.kind, "params": spec.params, "terranav": __version__,
-           "inputs": {p: _fingerprint_or_missing(p) for p in paths}}
+    fps = {}
+    for p in paths:
+        if cache is not None and p in cache:
+            fps[p] = cache[p]
+        else:
+            fps[p] = _fingerprint_or_missing(p)
+            if cache is not None:
+                cache[p] = fps[p]
+    doc = {"kind": spec.kind, "params": spec.params, "terranav": __version__, "inputs": fps}
     return hashlib.sha256(canonical_json(doc).encode()).hexdigest()[:length]
