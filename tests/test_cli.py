@@ -24,10 +24,13 @@ def test_demo_writes_report_solution_and_metrics(tmp_path):
     assert "<img" in html and "data:image/png;base64," in html
     fwd = summary["fusion"]["GNSS/INS/odometry forward"]
     smo = summary["fusion"]["GNSS/INS/odometry smoothed"]
-    # a 30 s outage on a phone IMU with the CAN speed as odometer (NHC, scale and mounting
-    # estimated): metres (measured 2.6 m max; 17.5 m without the odometer); smoother better
-    assert fwd["outage_horizontal_error_max_rms_m"] < 8.0
-    assert fwd["horizontal_max_m"] < 10.0
+    # a 30 s outage on a phone IMU with the CAN speed as odometer (NHC, scale, mounting and
+    # GNSS latency estimated; CAN as 10 Hz block means): measured forward RMSE 0.80 m, outage
+    # max 1.57 m (2.49 m without the latency state, 17.5 m without the odometer), smoothed
+    # 0.76 m -- against a camera-pose reference ~1.4 m from the antenna
+    assert fwd["outage_horizontal_error_max_rms_m"] < 2.5
+    assert fwd["horizontal_rmse_m"] < 1.2
+    assert fwd["horizontal_max_m"] < 4.0
     assert smo["horizontal_rmse_m"] < fwd["horizontal_rmse_m"]
     assert summary["wall_time_s"] < 60.0
     # INS-only drift over 30 s of a phone IMU is tens of metres

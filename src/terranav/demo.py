@@ -163,7 +163,10 @@ def demo_filter_config(odometer: bool = True, smoother: bool = True) -> FilterCo
     gyro bias 200 deg/h, accelerometer bias 20 mg, 0.5 h correlation), u-blox fixes with
     the reader's default sigmas, and -- with ``odometer`` -- the CAN speed as odometer with
     non-holonomic constraints, the odometer scale factor and the IMU mounting (pitch, yaw)
-    estimated (the phone is pitched 3-4 deg in the car; PROVENANCE)."""
+    estimated (the phone is pitched 3-4 deg in the car; PROVENANCE). Two timing facts of
+    the data are modelled, not hard-coded: the u-blox fixes are stamped on arrival, so
+    their latency is a filter state (about 0.1 s here); the 83 Hz CAN speeds are not
+    independent samples, so they enter as 10 Hz block means."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
                                     accel_bias_mg=20.0, corr_time_h=0.5)
     return FilterConfig(noise=noise, smoother=smoother, init_pos_std=np.full(3, 2.0),
@@ -171,7 +174,8 @@ def demo_filter_config(odometer: bool = True, smoother: bool = True) -> FilterCo
                         gnss_vel_sigma=0.3, gate_probability=0.9999,
                         use_nhc=odometer, estimate_odometer_scale=odometer, estimate_mounting=odometer,
                         odometer_sigma=0.1, nhc_sigma_lateral=0.3, nhc_sigma_vertical=0.3,
-                        mounting_sigma=np.radians(5.0))
+                        mounting_sigma=np.radians(5.0), estimate_time_offset=True, time_offset_sigma=0.1,
+                        odometer_max_rate=10.0 if odometer else None)
 
 
 def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odometer: bool = True) -> dict:
