@@ -66,6 +66,7 @@ from __future__ import annotations
 import datetime as _dt
 import re
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -102,6 +103,9 @@ _RANGES = {
 
 _TS_RE = re.compile(r"^(\d{4})-(\d{2})-(\d{2})[ T](\d{2}):(\d{2}):(\d{2})(?:\.(\d{1,9}))?$")
 _EPOCH_ORD = _dt.date(1970, 1, 1).toordinal()
+_NS_MIN, _NS_MAX = int(np.iinfo(np.int64).min), int(np.iinfo(np.int64).max)
+#: what a damaged zip archive raises while it is opened or a member is read
+_ZIP_ERRORS = (zipfile.BadZipFile, zlib.error, EOFError, OSError, NotImplementedError, RuntimeError)
 
 #: ENU -> NED and FRD -> FLU
 T_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -141,7 +145,10 @@ def parse_timestamp_ns(s: str) -> int:
     if not (0 <= hh < 24 and 0 <= mm < 60 and 0 <= ss < 61):
         raise ValueError(f"clock field out of range in {s.strip()!r}")
     days = _dt.date(y, mo, d).toordinal() - _EPOCH_ORD
-    return ((days * 86400 + hh * 3600 + mm * 60 + ss) * 1_000_000_000) + ns
+    out = ((days * 86400 + hh * 3600 + mm * 60 + ss) * 1_000_000_000) + ns
+    if not _NS_MIN <= out <= _NS_MAX:
+        raise ValueError(f"time stamp {s.strip()!r} outside the years 1678..2262 that int64 nanoseconds hold")
+    return out
 
 
 def _utc_offset_ns(tz, first_ns: int, last_ns: int, source: str) -> tuple[int, str]:
@@ -174,7 +181,10 @@ class _Source:
         self.path = Path(path)
         self.zip = None
         if self.path.is_file() and zipfile.is_zipfile(self.path):
-            self.zip = zipfile.ZipFile(self.path)
+            try:
+                self.zip = zipfile.ZipFile(self.path)
+            except _ZIP_ERRORS as e:
+                raise InputError(f"damaged zip archive ({type(e).__name__}: {e})", str(self.path)) from None
             names = [n for n in self.zip.namelist() if n.endswith("oxts/timestamps.txt")]
             if drive:
                 names = [n for n in names if drive in n]
@@ -207,6 +217,8 @@ class _Source:
                 return self.zip.read(self.prefix + rel)
             except KeyError:
                 raise InputError("missing in the archive", self.name(rel)) from None
+            except _ZIP_ERRORS as e:
+                raise InputError(f"damaged zip member ({type(e).__name__}: {e})", self.name(rel)) from None
         p = self.oxts / rel
         try:
             return p.read_bytes()
