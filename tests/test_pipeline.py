@@ -145,3 +145,26 @@ def test_husky_with_nmea_gnss_equals_the_table_run(shared_data, tmp_path):
     # NMEA carries 1e-8 deg (1 mm) positions and 1 us times: the trajectories agree to centimetres
     d = np.abs(res_nmea.solution.lla - res_table.solution.lla)
     assert d[:, 0].max() * 6.4e6 < 0.05 and d[:, 1].max() * 6.4e6 < 0.05 and d[:, 2].max() < 0.05
+
+
+@pytest.mark.slow
+def test_husky_straight_from_the_rosbag(shared_data, tmp_path):
+    """examples/husky_rosbag.toml reads the ROS1 bag itself (io.rosbag): the same IMU (after
+    the declared rotation into FRD), GPS and odometer streams as the CSV conversions, and a
+    full run with a report."""
+    from terranav.pipeline import load_inputs
+
+    shared_data("robot_localization_husky_test1")
+    bag = load_inputs(load_config(EXAMPLES / "husky_rosbag.toml"))
+    csv_in = load_inputs(load_config(EXAMPLES / "husky_outdoor.toml"))
+    np.testing.assert_array_equal(bag.imu.t, csv_in.imu.t)
+    np.testing.assert_allclose(bag.imu.gyro, csv_in.imu.gyro, atol=1e-9)
+    np.testing.assert_allclose(bag.imu.accel, csv_in.imu.accel, atol=1e-9)
+    np.testing.assert_allclose(bag.gnss.lla, csv_in.gnss.lla, atol=1e-10)
+    np.testing.assert_allclose(bag.odometer.speed, csv_in.odometer.speed, atol=1e-9)
+    # the bag's twist covariance gives the odometer sigma (0.032 m/s); the CSV run configures 0.05
+    assert np.allclose(bag.odometer.std, np.sqrt(0.001))
+    res, m, out = _run("husky_rosbag", shared_data, "robot_localization_husky_test1", tmp_path)
+    assert m is None and (out / "report.html").is_file()
+    g = res.filter_solution.updates.counts()["gnss_pos"]
+    assert g["accepted"] > 0.8 * g["processed"]
