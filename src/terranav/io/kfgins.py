@@ -149,6 +149,9 @@ def write_nav(path, traj: Trajectory, week: int | None = None) -> None:
         if not np.all(np.isfinite(a)):
             r = int(np.argmax(~np.isfinite(np.asarray(a).reshape(n, -1)).any(axis=1)))
             raise InputError("non-finite value cannot be written", traj.source, line=r + 1, field=name)
+    from .writers import check_written_times
+
+    check_written_times(traj.t, 4, traj.source)
     yaw = np.mod(np.degrees(traj.rpy[:, 2]), 360.0)
     yaw = np.where(yaw >= 360.0, 0.0, yaw)
     lat, lon = np.degrees(traj.lla[:, 0]), np.degrees(traj.lla[:, 1])

@@ -23,7 +23,7 @@ import numpy as np
 from .. import rotation
 from ..exceptions import InputError
 from ..types import Trajectory
-from ._common import atomic_open, atomic_path, read_table
+from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
 
 BASE_COLUMNS = ("time_s", "lat_deg", "lon_deg", "height_m", "vn_mps", "ve_mps", "vd_mps",
                 "roll_deg", "pitch_deg", "yaw_deg")
@@ -108,7 +108,13 @@ def write_csv(path, traj: Trajectory, *, include_extra: bool = False, precision:
 
 def read_csv(path) -> Trajectory:
     """Read a CSV written by :func:`write_csv` back into a Trajectory (std columns of the
-    known keys are restored; other columns go to ``extra``)."""
+    known keys are restored; other columns go to ``extra``).
+
+    Checks: header starts with the base columns, no duplicate column, numeric fields (NaN
+    only in the std/extra columns), strictly increasing ``time_s``, angles in degrees
+    (lat [-90, 90], lon [-180, 360], roll [-180, 180], pitch [-90, 90], yaw [-180, 360];
+    lon and yaw above 180 are wrapped), std columns not negative. Raises InputError naming
+    the file, line and column."""
     from ._common import read_text
 
     txt, src = read_text(path)
@@ -116,8 +122,21 @@ def read_csv(path) -> Trajectory:
     names = [h.strip() for h in first.split(",")]
     if tuple(names[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
         raise InputError(f"header must start with {', '.join(BASE_COLUMNS)}", src, line=1, field=names[0] if names else None)
-    v, _, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
+    if len(set(names)) != len(names):
+        dup = next(nm for nm in names if names.count(nm) > 1)
+        raise InputError(f"duplicate column {dup!r} in the header", src, line=1, field=dup)
+    v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
     col = {nm: v[:, i] for i, nm in enumerate(names)}
+    check_increasing(col["time_s"], src, first, "time_s")
+    for nm, lo, hi in (("lat_deg", -90.0, 90.0), ("lon_deg", -180.0, 360.0), ("roll_deg", -180.0, 180.0),
+                       ("pitch_deg", -90.0, 90.0), ("yaw_deg", -180.0, 360.0)):
+        check_range(col[nm], lo, hi, nm, src, first, "degrees")
+    for nm in names[len(BASE_COLUMNS):]:
+        if nm.startswith("std_"):
+            bad = col[nm] < 0
+            if bad.any():
+                r = int(np.argmax(bad))
+                raise InputError(f"negative standard deviation {col[nm][r]!r}", src, line=first + r, field=nm)
     r = np.radians
     std, extra = {}, {}
     rest = names[len(BASE_COLUMNS):]
@@ -130,9 +149,11 @@ def read_csv(path) -> Trajectory:
     for nm in rest:
         if nm not in used:
             extra[nm] = col[nm]
-    return Trajectory(col["time_s"], np.column_stack([r(col["lat_deg"]), r(col["lon_deg"]), col["height_m"]]),
+    lon = np.where(col["lon_deg"] > 180.0, col["lon_deg"] - 360.0, col["lon_deg"])
+    yaw = np.where(col["yaw_deg"] > 180.0, col["yaw_deg"] - 360.0, col["yaw_deg"])
+    return Trajectory(col["time_s"], np.column_stack([r(col["lat_deg"]), r(lon), col["height_m"]]),
                       np.column_stack([col["vn_mps"], col["ve_mps"], col["vd_mps"]]),
-                      np.column_stack([r(col["roll_deg"]), r(col["pitch_deg"]), r(col["yaw_deg"])]),
+                      np.column_stack([r(col["roll_deg"]), r(col["pitch_deg"]), r(yaw)]),
                       source=src, std=std, extra=extra)
 
 
@@ -230,12 +251,24 @@ def write_solution(path, traj: Trajectory, **kw) -> None:
     WRITERS[suf](path, traj, **kw)
 
 
+def check_written_times(t, decimals: int, source, field: str = "time") -> None:
+    """Raise InputError if the time stamps, rounded to the ``decimals`` a text format writes,
+    are not strictly increasing (the file would be rejected by its reader)."""
+    tw = np.round(np.asarray(t, dtype=float), decimals)
+    bad = ~(np.diff(tw) > 0)
+    if bad.any():
+        i = int(np.argmax(bad)) + 1
+        raise InputError(f"time stamps {t[i - 1]!r} and {t[i]!r} are equal at the format's {decimals} decimals: "
+                         "the file could not be read back", source, line=i + 1, field=field)
+
+
 def write_kfgins_imu(path, imu) -> None:
     """IMU increments in the KF-GINS text format (7 columns: time [s], angle increments
     x, y, z [rad], velocity increments x, y, z [m/s]; FRD), atomically. Rates are not
     accepted (convert them to increments first)."""
     if imu.kind != "increment":
         raise InputError("the KF-GINS IMU format holds increments; got rates", imu.source, field="kind")
+    check_written_times(imu.t, 4, imu.source)
     mat = np.column_stack([imu.t, imu.gyro, imu.accel])
     with atomic_open(path) as f:
         for row in mat:
@@ -247,6 +280,12 @@ def write_kfgins_gnss(path, gnss) -> None:
     [m], std north, east, down [m]), atomically."""
     if gnss.std_ned is None:
         raise InputError("the KF-GINS GNSS format needs position sigmas (std_ned)", gnss.source, field="std_ned")
+    check_written_times(gnss.t, 3, gnss.source)
+    small = ~(np.round(gnss.std_ned, 4) > 0)
+    if small.any():
+        r = int(np.argmax(small.any(axis=1)))
+        raise InputError(f"position sigma {gnss.std_ned[r].tolist()} m rounds to 0 at the format's 4 decimals",
+                         gnss.source, line=r + 1, field="std_ned")
     lat, lon = np.degrees(gnss.lla[:, 0]), np.degrees(gnss.lla[:, 1])
     with atomic_open(path) as f:
         for k in range(len(gnss)):
