@@ -45,7 +45,7 @@ from . import rotation
 from .events import build_events
 from .exceptions import ConfigError, InputError
 from .filter_config import FilterConfig
-from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, U_K, FilterState)
+from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, U_K, FilterState, run_filter)
 from .health import HealthConfig, HealthLog, hold_increments_over_gaps
 from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
@@ -223,7 +223,14 @@ class StreamNavigator:
         self._ring_t = self._ring_dth = self._ring_dv = self._ring_fl = None
         self._snaps: deque = deque()   # (g_after, t_after, FilterState)
         # reusable 1-row kernel buffers
-        self._out1 = self.kin.outputs(1, 16, 64)
+        kin = self.kin
+        # the kernel arguments that never change (passed straight to run_filter: one
+        # Python layer less per call than KernelInputs.run)
+        self._kconst = (kin.P0, kin.q, kin.inv_tau, kin.lay_arr, kin.rows, kin.cols, kin.ins_opts, kin.iopts,
+                        kin.fopts, kin.ropts)
+        self._out1 = kin.outputs(1, 16, 64)
+        self._outs1 = _out_arrays(self._out1)
+        self._ev_cache: dict = {}      # E -> reusable (t, type, data) event arrays for small E
         self._snap1 = None  # set when the state size is known (below)
         self._no_ev = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, EVENT_DATA_COLS)))
         self._last_out: NavOutput | None = None
@@ -232,6 +239,15 @@ class StreamNavigator:
         self._gnss_sigma = np.asarray(cfg.gnss_sigma_ned, float).reshape(3)
         self._gnss_vsigma = np.full(3, float(cfg.gnss_vel_sigma))
         self._out_cache: dict = {}
+        # per-sample fast path (push_imu): settings read once
+        hc = self.health
+        self._max_gap = float(hc.max_gap_s)
+        self._stuck_samples = int(hc.stuck_samples)
+        self._check_range = hc.gyro_range_rps is not None or hc.accel_range_mps2 is not None
+        self._rate_kind = imu_kind == "rate"
+        self._snap_every = int(hc.snapshot_every)
+        self._keep_smoother = bool(cfg.smoother and self.keep_history)
+        self._bind()
         st = self.state
         self._snap1 = (int(self.health.snapshot_every), np.empty((1, len(st.sv))), np.empty((1,) + st.sm.shape),
                        np.empty((1, len(st.si)), np.int64), np.empty((1, 3), np.int64))
@@ -275,10 +291,56 @@ class StreamNavigator:
             self._reject("imu_malformed", t_s if isinstance(t_s, float) else math.nan)
             return self._last_out
         vals = (g0, g1, g2, a0, a1, a2)
-        if not (math.isfinite(t_s) and all(math.isfinite(v) for v in vals)):
+        s = t_s + g0 + g1 + g2 + a0 + a1 + a2  # finite sum => every value finite
+        if s - s != 0.0 and not (math.isfinite(t_s) and all(math.isfinite(v) for v in vals)):
             self._reject("imu_nonfinite", t_s)
             return self._last_out
-        self._imu_timing(t_s, vals)
+        t_prev = self._t_last
+        nominal = self._dt_nominal
+        if t_prev is None or self._suspects or self._first is not None or nominal is None:
+            self._imu_timing(t_s, vals)
+            return self._last_out
+        t = t_s + self._clock_offset
+        dt = t - t_prev
+        if not (0.0 < dt <= self._max_gap and dt <= 1.5 * nominal):
+            self._imu_timing(t_s, vals)
+            return self._last_out
+        # the common case (in order, no gap, filter running), as _imu_timing +
+        # _accept_imu: the row goes straight into the ring and the kernel runs on it
+        prev = self._raw_last
+        if vals == prev:
+            self._stuck_run += 1
+        else:
+            self._stuck_run = 1
+        flag = IF_STUCK if self._stuck_run >= self._stuck_samples else 0
+        self._raw_last = vals
+        self._t_last = t
+        self._dt_nominal = dt
+        if self._check_range and self._saturated(vals[0:3], vals[3:6], dt):
+            flag |= IF_SATURATED
+        self.accepted["imu"] += 1
+        g0i = self._mv_si[SI_K]
+        i = g0i % self._cap
+        self._mv_t[i] = t
+        self._mv_fl[i] = flag
+        j = 3 * i
+        mth = self._mv_dth
+        mdv = self._mv_dv
+        if self._rate_kind:
+            mth[j] = 0.5 * (g0 + prev[0]) * dt
+            mth[j + 1] = 0.5 * (g1 + prev[1]) * dt
+            mth[j + 2] = 0.5 * (g2 + prev[2]) * dt
+            mdv[j] = 0.5 * (a0 + prev[3]) * dt
+            mdv[j + 1] = 0.5 * (a1 + prev[4]) * dt
+            mdv[j + 2] = 0.5 * (a2 + prev[5]) * dt
+        else:
+            mth[j] = g0
+            mth[j + 1] = g1
+            mth[j + 2] = g2
+            mdv[j] = a0
+            mdv[j + 1] = a1
+            mdv[j + 2] = a2
+        self._kernel(self._ring_t, self._ring_dth, self._ring_dv, self._ring_fl, i, i + 1, g0i, t)
         return self._last_out
 
     def push_imu_block(self, t_s, gyro, accel) -> NavOutput | None:
@@ -667,10 +729,23 @@ class StreamNavigator:
         i = bisect.bisect_right(p, (t_end, _INF))
         due = p[:i]
         del p[:i]
-        ev_t = np.array([e[0] for e in due])
-        ev_ty = np.array([e[1] for e in due], np.int64)
-        ev_d = np.array([e[3] for e in due])
-        return (ev_t, ev_ty, ev_d), due
+        if i > 8:
+            ev_t = np.array([e[0] for e in due])
+            ev_ty = np.array([e[1] for e in due], np.int64)
+            ev_d = np.array([e[3] for e in due])
+            return (ev_t, ev_ty, ev_d), due
+        # few events (the usual case): reusable arrays, filled row by row (the kernel
+        # only reads them during the call)
+        ev = self._ev_cache.get(i)
+        if ev is None:
+            ev = self._ev_cache[i] = (np.empty(i), np.empty(i, np.int64), np.empty((i, EVENT_DATA_COLS)))
+        ev_t, ev_ty, ev_d = ev
+        for j in range(i):
+            e = due[j]
+            ev_t[j] = e[0]
+            ev_ty[j] = e[1]
+            ev_d[j] = e[3]
+        return ev, due
 
     # ------------------------------------------------------------------ kernel calls
     def _init_ring(self, dt0: float) -> None:
@@ -681,6 +756,18 @@ class StreamNavigator:
         self._ring_dth = np.empty((self._cap, 3))
         self._ring_dv = np.empty((self._cap, 3))
         self._ring_fl = np.empty(self._cap, np.int64)
+        self._bind()
+
+    def _bind(self) -> None:
+        """Cache the views the per-sample fast path writes through (after the state or
+        the ring buffers are (re)allocated: construction, first samples, resume)."""
+        self._si = self.state.si
+        self._mv_si = memoryview(self.state.si)
+        if self._ring_t is not None:
+            self._mv_t = memoryview(self._ring_t)
+            self._mv_fl = memoryview(self._ring_fl)
+            self._mv_dth = memoryview(self._ring_dth).cast("B").cast("d")
+            self._mv_dv = memoryview(self._ring_dv).cast("B").cast("d")
 
     def _snap_buffers(self, N: int):
         every = int(self.health.snapshot_every)
@@ -698,74 +785,85 @@ class StreamNavigator:
         """Run the kernel over rows that follow the current state (one call), store them
         in the ring, and keep the states the kernel stored every ``snapshot_every``."""
         N = len(t)
-        if self.nhc_pseudo:
-            self._nhc_until(float(t[-1]))
-        g0 = self.state.samples
-        ev, due = self._due_events(float(t[-1]))
-        E = len(ev[0])
-        if N == 1 and E <= 16:
-            out = self._out1
-        else:
-            key = (N, max(16, E))
-            out = self._out_cache.get(key)
-            if out is None:
-                if len(self._out_cache) > 32:
-                    self._out_cache.clear()
-                out = self._out_cache[key] = self.kin.outputs(N, key[1], 4 * (N + key[1]) + 16)
-        snaps = self._snap_buffers(N)
-        n_upd, n_hl, n_used, n_snap = self.kin.run(t, dth, dv, fl, 0, N, self.state, ev[0], ev[1], ev[2], out,
-                                                   snaps)
-        if n_used < len(due):  # cannot happen (all due events are <= t[-1]); keep them pending
-            for e in due[n_used:]:
-                bisect.insort(self._pending, e)
-            due = due[:n_used]
-        self._window.extend(due)
+        g0 = self._mv_si[SI_K]
         if store:
-            if N == 1:
-                i = g0 % self._cap
-                self._ring_t[i] = t[0]
-                self._ring_dth[i] = dth[0]
-                self._ring_dv[i] = dv[0]
-                self._ring_fl[i] = fl[0]
-            elif g0 % self._cap + N <= self._cap:
-                i = g0 % self._cap
+            i = g0 % self._cap
+            if i + N <= self._cap:
                 self._ring_t[i:i + N] = t
                 self._ring_dth[i:i + N] = dth
                 self._ring_dv[i:i + N] = dv
                 self._ring_fl[i:i + N] = fl
-            else:
-                idx = (g0 + np.arange(N)) % self._cap
-                self._ring_t[idx] = t
-                self._ring_dth[idx] = dth
-                self._ring_dv[idx] = dv
-                self._ring_fl[idx] = fl
-        self._record(g0, t, out, n_upd, n_hl)
-        if n_snap:
-            _, ssv, ssm, ssi, sk = snaps
-            for j in range(n_snap):
-                g = int(sk[j, 0])
-                self._snaps.append((g, float(t[g - g0]), FilterState(ssv[j].copy(), ssm[j].copy(), ssi[j].copy())))
-            self._trim_window()
+                # the kernel reads the rows from the ring (same values, no extra arrays)
+                self._kernel(self._ring_t, self._ring_dth, self._ring_dv, self._ring_fl, i, i + N, g0,
+                             float(t[N - 1]))
+                return
+            idx = (g0 + np.arange(N)) % self._cap
+            self._ring_t[idx] = t
+            self._ring_dth[idx] = dth
+            self._ring_dv[idx] = dv
+            self._ring_fl[idx] = fl
+        self._kernel(t, dth, dv, fl, 0, N, g0, float(t[N - 1]))
 
-    def _record(self, g0, t, out: KernelOutputs, n_upd, n_hl) -> None:
-        N = len(t)
-        k = N - 1
-        self._last_out = NavOutput(float(t[k]), out.nav[k].copy(), out.std[k].copy(), int(out.flags[k]),
-                                   g0 + k)
+    def _kernel(self, t, dth, dv, fl, k0: int, k1: int, g0: int, t_end: float) -> None:
+        """One kernel call over rows ``[k0, k1)`` of ``t, dth, dv, fl`` (global sample
+        index of row k0: ``g0``; ``t_end = t[k1 - 1]``) with the events due up to
+        ``t_end``; then the records, the stored states and the window bookkeeping."""
+        N = k1 - k0
+        if self.nhc_pseudo:
+            self._nhc_until(t_end)
+        p = self._pending
+        if p and p[0][0] <= t_end:
+            ev, due = self._due_events(t_end)
+            E = len(due)
+        else:
+            ev = self._no_ev
+            due = None
+            E = 0
+        if N == 1 and E <= 16:
+            out = self._out1
+            outs = self._outs1
+        else:
+            key = (N, max(16, E))
+            c = self._out_cache.get(key)
+            if c is None:
+                if len(self._out_cache) > 32:
+                    self._out_cache.clear()
+                o = self.kin.outputs(N, key[1], 4 * (N + key[1]) + 16)
+                c = self._out_cache[key] = (o, _out_arrays(o))
+            out, outs = c
+        snaps = self._snap1 if N < self._snap_every else self._snap_buffers(N)
+        st = self.state
+        n_upd, n_hl, n_used, n_snap = run_filter(t, dth, dv, fl, k0, k1, st.sv, st.sm, st.si, *self._kconst,
+                                                 ev[0], ev[1], ev[2], *outs, *snaps)
+        if due:
+            if n_used < E:  # cannot happen (all due events are <= t_end); keep them pending
+                for e in due[n_used:]:
+                    bisect.insort(self._pending, e)
+                due = due[:n_used]
+            self._window.extend(due)
+        # records
+        self._last_out = NavOutput(t_end, out.nav[N - 1].copy(), out.std[N - 1].copy(), int(out.flags[N - 1]),
+                                   g0 + N - 1)
         if n_hl:
-            rows = out.hl[:n_hl].copy()
-            self._h_hl.append(rows)
+            self._h_hl.append(out.hl[:n_hl].copy())
         if n_upd:
             sm = None
-            if self.config.smoother and self.keep_history:
+            if self._keep_smoother:
                 sm = (out.sm_Pm[:n_upd].copy(), out.sm_Pp[:n_upd].copy(), out.sm_dx[:n_upd].copy(),
                       out.sm_Phi[:n_upd].copy())
             self._h_upd.append((out.upd[:n_upd].copy(), sm))
         if self.keep_history:
-            self._h_t.put(g0, t)
+            self._h_t.put(g0, t[k0:k1])
             self._h_nav.put(g0, out.nav[:N])
             self._h_std.put(g0, out.std[:N])
             self._h_flag.put(g0, out.flags[:N])
+        if n_snap:
+            _, ssv, ssm, ssi, sk = snaps
+            for j in range(n_snap):
+                g = int(sk[j, 0])
+                self._snaps.append((g, float(t[k0 + g - g0]), FilterState(ssv[j].copy(), ssm[j].copy(),
+                                                                          ssi[j].copy())))
+            self._trim_window()
 
     def _trim_window(self) -> None:
         """Drop snapshots older than the latency window and the events / records before them."""
@@ -871,6 +969,11 @@ class StreamNavigator:
         fl = self._ring_fl[idx]
         if len(idx):
             self._run_rows(t, dth, dv, fl, store=False)
+
+
+def _out_arrays(out: KernelOutputs) -> tuple:
+    """The output arrays of ``out`` in :func:`run_filter`'s argument order."""
+    return (out.nav, out.std, out.flags, out.upd, out.hl, out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi)
 
 
 def _event_templates(cfg: FilterConfig) -> dict:
@@ -1017,3 +1120,4 @@ def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict) -> None:
     st = sn.state
     sn._snap1 = (int(sn.health.snapshot_every), np.empty((1, len(st.sv))), np.empty((1,) + st.sm.shape),
                  np.empty((1, len(st.si)), np.int64), np.empty((1, 3), np.int64))
+    sn._bind()
