@@ -17,6 +17,7 @@ import pytest
 from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
+from _fuzz_mutate import mutated_lines
 from terranav import rotation
 from terranav.exceptions import ConfigError, InputError
 from terranav.io import kfgins, writers
@@ -24,8 +25,6 @@ from terranav.types import GnssData, ImuData, Trajectory
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
-TOKENS = ["", "nan", "NaN", "inf", "-inf", "1e309", "-0", "abc", "1e12", "-1e12", "0x1F", "1,2", "#", "\x00",
-          "é", "٣", "1_0", "12.34.5", "+", ".", "0", "-1", "604801", "360.5", "95", "1e-300"]
 T0 = 456250.0
 
 
@@ -67,48 +66,6 @@ NAV_LINES = _lines(kfgins.write_nav, _traj())
 ERR_LINES = ["# t gb(3) ab(3) gs(3) as(3)"] + [
     f"{T0 + k:.3f} 10.0 -5.0 2.0 300.0 -150.0 20.0 1000.0 -500.0 100.0 200.0 -300.0 50.0" for k in range(6)]
 CSV_LINES = _lines(writers.write_csv, _traj(std=True))
-
-
-@st.composite
-def mutated_lines(draw, lines, sep=" "):
-    lines = list(lines)
-    for _ in range(draw(st.integers(1, 3))):
-        i = draw(st.integers(0, len(lines) - 1))
-        s = lines[i]
-        op = draw(st.sampled_from(["field", "field", "drop_field", "dup_field", "truncate", "delete", "duplicate",
-                                   "swap", "blank", "junk", "char", "extra_field"]))
-        parts = s.split(sep)
-        if op == "field":
-            parts[draw(st.integers(0, len(parts) - 1))] = draw(st.sampled_from(TOKENS) | st.text(max_size=6))
-            lines[i] = sep.join(parts)
-        elif op == "drop_field":
-            del parts[draw(st.integers(0, len(parts) - 1))]
-            lines[i] = sep.join(parts)
-        elif op == "dup_field":
-            k = draw(st.integers(0, len(parts) - 1))
-            lines[i] = sep.join(parts[:k + 1] + parts[k:])
-        elif op == "extra_field":
-            lines[i] = s + sep + draw(st.sampled_from(TOKENS))
-        elif op == "truncate":
-            lines[i] = s[:draw(st.integers(0, len(s)))]
-        elif op == "delete":
-            del lines[i]
-            if not lines:
-                lines = [""]
-        elif op == "duplicate":
-            lines.insert(i, s)
-        elif op == "swap":
-            j = draw(st.integers(0, len(lines) - 1))
-            lines[i], lines[j] = lines[j], lines[i]
-        elif op == "blank":
-            lines.insert(i, draw(st.sampled_from(["", " ", "\t"])))
-        elif op == "junk":
-            lines.insert(i, draw(st.text(max_size=30)))
-        else:
-            k = draw(st.integers(0, max(len(s) - 1, 0)))
-            lines[i] = s[:k] + draw(st.characters()) + s[k + 1:]
-    eol = draw(st.sampled_from(["\n", "\r\n"]))
-    return eol.join(lines) + draw(st.sampled_from([eol, ""]))
 
 
 def _n_data_lines(text, comment=None):
