@@ -168,3 +168,29 @@ def test_husky_straight_from_the_rosbag(shared_data, tmp_path):
     assert m is None and (out / "report.html").is_file()
     g = res.filter_solution.updates.counts()["gnss_pos"]
     assert g["accepted"] > 0.8 * g["processed"]
+
+
+@pytest.mark.slow
+def test_kitti_baselines_side_by_side_in_one_report(shared_data, tmp_path):
+    """run.baselines: the thesis' baselines, decentralized fusion included, run on the same
+    inputs as the main filter (same outage) and compared in one report."""
+    shared_data("kitti_raw_2011_10_03_drive_0042_extract")
+    text = (EXAMPLES / "kitti_0042_highway.toml").read_text()
+    text = text.replace("[run]\n", "[run]\nbaselines = true\n", 1)
+    text = text.replace("../../shared/data", str(Path(shared_data("kitti_raw_2011_10_03_drive_0042_extract")).parent))
+    p = tmp_path / "kitti_baselines.toml"
+    p.write_text(text)
+    res = run_config(load_config(p), tmp_path / "out")
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    names = set(res.metrics)
+    for name in ("GNSS only", "GNSS only (smoothed)", "INS only", "odometry only", "INS/odometry", "INS/GNSS",
+                 "INS/GNSS/odometry (centralized)", "INS/GNSS/odometry (decentralized)"):
+        assert name in names, (name, sorted(names))
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "INS/GNSS/odometry (decentralized)" in html and "odometry only" in html
+    # metrics.json keeps the primary solution at the top level, each other solution under its name
+    assert m["horizontal_rmse_m"] == pytest.approx(res.metrics["horizontal_rmse_m"])
+    assert m["INS/GNSS"]["horizontal_rmse_m"] > 0
+    c = res.metrics["INS/GNSS/odometry (centralized)"]["outages"][0]["horizontal_error_max_m"]
+    i = res.metrics["INS only"]["outages"][0]["horizontal_error_max_m"]
+    assert c < i

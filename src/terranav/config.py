@@ -85,6 +85,10 @@ class RunSection(_Model):
     init_min_speed_mps: float = Field(1.0, gt=0)
     #: init = "gnss": levelling window before the start [s]
     init_level_s: float = Field(1.0, gt=0)
+    #: also run the thesis' baselines on the same inputs and compare them in the report:
+    #: GNSS only (raw, smoothed), INS only, odometry only, INS/odometry, INS/GNSS,
+    #: INS/GNSS/odometry centralized and decentralized (those the inputs allow)
+    baselines: bool = False
 
     @field_validator("time_offset")
     @classmethod
@@ -474,6 +478,9 @@ init = "reference"                  # reference (state of the reference at the f
                                     # epoch) | gnss (GNSS position/course, levelled IMU) | self
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
+baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,
+                                    # odometry only, INS/odometry, INS/GNSS, INS/GNSS/odometry centralized
+                                    # and decentralized) on the same inputs; compared in the report
 seed = 0                            # seed of simulated measurements
 # start_s = 0.0                     # crop: seconds after the first IMU sample
 # end_s = 120.0

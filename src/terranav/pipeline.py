@@ -482,6 +482,17 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         if fcfg.smoother and sol.smoothed_nav is not None:
             solutions[f"{label} smoothed"] = sol.trajectory(smoothed=True)
     run_time = time.perf_counter() - t_run
+    baseline_logs = {}
+    if r.baselines and imu is not None and mode != "gnss" and mode != "odo":
+        step("running the baselines", 0.55)
+        from .baselines import run_baselines
+
+        bl = run_baselines(imu, nav0, fcfg, gnss=gnss if uses_gnss else None, odometer=odo,
+                           gnss_mask=gnss_mask if uses_gnss else None)
+        for name, tr in bl.trajectories.items():
+            solutions.setdefault(name, tr)
+        baseline_logs = {name: FilterLog.from_update_log(s.updates, name=name) for name, s in bl.solutions.items()
+                         if hasattr(s, "updates")}       # the decentralized result is a fusion, not a filter
     primary = next(iter(solutions))
     smoothed = next((v for k, v in solutions.items() if k.endswith("smoothed")), None)
 
@@ -491,6 +502,7 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     ref = inp.reference
     lever_ref = None
     logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
+    logs.update({k: v for k, v in baseline_logs.items() if k in solutions})
     mets = {}
     gnss_for_metrics = gnss_used if uses_gnss else None
     title = r.title or f"terranav run '{r.name}': {mode}"
