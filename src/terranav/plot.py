@@ -16,6 +16,7 @@ import io
 import math
 
 import numpy as np
+import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy import stats
@@ -384,18 +385,21 @@ def plot_error_cdf(series, path=None, title: str = "Horizontal error CDF") -> Fi
         series = {series.name: series}
     fig = _new_figure(7.5, 5.0)
     ax = fig.subplots()
+    cmap = matplotlib.colormaps["tab20"] if len(series) > 10 else None
     for k, (name, e) in enumerate(series.items()):
+        color = cmap(k % 20) if cmap is not None else f"C{k}"
         x = np.sort(np.asarray(e.e_h if isinstance(e, ErrorSeries) else e, dtype=float))
         x = x[np.isfinite(x)]
         if not len(x):
             continue
         p = np.arange(1, len(x) + 1) / len(x)
         c50, c95 = np.percentile(x, [50.0, 95.0])
-        ax.step(x, p * 100.0, where="post", color=f"C{k}", lw=1.3,
+        ax.step(x, p * 100.0, where="post", color=color, lw=1.3,
                 label=f"{name} (CEP50 {c50:.2f} m, CEP95 {c95:.2f} m)")
     ax.axhline(50, color="0.5", ls=":", lw=0.8)
     ax.axhline(95, color="0.5", ls=":", lw=0.8)
     ax.set_xscale("symlog", linthresh=0.1)
+    ax.set_xlim(left=0.0)                  # errors are magnitudes: no negative decades
     ax.set_xlabel("horizontal error [m]")
     ax.set_ylabel("share of epochs [%]")
     ax.set_ylim(0, 100.5)
