@@ -71,6 +71,10 @@ __all__ = ["MODES", "run_kitti", "kitti_filter_config", "resolve_outages", "gnss
 
 MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
 
+#: correlation time of the accelerometer error in the ``gnss-ins`` configuration [s]
+#: (:func:`kitti_filter_config`: innovation likelihood over seeds 0-9)
+KITTI_GNSS_INS_ACCEL_TAU_S = 10.0
+
 #: what the report says about the reference
 REFERENCE_TEXT = ("OXTS RT3003 real-time RTK-aided GNSS/INS solution of the same unit whose IMU is used "
                   "(KITTI's ground truth; RTK about 0.01-0.1 m, roll/pitch 0.03 deg, yaw 0.1 deg per the "
@@ -80,22 +84,38 @@ REFERENCE_TEXT = ("OXTS RT3003 real-time RTK-aided GNSS/INS solution of the same
 def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = False) -> FilterConfig:
     """The filter configuration of the KITTI experiment for ``mode`` (SI).
 
-    IMU noise: the OXTS RT3003 is a calibrated MEMS unit (datasheet: gyro bias stability
-    2 deg/h, ARW about 0.2 deg/sqrt(h)); the filter is given looser values (ARW 0.3 deg/sqrt(h),
-    VRW 0.05 m/s/sqrt(h), gyro bias 5 deg/h, accelerometer bias 2 mg, 1 h correlation)
-    because the recorded rates lag the attitude by about 55 ms (PROVENANCE), which a
-    filter without a time-offset state sees as extra noise. GNSS: ``gnss_sigma`` per
+    IMU noise, ``"gnss-ins"``: chosen by the innovation likelihood of the data (IMU + the
+    simulated fixes, never the reference error), summed over GNSS seeds 0-9 with the IMU
+    re-timed by 45 ms (the mean :mod:`terranav.timecal` estimate): ARW 0.3 deg/sqrt(h), VRW
+    0.05 m/s/sqrt(h), gyro bias 2 deg/h (the RT3003 datasheet's bias stability), 1 h; the
+    accelerometer error as a Gauss-Markov process of 0.25 mg with a 10 s correlation time
+    (-2 log L 13291 against 13401 for the former 2 mg / 1 h; 0.5 mg / 3 s gives 13293,
+    1 mg / 3 s 13315, 0.5 mg / 30 s 13316): the OXTS accelerometers are bias-compensated,
+    but their errors against the attitude change with the manoeuvre (PROVENANCE: about
+    1.6 % cross-axis coupling, 0.1-0.16 m/s^2 along-track in turns). Initial velocity
+    1-sigma 0.1 m/s (likelihood over 0.05/0.1/0.2 m/s): the reference velocity at the first
+    sample, inside the opening 23 deg/s turn, is not consistent with the IMU to better
+    than ~0.1-0.25 m/s (docs/accuracy.md). Other modes keep the former, not re-profiled,
+    values (ARW 0.3 deg/sqrt(h), VRW 0.05 m/s/sqrt(h), gyro bias 5 deg/h, accelerometer
+    bias 2 mg, 1 h correlation; initial velocity 0.05 m/s). GNSS: ``gnss_sigma`` per
     horizontal axis, ``5/3`` of it vertically (the simulated values). Odometer modes: the
     odometer scale factor and the IMU mounting (pitch, yaw) are estimated, with loose
     non-holonomic constraints (0.5 m/s lateral, 0.2 m/s vertical; PROVENANCE analysis notes).
     """
     if mode not in MODES:
         raise ConfigError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0,
-                                    accel_bias_mg=2.0, corr_time_h=1.0)
     odo = mode in ("ins-odo", "gnss-ins-odo")
+    if mode == "gnss-ins":
+        noise = replace(ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=2.0,
+                                                accel_bias_mg=0.25, corr_time_h=1.0),
+                        accel_bias_tau=KITTI_GNSS_INS_ACCEL_TAU_S)
+        vel_std = 0.1
+    else:
+        noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0,
+                                        accel_bias_mg=2.0, corr_time_h=1.0)
+        vel_std = 0.05
     return FilterConfig(noise=noise, smoother=smoother,
-                        init_pos_std=np.full(3, 0.1), init_vel_std=np.full(3, 0.05),
+                        init_pos_std=np.full(3, 0.1), init_vel_std=np.full(3, vel_std),
                         init_att_std=np.radians([0.1, 0.1, 0.3]),
                         gnss_sigma_ned=np.array([gnss_sigma, gnss_sigma, gnss_sigma * 5.0 / 3.0]),
                         use_gnss_velocity=False,
