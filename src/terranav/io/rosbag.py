@@ -40,7 +40,8 @@ time); ``"bag"`` with the recording (receive) time. Both are UNIX seconds on a l
 (simulated clocks start near 0). Non-increasing stamps raise, unless ``on_time_error =
 "drop"`` (exact duplicates and single out-of-sequence messages dropped, counted and listed).
 Error messages name ``<bag>:<topic>``, the 1-based message index on that topic ("line")
-and the message field.
+and the message field. The IMU and odometry vectors of one topic must all be in one frame
+(``header.frame_id``, and ``child_frame_id`` of Odometry): a message in another frame raises.
 """
 
 from __future__ import annotations
@@ -150,13 +151,24 @@ def _choose(reader, types, given, stream, src):
 def _messages(reader, conns, src_topic):
     """Deserialised messages of the connections (one topic) with their bag time [ns]."""
     out = []
-    for k, (conn, t_bag, raw) in enumerate(reader.messages(connections=conns)):
+    it = iter(reader.messages(connections=conns))
+    k = 0
+    while True:
+        try:
+            item = next(it)
+        except StopIteration:
+            break
+        except Exception as e:  # a damaged storage file (sqlite3/apsw CorruptError, mcap record errors, ...)
+            raise InputError(f"cannot read the bag storage after {k} messages ({type(e).__name__}: {e})",
+                             src_topic, line=k + 1) from None
+        conn, t_bag, raw = item
         try:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as e:  # corrupt payloads surface as various rosbags/struct errors
             raise InputError(f"cannot deserialize the message ({type(e).__name__}: {e})", src_topic,
                              line=k + 1) from None
         out.append((t_bag, msg))
+        k += 1
     return out
 
 
@@ -198,6 +210,15 @@ def _check_finite(arr, names, src, first_msg_line):
         raise InputError(f"non-finite value {arr[r, j]!r}", src, line=first_msg_line[r], field=names[j])
 
 
+def _one_frame(ids, s, field):
+    """Raise at the first message whose frame id differs from the first message's: the
+    vectors of one stream must be in one frame (the reader cannot rotate between frames)."""
+    bad = next((k for k, f in enumerate(ids) if f != ids[0]), None)
+    if bad is not None:
+        raise InputError(f"frame id {ids[bad]!r} differs from {ids[0]!r} of message 1: the vectors of one "
+                         "topic must be in one frame", s, line=bad + 1, field=field)
+
+
 def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
     topic = conns[0].topic
     s = f"{src}:{topic}"
@@ -222,6 +243,12 @@ def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
     _check_finite(np.column_stack([gyro, accel]), ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z",
                                                    "linear_acceleration.x", "linear_acceleration.y",
                                                    "linear_acceleration.z"], s, lines)
+    _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
+    big = np.abs(gyro) > 35.0
+    if big.any():
+        r, j = (int(x) for x in np.argwhere(big)[0])
+        raise InputError(f"angular rate {gyro[r, j]!r} above 35 rad/s: deg/s where rad/s is expected?", s,
+                         line=int(lines[r]), field="angular_velocity." + "xyz"[j])
     frames = sorted({m.header.frame_id for _, m in msgs})
     vals = {"gyro": gyro, "accel": accel, "q": q}
     t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
@@ -349,6 +376,8 @@ def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
         pos = np.array([_vec(m.pose.pose.position) for _, m in msgs])
         q = np.array([(m.pose.pose.orientation.x, m.pose.pose.orientation.y, m.pose.pose.orientation.z,
                        m.pose.pose.orientation.w) for _, m in msgs], float)
+        _one_frame([m.child_frame_id for _, m in msgs], s, "child_frame_id")
+        _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
         child = sorted({m.child_frame_id for _, m in msgs})
         rep.note(f"speed = twist.twist.linear.x in {', '.join(child)} (forward, signed)")
     else:
@@ -358,6 +387,7 @@ def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
         var = (np.array([float(m.twist.covariance[0]) for _, m in msgs]) if msgtype.endswith("WithCovarianceStamped")
                else np.zeros(len(msgs)))
         pos = q = None
+        _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
         child = sorted({m.header.frame_id for _, m in msgs})
         rep.note(f"speed = twist.linear.x in {', '.join(child)} (forward, signed)")
     _check_finite(v[:, None], ["twist.linear.x"], s, lines)
@@ -370,6 +400,11 @@ def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
         _check_finite(np.column_stack([pos, q]), ["pose.position.x", "pose.position.y", "pose.position.z",
                                                   "pose.orientation.x", "pose.orientation.y", "pose.orientation.z",
                                                   "pose.orientation.w"], s, lines)
+        qnorm = np.linalg.norm(q, axis=1)
+        if np.any(~(qnorm > 1e-6)):
+            i = int(np.argmax(~(qnorm > 1e-6)))
+            raise InputError(f"pose.orientation has norm {qnorm[i]:.3g}: not a rotation quaternion", s, line=i + 1,
+                             field="pose.orientation")
         vals.update(pos=pos, q=q)
     t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
                                         else "bag time", rep, what_line="message")
