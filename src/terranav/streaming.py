@@ -54,6 +54,9 @@ from .types import GnssData, ImuData, OdometerData
 __all__ = ["StreamNavigator", "ImuSample", "GnssFix", "OdometerSample", "AidingEvent", "NavOutput"]
 
 _INF = float("inf")
+_add_reduce = np.add.reduce
+_HALF_PI = np.pi / 2
+_TWO_PI = 2 * np.pi
 
 
 # ---- pushed measurement types --------------------------------------------------------------
@@ -351,16 +354,33 @@ class StreamNavigator:
         accel = np.asarray(accel, float).reshape(-1, 3)
         if not (len(t_s) == len(gyro) == len(accel)):
             raise InputError("t, gyro and accel lengths differ", field="imu block")
-        if len(t_s) == 0:
+        N = len(t_s)
+        if N == 0:
             return self._last_out
-        clean = (self._t_last is not None and not self._suspects and self._first is None
-                 and math.isfinite(float(gyro.sum()) + float(accel.sum())))
+        t_last = self._t_last
+        clean = (t_last is not None and not self._suspects and self._first is None
+                 and math.isfinite(float(_add_reduce(gyro, None)) + float(_add_reduce(accel, None))))
         if clean:
             tt = t_s + self._clock_offset if self._clock_offset else t_s
-            d0 = float(tt[0]) - self._t_last
-            d = tt[1:] - tt[:-1]
-            dmax = max(d0, float(d.max())) if len(d) else d0
-            clean = bool(0.0 < d0 and (len(d) == 0 or d.min() > 0) and dmax <= self.health.max_gap_s)
+            if N <= 64:
+                # small packets: the time checks on Python floats (cheaper than numpy here)
+                tl = tt.tolist()
+                prev = t_last
+                dmax = 0.0
+                for x in tl:
+                    d = x - prev
+                    if not d > 0.0:
+                        clean = False
+                        break
+                    if d > dmax:
+                        dmax = d
+                    prev = x
+                clean = clean and dmax <= self._max_gap
+            else:
+                d0 = float(tt[0]) - t_last
+                d = tt[1:] - tt[:-1]
+                dmax = max(d0, float(d.max()))
+                clean = bool(0.0 < d0 and d.min() > 0 and dmax <= self._max_gap)
         if not clean:
             for i in range(len(t_s)):
                 self.push_imu(t_s[i], gyro[i], accel[i])
@@ -383,14 +403,20 @@ class StreamNavigator:
         except (TypeError, ValueError):
             self._reject("gnss_malformed", math.nan)
             return self._last_out
-        m = 12 if use_vel else 6
-        if not (math.isfinite(t_s) and math.isfinite(float(v[:m].sum()))):
-            if not (math.isfinite(t_s) and np.isfinite(v[:m]).all()):
-                self._reject("gnss_nonfinite", t_s)
-                return self._last_out
-        lat, lon, h = float(v[0]), float(v[1]), float(v[2])
-        if (abs(lat) > np.pi / 2 or abs(lon) > 2 * np.pi or not (-1000.0 < h < 100_000.0)
-                or not (v[3:6].min() > 0) or (use_vel and not v[9:12].min() > 0)):
+        # validation on Python floats (a few numpy reductions cost more than the checks)
+        vl = v.tolist()
+        if not use_vel:
+            del vl[6:]
+        sm = t_s
+        for x in vl:
+            sm += x
+        if sm - sm != 0.0 and not (math.isfinite(t_s) and all(math.isfinite(x) for x in vl)):
+            self._reject("gnss_nonfinite", t_s)
+            return self._last_out
+        lat, lon, h = vl[0], vl[1], vl[2]
+        if (abs(lat) > _HALF_PI or abs(lon) > _TWO_PI or not (-1000.0 < h < 100_000.0)
+                or not (vl[3] > 0 and vl[4] > 0 and vl[5] > 0)
+                or (use_vel and not (vl[9] > 0 and vl[10] > 0 and vl[11] > 0))):
             self._reject("gnss_out_of_range", t_s)
             return self._last_out
         if t_s in self._gnss_times:
@@ -659,7 +685,7 @@ class StreamNavigator:
         if flags is None:
             flags = self._flag_cache.setdefault(N, np.zeros(N, np.int64))
         flags[:] = 0
-        if hc.gyro_range_rps is not None or hc.accel_range_mps2 is not None:
+        if self._check_range:
             if dt is None:
                 dt = np.diff(tt, prepend=self._t_last)[:, None]
             rg, ra = (gyro, accel) if self.imu_kind == "rate" else (gyro / dt, accel / dt)
@@ -671,17 +697,24 @@ class StreamNavigator:
         # one axis, exact test in imu_flags)
         g_last = gyro[-1]
         a_last = accel[-1]
-        maybe = float(gyro[0, 0]) == prev[0] or (N > 1 and bool((gyro[1:, 0] == gyro[:-1, 0]).any()))
+        c0 = gyro[:, 0].tolist()
+        maybe = c0[0] == prev[0] or self._stuck_samples <= 1
+        if not maybe:
+            for j in range(1, N):
+                if c0[j] == c0[j - 1]:
+                    maybe = True
+                    break
         if maybe:
             sflags, self._stuck_run = hc.imu_flags(gyro, accel, np.array(prev[0:3]), np.array(prev[3:6]),
                                                    self._stuck_run)
             flags |= sflags & IF_STUCK
         else:
             self._stuck_run = 1
-        dtl = float(tt[-1] - (tt[-2] if N > 1 else self._t_last))
+        t1 = float(tt[-1])
+        dtl = t1 - (float(tt[-2]) if N > 1 else self._t_last)
         if self._dt_nominal is None or dtl <= 1.5 * self._dt_nominal:
             self._dt_nominal = dtl
-        self._t_last = float(tt[-1])
+        self._t_last = t1
         self._raw_last = tuple(g_last.tolist() + a_last.tolist())
         self.accepted["imu"] += N
         self._run_rows(tt, dth, dv, flags, store=True)
