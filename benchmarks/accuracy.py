@@ -354,6 +354,10 @@ def cpet_rows(quick: bool = False, folder=None) -> list[Row]:
 # --------------------------------------------------------------------------------------
 # KITTI
 # --------------------------------------------------------------------------------------
+#: rise of -2 log L above the minimum that the KITTI time-offset parabola is fitted over
+KITTI_PROFILE_FIT_RISE = 9.0
+
+
 def kitti_setup(folder=None, seed: int = 0):
     """OXTS IMU and reference; GNSS simulated from the reference at 1 Hz, 3 m / 5 m (seed)."""
     from terranav.io import kitti
@@ -377,8 +381,10 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
     cfg = kitti_config()
     nav0 = ins.nav_from(ref.lla[0], ref.v_n[0], ref.rpy[0])
     step = (0.02, 0.005) if quick else (0.01, 0.002)
+    # the profile is flat and bumpy within +-10 ms of its minimum (1 Hz fixes): vertex and sigma
+    # from the parabola through every node within 9 of the minimum (about +-3 sigma)
     res = timecal.estimate_time_offset(imu, gnss, nav0, cfg, search_s=(-0.2, 0.2), coarse_step_s=step[0],
-                                       fine_step_s=step[1])
+                                       fine_step_s=step[1], fit_rise=KITTI_PROFILE_FIT_RISE)
     imu_c = timecal.apply_offset(imu, res.offset_s)
     rows = []
     sol = Navigator(cfg).run(imu_c, nav0, gnss=gnss)

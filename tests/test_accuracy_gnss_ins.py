@@ -98,18 +98,21 @@ def _kitti_check(r):
 
 
 def test_kitti_timecal_offset_matches_provenance(kitti_rows):
-    assert 0.03 < kitti_rows[0].info["timecal"]["offset_s"] < 0.08     # PROVENANCE: IMU lags by ~55 ms
+    tc = kitti_rows[0].info["timecal"]
+    assert 0.03 < tc["offset_s"] < 0.08     # PROVENANCE: IMU lags by ~55 ms
+    # the wide parabola (fit_rise) gives a finite formal sigma (16.7 ms measured)
+    assert 0.005 < tc["std_s"] < 0.03 and not tc["at_bound"]
 
 
 def test_kitti_reference_init_smoother_and_yaw_targets(kitti_rows):
-    """Measured (benchmarks/accuracy.py, seed 0): smoother 0.653 m, yaw 0.297 deg with the
-    timecal offset +42.0 ms and the likelihood-chosen noise of kitti_filter_config."""
+    """Measured (benchmarks/accuracy.py, seed 0): smoother 0.655 m, yaw 0.289 deg with the
+    timecal offset +45.2 ms and the likelihood-chosen noise of kitti_filter_config."""
     ok = _kitti_check(kitti_rows[0])
     assert ok["smoother"] and ok["yaw"], ok
 
 
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, seed 0): fwd 1.249 m (target "
-                   "min(1.2, 0.35 x 4.491) = 1.2 m) with the timecal offset +42.0 ms; seeds 0-9 mean 1.56 m; "
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, seed 0): fwd 1.224 m (target "
+                   "min(1.2, 0.35 x 4.491) = 1.2 m) with the timecal offset +45.2 ms; seeds 0-9 mean 1.556 m; "
                    "see docs/accuracy.md")
 def test_kitti_reference_init_forward_target(kitti_rows):
     ok = _kitti_check(kitti_rows[0])
@@ -117,8 +120,8 @@ def test_kitti_reference_init_forward_target(kitti_rows):
 
 
 @pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit): fwd 1.933 m "
-                   "(target 1.2), smoother 0.563 m (0.7, met), yaw 1.862 deg (0.3), scored from 10 s")
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit): fwd 1.945 m "
+                   "(target 1.2), smoother 0.538 m (0.7, met), yaw 1.898 deg (0.3), scored from 10 s")
 def test_kitti_self_initialized_targets(kitti_rows):
     assert len(kitti_rows) == 2
     ok = _kitti_check(kitti_rows[1])

@@ -86,11 +86,12 @@ def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = 
 
     IMU noise, ``"gnss-ins"``: chosen by the innovation likelihood of the data (IMU + the
     simulated fixes, never the reference error), summed over GNSS seeds 0-9 with the IMU
-    re-timed by 45 ms (the mean :mod:`terranav.timecal` estimate): ARW 0.3 deg/sqrt(h), VRW
+    re-timed by 45 ms (the mean :mod:`terranav.timecal` estimate): ARW 0.2 deg/sqrt(h) (the
+    datasheet value; -2 log L 13286.9 against 13291.3 at 0.3 and 13285.5 at 0.15), VRW
     0.05 m/s/sqrt(h), gyro bias 2 deg/h (the RT3003 datasheet's bias stability), 1 h; the
     accelerometer error as a Gauss-Markov process of 0.25 mg with a 10 s correlation time
-    (-2 log L 13291 against 13401 for the former 2 mg / 1 h; 0.5 mg / 3 s gives 13293,
-    1 mg / 3 s 13315, 0.5 mg / 30 s 13316): the OXTS accelerometers are bias-compensated,
+    (at ARW 0.3: -2 log L 13291 against 13401 for the former 2 mg / 1 h; 0.5 mg / 3 s gives
+    13293, 1 mg / 3 s 13315, 0.5 mg / 30 s 13316): the OXTS accelerometers are bias-compensated,
     but their errors against the attitude change with the manoeuvre (PROVENANCE: about
     1.6 % cross-axis coupling, 0.1-0.16 m/s^2 along-track in turns). Initial velocity
     1-sigma 0.1 m/s (likelihood over 0.05/0.1/0.2 m/s): the reference velocity at the first
@@ -106,7 +107,7 @@ def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = 
         raise ConfigError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     odo = mode in ("ins-odo", "gnss-ins-odo")
     if mode == "gnss-ins":
-        noise = replace(ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=2.0,
+        noise = replace(ImuNoise.from_datasheet(arw_deg_sqrth=0.2, vrw_mps_sqrth=0.05, gyro_bias_dph=2.0,
                                                 accel_bias_mg=0.25, corr_time_h=1.0),
                         accel_bias_tau=KITTI_GNSS_INS_ACCEL_TAU_S)
         vel_std = 0.1

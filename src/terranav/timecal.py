@@ -188,7 +188,7 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
                          odometer: OdometerData | None = None, gnss_mask=None,
                          search_s: tuple[float, float] = (-0.2, 0.2), coarse_step_s: float = 0.01,
                          fine_step_s: float = 0.002, channels: str = "all",
-                         kinds=None) -> TimeOffsetResult:
+                         kinds=None, fit_rise: float | None = None) -> TimeOffsetResult:
     """Estimate the IMU latency relative to the aiding sensors by the likelihood profile.
 
     Parameters
@@ -206,6 +206,13 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
         accelerometers and the aiding).
     kinds : event type codes whose innovations enter the likelihood (default: every
         processed update).
+    fit_rise : None (default) or a rise of ``-2 log L`` above its minimum. ``None``: the
+        vertex of a parabola through the fine nodes within +-3 steps of the best one. A
+        number: through every evaluated node (coarse and fine) whose ``-2 log L`` is within
+        ``fit_rise`` of the minimum -- robust when the profile is flat and bumpy at the
+        fine-grid scale (sparse fixes: the fine nodes then differ by less than the run-to-run
+        roughness and the local parabola has no meaningful vertex). ``fit_rise = 9``
+        covers about +-3 sigma of a quadratic profile.
 
     Returns
     -------
@@ -244,6 +251,20 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
     if vertex is not None and abs(vertex) <= 3.0 * fine_step_s:
         best = float(fine[j] + vertex)
         std = float(np.sqrt(2.0 / curv)) if curv > 0 else float("inf")
+    if fit_rise is not None:
+        if not (np.isfinite(fit_rise) and fit_rise > 0):
+            raise InputError(f"fit_rise must be a positive number, got {fit_rise!r}", field="fit_rise")
+        nodes = np.array(sorted(cache))
+        ll = np.array([cache[g][0] for g in nodes])
+        sel = ll <= ll.min() + fit_rise
+        best, std = float(nodes[np.argmin(ll)]), float("inf")
+        if sel.sum() >= 3:
+            x0 = float(nodes[np.argmin(ll)])
+            vertex, curv = _parabola_vertex(nodes[sel] - x0, ll[sel])
+            span = (nodes[sel].min() - x0, nodes[sel].max() - x0)
+            if vertex is not None and span[0] <= vertex <= span[1]:
+                best = float(x0 + vertex)
+                std = float(np.sqrt(2.0 / curv))
     at_bound = bool(i == 0 or i == len(coarse) - 1)
     zero = evaluate(0.0)
     evaluate(best)
@@ -253,4 +274,4 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
     return TimeOffsetResult(best, std, "likelihood-profile", channels, grid, ll, n_upd, at_bound,
                             float(zero - np.min(ll)),
                             info={"search_s": (lo, hi), "coarse_step_s": coarse_step_s,
-                                  "fine_step_s": fine_step_s})
+                                  "fine_step_s": fine_step_s, "fit_rise": fit_rise})
