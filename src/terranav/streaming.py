@@ -45,7 +45,8 @@ from . import rotation
 from .events import build_events
 from .exceptions import ConfigError, InputError
 from .filter_config import FilterConfig
-from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, U_K, FilterState, run_filter)
+from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, SI_STARTED, SV_TNOW, U_K,
+                            FilterState, run_filter)
 from .health import HealthConfig, HealthLog, hold_increments_over_gaps
 from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
@@ -241,6 +242,9 @@ class StreamNavigator:
         self._gnss_buf = np.zeros(12)
         self._gnss_sigma = np.asarray(cfg.gnss_sigma_ned, float).reshape(3)
         self._gnss_vsigma = np.full(3, float(cfg.gnss_vel_sigma))
+        self._gnss_sigma_l = self._gnss_sigma.tolist()
+        self._gnss_vsigma_l = self._gnss_vsigma.tolist()
+        self._gnss_tset: set = set()   # the stamps of _gnss_times (duplicate test)
         self._out_cache: dict = {}
         # per-sample fast path (push_imu): settings read once
         hc = self.health
@@ -392,21 +396,33 @@ class StreamNavigator:
         """Push one GNSS fix (position and optional velocity)."""
         cfg = self.config
         use_vel = vel_n is not None
-        v = self._gnss_buf
+        # plain 3-vectors (float64 arrays, lists / tuples of floats) are taken as Python
+        # floats directly; anything else goes through numpy's assignment (broadcasting,
+        # conversion) exactly as before
+        vl = _plain3(lla)
+        if vl is not None:
+            b = self._gnss_sigma_l if std_ned is None else _plain3(std_ned)
+            vl = None if b is None else vl + b
+        if vl is not None and use_vel:
+            b = _plain3(vel_n)
+            c = self._gnss_vsigma_l if vel_std is None else _plain3(vel_std)
+            vl = None if b is None or c is None else vl + b + c
         try:
             t_s = float(t_s)
-            v[0:3] = lla
-            v[3:6] = self._gnss_sigma if std_ned is None else std_ned
-            if use_vel:
-                v[6:9] = vel_n
-                v[9:12] = self._gnss_vsigma if vel_std is None else vel_std
+            if vl is None:
+                v = self._gnss_buf
+                v[0:3] = lla
+                v[3:6] = self._gnss_sigma if std_ned is None else std_ned
+                if use_vel:
+                    v[6:9] = vel_n
+                    v[9:12] = self._gnss_vsigma if vel_std is None else vel_std
+                vl = v.tolist()
+                if not use_vel:
+                    del vl[6:]
         except (TypeError, ValueError):
             self._reject("gnss_malformed", math.nan)
             return self._last_out
         # validation on Python floats (a few numpy reductions cost more than the checks)
-        vl = v.tolist()
-        if not use_vel:
-            del vl[6:]
         sm = t_s
         for x in vl:
             sm += x
@@ -419,7 +435,7 @@ class StreamNavigator:
                 or (use_vel and not (vl[9] > 0 and vl[10] > 0 and vl[11] > 0))):
             self._reject("gnss_out_of_range", t_s)
             return self._last_out
-        if t_s in self._gnss_times:
+        if t_s in self._gnss_tset:
             self._reject("gnss_duplicate", t_s)
             return self._last_out
         # a receiver repeating its last fix while the INS moves: stuck
@@ -431,14 +447,18 @@ class StreamNavigator:
             if math.sqrt(nv[3] * nv[3] + nv[4] * nv[4] + nv[5] * nv[5]) > self.health.stuck_speed_mps:
                 self._reject("gnss_stuck", t_s)
                 return self._last_out
-        self._gnss_times.append(t_s)
+        gt = self._gnss_times
+        if len(gt) == gt.maxlen:
+            self._gnss_tset.discard(gt[0])
+        gt.append(t_s)
+        self._gnss_tset.add(t_s)
         te = t_s - cfg.time_offset + self._clock_offset
         d = self._templates[GNSS_POS].copy()
-        d[0:6] = v[0:6]
+        d[0:6] = vl[0:6]
         rows = [(GNSS_POS, d)]
         if use_vel and cfg.use_gnss_velocity:
             dvv = self._templates[GNSS_VEL].copy()
-            dvv[0:6] = v[6:12]
+            dvv[0:6] = vl[6:12]
             rows.append((GNSS_VEL, dvv))
         self._add_events(te, rows, "gnss")
         return self._last_out
@@ -721,8 +741,8 @@ class StreamNavigator:
 
     # ------------------------------------------------------------------ events
     def _add_events(self, te: float, rows: list, source: str) -> None:
-        started = self.state.started
-        t_new = self.state.t_s if started else -_INF
+        started = self._mv_si[SI_STARTED] != 0
+        t_new = self._mv_sv[SV_TNOW] if started else -_INF
         if started and te <= t_new:
             # late: applied at its own epoch by re-processing from a stored state
             snap = self._snapshot_before(te) if t_new - te <= self.health.latency_s else None
@@ -796,6 +816,7 @@ class StreamNavigator:
         the ring buffers are (re)allocated: construction, first samples, resume)."""
         self._si = self.state.si
         self._mv_si = memoryview(self.state.si)
+        self._mv_sv = memoryview(self.state.sv)
         if self._ring_t is not None:
             self._mv_t = memoryview(self._ring_t)
             self._mv_fl = memoryview(self._ring_fl)
@@ -1004,6 +1025,25 @@ class StreamNavigator:
             self._run_rows(t, dth, dv, fl, store=False)
 
 
+_F64 = np.dtype(np.float64)
+_FLOAT_TYPES = (float, np.float64)
+
+
+def _plain3(x) -> list | None:
+    """``x`` as three Python floats when it is a plain 3-vector (a (3,) float64 array,
+    or a list / tuple of three floats), else None."""
+    tx = type(x)
+    if tx is np.ndarray:
+        if x.shape == (3,) and x.dtype == _F64:
+            return x.tolist()
+        return None
+    if (tx is list or tx is tuple) and len(x) == 3:
+        a, b, c = x
+        if type(a) in _FLOAT_TYPES and type(b) in _FLOAT_TYPES and type(c) in _FLOAT_TYPES:
+            return [float(a), float(b), float(c)]
+    return None
+
+
 def _out_arrays(out: KernelOutputs) -> tuple:
     """The output arrays of ``out`` in :func:`run_filter`'s argument order."""
     return (out.nav, out.std, out.flags, out.upd, out.hl, out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi)
@@ -1137,6 +1177,7 @@ def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict) -> None:
     sn._gnss_prev = None if meta["gnss_prev"] is None else tuple(float(x) for x in meta["gnss_prev"])
     sn._gnss_same = int(meta["gnss_same"])
     sn._gnss_times = deque((float(t) for t in meta["gnss_times"]), maxlen=64)
+    sn._gnss_tset = set(sn._gnss_times)
     sn._seq = int(meta["seq"])
     sn.rollbacks = int(meta["rollbacks"])
     sn.reprocessed_samples = int(meta["reprocessed_samples"])
