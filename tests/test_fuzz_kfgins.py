@@ -256,7 +256,7 @@ def test_solution_csv_round_trip(case, with_std):
         p = Path(tmp) / "sol.csv"
         writers.write_csv(p, traj)
         back = writers.read_csv(p)
-    assert len(back) == n and np.allclose(back.t, traj.t, rtol=0, atol=5.1e-10)
+    assert len(back) == n and np.all(np.abs(back.t - traj.t) <= 5e-10 + 2 * np.spacing(traj.t))   # %.9f
     assert np.all(_ang_err(back.lla[:, :2], traj.lla[:, :2]) <= np.radians(5.1e-12))
     assert np.allclose(back.lla[:, 2], traj.lla[:, 2], rtol=0, atol=5.1e-5)
     assert np.allclose(back.v_n, traj.v_n, rtol=1e-9, atol=1e-12)
