@@ -62,8 +62,12 @@ def _check_stream(obj, rep, text):
     assert np.all(np.isfinite(obj.t)) and np.all(np.diff(obj.t) > 0)
     for name in ("gyro", "accel", "lla", "std_ned", "vel_n", "vel_std", "v_n", "rpy", "speed", "std"):
         a = getattr(obj, name, None)
-        if a is not None:
+        if a is not None and not isinstance(a, dict):          # Trajectory.std is a dict of arrays
             assert len(a) == n and np.all(np.isfinite(a)), name
+    for a in (getattr(obj, "std", None) or {}).values() if isinstance(getattr(obj, "std", None), dict) else ():
+        assert len(a) == n and np.all(np.isfinite(a))
+    if hasattr(obj, "rpy"):
+        assert np.all(np.abs(obj.rpy) <= np.pi + 1e-12)
     if hasattr(obj, "lla"):
         assert np.all(np.abs(obj.lla[:, 0]) <= np.pi / 2) and np.all(np.abs(obj.lla[:, 1]) <= np.pi)
     if hasattr(obj, "gyro"):
