@@ -10,9 +10,8 @@ import numba
 import terranav
 
 
-def test_cache_dir_is_keyed_by_the_current_sources():
-    pkg = Path(terranav.__file__).resolve().parent
-    digest = terranav._numba_source_digest(pkg)
+def test_cache_dir_is_keyed_by_the_sources_at_import():
+    digest = terranav._NUMBA_DIGEST
     assert len(digest) == 16
     assert Path(numba.config.CACHE_DIR).name == f"terranav-{terranav.__version__}-{digest}"
 

@@ -19,6 +19,9 @@ def _numba_source_digest(pkg) -> str:
     return h.hexdigest()[:16]
 
 
+_NUMBA_DIGEST = ""            #: digest of the numba sources at import (names the cache folder)
+
+
 def _configure_numba_cache(keep: int = 8) -> None:
     """Key numba's on-disk cache by the package's source.
 
@@ -39,7 +42,8 @@ def _configure_numba_cache(keep: int = 8) -> None:
         import numba
     except ImportError:          # pragma: no cover - numba is a hard dependency
         return
-    digest = _numba_source_digest(Path(__file__).resolve().parent)
+    global _NUMBA_DIGEST
+    digest = _NUMBA_DIGEST = _numba_source_digest(Path(__file__).resolve().parent)
     base = Path(os.environ.get("NUMBA_CACHE_DIR") or Path.home() / ".cache" / "terranav" / "numba")
     target = base / f"terranav-{__version__}-{digest}"
     try:
