@@ -19,10 +19,12 @@ References
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from .exceptions import ConfigError
 from .filter_kernel import (FLAG_NAMES, HL_COLS, KERNEL_HEALTH_NAMES, RO_CHECK_EVERY, RO_GAP_ACC_SIGMA,
@@ -187,6 +189,67 @@ def hold_increments_over_gaps(dt: np.ndarray, dth: np.ndarray, dv: np.ndarray, d
         dth[gap] *= f
         dv[gap] *= f
     return int(gap.sum())
+
+
+#: :func:`screen_imu_packet` results
+PACKET_WRITTEN = 0
+PACKET_NOT_CLEAN = 1
+PACKET_GENERAL = 2
+
+
+@njit(cache=True)
+def screen_imu_packet(t, gyro, accel, t_last, offset, max_gap, dt_nominal, prev_gyro_x,
+                      ring_t, ring_dth, ring_dv, ring_fl, i0):
+    """Screen a packet of increment-type IMU rows for the streaming fast path and, when
+    it needs no further treatment, copy it into rows ``i0 ..`` of the re-processing ring.
+
+    Parameters
+    ----------
+    t : (N,) raw stamps [s]; ``offset`` [s] is added (the stream's clock offset).
+    gyro, accel : (N, 3) angle [rad] and velocity [m/s] increments.
+    t_last : internal stamp of the previous accepted sample [s].
+    max_gap : longest acceptable step [s] (``HealthConfig.max_gap_s``).
+    dt_nominal : nominal sampling interval [s]; prev_gyro_x : x increment of the
+        previous sample (frozen-output pre-test).
+    ring_t, ring_dth, ring_dv, ring_fl : the ring rows written (flags 0).
+
+    Returns
+    -------
+    int
+        ``PACKET_NOT_CLEAN`` (a non-finite value, a stamp not after its predecessor or a
+        step longer than ``max_gap``: the samples go one by one through the timing
+        checks), ``PACKET_GENERAL`` (clean, but a step longer than 1.5 ``dt_nominal``
+        (held increments) or an x increment equal to its predecessor's (possible frozen
+        output): the general packet path), or ``PACKET_WRITTEN`` (written to the ring).
+    """
+    N = t.shape[0]
+    prev = t_last
+    dmax = 0.0
+    for k in range(N):
+        tk = t[k] + offset if offset != 0.0 else t[k]
+        d = tk - prev
+        if not d > 0.0:
+            return PACKET_NOT_CLEAN
+        if d > dmax:
+            dmax = d
+        prev = tk
+        for j in range(3):
+            if not (math.isfinite(gyro[k, j]) and math.isfinite(accel[k, j])):
+                return PACKET_NOT_CLEAN
+    if dmax > max_gap:
+        return PACKET_NOT_CLEAN
+    if dmax > 1.5 * dt_nominal or gyro[0, 0] == prev_gyro_x:
+        return PACKET_GENERAL
+    for k in range(1, N):
+        if gyro[k, 0] == gyro[k - 1, 0]:
+            return PACKET_GENERAL
+    for k in range(N):
+        ring_t[i0 + k] = t[k] + offset if offset != 0.0 else t[k]
+        ring_fl[i0 + k] = 0
+        for j in range(3):
+            ring_dth[i0 + k, j] = gyro[k, j]
+            ring_dv[i0 + k, j] = accel[k, j]
+    return PACKET_WRITTEN
 
 
 class HealthLog:

@@ -47,7 +47,8 @@ from .exceptions import ConfigError, InputError
 from .filter_config import FilterConfig
 from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, SI_STARTED, SV_TNOW, U_K,
                             FilterState, run_filter)
-from .health import HealthConfig, HealthLog, hold_increments_over_gaps
+from .health import (PACKET_NOT_CLEAN, PACKET_WRITTEN, HealthConfig, HealthLog, hold_increments_over_gaps,
+                     screen_imu_packet)
 from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
 from .types import GnssData, ImuData, OdometerData
@@ -252,6 +253,7 @@ class StreamNavigator:
         self._stuck_samples = int(hc.stuck_samples)
         self._check_range = hc.gyro_range_rps is not None or hc.accel_range_mps2 is not None
         self._rate_kind = imu_kind == "rate"
+        self._packet_fast = not self._rate_kind and not self._check_range and self._stuck_samples > 1
         self._snap_every = int(hc.snapshot_every)
         self._keep_smoother = bool(cfg.smoother and self.keep_history)
         self._bind()
@@ -362,6 +364,33 @@ class StreamNavigator:
         if N == 0:
             return self._last_out
         t_last = self._t_last
+        nominal = self._dt_nominal
+        if (self._packet_fast and nominal is not None and t_last is not None and not self._suspects
+                and self._first is None):
+            # increments without range checks: screened and copied into the ring in one
+            # compiled call; the kernel then runs on the ring rows
+            g0 = self._mv_si[SI_K]
+            i = g0 % self._cap
+            if i + N <= self._cap:
+                r = screen_imu_packet(t_s, gyro, accel, t_last, self._clock_offset, self._max_gap, nominal,
+                                      self._raw_last[0], self._ring_t, self._ring_dth, self._ring_dv,
+                                      self._ring_fl, i)
+                if r == PACKET_WRITTEN:
+                    mt = self._mv_t
+                    t1 = mt[i + N - 1]
+                    dtl = t1 - (mt[i + N - 2] if N > 1 else t_last)
+                    if dtl <= 1.5 * nominal:
+                        self._dt_nominal = dtl
+                    self._stuck_run = 1
+                    self._t_last = t1
+                    self._raw_last = tuple(gyro[N - 1].tolist() + accel[N - 1].tolist())
+                    self.accepted["imu"] += N
+                    self._kernel(self._ring_t, self._ring_dth, self._ring_dv, self._ring_fl, i, i + N, g0, t1)
+                    return self._last_out
+                if r == PACKET_NOT_CLEAN:
+                    for k in range(N):
+                        self.push_imu(t_s[k], gyro[k], accel[k])
+                    return self._last_out
         clean = (t_last is not None and not self._suspects and self._first is None
                  and math.isfinite(float(_add_reduce(gyro, None)) + float(_add_reduce(accel, None))))
         if clean:
