@@ -941,23 +941,30 @@ class StreamNavigator:
             self._h_std.put(g0, out.std[:N])
             self._h_flag.put(g0, out.flags[:N])
         if n_snap:
-            _, ssv, ssm, ssi, sk = snaps
-            for j in range(n_snap):
-                g = int(sk[j, 0])
-                self._snaps.append((g, float(t[k0 + g - g0]), FilterState(ssv[j].copy(), ssm[j].copy(),
-                                                                          ssi[j].copy())))
+            every, ssv, ssm, ssi, sk = snaps
+            dq = self._snaps
+            for j, g in enumerate(sk[:n_snap, 0].tolist()):
+                dq.append((g, float(t[k0 + g - g0]), FilterState(ssv[j], ssm[j], ssi[j])))
+            # the written rows now belong to the stored states (views, no copy): fresh
+            # buffers for the next call
+            fresh = (every, np.empty_like(ssv), np.empty_like(ssm), np.empty_like(ssi), sk)
+            if snaps is self._snap1:
+                self._snap1 = fresh
+            else:
+                self._out_cache[("snap", len(ssv))] = fresh
             self._trim_window()
 
     def _trim_window(self) -> None:
         """Drop snapshots older than the latency window and the events / records before them."""
-        if not self._snaps:
+        snaps = self._snaps
+        if not snaps:
             return
-        t_newest = self._snaps[-1][1]
-        g_newest = self._snaps[-1][0]
+        g_newest, t_newest, _ = snaps[-1]
         keep_t = t_newest - self.health.latency_s
-        while len(self._snaps) > 1 and (self._snaps[1][1] <= keep_t or g_newest - self._snaps[0][0] >= self._cap - 1):
-            self._snaps.popleft()
-        g_old, t_old, _ = self._snaps[0]
+        g_lim = g_newest - self._cap + 1
+        while len(snaps) > 1 and (snaps[1][1] <= keep_t or snaps[0][0] <= g_lim):
+            snaps.popleft()
+        g_old, t_old, _ = snaps[0]
         w = self._window
         if w and w[0][0] <= t_old:
             i = bisect.bisect_right(w, (t_old, _INF))
