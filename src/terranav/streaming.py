@@ -1035,17 +1035,25 @@ class StreamNavigator:
         for e in w[i:]:
             bisect.insort(self._pending, e)
         del w[i:]
-        # records after the snapshot are dropped (re-written by the re-run)
-        kept = []
-        for u, sm in self._h_upd:
+        # records after the snapshot are dropped (re-written by the re-run). The record
+        # blocks are in sample order (rows too): only the newest ones can be affected
+        ups = self._h_upd
+        j = len(ups)
+        while j and ups[j - 1][0][0, U_K] > g_s:
+            j -= 1
+        del ups[j:]
+        if j and ups[j - 1][0][-1, U_K] > g_s:
+            u, sm = ups[j - 1]
             m = u[:, U_K] <= g_s
-            if m.all():
-                kept.append((u, sm))
-            elif m.any():
-                kept.append((u[m], None if sm is None else tuple(a[m] for a in sm)))
-        self._h_upd = kept
-        self._h_hl = [h[h[:, 3] <= g_s] for h in self._h_hl]
-        self._h_hl = [h for h in self._h_hl if len(h)]
+            ups[j - 1] = (u[m], None if sm is None else tuple(a[m] for a in sm))
+        hls = self._h_hl
+        j = len(hls)
+        while j and hls[j - 1][0, 3] > g_s:
+            j -= 1
+        del hls[j:]
+        if j and hls[j - 1][-1, 3] > g_s:
+            h = hls[j - 1]
+            hls[j - 1] = h[h[:, 3] <= g_s]
         # snapshots after it are invalid
         while self._snaps and self._snaps[-1][0] > g_s:
             self._snaps.pop()
