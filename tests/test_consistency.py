@@ -9,17 +9,18 @@ is averaged over the runs; at every GNSS epoch the NIS of the position and of th
 velocity updates likewise. With R runs and d = 3 a consistent filter keeps the
 run-average inside ``chi2.ppf([0.025, 0.975], R d) / R`` at 95 % of the epochs.
 
-The navigator outputs the sigma of each state (not the 3x3 blocks), so the NEES here is
-``sum_i (e_i / sigma_i)^2`` (:func:`terranav.evaluate.nees` with sigmas): same mean d as
-the full form, but a larger spread when the components are correlated, so the per-epoch
-95 % band is exceeded more often than 5 % even by a consistent filter. The tests
-therefore require (a) the average over epochs of the run-averaged NEES/NIS inside the
-95 % bounds of one epoch's run-average, (b) at least 60 % (NEES) / 85 % (NIS) of the
-epochs inside the band, and check with a negative control (unmodelled scale-factor and
-misalignment errors) that the test does detect an inconsistent filter. The low fraction
-in (b) is not slack in the filter: attitude errors are correlated over tens of seconds,
-so the 50 runs' average wanders as a whole; with the same filter and other seeds the
-attitude fraction measured 67-99 % while the average over epochs stayed 2.9-3.4.
+The NEES is the full form ``e^T P^-1 e`` of METRICS.md with the 3x3 position, velocity
+and attitude blocks of the covariance (``FilterConfig.output_cov_blocks``; forward and
+smoothed), :func:`terranav.evaluate.nees`. The diagonal approximation ``sum_i (e_i /
+sigma_i)^2`` (what the tests used before the blocks were output) is printed beside it for
+comparison but not asserted. The tests require (a) the average over epochs of the
+run-averaged NEES/NIS inside the 95 % bounds of one epoch's run-average, (b) at least 60 %
+(NEES) / 85 % (NIS) of the epochs inside the band, and check with a negative control
+(unmodelled scale-factor and misalignment errors) that the test does detect an
+inconsistent filter. The fraction in (b) is below 95 % even for a consistent filter:
+attitude errors are correlated over tens of seconds, so the 50 runs' average wanders as a
+whole (with the diagonal form and other seeds the attitude fraction measured 67-99 % while
+the average over epochs stayed 2.9-3.4).
 
 References
 ----------
@@ -135,9 +136,10 @@ def monte_carlo(drive, model, noise: ImuNoise, scale_factors: bool = False, runs
     traj, imu0, truth = drive
     cfg = FilterConfig(noise=noise, scale_factors=scale_factors, lever_arm_gnss_b=LEVER, init_pos_std=POS_STD,
                        init_vel_std=VEL_STD, init_att_std=ATT_STD, gnss_sigma_ned=GNSS_SIGMA,
-                       gate_probability=1.0, smoother=True, cov_every=cov_every)
+                       gate_probability=1.0, smoother=True, cov_every=cov_every, output_cov_blocks=True)
     nav = Navigator(cfg)
-    out = {k: [] for k in ("pos", "vel", "att", "s_pos", "s_vel", "s_att", "nis_pos", "nis_vel")}
+    out = {k: [] for k in ("pos", "vel", "att", "s_pos", "s_vel", "s_att", "nis_pos", "nis_vel",
+                           "diag_pos", "diag_vel", "diag_att", "diag_s_pos", "diag_s_vel", "diag_s_att")}
     rmse = {k: [] for k in ("h", "s_h", "yaw", "s_yaw", "vel", "s_vel")}
     for r in range(runs):
         rng = np.random.default_rng(seed + r)
@@ -147,8 +149,10 @@ def monte_carlo(drive, model, noise: ImuNoise, scale_factors: bool = False, runs
         sol = nav.run(imu, perturbed_nav0(truth, rng), gnss=gnss)
         for pre, smoothed in (("", False), ("s_", True)):
             es = compare(sol.trajectory(smoothed=smoothed), truth)
+            assert sorted(es.cov) == ["att", "pos", "vel"]     # the full blocks reached evaluate
             for blk in ("pos", "vel", "att"):
                 out[pre + blk].append(nees(es, blk))
+                out["diag_" + pre + blk].append(nees(es, blk, diagonal=True))
             k = es.t >= T_SCORE
             rmse[pre + "h"].append(np.sqrt(np.mean(es.e_h[k] ** 2)))
             rmse[pre + "yaw"].append(np.sqrt(np.mean(es.att[k, 2] ** 2)))
@@ -175,6 +179,8 @@ def check_consistent(avg, label):
     table = "\n".join(f"{label} {k:8s} mean {m:6.3f}  inside {f:5.1%}" for k, (m, f) in s.items())
     print(f"\n95% bounds of a {RUNS}-run average (d=3): [{lo:.3f}, {hi:.3f}]\n{table}")
     for name, (m, frac) in s.items():
+        if name.startswith("diag_"):
+            continue                   # the diagonal approximation: printed for comparison only
         assert lo <= m <= hi, f"{label}: average {name} {m:.3f} outside [{lo:.3f}, {hi:.3f}]\n{table}"
         assert frac >= (0.85 if name.startswith("nis") else 0.6), f"{label}: {name} inside only {frac:.1%}\n{table}"
 

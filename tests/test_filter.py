@@ -144,3 +144,71 @@ def test_one_hour_matches_cpp_reference_within_two_percent(bench_dir, tmp_path):
     assert rms(hor) <= 0.59 * 1.02
     assert hor.max() <= 1.72 * 1.02
     assert rms(dyaw) <= 0.19 * 1.02
+
+
+# --------------------------------------------------------------------------------------
+# full 3x3 covariance blocks (FilterConfig.output_cov_blocks)
+# --------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def turn_drive():
+    """A 30 s simulated drive with a turn, MEMS IMU errors, 1 Hz GNSS position + velocity."""
+    from terranav.imu import filter_noise, get_preset
+    from terranav.sim import TrajectoryBuilder, corrupt_imu, ideal_imu, simulate_gnss
+
+    b = TrajectoryBuilder(np.array([np.radians(45.0), np.radians(7.0), 250.0]), yaw0=0.5)
+    b.accelerate(10.0, 5.0).turn(np.pi / 2, radius=40.0).cruise(10.0)
+    traj = b.build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    imu, _ = corrupt_imu(imu0, get_preset("mems"), seed=1)
+    gnss = simulate_gnss(traj, 1.0, t_start=1.0, sigma_ned=np.array([1.0, 1.0, 2.0]), velocity=True,
+                         vel_sigma=np.full(3, 0.1), seed=2).data
+    cfg = FilterConfig(noise=filter_noise("mems"), smoother=True)
+    return imu, gnss, truth, ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0]), cfg
+
+
+def test_cov_blocks_off_by_default_and_identical_solution_when_on(turn_drive):
+    from dataclasses import replace
+
+    imu, gnss, truth, nav0, cfg = turn_drive
+    s0 = Navigator(cfg).run(imu, nav0, gnss=gnss)
+    s1 = Navigator(replace(cfg, output_cov_blocks=True)).run(imu, nav0, gnss=gnss)
+    assert s0.cov_blocks is None and s0.smoothed_cov_blocks is None
+    assert "cov_pos" not in s0.trajectory().extra
+    assert np.array_equal(s0.nav, s1.nav) and np.array_equal(s0.std, s1.std)
+    assert np.array_equal(s0.smoothed_nav, s1.smoothed_nav) and np.array_equal(s0.smoothed_std, s1.smoothed_std)
+    N = len(imu.t)
+    for blocks in (s1.cov_blocks, s1.smoothed_cov_blocks):
+        assert blocks.shape == (N, 3, 3, 3)
+        assert np.array_equal(blocks, np.swapaxes(blocks, 2, 3))
+        assert np.linalg.eigvalsh(blocks).min() > 0.0
+    # the forward blocks' diagonals are the sigmas squared (the sigmas are their square roots)
+    assert np.allclose(np.einsum("kbii->kbi", s1.cov_blocks).reshape(N, 9), s1.std ** 2, rtol=1e-12, atol=0.0)
+    # the smoother interpolates variances (blocks) where it interpolates sigmas: equal at the
+    # nodes, within the sigma-vs-variance interpolation difference in between
+    sd = np.sqrt(np.einsum("kbii->kbi", s1.smoothed_cov_blocks).reshape(N, 9))
+    assert np.allclose(sd, s1.smoothed_std, rtol=0.05, atol=1e-9)
+    # the attitude block is correlated (pitch-yaw up to 0.23 measured after the turn): the
+    # blocks carry information the sigmas do not
+    c = s1.cov_blocks[:, 2]
+    rho = c[:, 1, 2] / np.sqrt(c[:, 1, 1] * c[:, 2, 2])
+    assert np.max(np.abs(rho)) > 0.1
+
+
+def test_nees_uses_the_full_blocks(turn_drive):
+    from dataclasses import replace
+
+    from terranav.evaluate import compare, nees
+
+    imu, gnss, truth, nav0, cfg = turn_drive
+    sol = Navigator(replace(cfg, output_cov_blocks=True)).run(imu, nav0, gnss=gnss)
+    for smoothed in (False, True):
+        es = compare(sol.trajectory(smoothed=smoothed), truth)
+        assert sorted(es.cov) == ["att", "pos", "vel"]
+        for blk, e in (("pos", es.ned), ("vel", es.vel), ("att", es.att_n)):
+            P = es.cov[blk]
+            want = np.einsum("ki,kij,kj->k", e, np.linalg.inv(P), e)
+            got = nees(es, blk)
+            assert np.allclose(got, want, rtol=1e-9)
+            diag = nees(es, blk, diagonal=True)
+            assert np.allclose(diag, np.sum((e / es.std[blk]) ** 2, axis=1), rtol=1e-9)
+            assert not np.allclose(got, diag)

@@ -784,8 +784,9 @@ def _quad_form(e, P=None, sigma=None):
     return np.nansum(z, axis=1)
 
 
-def nees(errors: ErrorSeries, block: str = "pos") -> np.ndarray:
-    """Normalized estimation error squared per epoch for one 3-state block.
+def nees(errors: ErrorSeries, block: str = "pos", diagonal: bool = False) -> np.ndarray:
+    """Normalized estimation error squared per epoch for one 3-state block,
+    ``e^T P^-1 e`` (METRICS.md).
 
     Parameters
     ----------
@@ -795,6 +796,13 @@ def nees(errors: ErrorSeries, block: str = "pos") -> np.ndarray:
         ``std["vel"]``) or attitude: with ``cov_att`` or misalignment sigmas ``std["att"]``
         the navigation-frame misalignment ``att_n`` is used, with only Euler sigmas
         ``std["rpy"]`` the wrapped Euler errors.
+        The full 3x3 block ``P`` is used whenever the solution carried it (trajectory
+        extras ``cov_pos``/``cov_vel``/``cov_att``: a :class:`terranav.navigator.Solution`
+        run with ``FilterConfig.output_cov_blocks``); otherwise the per-state sigmas
+        (``sum_i (e_i / sigma_i)^2``, which ignores the correlations: same mean, larger
+        spread when the components are correlated).
+    diagonal : bool
+        Use the sigmas even when the full block is present (for comparison).
 
     Returns
     -------
@@ -818,6 +826,9 @@ def nees(errors: ErrorSeries, block: str = "pos") -> np.ndarray:
             e, P, s = errors.att, None, errors.std.get("rpy")
     else:
         raise ValueError(f"unknown NEES block '{block}' (expected pos, vel, att)")
+    if diagonal and P is not None:
+        s = errors.std.get(block)
+        P = None
     if e is None or (P is None and s is None):
         raise ValueError(f"no covariance for NEES block '{block}'")
     return _quad_form(e, P, s)

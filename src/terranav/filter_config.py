@@ -91,6 +91,12 @@ class FilterConfig:
     closed_loop: bool = True
     cov_every: int = 1                     #: propagate the covariance every N IMU samples
     smoother: bool = False
+    #: also output the full 3x3 covariance blocks of position (NED m^2), velocity (NED
+    #: (m/s)^2) and attitude misalignment (rad^2) at every IMU epoch (``Solution.cov_blocks``
+    #: (N, 3, 3, 3), and ``Solution.smoothed_cov_blocks`` with the smoother): 216 bytes per
+    #: sample more; off by default (the per-state sigmas are always output). Batch runs only
+    #: (:class:`terranav.navigator.Navigator`); the streaming navigator ignores it.
+    output_cov_blocks: bool = False
     gate_probability: float = 0.9999       #: chi-square gate; 1.0 disables gating
     force_first: int = 3                   #: never gate the first N updates of each type
     lever_arm_gnss_b: np.ndarray = field(default_factory=lambda: np.zeros(3))

@@ -309,6 +309,17 @@ def _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Ph
 
 
 @njit(cache=True)
+def _write_cov_blocks(row, P, PI, VI, AI):
+    """Columns 9..35 of an output row: the 3x3 covariance blocks of position, velocity and
+    attitude (row-major), ``FilterConfig.output_cov_blocks``."""
+    for i in range(3):
+        for j in range(3):
+            row[9 + 3 * i + j] = P[PI + i, PI + j]
+            row[18 + 3 * i + j] = P[VI + i, VI + j]
+            row[27 + 3 * i + j] = P[AI + i, AI + j]
+
+
+@njit(cache=True)
 def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, rows, cols, ins_opts,
                iopts, fopts, ropts, ev_t, ev_type, ev_data, out_nav, out_std, out_flag, upd, hl,
                sm_Pm, sm_Pp, sm_dx, sm_Phi, snap_every, snap_sv, snap_sm, snap_si, snap_k):
@@ -323,7 +334,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     P0 : (n, n) initial covariance (used by re-initialization).
     ev_t, ev_type, ev_data : time-ordered events; those with ``ev_t <= t[k1 - 1]`` are
         processed (events earlier than the state's time are applied at once).
-    out_nav, out_std, out_flag : outputs of sample k at row ``k - k0``.
+    out_nav, out_std, out_flag : outputs of sample k at row ``k - k0``. ``out_std`` has 9
+        columns (the sigmas of position, velocity, attitude) or 36: then columns 9-35 also
+        hold the 3x3 covariance blocks of position, velocity and attitude, row-major
+        (``FilterConfig.output_cov_blocks``).
     upd : (E, U_EST + 2n) update log rows; hl : (H, HL_COLS) health-log rows.
     sm_* : smoother storage per update (length 0 when not smoothing).
     snap_every, snap_* : when ``snap_every > 0``, a copy of the state is written to
@@ -380,6 +394,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     VI = lay[L_V]
     AI = lay[L_PHI]
     zero3 = np.zeros(3)
+    out_cov = out_std.shape[1] >= 9 + 27
     bg = est[BG:BG + 3]
     ba = est[BA:BA + 3]
     sg = est[SG:SG + 3] if SG >= 0 else zero3
@@ -650,6 +665,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                 out_nav[ko, j] = out_tmp[j]
         for j in range(9):
             out_std[ko, j] = np.sqrt(max(P[j, j], 0.0))
+        if out_cov:
+            _write_cov_blocks(out_std[ko], P, PI, VI, AI)
         out_flag[ko] = flag
         si[SI_K] = kg + 1
         if snap_every > 0 and (kg + 1) % snap_every == 0 and n_snap < snap_k.shape[0]:

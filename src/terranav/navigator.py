@@ -79,6 +79,12 @@ class Solution:
     #: (N,) int64 health flag bits per IMU epoch (``filter_kernel.FL_*``, names in
     #: ``filter_kernel.FLAG_NAMES``); the events themselves are in ``info["health"]``
     flags: np.ndarray | None = None
+    #: (N, 3, 3, 3) covariance blocks of position (NED m^2), velocity ((m/s)^2) and attitude
+    #: misalignment (rad^2) per IMU epoch, ``cov_blocks[k, b]`` with b = 0, 1, 2; only with
+    #: ``FilterConfig.output_cov_blocks`` (else None)
+    cov_blocks: np.ndarray | None = None
+    #: the same for the smoothed solution (smoother and ``output_cov_blocks``)
+    smoothed_cov_blocks: np.ndarray | None = None
 
     def trajectory(self, smoothed: bool = False) -> Trajectory:
         nav = self.smoothed_nav if smoothed else self.nav
@@ -89,6 +95,10 @@ class Solution:
                         source="terranav-smoothed" if smoothed else "terranav", time_base=self.time_base)
         tr.std = {"pos_ned": std[:, 0:3], "vel_ned": std[:, 3:6], "att": std[:, 6:9]}
         tr.extra = {"q_bn": nav[:, 6:10]}
+        blocks = self.smoothed_cov_blocks if smoothed else self.cov_blocks
+        if blocks is not None:
+            # full blocks for terranav.evaluate (NEES with the full 3x3 forms)
+            tr.extra.update(cov_pos=blocks[:, 0], cov_vel=blocks[:, 1], cov_att=blocks[:, 2])
         return tr
 
 
@@ -221,10 +231,13 @@ class KernelInputs:
     def initial_state(self) -> FilterState:
         return FilterState.initial(self.nav0, self.est0, self.P0)
 
-    def outputs(self, N: int, E: int, H: int) -> KernelOutputs:
+    def outputs(self, N: int, E: int, H: int, cov_blocks: bool = False) -> KernelOutputs:
+        """Output buffers for ``N`` IMU samples, ``E`` events and ``H`` health rows;
+        ``cov_blocks``: the sigma buffer gets 27 more columns for the 3x3 covariance blocks
+        (:func:`run_filter`; split off by :meth:`solution`)."""
         n = self.lay.n
         Ks = E if self.cfg.smoother else 0
-        return KernelOutputs(np.empty((N, NAV_SIZE)), np.empty((N, 9)), np.empty(N, np.int64),
+        return KernelOutputs(np.empty((N, NAV_SIZE)), np.empty((N, 36 if cov_blocks else 9)), np.empty(N, np.int64),
                              np.empty((E, upd_cols(n))), np.empty((H, HL_COLS)), np.empty((Ks, n, n)),
                              np.empty((Ks, n, n)), np.empty((Ks, n)), np.empty((Ks, n, n)))
 
@@ -244,7 +257,11 @@ class KernelInputs:
         """Assemble a :class:`Solution` from kernel outputs (all rows of ``out.nav``)."""
         lay = self.lay
         log = UpdateLog.from_rows(out.upd[:n_upd], lay.n, lay.names())
-        sol = Solution(t, out.nav, out.std, log, lay, time_base=time_base, flags=out.flags)
+        std, blocks = out.std, None
+        if std.shape[1] > 9:
+            blocks = np.ascontiguousarray(std[:, 9:36]).reshape(len(std), 3, 3, 3)
+            std = np.ascontiguousarray(std[:, :9])
+        sol = Solution(t, out.nav, std, log, lay, time_base=time_base, flags=out.flags, cov_blocks=blocks)
         if not np.all(np.isfinite(out.nav)):
             bad = int(np.argmax(~np.isfinite(out.nav).all(axis=1)))
             raise FloatingPointError(f"filter produced a non-finite state at IMU sample {bad} "
@@ -323,7 +340,7 @@ class Navigator:
         iflag, _ = self.health.imu_flags(*_rates(imu, dth, dv, self.health))
         N = len(imu.t)
         E = len(ev_t)
-        out = kin.outputs(N, E, max(4096, E + 64))
+        out = kin.outputs(N, E, max(4096, E + 64), cov_blocks=bool(self.config.output_cov_blocks))
         n_upd, n_hl, _, _ = kin.run(imu.t, dth, dv, iflag, 0, N, state, ev_t, ev_type, ev_data, out)
         return kin.solution(imu.t, out, n_upd, n_hl, state, imu.time_base, self._smooth,
                             extra_info={"imu_samples": N, "events": E, "events_outside_imu_span": outside})
@@ -354,3 +371,14 @@ class Navigator:
             std_s[inside] = (1.0 - w) * std_nodes[ui] + w * std_nodes[ui + 1]
         sol.smoothed_nav = nav_s
         sol.smoothed_std = std_s
+        if sol.cov_blocks is not None:
+            # smoothed 3x3 blocks at the update nodes, interpolated linearly (a convex
+            # combination of covariances stays positive semi-definite); the forward blocks
+            # before the first and after the last update, as for the sigmas
+            nodes = np.stack([Ps[:, o:o + 3, o:o + 3] for o in (lay.P_ID, lay.V_ID, lay.PHI_ID)], axis=1)
+            nodes = 0.5 * (nodes + np.swapaxes(nodes, 2, 3))
+            cb = sol.cov_blocks.copy()
+            if inside.any():
+                ww = w[:, :, None, None]
+                cb[inside] = (1.0 - ww) * nodes[ui] + ww * nodes[ui + 1]
+            sol.smoothed_cov_blocks = cb
