@@ -209,3 +209,44 @@ def test_unsupported_streaming_config():
         StreamNavigator(FilterConfig(odometer_max_rate=10.0), nav0)
     with pytest.raises(InputError):
         StreamNavigator(FilterConfig(), nav0).push("imu")
+
+
+@pytest.mark.parametrize("K", [1, 7, 10, 100])
+def test_faulty_packets_equal_faulty_single_samples(drive, K):
+    """IMU faults (NaN, duplicate and backward stamps, a 0.3 s gap, frozen output) inside
+    packets: same solution and the same rejection counts as pushing the same faulty stream
+    one sample at a time (to rounding: a packet that spans the gap holds the increments in
+    one vectorized step, measured 2e-12 apart)."""
+    imu, gnss, odo, _, nav0 = drive
+    n = 6000
+    t, g, a = imu.t[:n].copy(), imu.gyro[:n].copy(), imu.accel[:n].copy()
+    g[1234] = np.nan                                   # non-finite sample
+    t[2345] = t[2344]                                  # duplicate stamp
+    t[3456] = t[3455] - 0.004                          # backward stamp
+    keep = np.ones(n, bool)
+    keep[4000:4030] = False                            # a 0.3 s gap
+    g[5000:5012] = g[4999]                             # frozen output
+    a[5000:5012] = a[4999]
+    t, g, a = t[keep], g[keep], a[keep]
+    cfg = config()
+
+    def run(packet):
+        sn = StreamNavigator(cfg, nav0, imu_kind="increment")
+        gi = 0
+        for k0 in range(0, len(t), packet):
+            k1 = min(len(t), k0 + packet)
+            while gi < len(gnss) and gnss.t[gi] <= t[k1 - 1]:
+                sn.push_gnss(gnss.t[gi], gnss.lla[gi], gnss.std_ned[gi], gnss.vel_n[gi], gnss.vel_std[gi])
+                gi += 1
+            if packet == 1:
+                sn.push_imu(t[k0], g[k0], a[k0])
+            else:
+                sn.push_imu_block(t[k0:k1], g[k0:k1], a[k0:k1])
+        return sn
+
+    single, packets = run(1), run(K)
+    assert_same(packets.solution(), single.solution(), tol=1e-9)
+    assert packets.rejections == single.rejections
+    rej = single.rejections
+    assert sum(rej.values()) >= 3 if isinstance(rej, dict) else len(rej) >= 3
+    assert np.all(np.isfinite(single.solution().nav))
