@@ -69,16 +69,21 @@ def _merge(a: dict, b: dict) -> dict:
     return out
 
 
+def _read_toml(p: Path) -> dict:
+    """A TOML file's content; unreadable or invalid files raise ConfigError naming the file."""
+    try:
+        return tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot read: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+
+
 def specs_from_batch_file(path, data: dict | None = None) -> list[RunSpec]:
     """The runs of a batch file (module docstring)."""
     p = Path(path)
     if data is None:
-        try:
-            data = tomllib.loads(p.read_text(encoding="utf-8"))
-        except (OSError, UnicodeDecodeError) as exc:
-            raise ConfigError(f"{p}: cannot read: {exc}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+        data = _read_toml(p)
     b = data.get("batch")
     if not isinstance(b, dict):
         raise ConfigError(f"{p}: a batch file needs a [batch] table")
@@ -132,12 +137,7 @@ def expand_items(items) -> list[RunSpec]:
             if _is_kitti_drive(p):
                 specs.append(RunSpec("kitti", {"drive_dir": str(p.resolve())}, name=p.name))
             elif p.suffix.lower() == ".toml" and p.is_file():
-                try:
-                    data = tomllib.loads(p.read_text(encoding="utf-8"))
-                except (OSError, UnicodeDecodeError) as exc:
-                    raise ConfigError(f"{p}: cannot read: {exc}") from None
-                except tomllib.TOMLDecodeError as exc:
-                    raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+                data = _read_toml(p)
                 if "batch" in data:
                     specs.extend(specs_from_batch_file(p, data))
                 else:
