@@ -85,8 +85,9 @@ def test_comma2k19(shared_data, tmp_path):
 def test_cpet(shared_data, tmp_path):
     _, m, _ = _run("cpet_rover", shared_data, "cpet_planetary_rover_run3", tmp_path)
     _required_keys(m)
-    # measured 1.05 m against 0.95 m of the GPS input: NOT better than the GPS (see the report)
-    assert m["horizontal_rmse_m"] < 2.0 * m["gnss_horizontal_rmse_m"]
+    # measured 0.859 m against 0.950 m of the GPS input (1.05 m with the NaveGo lever arm and
+    # the generic MEMS preset): the fused solution beats the GPS it is built from
+    assert m["horizontal_rmse_m"] < m["gnss_horizontal_rmse_m"]
 
 
 @pytest.mark.slow
