@@ -403,13 +403,14 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
             for fut in as_completed(list(futures), loop=client.loop):
                 i = futures.pop(fut)
                 rid = ids[i]
-                if fut.status == "finished":
+                # result() rather than the status: a finished result can be lost with a dying
+                # worker between as_completed and here; result() then waits for its recomputation
+                try:
                     row = fut.result()
-                else:
-                    try:
-                        exc = fut.exception()
-                    except BaseException as e:  # noqa: BLE001 - e.g. CancelledError: still a failed run
-                        exc = e
+                    exc = None
+                except BaseException as e:  # noqa: BLE001 - KilledWorker, CancelledError, ...: a failed run
+                    exc = e
+                if exc is not None:
                     row = {"run_id": rid, "name": specs[i].name, "kind": specs[i].kind, "params": specs[i].params,
                            "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                            "traceback": "", "worker": "", "started_unix_s": float("nan"),
