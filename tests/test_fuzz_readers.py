@@ -13,6 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import _nmea_writer as w
+from _fuzz_mutate import mutated_lines
 from terranav.exceptions import InputError
 from terranav.io import nmea
 from terranav.io.table import TableSpec, read_mapped
@@ -177,40 +178,9 @@ def test_csv_random_bytes(data):
     _read_csv(data, GNSS_SPEC)
 
 
-@st.composite
-def mutated_csv(draw, rows):
-    rows = list(rows)
-    for _ in range(draw(st.integers(1, 4))):
-        i = draw(st.integers(0, len(rows) - 1))
-        op = draw(st.sampled_from(["cell", "cell", "truncate", "delete", "duplicate", "swap", "blank", "extra_field",
-                                   "junk_line", "char"]))
-        s = rows[i]
-        if op == "cell":
-            parts = s.split(",")
-            j = draw(st.integers(0, len(parts) - 1))
-            parts[j] = draw(st.sampled_from(TOKENS + ['"1"', '"', "1e5", "-1e5", "1.5e3"]) | st.text(max_size=6))
-            rows[i] = ",".join(parts)
-        elif op == "truncate":
-            rows[i] = s[:draw(st.integers(0, len(s)))]
-        elif op == "delete":
-            del rows[i]
-            if not rows:
-                rows = [""]
-        elif op == "duplicate":
-            rows.insert(i, s)
-        elif op == "swap":
-            j = draw(st.integers(0, len(rows) - 1))
-            rows[i], rows[j] = rows[j], rows[i]
-        elif op == "blank":
-            rows.insert(i, draw(st.sampled_from(["", " ", "\t"])))
-        elif op == "extra_field":
-            rows[i] = s + "," + draw(st.sampled_from(TOKENS))
-        elif op == "junk_line":
-            rows.insert(i, draw(st.text(max_size=40)))
-        else:
-            k = draw(st.integers(0, max(len(s) - 1, 0)))
-            rows[i] = s[:k] + draw(st.characters()) + s[k + 1:]
-    return "\n".join(rows) + draw(st.sampled_from(["\n", "", "\n\n"]))
+def mutated_csv(rows):
+    """Mutated CSV text: the line/field mutations shared by every text-reader fuzz test."""
+    return mutated_lines(rows, sep=",")
 
 
 @FUZZ

@@ -134,16 +134,9 @@ def _rosbag(path, topic, stream):
 def load_inputs(cfg: RunConfig) -> Inputs:
     """Read every configured input (simulated streams are drawn later, after cropping)."""
     from .io import comma2k19, cpet, kfgins
-    from .io.kitti import read_oxts
+    from .kitti_experiment import read_drive as kitti   # one read per drive and process (IMU + reference)
 
     inp = Inputs()
-    oxts_cache = {}
-
-    def kitti(path):
-        key = str(path)
-        if key not in oxts_cache:
-            oxts_cache[key] = read_oxts(path)
-        return oxts_cache[key]
 
     spec = cfg.inputs.imu
     if spec is not None and cfg.run.mode != "gnss":

@@ -233,6 +233,23 @@ def check_range(values: np.ndarray, lo: float, hi: float, name: str, source: str
                          source, line=first_line + r, field=name)
 
 
+def check_imu_columns(v: np.ndarray, accel_cols, gyro_cols, names, source: str, first_line: int,
+                      accel_field: str) -> None:
+    """Plausibility of IMU columns read in SI units: accelerations within +-160 m/s^2 and
+    rates within +-35 rad/s (row-wise, naming the line), and a median |f| of 7-13 m/s^2
+    (an accelerometer at rest or driving measures about 1 g: anything else is in g or
+    missing gravity)."""
+    for j in accel_cols:
+        check_range(v[:, j], -160.0, 160.0, names[j], source, first_line, "m/s^2")
+    for j in gyro_cols:
+        check_range(v[:, j], -35.0, 35.0, names[j], source, first_line, "rad/s; degrees?")
+    a = list(accel_cols)[:3]
+    amag = float(np.median(np.linalg.norm(v[:, a], axis=1)))
+    if not 7.0 < amag < 13.0:
+        raise InputError(f"median |f| = {amag:.3g}: expected m/s^2 with gravity (about 9.8); in g?", source,
+                         field=accel_field)
+
+
 def check_increasing(t: np.ndarray, source: str, first_line: int, name: str = "time",
                      line_of=None) -> None:
     """Raise at the first time stamp that does not increase."""

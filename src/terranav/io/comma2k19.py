@@ -33,7 +33,7 @@ import numpy as np
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ._common import ReadReport, check_increasing, check_range, read_table, report_gaps
+from ._common import ReadReport, check_imu_columns, check_increasing, check_range, read_table, report_gaps
 
 TIME_BASE = "comma2k19 device boot time t_boot_s [s]"
 
@@ -76,14 +76,7 @@ def read_imu(path, *, gyro: str = "calibrated", text=None) -> tuple[ImuData, Rea
     v, first, src = read_table(path, IMU_COLUMNS, text=text, min_rows=2)
     rep = ReadReport(src, n_read=len(v), n_returned=len(v))
     t = _time(v, src, first, rep)
-    for j in range(1, 4):
-        check_range(v[:, j], -160.0, 160.0, IMU_COLUMNS[j], src, first, "m/s^2")
-    for j in range(4, 13):
-        check_range(v[:, j], -35.0, 35.0, IMU_COLUMNS[j], src, first, "rad/s; degrees?")
-    amag = float(np.median(np.linalg.norm(v[:, 1:4], axis=1)))
-    if not 7.0 < amag < 13.0:
-        raise InputError(f"median |acc| = {amag:.3g}: expected m/s^2 with gravity (about 9.8); in g?", src,
-                         field="acc_d_mps2")
+    check_imu_columns(v, range(1, 4), range(4, 13), IMU_COLUMNS, src, first, "acc_d_mps2")
     g = v[:, 4:7] if gyro == "calibrated" else v[:, 7:10]
     resid = float(np.max(np.abs(v[:, 4:7] - (v[:, 7:10] - v[:, 10:13]))))
     rep.note(f"time base: {TIME_BASE}; body frame forward-right-down as recorded; gyro: {gyro} "

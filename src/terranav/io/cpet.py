@@ -36,7 +36,7 @@ import numpy as np
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, Trajectory
-from ._common import ReadReport, check_increasing, check_range, read_table, report_gaps
+from ._common import ReadReport, check_imu_columns, check_increasing, check_range, read_table, report_gaps
 from .kitti import S_FLU_FRD, T_NED_ENU
 
 IMU_COLUMNS = ("t_rel_s", "f_x_mps2", "f_y_mps2", "f_z_mps2", "w_x_radps", "w_y_radps", "w_z_radps")
@@ -62,13 +62,7 @@ def read_imu(path, *, t0_unix=None, text=None) -> tuple[ImuData, ReadReport]:
     check_range(t, 0.0, 1e6, "t_rel_s", src, first, "relative seconds")
     check_increasing(t, src, first, "t_rel_s")
     report_gaps(t, rep, first_line=first)
-    for j in range(1, 4):
-        check_range(v[:, j], -160.0, 160.0, IMU_COLUMNS[j], src, first, "m/s^2")
-    for j in range(4, 7):
-        check_range(v[:, j], -35.0, 35.0, IMU_COLUMNS[j], src, first, "rad/s; degrees?")
-    amag = float(np.median(np.linalg.norm(v[:, 1:4], axis=1)))
-    if not 7.0 < amag < 13.0:
-        raise InputError(f"median |f| = {amag:.3g}: expected m/s^2 with gravity", src, field="f_z_mps2")
+    check_imu_columns(v, range(1, 4), range(4, 7), IMU_COLUMNS, src, first, "f_z_mps2")
     if t0_unix is None:
         tb = "CPET IMU t_rel_s: uniform grid rebuilt by NaveGo, 0 = first sample, absolute time unknown"
     else:
