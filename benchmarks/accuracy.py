@@ -354,8 +354,6 @@ def cpet_rows(quick: bool = False, folder=None) -> list[Row]:
 # --------------------------------------------------------------------------------------
 # KITTI
 # --------------------------------------------------------------------------------------
-#: rise of -2 log L above the minimum that the KITTI time-offset parabola is fitted over
-KITTI_PROFILE_FIT_RISE = 9.0
 
 
 def kitti_setup(folder=None, seed: int = 0):
@@ -377,15 +375,20 @@ def kitti_config(**kw) -> FilterConfig:
 def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
     from terranav import timecal
 
+    from terranav.kitti_experiment import KITTI_TIMECAL_FIT_RISE
+
     imu, gnss, ref = kitti_setup(folder)
     cfg = kitti_config()
-    nav0 = ins.nav_from(ref.lla[0], ref.v_n[0], ref.rpy[0])
+    t0 = float(imu.t[0])
     step = (0.02, 0.005) if quick else (0.01, 0.002)
-    # the profile is flat and bumpy within +-10 ms of its minimum (1 Hz fixes): vertex and sigma
-    # from the parabola through every node within 9 of the minimum (about +-3 sigma)
-    res = timecal.estimate_time_offset(imu, gnss, nav0, cfg, search_s=(-0.2, 0.2), coarse_step_s=step[0],
-                                       fine_step_s=step[1], fit_rise=KITTI_PROFILE_FIT_RISE)
+    # the OXTS velocity shares the IMU's clock: it is re-timed with the IMU for every candidate
+    # offset (terranav.kitti_experiment docstring); the profile is flat and bumpy within +-10 ms
+    # of its minimum (1 Hz fixes), so vertex and sigma come from every node within 9 of it
+    res = timecal.estimate_time_offset(imu, gnss, lambda tau: ins.nav_from_reference(ref, t0, tau), cfg,
+                                       search_s=(-0.2, 0.2), coarse_step_s=step[0], fine_step_s=step[1],
+                                       fit_rise=KITTI_TIMECAL_FIT_RISE)
     imu_c = timecal.apply_offset(imu, res.offset_s)
+    nav0 = ins.nav_from_reference(ref, t0, res.offset_s)
     rows = []
     sol = Navigator(cfg).run(imu_c, nav0, gnss=gnss)
     s = score(sol, ref, gnss)
@@ -399,6 +402,32 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
         from terranav import align
     except ImportError:
         return rows
+    # self-initialized: nothing from the reference, not even the time offset above (that
+    # profile started from the reference state). The in-motion fit consumes the opening turn,
+    # which carries the timing information, so the offset estimated after it is weak.
+    nhc = dict(use_nhc=True, estimate_mounting=True, nhc_sigma_lateral=0.5, nhc_sigma_vertical=0.2)
+    for label, c in (("GNSS/INS", cfg),
+                     ("GNSS/INS + NHC (0.5 / 0.2 m/s, mounting estimated: the odometer modes' settings)",
+                      replace(cfg, **nhc))):
+        al = align.initialize(imu, gnss, config=c)
+        res_s = timecal.estimate_time_offset(imu.slice_time(al.t0_s), gnss, al.nav0, al.apply(c),
+                                             gnss_mask=al.gnss_mask(gnss), search_s=(-0.2, 0.2),
+                                             coarse_step_s=step[0], fine_step_s=step[1],
+                                             fit_rise=KITTI_TIMECAL_FIT_RISE)
+        imu_s = timecal.apply_offset(imu, res_s.offset_s)
+        al = align.initialize(imu_s, gnss, config=c)
+        sol = Navigator(al.apply(c)).run(imu_s.slice_time(al.t0_s), al.nav0, gnss=gnss,
+                                         gnss_mask=al.gnss_mask(gnss))
+        s = score(sol, ref, gnss, t_from=imu.t[0] + 10.0)
+        f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
+        rows.append(_row("KITTI 0042 (GNSS simulated)",
+                         f"{label}, self-initialized (align: {al.method}), IMU offset by timecal after the "
+                         f"alignment ({1e3 * res_s.offset_s:+.1f} +- {1e3 * res_s.std_s:.1f} ms), scored from 10 s",
+                         s, "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg",
+                         bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7
+                              and f["yaw_rmse_deg"] <= 0.3),
+                         {"align": al.to_dict(), "timecal": res_s.to_dict()}))
+    return rows
     al = align.initialize(imu_c, gnss, config=cfg)
     sol = Navigator(al.apply(cfg)).run(imu_c.slice_time(al.t0_s), al.nav0, gnss=gnss, gnss_mask=al.gnss_mask(gnss))
     s = score(sol, ref, gnss, t_from=imu.t[0] + 10.0)

@@ -99,31 +99,54 @@ def _kitti_check(r):
 
 def test_kitti_timecal_offset_matches_provenance(kitti_rows):
     tc = kitti_rows[0].info["timecal"]
-    assert 0.03 < tc["offset_s"] < 0.08     # PROVENANCE: IMU lags by ~55 ms
-    # the wide parabola (fit_rise) gives a finite formal sigma (16.7 ms measured)
+    assert 0.03 < tc["offset_s"] < 0.08     # PROVENANCE: IMU lags by ~55 ms (measured +52.4 ms)
+    # the wide parabola (fit_rise) gives a finite formal sigma (12.3 ms measured)
     assert 0.005 < tc["std_s"] < 0.03 and not tc["at_bound"]
 
 
-def test_kitti_reference_init_smoother_and_yaw_targets(kitti_rows):
-    """Measured (benchmarks/accuracy.py, seed 0): smoother 0.655 m, yaw 0.289 deg with the
-    timecal offset +45.2 ms and the likelihood-chosen noise of kitti_filter_config."""
-    ok = _kitti_check(kitti_rows[0])
-    assert ok["smoother"] and ok["yaw"], ok
+def test_kitti_reference_init_targets(kitti_rows):
+    """Measured (benchmarks/accuracy.py, seed 0): forward 1.126 m, smoother 0.624 m, yaw
+    0.253 deg with the timecal offset +52.4 ms, the OXTS velocity re-timed with the IMU and
+    the likelihood-chosen noise of kitti_filter_config (seeds 0-9: mean forward 1.499 m)."""
+    r = kitti_rows[0]
+    ok = _kitti_check(r)
+    assert all(ok.values()), (ok, r.fwd_rmse_m, r.smooth_rmse_m, r.fwd_yaw_rmse_deg)
 
 
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, seed 0): fwd 1.224 m (target "
-                   "min(1.2, 0.35 x 4.491) = 1.2 m) with the timecal offset +45.2 ms; seeds 0-9 mean 1.556 m; "
-                   "see docs/accuracy.md")
-def test_kitti_reference_init_forward_target(kitti_rows):
-    ok = _kitti_check(kitti_rows[0])
-    assert ok["fwd"], ok
+def test_run_kitti_reproduces_the_benchmark_row(kitti_rows):
+    """`terranav kitti --mode gnss-ins --time-offset estimate --smoother` runs the same
+    experiment: same offset, same figures, the initial velocity re-timed with the IMU."""
+    from terranav.kitti_experiment import run_kitti
+
+    m = run_kitti(require_path(DATA / accuracy.KITTI), mode="gnss-ins", time_offset="estimate", smoother=True,
+                  write_report=False)
+    r = kitti_rows[0]
+    assert m["time_offset"]["offset_s"] == pytest.approx(r.info["timecal"]["offset_s"], abs=1e-12)
+    assert m["init_velocity_offset_s"] == m["time_offset"]["offset_s"]
+    assert m["horizontal_rmse_m"] == pytest.approx(r.fwd_rmse_m, rel=1e-9)
+    assert m["smoothed"]["horizontal_rmse_m"] == pytest.approx(r.smooth_rmse_m, rel=1e-9)
+    assert m["yaw_rmse_deg"] == pytest.approx(r.fwd_yaw_rmse_deg, rel=1e-9)
 
 
 @pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit): fwd 1.945 m "
-                   "(target 1.2), smoother 0.538 m (0.7, met), yaw 1.898 deg (0.3), scored from 10 s")
-def test_kitti_self_initialized_targets(kitti_rows):
-    assert len(kitti_rows) == 2
+def test_kitti_self_initialized_runs_are_reported_and_beat_the_fixes(kitti_rows):
+    """Nothing from the reference, the time offset included (estimated after the in-motion
+    alignment: +11.0 +- 43.5 ms and -27.8 +- 30.3 ms measured, weak because the alignment
+    consumes the opening turn). Measured, scored from 10 s: GNSS/INS 1.904 m forward, 0.603 m
+    smoothed, yaw 1.558 deg; with NHC 1.529 m, 0.820 m, 1.288 deg (GNSS input 4.553 m)."""
+    assert len(kitti_rows) == 3
+    for r in kitti_rows[1:]:
+        assert "self-initialized" in r.configuration and "align" in r.info
+        assert r.fwd_rmse_m < 0.45 * r.gnss_rmse_m, r
+        assert r.smooth_rmse_m < 0.25 * r.gnss_rmse_m, r
+    # the constraint makes the heading observable on the straights (CPET: 4x)
+    assert kitti_rows[2].fwd_yaw_rmse_deg < kitti_rows[1].fwd_yaw_rmse_deg
+
+
+@pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit, time offset "
+                   "estimated after it): fwd 1.904 m (target 1.2), smoother 0.603 m (0.7, met), yaw 1.558 deg "
+                   "(0.3), scored from 10 s; the issue asks only to report this run")
+def test_kitti_self_initialized_meets_the_reference_init_targets(kitti_rows):
     ok = _kitti_check(kitti_rows[1])
     assert all(ok.values()), ok
-

@@ -77,6 +77,8 @@ def test_preset_gives_the_preset_noise():
     ({"inputs__imu__format": "csvv"}, "inputs.imu.format", "expected one of"),
     ({"run__time_offset": "guess"}, "run.time_offset", ""),
     ({"outages__every_s": 180.0}, "outages", "length_s is required"),
+    ({"inputs__gnss__velocity_clock": "imu"}, "inputs.gnss.velocity_clock", "only [inputs.reference]"),
+    ({"inputs__reference__velocity_clock": "gps"}, "inputs.reference.velocity_clock", ""),
 ])
 def test_bad_keys_name_the_key(patch, key, words):
     with pytest.raises(ConfigError) as ei:

@@ -43,16 +43,20 @@ def _required_keys(m):
 def test_kitti_0042_highway(shared_data, tmp_path):
     res, m, out = _run("kitti_0042_highway", shared_data, "kitti_raw_2011_10_03_drive_0042_extract", tmp_path)
     _required_keys(m)
-    # measured: 2.75 m forward, 1.36 m smoothed, GNSS input 4.44 m, outage max 6.5 m, yaw 0.46 deg
-    # (before the odometer-model change of 80b346a: 1.64 m forward, outage max 3.6 m)
+    # measured: 2.70 m forward, 1.38 m smoothed, GNSS input 4.44 m, outage max 6.3 m, yaw 0.49 deg
+    # (velocity_clock = "imu"; without it 2.75 / 1.36 / 6.5 m, 0.46 deg; before the odometer-model
+    # change of 80b346a: 1.64 m forward, outage max 3.6 m)
     assert m["horizontal_rmse_m"] < 0.7 * m["gnss_horizontal_rmse_m"]
     assert m["smoothed"]["horizontal_rmse_m"] < m["horizontal_rmse_m"]
     assert len(m["outages"]) == 1 and m["outages"][0]["length_s"] == pytest.approx(60.0)
     assert m["outages"][0]["horizontal_error_max_m"] < 10.0
     assert m["yaw_rmse_deg"] < 0.8
-    # the gyros lag by ~55 ms but the accelerometers do not (PROVENANCE); an all-channel
-    # offset estimated with 1200 odometer updates lands at 12 ms (50 ms with GNSS only)
+    # the odometer is simulated from the OXTS velocity, which shares the IMU's clock, the GNSS
+    # from the OXTS position, which leads it by ~55 ms: with 1200 odometer updates the
+    # all-channel offset lands at 12 ms (50 ms with GNSS only)
     assert 0.0 < m["time_offset"]["offset_s"] < 0.08
+    # velocity_clock = "imu": the initial velocity is re-timed with the IMU
+    assert m["init_velocity_offset_s"] == pytest.approx(m["time_offset"]["offset_s"], abs=1e-12)
     assert m["imu_samples"] == 12193 and res.solution.t[0] > 1.3e9   # UNIX seconds of timestamps.txt
     assert (out / "solution.kml").is_file()
 

@@ -154,3 +154,71 @@ def test_time_offset_state_and_configured_offset_share_one_sign(sim_drive):
     np.testing.assert_allclose(shifted.nav[:, :2], on_time.nav[:, :2], rtol=0, atol=1e-12)   # rad
     np.testing.assert_allclose(shifted.nav[:, 2], on_time.nav[:, 2], rtol=0, atol=1e-6)      # m
 
+
+
+def test_reference_velocity_on_the_imu_clock_moves_with_the_candidate_offset():
+    """A drive that starts inside a turn (like KITTI 0042): the reference position and
+    attitude are on the aiding clock, its velocity on the IMU's clock (an OXTS-like unit),
+    and the IMU lags by 50 ms. Taking the initial velocity at ``t0 + tau`` for every
+    candidate ``tau`` (``nav0`` as a callable) recovers the latency, and at the estimate the
+    data prefer that initial state to the velocity read at ``t0``, which is ``|a| * 50 ms``
+    = 0.24 m/s stale."""
+    from terranav.types import Trajectory
+
+    lla0 = np.array([49.0 * D2R, 8.5 * D2R, 120.0])
+    traj = (TrajectoryBuilder(lla0, yaw0=1.0, speed0=12.0)
+            .turn(1.5 * np.pi, radius=30.0).cruise(10.0).accelerate(20.0, accel=1.0).turn(-np.pi / 2, radius=60.0)
+            .cruise(10.0).turn(np.pi, radius=50.0).cruise(10.0).build())
+    imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
+    imu, _ = corrupt_imu(imu_true, get_preset("tactical"), seed=5)
+    a_h = np.hypot(truth.extra["f_b"][:, 0], truth.extra["f_b"][:, 1])
+    imu = imu.slice_time(float(truth.t[np.argmax(a_h * (truth.t < 12.0))]))   # start at the turn's peak
+    gnss = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=6).data
+    lag = 0.05
+    late = ImuData(imu.t + lag, imu.gyro, imu.accel, kind=imu.kind)
+    v_imu_clock = traj.evaluate(truth.t - lag, clamp=True).v_n
+    ref = Trajectory(truth.t, truth.lla, v_imu_clock, truth.rpy, source="oxts-like")
+    t0 = float(late.t[0])
+    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_h=1.0)
+    cfg = FilterConfig(noise=noise, gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False,
+                       init_pos_std=np.full(3, 0.05), init_vel_std=np.full(3, 0.02),
+                       init_att_std=np.array([0.05, 0.05, 0.1]) * D2R)
+
+    def nav0_of(tau):
+        return ins.nav_from_reference(ref, t0, tau)
+
+    # the callable gives the true state at the first stamp for tau = lag
+    n_true = ins.nav_from(traj.evaluate(t0).lla[0], traj.evaluate(t0).v_n[0], traj.evaluate(t0).rpy[0])
+    np.testing.assert_allclose(nav0_of(lag)[3:6], n_true[3:6], atol=2e-3)
+    assert np.linalg.norm(nav0_of(0.0)[3:6] - n_true[3:6]) > 0.2
+
+    res = timecal.estimate_time_offset(late, gnss, nav0_of, cfg, search_s=(-0.1, 0.15))
+    assert abs(res.offset_s - lag) < max(3.0 * res.std_s, 0.003), res.summary()
+    assert np.isfinite(res.std_s) and res.std_s < 0.01 and not res.at_bound, res.summary()
+    from terranav.navigator import Navigator
+
+    retimed = timecal.apply_offset(late, res.offset_s)
+    ll_moving = timecal.innovation_neg2ll(Navigator(cfg).run(retimed, nav0_of(res.offset_s), gnss=gnss).updates)[0]
+    ll_stale = timecal.innovation_neg2ll(Navigator(cfg).run(retimed, nav0_of(0.0), gnss=gnss).updates)[0]
+    assert ll_stale - ll_moving > 9.0, (ll_stale, ll_moving)
+
+
+def test_nav_from_reference_interpolates_and_clamps():
+    from terranav.types import Trajectory
+
+    t = np.arange(0.0, 10.01, 0.1)
+    lla = np.c_[np.full_like(t, 0.8), 0.15 + 1e-6 * t, 100.0 + t]
+    v = np.c_[1.0 + 0.5 * t, -2.0 * t, np.zeros_like(t)]
+    rpy = np.c_[np.zeros_like(t), np.zeros_like(t), 0.1 * t]
+    ref = Trajectory(t, lla, v, rpy)
+    nav = ins.nav_from_reference(ref, 2.05, 0.05)
+    np.testing.assert_allclose(nav[2], 102.05, atol=1e-9)               # position at t0
+    np.testing.assert_allclose(nav[3:6], [1.0 + 0.5 * 2.1, -4.2, 0.0], atol=1e-9)   # velocity at t0 + 0.05
+    from terranav import rotation
+    np.testing.assert_allclose(rotation.quat_to_euler(nav[6:10])[2], 0.205, atol=1e-9)
+    # a velocity epoch before the reference's start takes the first value
+    np.testing.assert_allclose(ins.nav_from_reference(ref, 0.0, -0.2)[3:6], v[0], atol=1e-12)
+    with pytest.raises(InputError, match="outside"):
+        ins.nav_from_reference(ref, 10.5)
+    with pytest.raises(InputError, match="velocity_offset_s"):
+        ins.nav_from_reference(ref, 1.0, 2.0)

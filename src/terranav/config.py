@@ -114,6 +114,11 @@ class InputSpec(_Model):
     rotation_deg: Vec3 | None = None
     t0_unix: Union[float, Literal["estimate"], None] = None   #: cpet IMU start time
     gyro: Literal["calibrated", "uncalibrated"] | None = None  #: comma2k19 gyro channel
+    # --- reference: the clock of its velocity. "imu": the velocity shares the IMU's clock
+    # (OXTS: it agrees with the accelerations at zero lag while position and attitude lead
+    # them), so with run.init = "reference" the initial velocity is re-timed by the same
+    # run.time_offset as the IMU (terranav.ins.nav_from_reference)
+    velocity_clock: Literal["reference", "imu"] | None = None
     # --- gnss / odometer simulation from the reference
     rate_hz: float | None = Field(None, gt=0)
     sigma_h_m: float | None = Field(None, gt=0)
@@ -306,6 +311,8 @@ class RunConfig(_Model):
             if spec.format not in FORMATS[stream]:
                 raise ValueError(f"inputs.{stream}.format: expected one of {', '.join(FORMATS[stream])}, "
                                  f"got {spec.format!r}")
+            if spec.velocity_clock is not None and stream != "reference":
+                raise ValueError(f"inputs.{stream}.velocity_clock: only [inputs.reference] has a velocity clock")
             if spec.format == "simulate":
                 if inp.reference is None:
                     raise ValueError(f"inputs.{stream}.format = 'simulate' needs [inputs.reference]")
@@ -493,6 +500,8 @@ path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
 [inputs.reference]                  # optional: enables metrics.json and the error figures
 format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | solution
 path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
+velocity_clock = "imu"              # reference | imu: the reference velocity runs on the IMU's clock
+                                    # (OXTS), so init = "reference" re-times it with time_offset
 
 [inputs.gnss]
 format = "simulate"                 # simulate (from the reference) | comma2k19 | cpet | kfgins |

@@ -106,6 +106,56 @@ def nav_from(lla, v_n, rpy=None, q_bn=None) -> np.ndarray:
     return nav
 
 
+def nav_from_reference(ref: Trajectory, t0: float, velocity_offset_s: float = 0.0) -> np.ndarray:
+    """The initial state taken from a reference trajectory at the IMU epoch ``t0``.
+
+    Position and velocity are interpolated linearly, the attitude by slerp. A reference
+    without velocity (NaN) gives zero velocity.
+
+    Parameters
+    ----------
+    ref : Trajectory
+        The reference, on the aiding time base.
+    t0 : float
+        The filter's first IMU epoch [s].
+    velocity_offset_s : float
+        The velocity is taken at ``t0 + velocity_offset_s``. Use it when the reference
+        velocity runs on the IMU's clock rather than on the clock of its position and
+        attitude: after the IMU is re-timed by an offset ``tau``
+        (:func:`terranav.timecal.apply_offset`, IMU latency ``tau``), the velocity on the
+        same clock is re-timed too, so pass ``velocity_offset_s = tau``. The OXTS
+        RT3003 of KITTI behaves like this. Its velocity agrees with its accelerations at
+        zero lag, and it lags the derivative of its own position by 47-55 ms (forward
+        and lateral least squares on drive 0042). Its position and attitude lead the
+        IMU by the same amount. Without this, the initial velocity inside a turn is off
+        by ``|a| tau``, about 0.2 m/s at 4 m/s^2 and 50 ms. A velocity epoch outside the
+        reference's span takes the value at its end (``|velocity_offset_s| <= 1 s``).
+
+    Returns
+    -------
+    (NAV_SIZE,) ndarray
+    """
+    t0 = float(t0)
+    if not (ref.t[0] <= t0 <= ref.t[-1]):
+        raise InputError(f"initial state from the reference: the first IMU epoch {t0!r} is outside the "
+                         f"reference's span [{float(ref.t[0])!r}, {float(ref.t[-1])!r}] (different time bases?)",
+                         ref.source, field="time")
+    if not (np.isfinite(velocity_offset_s) and abs(velocity_offset_s) <= 1.0):
+        raise InputError(f"velocity_offset_s must be finite and within +-1 s, got {velocity_offset_s!r}",
+                         field="velocity_offset_s")
+    # a velocity epoch before the reference's first (or after its last) epoch takes the end value
+    tv = min(max(t0 + float(velocity_offset_s), float(ref.t[0])), float(ref.t[-1]))
+    if not np.isfinite(ref.rpy).all():
+        raise InputError("an initial state from the reference needs its attitude, which it does not have",
+                         ref.source, field="attitude")
+    lla = np.array([np.interp(t0, ref.t, ref.lla[:, j]) for j in range(3)])
+    v = np.array([np.interp(tv, ref.t, ref.v_n[:, j]) for j in range(3)])
+    if not np.isfinite(v).all():
+        v = np.zeros(3)
+    q = rotation.slerp(np.array([t0]), ref.t, rotation.euler_to_quat(ref.rpy))[0]
+    return nav_from(lla, v, q_bn=q)
+
+
 def validate_nav(nav) -> np.ndarray:
     """Check a ``nav`` vector: shape, finite values, latitude in +-pi/2 and longitude
     in +-2 pi (radians, not degrees), unit quaternion. Returns it as float64."""

@@ -40,7 +40,14 @@ Modes (SEED-SPEC section 6, "baselines the thesis shows")
 Initialization
 --------------
 ``init="reference"``: position, velocity and attitude of the reference at the first IMU
-epoch (the IMU and the reference are the same unit, so they share epochs).
+epoch (the IMU and the reference are the same unit, so they share epochs). The OXTS
+velocity runs on the IMU's clock, not on that of its position and attitude: it agrees with
+the accelerations at zero lag (PROVENANCE) and lags the derivative of the OXTS position by
+47-55 ms (forward and lateral least squares). So when the IMU is re-timed by an offset
+``tau`` (``time_offset``), the initial velocity is taken at ``t0 + tau``
+(:func:`terranav.ins.nav_from_reference`), also for every candidate of the time-offset
+profile. The GNSS innovations prefer this: over seeds 0-9, -2 log L 13228 against 13323
+with the velocity at ``t0`` (IMU re-timed by 45 ms, initial velocity sigma 0.05 m/s).
 ``init="self"``: from the data themselves with :mod:`terranav.align` (in-motion
 alignment; needs that module).
 
@@ -60,7 +67,7 @@ from . import __version__, rotation
 from .evaluate import FilterLog, compare, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
 from .exceptions import ConfigError, InputError
 from .filter_config import D2R, FilterConfig, ImuNoise
-from .ins import nav_from
+from .ins import nav_from, nav_from_reference
 from .io.kitti import read_oxts, simulate_gnss, simulate_odometer
 from .io.writers import write_csv
 from .navigator import Navigator
@@ -74,6 +81,12 @@ MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
 #: correlation time of the accelerometer error in the ``gnss-ins`` configuration [s]
 #: (:func:`kitti_filter_config`: innovation likelihood over seeds 0-9)
 KITTI_GNSS_INS_ACCEL_TAU_S = 10.0
+
+#: rise of -2 log L above its minimum that the time-offset parabola is fitted over
+#: (:func:`terranav.timecal.estimate_time_offset`): with 1 Hz fixes the profile is flat and
+#: bumpy within +-10 ms of its minimum, so the vertex comes from every node within 9 (about
+#: +-3 sigma)
+KITTI_TIMECAL_FIT_RISE = 9.0
 
 #: what the report says about the reference
 REFERENCE_TEXT = ("OXTS RT3003 real-time RTK-aided GNSS/INS solution of the same unit whose IMU is used "
@@ -94,9 +107,12 @@ def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = 
     13293, 1 mg / 3 s 13315, 0.5 mg / 30 s 13316): the OXTS accelerometers are bias-compensated,
     but their errors against the attitude change with the manoeuvre (PROVENANCE: about
     1.6 % cross-axis coupling, 0.1-0.16 m/s^2 along-track in turns). Initial velocity
-    1-sigma 0.1 m/s (likelihood over 0.05/0.1/0.2 m/s): the reference velocity at the first
-    sample, inside the opening 23 deg/s turn, is not consistent with the IMU to better
-    than ~0.1-0.25 m/s (docs/accuracy.md). Other modes keep the former, not re-profiled,
+    1-sigma 0.02 m/s: the likelihood over 0.005-0.2 m/s, with the velocity re-timed with
+    the IMU (module docstring) and the IMU re-timed by 49 ms (the mean timecal estimate),
+    is flat below 0.02 m/s (-2 log L 13219.0-13219.5) and rises to 13225.8 at 0.05 and
+    13244.4 at 0.1. The OXTS reports 0.012 m/s. With the velocity taken at ``t0`` instead,
+    the likelihood had chosen 0.1 m/s: inside the opening 23 deg/s turn that velocity is
+    off by about 0.2 m/s. Other modes keep the former, not re-profiled,
     values (ARW 0.3 deg/sqrt(h), VRW 0.05 m/s/sqrt(h), gyro bias 5 deg/h, accelerometer
     bias 2 mg, 1 h correlation; initial velocity 0.05 m/s). GNSS: ``gnss_sigma`` per
     horizontal axis, ``5/3`` of it vertically (the simulated values). Odometer modes: the
@@ -110,7 +126,7 @@ def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = 
         noise = replace(ImuNoise.from_datasheet(arw_deg_sqrth=0.2, vrw_mps_sqrth=0.05, gyro_bias_dph=2.0,
                                                 accel_bias_mg=0.25, corr_time_h=1.0),
                         accel_bias_tau=KITTI_GNSS_INS_ACCEL_TAU_S)
-        vel_std = 0.1
+        vel_std = 0.02
     else:
         noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0,
                                         accel_bias_mg=2.0, corr_time_h=1.0)
@@ -219,7 +235,7 @@ def _initial_state(imu, ref, init, cfg, gnss, odometer):
         if i0 >= len(ref.t) or abs(ref.t[i0] - imu.t[0]) > 1e-6:
             raise InputError("the reference has no epoch at the first IMU sample", ref.source, field="time")
         nav0 = nav_from(ref.lla[i0], ref.v_n[i0], rpy=ref.rpy[i0])
-        return nav0, {"init": "reference", "init_time_s": float(imu.t[0])}, None
+        return nav0, {"init": "reference", "init_time_s": float(imu.t[0]), "init_velocity_offset_s": 0.0}, None
     if init == "self":
         try:
             from . import align
@@ -389,21 +405,31 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
             gnss = GnssData(gnss.t[m], gnss.lla[m], gnss.std_ned[m], source=gnss.source, time_base=gnss.time_base,
                             simulated=True)
     offset_info = None
+    settings_init_velocity_offset = 0.0
     if time_offset is not None and time_offset != 0.0:
         from . import timecal
+        # the OXTS velocity shares the IMU's clock (module docstring): with init = "reference"
+        # it is re-timed together with the IMU, also for every candidate offset of the profile
+        imu_t0 = float(imu.t[0])
+        ref_init = init == "reference"
         if time_offset == "estimate":
             if mode in ("ins", "odo", "gnss"):
                 raise ConfigError(f"time_offset = 'estimate' needs a filter mode with aiding, not {mode!r}")
-            est = timecal.estimate_time_offset(imu, gnss, nav0, cfg, odometer=odo)
+            nav0_of = (lambda tau: nav_from_reference(ref, imu_t0, tau)) if ref_init else nav0
+            est = timecal.estimate_time_offset(imu, gnss, nav0_of, cfg, odometer=odo,
+                                               fit_rise=KITTI_TIMECAL_FIT_RISE)
             offset_info = est.to_dict()
-            imu = timecal.apply_offset(imu, float(est.offset_s))
+            off = float(est.offset_s)
         else:
             try:
                 off = float(time_offset)
             except (TypeError, ValueError):
                 raise ConfigError(f"time_offset: expected seconds or 'estimate', got {time_offset!r}") from None
             offset_info = {"offset_s": off, "method": "given"}
-            imu = timecal.apply_offset(imu, off)
+        imu = timecal.apply_offset(imu, off)
+        if ref_init:
+            nav0 = nav_from_reference(ref, imu_t0, off)
+            settings_init_velocity_offset = off
 
     sol = None
     t_filter = time.perf_counter()
@@ -432,6 +458,8 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
                 "reference": REFERENCE_TEXT, "simulated": True, "terranav_version": __version__,
                 "reader_issues": list(run.oxts.report.issues)}
     settings.update(init_info)
+    if init == "reference":
+        settings["init_velocity_offset_s"] = settings_init_velocity_offset
     settings["time_offset"] = offset_info
     if sol is not None:
         settings["updates"] = sol.updates.counts()

@@ -315,23 +315,12 @@ def initial_state_from_gnss(imu: ImuData, gnss: GnssData, *, min_speed: float = 
     return t_start, nav0, info
 
 
-def _init_from_reference(imu, ref):
-    from .ins import nav_from
+def _init_from_reference(imu, ref, velocity_offset_s=0.0):
+    from .ins import nav_from_reference
 
-    t0 = imu.t[0]
-    if not (ref.t[0] <= t0 <= ref.t[-1]):
-        raise InputError(f"init = 'reference': the first IMU epoch {float(t0)!r} is outside the reference's span "
-                         f"[{float(ref.t[0])!r}, {float(ref.t[-1])!r}] (different time bases? use run.start_s or init = 'gnss')",
-                         ref.source, field="time")
-    lla = np.array([np.interp(t0, ref.t, ref.lla[:, j]) for j in range(3)])
-    v = np.array([np.interp(t0, ref.t, ref.v_n[:, j]) for j in range(3)])
-    if not np.isfinite(v).all():
-        v = np.zeros(3)
-    if not np.isfinite(ref.rpy).all():
-        raise InputError("init = 'reference' needs the reference's attitude, which it does not have; use "
-                         "init = 'gnss'", ref.source, field="attitude")
-    q = rotation.slerp(np.array([t0]), ref.t, rotation.euler_to_quat(ref.rpy))[0]
-    return nav_from(lla, v, q_bn=q), {"init": "reference", "init_time_s": float(t0)}
+    t0 = float(imu.t[0])
+    return (nav_from_reference(ref, t0, velocity_offset_s),
+            {"init": "reference", "init_time_s": t0, "init_velocity_offset_s": float(velocity_offset_s)})
 
 
 # ----------------------------------------------------------------------------- run
@@ -434,9 +423,15 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         # time offset
         if r.time_offset == "estimate" or (isinstance(r.time_offset, float) and r.time_offset != 0.0):
             from . import timecal
+            # a reference velocity on the IMU's clock moves with the candidate offset
+            spec = cfg.inputs.reference
+            vel_on_imu_clock = r.init == "reference" and spec is not None and spec.velocity_clock == "imu"
+            ref_t0 = imu
             if r.time_offset == "estimate":
                 step("estimating the IMU time offset", 0.3)
-                est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0, fcfg,
+                nav0_of = ((lambda tau: _init_from_reference(ref_t0, inp.reference, tau)[0])
+                           if vel_on_imu_clock else nav0)
+                est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0_of, fcfg,
                                                    odometer=odo, search_s=r.time_offset_search_s)
                 offset = float(est.offset_s)
                 info["time_offset"] = est.to_dict()
@@ -444,6 +439,9 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
                 offset = float(r.time_offset)
                 info["time_offset"] = {"offset_s": offset, "method": "configured"}
             imu = timecal.apply_offset(imu, offset)
+            if vel_on_imu_clock:
+                nav0, info0 = _init_from_reference(ref_t0, inp.reference, offset)
+                info.update(info0)
 
     if imu is not None and mode != "gnss":
         # aiding before the (possibly later) start epoch is not used: the filter starts at imu.t[0]

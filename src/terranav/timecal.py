@@ -196,7 +196,11 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
     imu : the IMU record.
     gnss, odometer : aiding streams on their own time base (at least one).
     nav0 : initial navigation state at ``imu.t[0]`` (``ins.nav_from``; from an alignment
-        or a reference).
+        or a reference), or a callable ``nav0(offset_s) -> state`` for an initial state
+        some of whose parts share the IMU's clock and so move with the candidate offset
+        (e.g. the OXTS velocity of a KITTI reference, which agrees with the OXTS
+        accelerations at zero lag while its position and attitude lead them:
+        :func:`terranav.kitti_experiment.reference_nav0`).
     cfg : filter configuration of the run (the smoother is switched off for the profile,
         and so is a time-offset state, which would compete with the profile).
     gnss_mask : fixes to use (outages excluded from the profile as from the run).
@@ -226,12 +230,13 @@ def estimate_time_offset(imu: ImuData, gnss: GnssData | None, nav0, cfg: FilterC
     base = cfg or FilterConfig()
     run_cfg = replace(base, smoother=False, estimate_time_offset=False)
     navigator = Navigator(run_cfg)
+    nav0_of = nav0 if callable(nav0) else (lambda _tau: nav0)
     cache: dict[float, tuple[float, int]] = {}
 
     def evaluate(tau):
         key = round(float(tau), 9)
         if key not in cache:
-            sol = navigator.run(apply_offset(imu, key, channels), nav0, gnss=gnss, odometer=odometer,
+            sol = navigator.run(apply_offset(imu, key, channels), nav0_of(key), gnss=gnss, odometer=odometer,
                                 gnss_mask=gnss_mask)
             cache[key] = innovation_neg2ll(sol.updates, kinds)
         return cache[key][0]
