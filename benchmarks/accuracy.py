@@ -394,7 +394,7 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
     s = score(sol, ref, gnss)
     f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
     met = bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7 and f["yaw_rmse_deg"] <= 0.3)
-    rows.append(_row("KITTI 0042 (GNSS simulated)", f"GNSS/INS, reference init, IMU offset by timecal "
+    rows.append(_row("KITTI 0042 (GNSS simulated)", f"GNSS/INS, reference init (velocity re-timed with the IMU), IMU offset by timecal "
                      f"({1e3 * res.offset_s:+.1f} +- {1e3 * res.std_s:.1f} ms)", s,
                      "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg", met,
                      {"timecal": res.to_dict()}))
