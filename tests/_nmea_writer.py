@@ -66,6 +66,13 @@ def gga(t, lat, lon, alt_msl, sep, quality=1, nsat=12, hdop=0.8, talker="GN"):
               f"{sep:.1f},M,,")
 
 
+def gns(t, lat, lon, alt_msl, sep, mode="AA", nsat=12, hdop=0.8, talker="GN"):
+    """GNS (multi-constellation fix): mode one letter per constellation; altitude MSL [m]."""
+    la, ns = lat_field(lat)
+    lo, ew = lon_field(lon)
+    return cs(f"{talker}GNS,{hms(t)},{la},{ns},{lo},{ew},{mode},{nsat:02d},{hdop:.1f},{alt_msl:.3f},{sep:.3f},,")
+
+
 def rmc(t, lat, lon, speed_mps, course_deg, status="A", talker="GN"):
     la, ns = lat_field(lat)
     lo, ew = lon_field(lon)

@@ -29,8 +29,9 @@ def _valid_nmea(n=6):
     for k in range(n):
         t = T0 + 0.1 * k
         lat, lon = 37.721 + 1e-5 * k, -122.4723
-        out += [w.rmc(t, lat, lon, 8.0, 2.0), w.vtg(8.0, 2.0), w.gga(t, lat, lon, 60.0, -32.3), w.gsa(),
-                w.gst(t, 1.2, 0.9, 2.5)]
+        # odd epochs carry their position in a GNS instead of a GGA
+        fix = w.gga(t, lat, lon, 60.0, -32.3) if k % 2 == 0 else w.gns(t, lat, lon, 60.0, -32.3, mode="AD")
+        out += [w.rmc(t, lat, lon, 8.0, 2.0), w.vtg(8.0, 2.0), fix, w.gsa(), w.gst(t, 1.2, 0.9, 2.5)]
     return out
 
 

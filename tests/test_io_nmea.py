@@ -297,3 +297,47 @@ def test_bad_options():
     assert _err(s, on_error="ignore").field == "on_error"
     assert _err(s, uere_m=-1).field == "uere_m"
     assert _err(s, date="02/08/2018").field == "date"
+
+
+# --- GNS (multi-constellation fix) --------------------------------------------------------
+def test_gns_gives_the_same_fixes_as_gga():
+    """A receiver that writes GNS instead of GGA: same positions, heights, times and DOP sigmas."""
+    ts = [T0 + 0.1 * k for k in range(5)]
+    with_gga = [s for k, t in enumerate(ts) for s in _epoch(t, lat=37.721 + 1e-5 * k)]
+    with_gns = []
+    for k, t in enumerate(ts):
+        for s in _epoch(t, lat=37.721 + 1e-5 * k):
+            with_gns.append(w.gns(t, 37.721 + 1e-5 * k, -122.4723, 33.4 - w.GEOID_SEP_SF, w.GEOID_SEP_SF)
+                            if "GGA" in s else s)
+    a = nmea.read_nmea("x", text=_lines(*with_gga))
+    b = nmea.read_nmea("x", text=_lines(*with_gns))
+    np.testing.assert_array_equal(b.gnss.t, a.gnss.t)
+    np.testing.assert_allclose(b.gnss.lla, a.gnss.lla, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.gnss.std_ned, a.gnss.std_ned, rtol=0, atol=1e-12)
+    assert b.report.counts["position_from_gns"] == 5 and "ignored_GNS" not in b.report.counts
+    assert b.fix_quality.tolist() == [1] * 5
+    # with both, the GGA is used
+    both = [s for t in ts[:2] for s in _epoch(t)] + [w.gns(ts[0], 10.0, 10.0, 0.0, 0.0)]
+    both = both[:4] + [both[-1]] + both[4:-1]
+    r = nmea.read_nmea("x", text=_lines(*both))
+    assert np.allclose(np.degrees(r.gnss.lla[:, 0]), 37.721) and "position_from_gns" not in r.report.counts
+
+
+@pytest.mark.parametrize("mode, quality", [("RA", 4), ("AF", 5), ("DN", 2), ("NA", 1), ("EE", 6), ("NN", 0)])
+def test_gns_mode_indicator_gives_the_best_constellation_quality(mode, quality):
+    s = w.gns(T0, 37.7, -122.4, 10.0, -30.0, mode=mode)
+    if quality in nmea.DEFAULT_ACCEPT_QUALITY:
+        r = nmea.read_nmea("x", text=_lines(s), date="2018-08-02")
+        assert r.fix_quality.tolist() == [quality]
+    else:
+        r = nmea.read_nmea("x", text=_lines(s, w.gns(T0 + 1, 37.7, -122.4, 10.0, -30.0)), date="2018-08-02")
+        assert r.report.counts["no_fix"] == 1 and len(r.gnss) == 1
+        assert any("GNS fix quality" in i for i in r.report.issues)
+
+
+def test_bad_gns_fields_name_the_field():
+    e = _err(_lines(w.gns(T0, 37.7, -122.4, 10.0, -30.0, mode="AX")), date="2018-08-02")
+    assert e.field == "GNS.mode_indicator" and e.line == 1
+    bad = w.cs(w.gns(T0, 37.7, -122.4, 10.0, -30.0)[1:-3].replace(",10.000,", ",1e9,"))
+    e = _err(_lines(w.gns(T0 - 1, 37.7, -122.4, 10.0, -30.0), bad), date="2018-08-02")
+    assert e.field == "GNS.altitude" and e.line == 2

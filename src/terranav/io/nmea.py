@@ -1,4 +1,4 @@
-"""NMEA 0183 GNSS receiver logs (GGA, RMC, VTG, GST, GSA; ZDA for the date) -> GnssData.
+"""NMEA 0183 GNSS receiver logs (GGA or GNS, RMC, VTG, GST, GSA; ZDA for the date) -> GnssData.
 
 Sentences are split and typed with :mod:`pynmea2`; the checksum of every sentence is
 verified here first (XOR of the characters between ``$`` and ``*``, two upper-case hex
@@ -8,13 +8,17 @@ naming the file, the 1-based line and the field (``"GGA.altitude"``).
 
 Epochs
 ------
-A receiver writes one burst of sentences per fix. Sentences with a UTC time (GGA, RMC,
-GST, ZDA) belong to the epoch of that time; sentences without one (VTG, GSA) belong to
+A receiver writes one burst of sentences per fix. Sentences with a UTC time (GGA, GNS,
+RMC, GST, ZDA) belong to the epoch of that time; sentences without one (VTG, GSA) belong to
 the epoch of the closest preceding time-stamped sentence (the order of u-blox, SiRF and
 NovAtel bursts: the time-stamped RMC/GGA come first). A sentence without a time before
 any time-stamped sentence is counted as ``orphan`` and not used. An epoch needs a GGA
-(position and height); epochs without one (e.g. RMC only) are counted
-(``no_gga``) and dropped, as are GGA with fix quality 0 / 6 (estimated) / 7 (manual) /
+(position and height) or, failing that, a GNS (the multi-constellation fix many receivers
+write instead: the same position, height and HDOP; its mode indicator, one letter per
+constellation, is mapped to the GGA quality of the best letter: R RTK fixed 4, F RTK float
+5, P precise 3, D differential 2, A autonomous 1, E estimated 6, M manual 7, S simulator 8,
+N none 0; counted as ``position_from_gns``). With both, the GGA is used. Epochs without either (e.g. RMC only) are counted
+(``no_gga``) and dropped, as are fixes of quality 0 / 6 (estimated) / 7 (manual) /
 8 (simulator) (``no_fix``, configurable with ``accept_quality``) and RMC status ``V``
 (``rmc_void``).
 
@@ -77,8 +81,10 @@ from ._common import ReadReport, read_text, report_gaps
 
 KNOT = 1852.0 / 3600.0          #: 1 knot in m/s
 KMH = 1000.0 / 3600.0           #: 1 km/h in m/s
-USED_TYPES = ("GGA", "RMC", "VTG", "GST", "GSA", "ZDA")
-TIMED_TYPES = ("GGA", "RMC", "GST", "ZDA")
+USED_TYPES = ("GGA", "GNS", "RMC", "VTG", "GST", "GSA", "ZDA")
+TIMED_TYPES = ("GGA", "GNS", "RMC", "GST", "ZDA")
+#: GNS mode letter -> GGA fix quality, best first (NMEA 0183 v4.10, GNS field 6)
+GNS_MODE_QUALITY = {"R": 4, "F": 5, "P": 3, "D": 2, "A": 1, "E": 6, "M": 7, "S": 8, "N": 0}
 DEFAULT_ACCEPT_QUALITY = (1, 2, 3, 4, 5, 9)   #: GPS, DGPS, PPS, RTK fixed, RTK float, WAAS/SBAS
 _EPOCH_ORD = _dt.date(1970, 1, 1).toordinal()
 
@@ -125,12 +131,12 @@ class NmeaResult:
 
 
 class _Epoch:
-    __slots__ = ("tod", "line", "gga", "rmc", "vtg", "gst", "gsa", "date", "sentences")
+    __slots__ = ("tod", "line", "gga", "gns", "rmc", "vtg", "gst", "gsa", "date", "sentences")
 
     def __init__(self, tod, line):
         self.tod = tod
         self.line = line
-        self.gga = self.rmc = self.vtg = self.gst = self.gsa = None
+        self.gga = self.gns = self.rmc = self.vtg = self.gst = self.gsa = None
         self.date = None
         self.sentences = set()
 
@@ -396,17 +402,20 @@ def read_nmea(path, *, uere_m: float | Mapping[int, float] = 3.0, vdop_per_hdop:
     keep = []
     n_no_gga = n_no_fix = n_void = 0
     for k, e in enumerate(epochs):
+        if e.gga is None and e.gns is not None:
+            e.gga = e.gns
+            report.counts["position_from_gns"] += 1
         if e.gga is None:
             n_no_gga += 1
             if n_no_gga <= 20:
                 report.issues.append(f"no_gga: epoch at line {e.line} (t of day {e.tod:.3f} s) has no GGA "
-                                     "(no height); dropped")
+                                     "or GNS (no height); dropped")
             continue
         q = e.gga["quality"]
         if q not in accept_quality or e.gga["lat"] is None:
             n_no_fix += 1
             if n_no_fix <= 20:
-                report.issues.append(f"no_fix: line {e.gga['line']}: GGA fix quality {q}"
+                report.issues.append(f"no_fix: line {e.gga['line']}: {e.gga['type']} fix quality {q}"
                                      + (" without position" if e.gga["lat"] is None else "") + "; dropped")
             continue
         if e.rmc is not None and e.rmc["status"] == "V":
@@ -551,7 +560,29 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
             if alt is None:
                 lat = lon = None
         ep.gga = {"lat": lat, "lon": lon, "alt": alt, "sep": sep, "quality": quality, "nsat": nsat, "hdop": hdop,
-                  "line": s.line, "talker": s.msg.talker}
+                  "line": s.line, "talker": s.msg.talker, "type": "GGA"}
+    elif typ == "GNS":
+        if ep.gns is not None:
+            raise s.err(f"second, different GNS for the same time (first at line {ep.gns['line']})", "timestamp")
+        mode = s.raw("mode_indicator").upper()
+        if not mode or any(c not in GNS_MODE_QUALITY for c in mode):
+            raise s.err(f"mode indicator must be letters of {''.join(GNS_MODE_QUALITY)}, got {mode!r}",
+                        "mode_indicator")
+        quality = next(q for c, q in GNS_MODE_QUALITY.items() if c in mode)
+        lat = s.angle("lat", "lat_dir", 2, "NS")
+        lon = s.angle("lon", "lon_dir", 3, "EW")
+        if (lat is None) != (lon is None):
+            raise s.err("latitude and longitude must both be given or both be empty", "lon" if lon is None else "lat")
+        nsat = s.num("num_sats", 0, 999, required=False, integer=True)
+        hdop = s.num("hdop", 0.0, 99.99, required=False)
+        alt = sep = None
+        if lat is not None:
+            alt = s.num("altitude", -1000.0, 20000.0, required=quality != 0)   # MSL, metres (no unit field)
+            sep = s.num("geo_sep", -200.0, 200.0, required=False)
+            if alt is None:
+                lat = lon = None
+        ep.gns = {"lat": lat, "lon": lon, "alt": alt, "sep": sep, "quality": quality, "nsat": nsat, "hdop": hdop,
+                  "line": s.line, "talker": s.msg.talker, "type": "GNS"}
     elif typ == "RMC":
         status = s.raw("status")
         if status not in ("A", "V"):
