@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terranav import rotation
+from terranav import earth, rotation
 from terranav.exceptions import ConfigError, InputError
 from terranav.io import comma2k19, cpet, kfgins, kitti
 from terranav.io.table import TableSpec, read_mapped
@@ -496,3 +496,54 @@ def test_spec_required_keys_and_types():
     assert e.value.key == "x"
     s = TableSpec.from_dict({**GNSS, "units": {"lat": "Degrees", "lon": "°", "std_h": "cm"}})
     assert s.units["lat"] == "deg" and s.units["lon"] == "deg" and s.units["std_h"] == "cm"
+
+
+def test_utm_columns_give_the_recorded_geodetic_positions(shared_data):
+    """CPET records its rover GPS in both lat/lon and UTM 18T, and its ground truth in UTM
+    (the lat/lon columns were derived by the dataset's converter): mapped either way, the
+    positions agree to well under a millimetre."""
+    d = shared_data("cpet_planetary_rover_run3")
+    ll = {"kind": "gnss", "columns": {"t": "t_unix_s", "lat": "lat_deg", "lon": "lon_deg", "h": "alt_m"},
+          "units": {"lat": "deg", "lon": "deg"}, "std_ned": [1.0, 1.0, 2.0], "gap_factor": 3.0}
+    grid = {**ll, "columns": {"t": "t_unix_s", "utm_e": "utm18t_easting_m", "utm_n": "utm18t_northing_m",
+                              "h": "alt_m"}, "units": {}, "utm_zone": 18}
+    a, _ = read_mapped(d / "gps.csv", TableSpec.from_dict(ll))
+    b, rep = read_mapped(d / "gps.csv", TableSpec.from_dict(grid))
+    ned = earth.lla_to_local_ne(b.lla, a.lla[0]) - earth.lla_to_local_ne(a.lla, a.lla[0])
+    assert np.max(np.abs(ned[:, :2])) < 1e-3 and np.array_equal(a.lla[:, 2], b.lla[:, 2])
+    assert any("UTM zone 18N" in n for n in rep.notes)
+    ref, _ = cpet.read_ground_truth(d / "ground_truth_pose.csv")
+    q = next(m[3] for m in MAPPINGS if m[0].endswith("(ground truth from its UTM 18T columns)"))
+    g, _ = read_mapped(d / "ground_truth_pose.csv", TableSpec.from_dict(q))
+    ned = earth.lla_to_local_ne(g.lla, ref.lla[0]) - earth.lla_to_local_ne(ref.lla, ref.lla[0])
+    assert np.max(np.abs(ned[:, :2])) < 1e-3
+    assert np.degrees(np.max(np.abs(rotation.wrap_angle(g.rpy - ref.rpy)))) < 1e-6
+
+
+@pytest.mark.parametrize("change, key", [
+    ({"columns": {"t": "t", "utm_e": "e", "utm_n": "n", "h": "h"}}, "inputs.gnss.table.utm_zone"),
+    ({"columns": {"t": "t", "utm_e": "e", "h": "h"}, "utm_zone": 18}, "inputs.gnss.table.columns.utm_e"),
+    ({"columns": {"t": "t", "utm_e": "e", "utm_n": "n", "lat": "la", "h": "h"}, "utm_zone": 18,
+      "units": {"lat": "deg"}},
+     "inputs.gnss.table.columns.lat"),
+    ({"utm_south": True}, "inputs.gnss.table.utm_south"),
+    ({"columns": {"t": "t", "utm_e": "e", "utm_n": "n", "h": "h"}, "utm_zone": 18, "utm_south": "yes"},
+     "inputs.gnss.table.utm_south"),
+])
+def test_utm_spec_errors_name_the_key(change, key):
+    with pytest.raises(ConfigError) as e:
+        TableSpec.from_dict({**GNSS, "units": {}, **change}, where="inputs.gnss.table")
+    assert e.value.key == key, str(e.value)
+
+
+def test_utm_rows_out_of_range_name_the_line():
+    text = "t,e,n,h\n1.0,625483.6,5041727.2,25.0\n2.0,625483.6,504172720.0,25.0\n"
+    spec = TableSpec.from_dict({"kind": "gnss", "columns": {"t": "t", "utm_e": "e", "utm_n": "n", "h": "h"},
+                                "utm_zone": 18, "std_ned": [1.0, 1.0, 2.0]})
+    with pytest.raises(InputError) as e:
+        read_mapped("fix.csv", spec, text=text)
+    assert e.value.line == 3 and e.value.field == "n", e.value
+    south = TableSpec.from_dict({"kind": "gnss", "columns": {"t": "t", "utm_e": "e", "utm_n": "n", "h": "h"},
+                                 "utm_zone": 56, "utm_south": True, "std_ned": [1.0, 1.0, 2.0]})
+    g, _ = read_mapped("fix.csv", south, text="t,e,n,h\n1.0,334786.0,6252080.0,40.0\n2.0,334787.0,6252080.0,40.0\n")
+    assert -34.0 < np.degrees(g.lla[0, 0]) < -33.8 and 151.1 < np.degrees(g.lla[0, 1]) < 151.3   # Sydney

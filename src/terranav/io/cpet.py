@@ -15,7 +15,7 @@ Read the folder's PROVENANCE.md first; the points that matter here:
   in the UTM zone 18T "world" frame (ENU-like, but its y axis is **grid** north). The
   quaternion is ROS order (x, y, z, w). Attitude is converted to NED/FRD with the meridian
   convergence ``gamma`` removed: ``C_bn = T_ned_enu Rz(-gamma) R_grid S_flu_frd`` with
-  ``gamma = atan(tan(lon - lon0) sin(lat))`` (about 1.15 deg here; ignoring it would be a
+  ``gamma`` of :func:`terranav.utm.meridian_convergence` (about 1.15 deg here; ignoring it would be a
   1.15 deg heading error). Velocity is not in the file; it is differentiated from the
   positions (central differences) and flagged as such. Height is ``z_up_m`` (datum not stated).
 
@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import earth, rotation
+from .. import earth, rotation, utm
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, Trajectory
 from ._common import ReadReport, check_imu_columns, check_increasing, check_range, read_table, report_gaps
@@ -46,7 +46,6 @@ GT_COLUMNS = ("t_unix_s", "utm18t_easting_m", "utm18t_northing_m", "z_up_m", "q_
 
 IMU_T0_UNIX_ESTIMATE = 1536097406.15
 UTM_ZONE = 18
-UTM_LON0 = np.radians(-183.0 + 6.0 * UTM_ZONE)   # -75 deg
 DEFAULT_SIGMA_H = 1.0
 DEFAULT_SIGMA_V = 2.0
 _UNIX_RANGE = (946684800.0, 4102444800.0)  # 2000 .. 2100
@@ -93,11 +92,6 @@ def read_gps(path, *, sigma_h: float = DEFAULT_SIGMA_H, sigma_v: float = DEFAULT
     return GnssData(v[:, 0], lla, std, source=src, time_base="UNIX seconds"), rep
 
 
-def meridian_convergence(lat, lon, lon0=UTM_LON0):
-    """Angle [rad] from true north to grid north (positive: grid north east of true north)."""
-    return np.arctan(np.tan(np.asarray(lon) - lon0) * np.sin(np.asarray(lat)))
-
-
 def read_ground_truth(path, *, text=None) -> tuple[Trajectory, ReadReport]:
     """``ground_truth_pose.csv`` -> Trajectory of base_link (NED/FRD, true north)."""
     v, first, src = read_table(path, GT_COLUMNS, text=text, min_rows=3)
@@ -120,7 +114,7 @@ def read_ground_truth(path, *, text=None) -> tuple[Trajectory, ReadReport]:
             raise InputError(f"Euler column disagrees with the quaternion by {err[r]:.3g} deg", src,
                              line=first + r, field=name)
     lat, lon = np.radians(v[:, 8]), np.radians(v[:, 9])
-    gam = meridian_convergence(lat, lon)
+    gam = utm.meridian_convergence(lat, lon, UTM_ZONE)
     c, s = np.cos(-gam), np.sin(-gam)
     Rz = np.zeros((len(v), 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0

@@ -13,7 +13,8 @@ index when ``header = false``):
 kind        fields (required in bold in the docs; alternatives separated by "|")
 =========== =========================================================================
 imu         t, gyro_x, gyro_y, gyro_z, accel_x, accel_y, accel_z [, week]
-gnss        t; lat, lon, h | ecef_x, ecef_y, ecef_z; optional std_n, std_e, std_d
+gnss        t; lat, lon, h | ecef_x, ecef_y, ecef_z | utm_e, utm_n, h (with ``utm_zone``,
+            ``utm_south``); optional std_n, std_e, std_d
             (std_u = std_d; std_h = std_n = std_e; std_v = std_d); velocity vel_n, vel_e
             [, vel_d | vel_u] | ecef_vx, ecef_vy, ecef_vz | speed, course [, vel_d | vel_u];
             vel_std_n, vel_std_e, vel_std_d | vel_std; status; week
@@ -33,7 +34,7 @@ declared because degrees and radians are both common):
 * angular rate (gyro_*): rad/s, deg/s, deg/h, mrad/s, rpm
 * specific force (accel_*): m/s^2, g (9.80665 m/s^2), mg, ug, cm/s^2, gal, mgal; velocity
   increments: m/s, cm/s, mm/s
-* length (h, ecef_*, std_*): m, cm, mm, km, ft; variances m^2, cm^2, mm^2 (std = sqrt)
+* length (h, ecef_*, utm_*, std_*): m, cm, mm, km, ft; variances m^2, cm^2, mm^2 (std = sqrt)
 * speed (vel_*, speed, std of odometer, vel_std_*): m/s, km/h, kn, mph, cm/s, mm/s;
   variances m^2/s^2
 * quaternions: 1
@@ -51,10 +52,13 @@ Frames
   in ENU, yaw counter-clockwise from east; converted with ``C_bn = T R S``, see
   :mod:`terranav.io.kitti`), ``"ecef_frd"`` (quaternion rotating FRD body vectors into
   ECEF, e.g. comma2k19; ``C_bn = C_en C_be``). ``yaw_reference = "utm_grid"`` with
-  ``utm_zone`` removes the meridian convergence ``gamma = atan(tan(lon - lon0) sin lat)``
-  (the spherical Transverse Mercator convergence; Snyder, *Map Projections -- A Working
-  Manual*, USGS Professional Paper 1395, 1987, ch. 8) from a heading given relative to
+  ``utm_zone`` removes the meridian convergence (:func:`terranav.utm.meridian_convergence`,
+  ellipsoidal; about ``atan(tan(lon - lon0) sin lat)``) from a heading given relative to
   UTM grid north.
+* Position: geodetic (WGS-84 latitude, longitude, ellipsoidal height), ECEF, or UTM
+  easting/northing of the declared ``utm_zone`` and hemisphere (``utm_south``) with the
+  height ``h`` (:mod:`terranav.utm`, Krueger series; taken as ellipsoidal, the report
+  notes it).
 * Velocity: vel_n/vel_e/vel_d are NED; vel_u is up (negated); ecef_v* are rotated to NED at
   each row's position; speed + course give ``(s cos c, s sin c)``. A missing vertical
   velocity is 0 with the down sigma ``vel_sigma_down`` (declared; NMEA-style fixes).
@@ -83,7 +87,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import earth, rotation
+from .. import earth, rotation, utm
 from ..exceptions import ConfigError, InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
 from ._common import ReadReport, enforce_increasing, read_text, report_gaps
@@ -130,7 +134,7 @@ def normalize_unit(unit: str) -> str:
 
 
 # --- fields -----------------------------------------------------------------------------
-_POS = ("lat", "lon", "h", "ecef_x", "ecef_y", "ecef_z")
+_POS = ("lat", "lon", "h", "ecef_x", "ecef_y", "ecef_z", "utm_e", "utm_n")
 _VEL = ("vel_n", "vel_e", "vel_d", "vel_u", "ecef_vx", "ecef_vy", "ecef_vz", "speed", "course")
 _ATT = ("roll", "pitch", "yaw", "q_w", "q_x", "q_y", "q_z")
 _STD = ("std_n", "std_e", "std_d", "std_u", "std_h", "std_v")
@@ -155,7 +159,7 @@ def _dims(kind: str, name: str, imu_kind: str) -> tuple[str, ...]:
         return ("rate",) if imu_kind == "rate" else ("angle",)
     if name.startswith("accel_"):
         return ("accel",) if imu_kind == "rate" else ("speed",)
-    if name in ("h",) or name.startswith("ecef_") and not name.startswith("ecef_v"):
+    if name in ("h", "utm_e", "utm_n") or name.startswith("ecef_") and not name.startswith("ecef_v"):
         return ("length",)
     if name.startswith("std_"):
         return ("length", "length_var")
@@ -198,7 +202,8 @@ class TableSpec:
     mount_rpy_deg : sensor -> body rotation [roll, pitch, yaw] in degrees, or None
     attitude_frame : "ned_frd" | "enu_flu" | "ecef_frd"
     yaw_reference : "true" | "utm_grid" (needs ``utm_zone``)
-    utm_zone : 1..60
+    utm_zone : 1..60 -- of the UTM position columns and of ``yaw_reference = "utm_grid"``
+    utm_south : the UTM northings are of the southern hemisphere (false northing 10 000 km)
     std_ned : default GNSS position sigmas [m] (N, E, D) when no std columns are mapped
     vel_std_ned : default GNSS velocity sigmas [m/s] when no vel_std columns are mapped
     vel_sigma_down : down sigma [m/s] of the 0 vertical velocity used when it is not given
@@ -227,6 +232,7 @@ class TableSpec:
     attitude_frame: str = "ned_frd"
     yaw_reference: str = "true"
     utm_zone: int | None = None
+    utm_south: bool = False
     std_ned: tuple | None = None
     vel_std_ned: tuple | None = None
     vel_sigma_down: float | None = None
@@ -317,13 +323,18 @@ class TableSpec:
                 raise _cfg_error(f"{k}.{name}",
                                  f"must be {n} finite{' positive' if positive else ''} numbers, got {v!r}")
             setattr(self, name, t)
-        if self.yaw_reference == "utm_grid":
+        utm_columns = isinstance(self.columns, dict) and ("utm_e" in self.columns or "utm_n" in self.columns)
+        if self.yaw_reference == "utm_grid" or utm_columns:
             z = self.utm_zone
+            why = "yaw_reference 'utm_grid'" if self.yaw_reference == "utm_grid" else "UTM position columns"
             if isinstance(z, bool) or not isinstance(z, int) or not 1 <= z <= 60:
-                raise _cfg_error(f"{k}.utm_zone",
-                                 f"yaw_reference 'utm_grid' needs an integer UTM zone 1..60, got {z!r}")
+                raise _cfg_error(f"{k}.utm_zone", f"{why} need an integer UTM zone 1..60, got {z!r}")
         elif self.utm_zone is not None:
-            raise _cfg_error(f"{k}.utm_zone", "only used with yaw_reference = 'utm_grid'")
+            raise _cfg_error(f"{k}.utm_zone", "only used with UTM position columns or yaw_reference = 'utm_grid'")
+        if not isinstance(self.utm_south, bool):
+            raise _cfg_error(f"{k}.utm_south", f"must be true or false, got {self.utm_south!r}")
+        if self.utm_south and not utm_columns:
+            raise _cfg_error(f"{k}.utm_south", "only used with UTM position columns (utm_e, utm_n)")
         if not isinstance(self.columns, dict) or not self.columns:
             raise _cfg_error(f"{k}.columns", "must be a non-empty table {field = column}")
         allowed = FIELDS[self.kind]
@@ -403,9 +414,13 @@ class TableSpec:
         if self.kind == "odometer":
             need("speed" in c, "speed", "missing (odometer needs speed)")
             return
-        geo, ecef = has("lat", "lon", "h"), has("ecef_x", "ecef_y", "ecef_z")
-        need(geo != ecef, "lat" if not ecef else "ecef_x",
-             "position: map lat, lon and h, or ecef_x, ecef_y and ecef_z (exactly one set, complete)")
+        horizontal = {"lat": ("lat", "lon"), "ecef_x": ("ecef_x", "ecef_y", "ecef_z"), "utm_e": ("utm_e", "utm_n")}
+        used = [k for k, fs in horizontal.items() if any(f in c for f in fs)]
+        ok = (len(used) == 1 and all(f in c for f in horizontal[used[0]])
+              and (used[0] == "ecef_x" or "h" in c))
+        need(ok, used[0] if len(used) == 1 else "lat",
+             "position: map lat, lon and h, or ecef_x, ecef_y and ecef_z, or utm_e, utm_n and h "
+             "(exactly one set, complete)")
         ned = anyof("vel_n", "vel_e", "vel_d", "vel_u")
         ev = anyof("ecef_vx", "ecef_vy", "ecef_vz")
         sc = anyof("speed", "course")
@@ -701,6 +716,8 @@ _RANGES = {
     "lon": (-math.pi, 2 * math.pi, "longitude within -180..360 deg; wrong unit (deg/rad)?"),
     "h": (-1000.0, 1e5, "m"),
     "ecef": (-7e6, 7e6, "m (ECEF)"),
+    "utm_e": (-3.4e6, 4.4e6, "m (UTM easting: 500 km at the central meridian); wrong unit or column?"),
+    "utm_n": (-1e4, 1e7, "m (UTM northing: 0-10000 km); wrong unit or column?"),
     "std": (0.0, 1e5, "m, must be > 0"),
     "vel": (-500.0, 500.0, "m/s; km/h declared as m/s?"),
     "speed": (-150.0, 150.0, "m/s; km/h declared as m/s?"),
@@ -908,6 +925,11 @@ def _position(v, spec, report):
     if "lat" in v:
         lon = np.where(v["lon"] > math.pi, v["lon"] - 2 * math.pi, v["lon"])
         return np.column_stack([v["lat"], lon, v["h"]])
+    if "utm_e" in v:
+        lat, lon = utm.utm_to_geodetic(v["utm_e"], v["utm_n"], spec.utm_zone, spec.utm_south)
+        report.note(f"position converted from UTM zone {spec.utm_zone}{'S' if spec.utm_south else 'N'} "
+                    "(WGS-84); the height column is taken as the ellipsoidal height")
+        return np.column_stack([lat, lon, v["h"]])
     r_e = np.column_stack([v["ecef_x"], v["ecef_y"], v["ecef_z"]])
     rad = np.linalg.norm(r_e, axis=1)
     report.note("position converted from ECEF (WGS-84)")
@@ -985,13 +1007,6 @@ def _build_odometer(t, v, spec, src, tb, report, line_no, labels):
     return OdometerData(t, v["speed"], std, source=src, time_base=tb)
 
 
-def meridian_convergence(lat, lon, zone: int):
-    """Angle [rad] from true north to UTM grid north (positive: grid north east of true
-    north), ``atan(tan(lon - lon0) sin(lat))`` with ``lon0 = 6 zone - 183`` deg."""
-    lon0 = math.radians(6.0 * zone - 183.0)
-    return np.arctan(np.tan(np.asarray(lon) - lon0) * np.sin(np.asarray(lat)))
-
-
 def _build_reference(t, v, spec, src, tb, report, line_no, labels):
     lla = _position(v, spec, report)
     if lla is None:
@@ -1032,7 +1047,7 @@ def _build_reference(t, v, spec, src, tb, report, line_no, labels):
     else:
         C = None
     if C is not None and spec.yaw_reference == "utm_grid":
-        gam = meridian_convergence(lla[:, 0], lla[:, 1], spec.utm_zone)
+        gam = utm.meridian_convergence(lla[:, 0], lla[:, 1], spec.utm_zone)
         c, s = np.cos(-gam), np.sin(-gam)
         Rz = np.zeros((n, 3, 3))
         Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
