@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import _nmea_writer as w
-from _fuzz_mutate import mutated_lines
+from _fuzz_mutate import line_op, mutated_lines
 from terranav.exceptions import InputError
 from terranav.io import nmea
 from terranav.io.table import TableSpec, read_mapped
@@ -77,7 +77,7 @@ def mutated_nmea(draw):
     lines = list(NMEA_LINES)
     for _ in range(draw(st.integers(1, 4))):
         i = draw(st.integers(0, len(lines) - 1))
-        op = draw(st.sampled_from(["field", "char", "truncate", "delete", "duplicate", "swap", "insert_junk"]))
+        op = draw(st.sampled_from(["field", "char", "truncate", "delete", "duplicate", "swap", "junk"]))
         s = lines[i]
         if op == "field":
             star = s.rfind("*")
@@ -87,22 +87,8 @@ def mutated_nmea(draw):
             parts[j] = draw(st.sampled_from(TOKENS) | st.text(max_size=8))
             body = ",".join(parts)
             lines[i] = w.cs(body) if draw(st.booleans()) else "$" + body + (s[star:] if star > 0 else "")
-        elif op == "char":
-            k = draw(st.integers(0, max(len(s) - 1, 0)))
-            lines[i] = s[:k] + draw(st.characters()) + s[k + 1:]
-        elif op == "truncate":
-            lines[i] = s[:draw(st.integers(0, len(s)))]
-        elif op == "delete":
-            del lines[i]
-            if not lines:
-                lines = [""]
-        elif op == "duplicate":
-            lines.insert(i, s)
-        elif op == "swap":
-            j = draw(st.integers(0, len(lines) - 1))
-            lines[i], lines[j] = lines[j], lines[i]
         else:
-            lines.insert(i, draw(st.text(max_size=30)))
+            lines = line_op(draw, lines, i, op)
     sep = draw(st.sampled_from(["\n", "\r\n"]))
     return sep.join(lines) + sep
 
