@@ -97,7 +97,13 @@ def test_cpet(shared_data, tmp_path):
 @pytest.mark.slow
 def test_husky_without_reference(shared_data, tmp_path):
     res, m, out = _run("husky_outdoor", shared_data, "robot_localization_husky_test1", tmp_path)
-    assert m is None and res.metrics is None                      # no reference: no metrics.json
+    # no reference: no accuracy figures, only the filter's self-assessment from its innovations
+    assert "horizontal_rmse_m" not in m and m == res.metrics
+    inn = m["innovations"]
+    g = inn["by_type"]["gnss_pos"]
+    assert inn["updates"] == sum(c["processed"] for c in m["updates"].values())
+    assert np.isfinite(inn["neg2ll"]) and g["updates"] == m["updates"]["gnss_pos"]["processed"]
+    assert res.summary["innovation_neg2ll"] == inn["neg2ll"]
     assert (out / "uncertainty.png").is_file()
     html = (out / "report.html").read_text()
     assert "no reference was given" in html
@@ -170,7 +176,7 @@ def test_husky_straight_from_the_rosbag(shared_data, tmp_path):
     # the bag's twist covariance gives the odometer sigma (0.032 m/s); the CSV run configures 0.05
     assert np.allclose(bag.odometer.std, np.sqrt(0.001))
     res, m, out = _run("husky_rosbag", shared_data, "robot_localization_husky_test1", tmp_path)
-    assert m is None and (out / "report.html").is_file()
+    assert "horizontal_rmse_m" not in m and "innovations" in m and (out / "report.html").is_file()
     g = res.filter_solution.updates.counts()["gnss_pos"]
     assert g["accepted"] > 0.8 * g["processed"]
 

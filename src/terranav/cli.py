@@ -118,8 +118,9 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
         check: bool = typer.Option(False, "--check", help="only validate the configuration"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
         as_json: bool = typer.Option(False, "--json", help="print a JSON summary")):
-    """Run the experiment described by CONFIG: writes solution.csv, metrics.json (with a
-    reference), report.html and the figures as PNG into OUT."""
+    """Run the experiment described by CONFIG: writes solution.csv, metrics.json (accuracy
+    with a reference; the filter's innovation self-assessment always), report.html and the
+    figures as PNG into OUT."""
     from .config import load_config
 
     with _user_errors():

@@ -70,7 +70,8 @@ __all__ = [
     "ErrorSeries", "FilterLog", "FilterLogBuilder", "StateHistory", "STATE_GROUPS", "KITTI_LENGTHS_M",
     "compare", "compare_fixes", "metrics", "position_metrics", "attitude_metrics", "gnss_metrics",
     "outage_metrics", "outage_schedule", "outage_intervals", "parse_outages", "relative_translation_error",
-    "remove_constant_offset", "misalignment_to_euler_jacobian", "nees", "nis", "nis_summary", "chi2_bounds", "average_nees",
+    "remove_constant_offset", "misalignment_to_euler_jacobian", "nees", "nis", "nis_summary",
+    "innovation_neg2ll", "innovation_summary", "chi2_bounds", "average_nees",
     "write_metrics_json", "atomic_write", "to_jsonable", "increasing_mask",
 ]
 
@@ -1096,17 +1097,55 @@ class FilterLogBuilder:
                          states=dict(states or {}), name=self.name)
 
 
+def innovation_neg2ll(nis, innovation_var) -> tuple[float, int]:
+    """-2 log-likelihood of a filter's innovations, without the constant:
+    ``sum_k (NIS_k + ln det S_k)``, ``det S`` from the diagonal of ``S`` (the innovation
+    covariance of position/velocity fixes is close to diagonal in NED).
+
+    Rows with a non-finite NIS are left out; NaN-padded components count 1 in ``det S``.
+    The innovations of a Kalman filter are independent Gaussians with covariance ``S``
+    when its model is right, so this is the likelihood of the measurements given the
+    filter's model (prediction-error decomposition): lower is better supported by the
+    data, with no reference needed [1]_. Compare runs over the same measurements.
+
+    Returns
+    -------
+    (value, number of rows used)
+
+    References
+    ----------
+    .. [1] F. C. Schweppe, "Evaluation of likelihood functions for Gaussian signals",
+           IEEE Trans. Information Theory 11(1), 61-70, 1965.
+    """
+    s = np.asarray(innovation_var, dtype=float)
+    v = np.asarray(nis, dtype=float)
+    if s.ndim == 1:
+        s = s[:, None]
+    logdet = np.nansum(np.log(np.where(np.isfinite(s) & (s > 0), s, 1.0)), axis=1)
+    ok = np.isfinite(v)
+    return float(np.sum(v[ok] + logdet[ok])), int(ok.sum())
+
+
+def innovation_summary(log: FilterLog, alpha: float = 0.05) -> dict:
+    """The filter's self-assessment from its innovations alone (no reference needed):
+    ``{"neg2ll", "updates", "by_type": nis_summary(log)}`` with the -2 log-likelihood of
+    :func:`innovation_neg2ll` over every processed update, accepted or not."""
+    val, n = innovation_neg2ll(log.nis, log.innovation_var)
+    return {"neg2ll": val, "updates": n, "by_type": nis_summary(log, alpha)}
+
+
 def nis_summary(log: FilterLog, alpha: float = 0.05) -> dict:
     """NIS statistics per measurement type.
 
     The NIS is the log's value, or recomputed from the innovation and the diagonal of S
-    where the log has NaN. Means and the in-bounds fraction use accepted updates only.
+    where the log has NaN. Means and the in-bounds fraction use accepted updates only;
+    ``neg2ll`` (:func:`innovation_neg2ll`) uses every update of the type.
 
     Returns
     -------
     dict
         ``{kind: {"updates", "accepted", "rejected", "dof", "nis_mean", "nis_mean_expected",
-        "fraction_inside_95"}}``.
+        "fraction_inside_95", "neg2ll"}}``.
     """
     out = {}
     for kind in log.types:
@@ -1121,7 +1160,8 @@ def nis_summary(log: FilterLog, alpha: float = 0.05) -> dict:
         out[kind] = {"updates": int(len(v)), "accepted": int(acc.sum()), "rejected": int((~acc).sum()),
                      "dof": int(r["dim"]), "nis_mean": float(np.mean(va)) if len(va) else float("nan"),
                      "nis_mean_expected": float(r["dim"]),
-                     "fraction_inside_95": float(np.mean((va >= lo) & (va <= hi))) if len(va) else float("nan")}
+                     "fraction_inside_95": float(np.mean((va >= lo) & (va <= hi))) if len(va) else float("nan"),
+                     "neg2ll": innovation_neg2ll(v, r["innovation_var"])[0]}
     return out
 
 

@@ -64,7 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__, rotation
-from .evaluate import FilterLog, compare, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
+from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
 from .exceptions import ConfigError, InputError
 from .filter_config import D2R, FilterConfig, ImuNoise
 from .ins import nav_from, nav_from_reference
@@ -461,10 +461,11 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
     if init == "reference":
         settings["init_velocity_offset_s"] = settings_init_velocity_offset
     settings["time_offset"] = offset_info
+    logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
     if sol is not None:
         settings["updates"] = sol.updates.counts()
         settings["filter_states"] = sol.layout.n
-    logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
+        settings["innovations"] = innovation_summary(logs[primary])
     gnss_for_metrics = run.gnss if uses_gnss else None
     mets = {}
     report_res = None

@@ -340,7 +340,7 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     -------
     RunResult
     """
-    from .evaluate import FilterLog, compare, metrics as _metrics, to_jsonable, write_metrics_json
+    from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
     from .io import writers
     from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning, resolve_outages
     from .navigator import Navigator
@@ -547,6 +547,10 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
         run_info["updates"] = sol.updates.counts()
+        # the filter's self-assessment: needs no reference, so it is written for every run
+        run_info["innovations"] = innovation_summary(logs[primary])
+        if metrics_out is None:
+            metrics_out = {"name": primary}
     if metrics_out is not None:
         metrics_out.update(run_info)
         metrics_out = to_jsonable(metrics_out)
@@ -560,6 +564,8 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
                 summary[k] = metrics_out[k]
         if isinstance(metrics_out.get("smoothed"), dict):
             summary["smoothed_horizontal_rmse_m"] = metrics_out["smoothed"].get("horizontal_rmse_m")
+        if isinstance(metrics_out.get("innovations"), dict):
+            summary["innovation_neg2ll"] = metrics_out["innovations"]["neg2ll"]
     summary["files"] = sorted(p.name for p in files.values())
     step("done", 1.0)
     return RunResult(traj, smoothed, metrics_out, files, to_jsonable(summary), sol, inp)

@@ -46,6 +46,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .evaluate import innovation_neg2ll as _neg2ll
 from .exceptions import InputError
 from .filter_config import FilterConfig
 from .navigator import Navigator
@@ -121,18 +122,14 @@ def apply_offset(imu: ImuData, offset_s: float, channels: str = "all") -> ImuDat
 
 
 def innovation_neg2ll(updates, kinds=None) -> tuple[float, int]:
-    """-2 log-likelihood (without the constant) of the processed updates of a run:
-    ``sum(NIS + ln det S)`` with ``det S`` from the innovation variances (the
-    innovation covariance of position/velocity fixes is close to diagonal in NED).
+    """-2 log-likelihood (without the constant) of the processed updates of a run
+    (:func:`terranav.evaluate.innovation_neg2ll`), optionally of the event type codes
+    ``kinds`` only.
 
     Returns (value, number of updates used).
     """
     sel = np.ones(len(updates.t), bool) if kinds is None else np.isin(updates.kind, list(kinds))
-    s = updates.innovation_var[sel]
-    nis = updates.nis[sel]
-    logdet = np.nansum(np.log(np.where(np.isfinite(s) & (s > 0), s, 1.0)), axis=1)
-    ok = np.isfinite(nis)
-    return float(np.sum(nis[ok] + logdet[ok])), int(ok.sum())
+    return _neg2ll(updates.nis[sel], updates.innovation_var[sel])
 
 
 @dataclass

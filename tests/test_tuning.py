@@ -1,0 +1,94 @@
+"""Maximum-likelihood tuning (terranav.tuning) recovers the parameters of simulated IMU
+errors that follow the filter's model exactly, flags what the data cannot identify, and
+rejects bad requests."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from terranav import ins, tuning
+from terranav.exceptions import InputError
+from terranav.filter_config import FilterConfig
+from terranav.imu import filter_noise, get_preset
+from terranav.sim.gnss import simulate_gnss
+from terranav.sim.imu import corrupt_imu, ideal_imu
+from terranav.sim.trajectory import TrajectoryBuilder
+
+D2R = np.pi / 180.0
+
+
+@pytest.fixture(scope="module")
+def drives():
+    """Eight 3-minute drives (turns, speed changes) with MEMS-like Gauss-Markov biases of a
+    60 s correlation time and no other IMU error: the filter's model holds exactly."""
+    lla0 = np.array([43.25 * D2R, 76.95 * D2R, 800.0])
+    traj = (TrajectoryBuilder(lla0, yaw0=0.3, speed0=8.0)
+            .cruise(10.0).turn(np.pi / 2, radius=40.0).accelerate(15.0, accel=1.5).cruise(15.0)
+            .turn(-np.pi, radius=30.0).cruise(10.0).turn(np.pi / 3, rate=0.2).accelerate(8.0, accel=1.0)
+            .turn(-np.pi / 2, radius=25.0).cruise(10.0).turn(np.pi, radius=35.0).accelerate(14.0, accel=1.2)
+            .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
+    imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
+    model = replace(get_preset("mems"), gyro_scale_sigma=0.0, accel_scale_sigma=0.0, gyro_misalignment_sigma=0.0,
+                    accel_misalignment_sigma=0.0, gyro_nonorthogonality_sigma=0.0,
+                    accel_nonorthogonality_sigma=0.0, gyro_bias_sigma=0.0, accel_bias_sigma=0.0,
+                    gyro_bias_instability=20.0 * D2R / 3600.0, accel_bias_instability=2e-3 * 9.81,
+                    gyro_bias_corr_time=60.0, accel_bias_corr_time=60.0)
+    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
+    data = []
+    for s in range(8):
+        imu, _ = corrupt_imu(imu_true, model, seed=100 + s)
+        g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.05, 0.05, 0.1),
+                          seed=200 + s).data
+        data.append(tuning.TuningData(imu, nav0, gnss=g))
+    true = FilterConfig(noise=filter_noise(model, scale_factors=False), use_gnss_velocity=True,
+                        init_att_std=np.array([0.1, 0.1, 0.5]) * D2R)
+    return data, true
+
+
+@pytest.mark.slow
+def test_bias_instabilities_and_correlation_time_are_recovered(drives):
+    data, true = drives
+    # start from a badly tuned filter: biases 3x / 0.4x off, correlation time 4x too long
+    start = replace(true, noise=replace(true.noise, accel_bias_sigma=3.0 * true.noise.accel_bias_sigma,
+                                        gyro_bias_sigma=0.4 * true.noise.gyro_bias_sigma,
+                                        accel_bias_tau=4.0 * true.noise.accel_bias_tau))
+    params = ["noise.accel_bias_sigma", "noise.gyro_bias_sigma", "noise.accel_bias_tau"]
+    res = tuning.fit_noise(data, start, params)
+    assert res.neg2ll < res.neg2ll_start - 100.0, res.summary()
+    for p, want in (("noise.accel_bias_sigma", true.noise.accel_bias_sigma),
+                    ("noise.gyro_bias_sigma", true.noise.gyro_bias_sigma),
+                    ("noise.accel_bias_tau", true.noise.accel_bias_tau)):
+        got = res.value[p]
+        assert res.identified[p], res.summary()
+        # within 3 of the stated sigmas of ln(factor), and within 35 % (measured: accelerometer
+        # sigma -8 %, gyro sigma +12 %, correlation time -22 % at 1.8 sigma; the sigma and the
+        # correlation time trade against each other through the driving PSD 2 sigma^2 / tau)
+        err = abs(np.log(got / want))
+        assert err < 3.0 * res.factor_std[p] + 0.05 and err < np.log(1.35), (p, got, want, res.summary())
+    # the tuned filter is no worse by the likelihood than the truth's own settings
+    assert res.neg2ll <= tuning.neg2ll(true, data)[0] + 1.0
+
+
+@pytest.mark.slow
+def test_white_noise_densities_are_flagged_unidentified(drives):
+    """1 Hz fixes cannot resolve the ARW and VRW of a MEMS IMU (their effect over a second is
+    far below the fixes' noise): the fit must say so instead of claiming a value."""
+    data, true = drives
+    res = tuning.fit_noise(data[:4], true, ["noise.gyro_arw", "noise.accel_vrw"], max_evaluations=60)
+    assert not res.identified["noise.gyro_arw"] or not res.identified["noise.accel_vrw"], res.summary()
+    assert "NOT identified" in res.summary()
+
+
+def test_bad_requests_are_refused(drives):
+    data, true = drives
+    with pytest.raises(InputError, match="cannot tune"):
+        tuning.fit_noise(data[:1], true, ["noise.gyro_bias_sigmaa"])
+    with pytest.raises(InputError, match="at least one"):
+        tuning.fit_noise(data[:1], true, [])
+    with pytest.raises(InputError, match="positive"):
+        tuning.fit_noise(data[:1], replace(true, nhc_sigma_lateral=0.0), ["nhc_sigma_lateral"])
+    with pytest.raises(InputError, match="twice"):
+        tuning.fit_noise(data[:1], true, ["init_vel_std", "init_vel_std"])
