@@ -56,7 +56,7 @@ def test_bias_instabilities_and_correlation_time_are_recovered(drives):
                                         gyro_bias_sigma=0.4 * true.noise.gyro_bias_sigma,
                                         accel_bias_tau=4.0 * true.noise.accel_bias_tau))
     params = ["noise.accel_bias_sigma", "noise.gyro_bias_sigma", "noise.accel_bias_tau"]
-    res = tuning.fit_noise(data, start, params)
+    res = tuning.fit_noise(data, start, params, score="all")
     assert res.neg2ll < res.neg2ll_start - 100.0, res.summary()
     for p, want in (("noise.accel_bias_sigma", true.noise.accel_bias_sigma),
                     ("noise.gyro_bias_sigma", true.noise.gyro_bias_sigma),
@@ -69,7 +69,7 @@ def test_bias_instabilities_and_correlation_time_are_recovered(drives):
         err = abs(np.log(got / want))
         assert err < 3.0 * res.factor_std[p] + 0.05 and err < np.log(1.35), (p, got, want, res.summary())
     # the tuned filter is no worse by the likelihood than the truth's own settings
-    assert res.neg2ll <= tuning.neg2ll(true, data)[0] + 1.0
+    assert res.neg2ll <= tuning.neg2ll(true, data, "all")[0] + 1.0
 
 
 @pytest.mark.slow
@@ -77,7 +77,7 @@ def test_white_noise_densities_are_flagged_unidentified(drives):
     """1 Hz fixes cannot resolve the ARW and VRW of a MEMS IMU (their effect over a second is
     far below the fixes' noise): the fit must say so instead of claiming a value."""
     data, true = drives
-    res = tuning.fit_noise(data[:4], true, ["noise.gyro_arw", "noise.accel_vrw"], max_evaluations=60)
+    res = tuning.fit_noise(data[:4], true, ["noise.gyro_arw", "noise.accel_vrw"], max_evaluations=60, score="all")
     assert not res.identified["noise.gyro_arw"] or not res.identified["noise.accel_vrw"], res.summary()
     assert "NOT identified" in res.summary()
 
@@ -92,3 +92,71 @@ def test_bad_requests_are_refused(drives):
         tuning.fit_noise(data[:1], replace(true, nhc_sigma_lateral=0.0), ["nhc_sigma_lateral"])
     with pytest.raises(InputError, match="twice"):
         tuning.fit_noise(data[:1], true, ["init_vel_std", "init_vel_std"])
+
+
+@pytest.mark.slow
+def test_tuning_a_real_log_without_its_reference_improves_it(shared_data, tmp_path):
+    """comma2k19 (real phone IMU, u-blox, CAN speed; 30 s outage): `terranav tune` on the
+    GNSS innovations, then both configurations scored against the reference the tuning never
+    saw. Measured: forward 1.92 -> 1.68 m, worst outage error 2.22 -> 2.02 m, yaw 1.39 -> 1.28 deg."""
+    import json
+    from pathlib import Path
+
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+
+    shared_data("comma2k19_example_segment")
+    cfg = Path(__file__).resolve().parents[1] / "examples" / "comma2k19_highway.toml"
+    runner = CliRunner()
+    keys = ["imu.gyro_bias_dph", "imu.accel_bias_mg", "imu.corr_time_h", "odometer.nhc_sigma_lateral_mps",
+            "odometer.sigma_mps"]
+    res = runner.invoke(app, ["tune", str(cfg), "--out", str(tmp_path / "tune"), "--json"]
+                        + [a for k in keys for a in ("-p", k)])
+    assert res.exit_code == 0, res.output
+    fit = json.loads(res.output)
+    assert fit["score"] == "gnss" and fit["neg2ll"] < fit["neg2ll_start"] - 50.0
+    out = {}
+    for name, c in (("base", cfg), ("tuned", tmp_path / "tune" / "tuned_config.toml")):
+        r = runner.invoke(app, ["run", str(c), "--out", str(tmp_path / name), "--json", "-q"])
+        assert r.exit_code == 0, r.output
+        out[name] = json.loads(r.output)
+    b, t = out["base"], out["tuned"]
+    assert t["horizontal_rmse_m"] < b["horizontal_rmse_m"] - 0.1, (b, t)
+    assert t["outage_horizontal_error_max_rms_m"] < b["outage_horizontal_error_max_rms_m"], (b, t)
+
+
+def test_tuned_configuration_reproduces_the_tuned_filter(tmp_path):
+    """`terranav tune` on a simulated drive whose [imu] is a preset: the preset is expanded
+    into datasheet values, and the written configuration gives exactly the tuned filter."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+    from terranav.config import load_config
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "sim"), "--duration", "120", "--imu", "mems", "-q"])
+    assert r.exit_code == 0, r.output
+    r = runner.invoke(app, ["tune", str(tmp_path / "sim" / "config.toml"), "-p", "imu.accel_bias_mg", "-p",
+                            "imu.corr_time_h", "--out", str(tmp_path / "t"), "--json", "--max-evaluations", "30"])
+    assert r.exit_code == 0, r.output
+    fit = json.loads(r.output)
+    base = load_config(tmp_path / "sim" / "config.toml")
+    tuned = load_config(tmp_path / "t" / "tuned_config.toml")
+    assert base.imu.preset == "mems" and tuned.imu.preset is None
+    n0, n1 = base.imu_noise(), tuned.imu_noise()
+    assert n1.accel_bias_sigma == pytest.approx(n0.accel_bias_sigma * fit["factor"]["imu.accel_bias_mg"], rel=1e-12)
+    assert n1.gyro_bias_tau == pytest.approx(n0.gyro_bias_tau * fit["factor"]["imu.corr_time_h"], rel=1e-12)
+    assert n1.accel_bias_tau == pytest.approx(n1.gyro_bias_tau, rel=1e-12)
+    for name in ("gyro_arw", "accel_vrw", "gyro_bias_sigma"):
+        assert getattr(n1, name) == pytest.approx(getattr(n0, name), rel=1e-12), name
+    assert fit["neg2ll"] <= fit["neg2ll_start"]
+    # its -2 log L is the fit's, recomputed by a plain run of the written configuration
+    r = runner.invoke(app, ["run", str(tmp_path / "t" / "tuned_config.toml"), "--out", str(tmp_path / "run"),
+                            "--json", "-q"])
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    gn = m["innovations"]["by_type"]
+    assert gn["gnss_pos"]["neg2ll"] + gn.get("gnss_vel", {}).get("neg2ll", 0.0) == pytest.approx(fit["neg2ll"],
+                                                                                             rel=1e-9, abs=1e-6)

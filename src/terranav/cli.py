@@ -36,6 +36,8 @@ def _mount_subcommands() -> None:
     # further command groups register themselves here (e.g. batch: ``cli_batch.register(app)``)
     from .cli_batch import register as register_batch
     register_batch(app)
+    from .cli_tune import register as register_tune
+    register_tune(app)
 
 
 def _fail(exc: Exception) -> None:

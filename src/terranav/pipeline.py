@@ -32,6 +32,7 @@ import numpy as np
 
 from . import rotation
 from .config import RunConfig
+from .filter_config import FilterConfig
 from .exceptions import ConfigError, InputError
 from .types import GnssData, ImuData, OdometerData, Trajectory
 
@@ -324,33 +325,40 @@ def _init_from_reference(imu, ref, velocity_offset_s=0.0):
 
 
 # ----------------------------------------------------------------------------- run
-def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
-    """Run the configured experiment and write its outputs into ``out_dir``.
+@dataclass
+class PreparedRun:
+    """Everything a run configuration leads to before the filter runs (:func:`prepare_run`):
+    the inputs read, simulated and cropped, the initial state (after the initialization
+    and the time offset of ``[run]``), the filter configuration and the aiding as the
+    filter will use it (``gnss``/``odometer`` are None when the mode does not use them;
+    ``gnss_mask`` removes the outages and the fixes before the start)."""
 
-    Parameters
-    ----------
-    cfg : RunConfig
-        From :func:`terranav.config.load_config`.
-    out_dir : str or Path
-        Output folder (created).
-    progress : callable, optional
-        ``progress(stage: str, fraction: float)``, called at the start of every step.
+    inputs: "Inputs"
+    imu: ImuData | None
+    nav0: np.ndarray | None
+    filter_config: FilterConfig
+    gnss: GnssData | None
+    odometer: OdometerData | None
+    gnss_mask: np.ndarray | None
+    gnss_used: GnssData | None
+    outages: list
+    uses_gnss: bool
+    uses_odo: bool
+    info: dict
+    t0: float
+    t1: float
 
-    Returns
-    -------
-    RunResult
-    """
-    from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
-    from .io import writers
-    from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning, resolve_outages
-    from .navigator import Navigator
+
+def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
+    """Read, simulate, crop, initialize and time-align the inputs of ``cfg`` (steps 1-4 of
+    the module docstring), without running the filter. :func:`run_config` continues from
+    here; ``terranav tune`` runs the filter on it many times."""
+    from .kitti_experiment import resolve_outages
 
     def step(name, frac):
         if progress is not None:
             progress(name, frac)
 
-    wall0 = time.perf_counter()
-    out = Path(out_dir)
     r = cfg.run
     mode = r.mode
     step("reading inputs", 0.0)
@@ -451,6 +459,44 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         if gnss is not None and gnss.t[0] <= t_first:
             m = gnss.t > t_first
             gnss_mask = m if gnss_mask is None else (gnss_mask & m)
+
+    return PreparedRun(inp, imu, nav0, fcfg, gnss, odo, gnss_mask, gnss_used, outages, uses_gnss, uses_odo, info,
+                       t0, t1)
+
+
+def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
+    """Run the configured experiment and write its outputs into ``out_dir``.
+
+    Parameters
+    ----------
+    cfg : RunConfig
+        From :func:`terranav.config.load_config`.
+    out_dir : str or Path
+        Output folder (created).
+    progress : callable, optional
+        ``progress(stage: str, fraction: float)``, called at the start of every step.
+
+    Returns
+    -------
+    RunResult
+    """
+    from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
+    from .io import writers
+    from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning
+    from .navigator import Navigator
+
+    def step(name, frac):
+        if progress is not None:
+            progress(name, frac)
+
+    wall0 = time.perf_counter()
+    out = Path(out_dir)
+    r = cfg.run
+    mode = r.mode
+    prep = prepare_run(cfg, progress=progress)
+    inp, imu, nav0, fcfg, info = prep.inputs, prep.imu, prep.nav0, prep.filter_config, prep.info
+    gnss, odo, gnss_mask, gnss_used = prep.gnss, prep.odometer, prep.gnss_mask, prep.gnss_used
+    outages, uses_gnss = prep.outages, prep.uses_gnss
 
     step("running the filter", 0.4)
     sol = None

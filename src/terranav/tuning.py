@@ -12,6 +12,21 @@ on its current value (``log`` of the factor is the optimization variable, so the
 unit-free and vectors keep their axis ratios). No reference trajectory is used: this is
 how a user tunes the filter on their own logs.
 
+Which innovations to score
+--------------------------
+The decomposition holds when every measurement error is white. Non-holonomic constraints
+and odometer speeds at 10 Hz are not: a car's lateral slip and a CAN speed's errors are
+correlated over seconds. Scored over all innovations, the fit then makes those
+pseudo-measurements ever tighter, because each one, taken as independent, looks well
+predicted. On the comma2k19 segment this drove the NHC sigma from 0.3 to 0.015 m/s, and
+the forward error against the (unused) reference grew from 1.92 to 2.52 m.
+``score = "gnss"`` (the default) scores only the GNSS innovations: how well the filter,
+with all its aiding, predicts the next fix. That is a predictive criterion, not the full
+likelihood, and it penalizes a constraint that is too tight. On the same segment it gave
+1.68 m forward (2.02 m at the worst point of the 30 s outage, against 2.22 m), with the
+fixes inside the outage left out of the fit (``tests/test_tuning.py``). ``score = "all"``
+is right for GNSS-only aiding with white errors, e.g. simulations.
+
 What the data can identify
 --------------------------
 Only what changes the innovations. With GNSS fixes at 1 Hz, the bias instabilities and
@@ -45,15 +60,12 @@ from dataclasses import dataclass, field, replace
 from typing import Sequence
 
 import numpy as np
-from scipy.optimize import minimize
 
 from .exceptions import InputError
 from .filter_config import FilterConfig
-from .navigator import Navigator
-from .timecal import innovation_neg2ll
 from .types import GnssData, ImuData, OdometerData
 
-__all__ = ["TUNABLE", "TuningData", "TuningResult", "fit_noise", "neg2ll"]
+__all__ = ["TUNABLE", "CONFIG_PARAMS", "TuningData", "TuningResult", "fit_noise", "neg2ll", "tune_run_config"]
 
 #: tunable parameters: ``noise.<field>`` of :class:`~terranav.filter_config.ImuNoise` or a
 #: :class:`~terranav.filter_config.FilterConfig` field; each is scaled by a positive factor
@@ -87,9 +99,10 @@ class TuningResult:
     Attributes
     ----------
     config : the tuned FilterConfig (the input with every factor applied).
-    params : the tuned parameter names, in order.
+    params : the tuned parameter labels, in order (names; shared factors joined by "+").
     factor : {name: factor on the starting value}.
-    value : {name: tuned value (SI; a list for vector parameters)}.
+    value : {name: tuned value (SI; a list for vector parameters; the first field of a
+        shared factor)}.
     factor_std : {name: 1-sigma of ln(factor)} from the curvature (inf where flat).
     identified : {name: bool} (module docstring).
     at_bound : {name: bool} the optimum lies on the search bound.
@@ -130,37 +143,66 @@ class TuningResult:
         return "\n".join(lines)
 
 
+def _fields(param) -> tuple:
+    """A parameter is one field name or a tuple of names sharing one factor."""
+    return tuple(param) if isinstance(param, (tuple, list)) else (param,)
+
+
+def _label(param) -> str:
+    return "+".join(_fields(param))
+
+
 def _get(cfg: FilterConfig, name: str):
     if name.startswith("noise."):
         return getattr(cfg.noise, name[6:])
     return getattr(cfg, name)
 
 
-def _scaled(cfg: FilterConfig, base: FilterConfig, params: Sequence[str], log_f: np.ndarray) -> FilterConfig:
+def _scaled(cfg: FilterConfig, base: FilterConfig, params: Sequence, log_f: np.ndarray) -> FilterConfig:
     noise_kw, cfg_kw = {}, {}
-    for name, lf in zip(params, log_f):
-        v = np.asarray(_get(base, name), dtype=float) * math.exp(float(lf))
-        v = float(v) if v.ndim == 0 else v
-        if name.startswith("noise."):
-            noise_kw[name[6:]] = v
-        else:
-            cfg_kw[name] = v
+    for param, lf in zip(params, log_f):
+        for name in _fields(param):
+            v = np.asarray(_get(base, name), dtype=float) * math.exp(float(lf))
+            v = float(v) if v.ndim == 0 else v
+            if name.startswith("noise."):
+                noise_kw[name[6:]] = v
+            else:
+                cfg_kw[name] = v
     if noise_kw:
         cfg_kw["noise"] = replace(cfg.noise, **noise_kw)
     return replace(cfg, **cfg_kw)
 
 
-def neg2ll(cfg: FilterConfig, data: Sequence[TuningData] | TuningData) -> tuple[float, int]:
-    """-2 log L of the innovations of ``cfg`` summed over ``data`` (forward filter only).
+#: ``score`` of :func:`fit_noise` -> the measurement types whose innovations are scored
+#: (None: all)
+SCORES = {"all": None, "gnss": ("gnss_pos", "gnss_vel")}
+
+
+def _kinds(score: str):
+    from .measurements import EVENT_NAMES
+
+    if score not in SCORES:
+        raise InputError(f"score must be one of {', '.join(SCORES)}, got {score!r}", field="score")
+    names = SCORES[score]
+    return None if names is None else [EVENT_NAMES.index(n) for n in names]
+
+
+def neg2ll(cfg: FilterConfig, data: Sequence[TuningData] | TuningData, score: str = "gnss") -> tuple[float, int]:
+    """-2 log L of the innovations of ``cfg`` summed over ``data`` (forward filter only);
+    ``score = "gnss"``: of the GNSS updates only (module docstring).
 
     Returns (value, number of innovations).
     """
+    from .navigator import Navigator
+    from .timecal import innovation_neg2ll
+
+    kinds = _kinds(score)
     runs = [data] if isinstance(data, TuningData) else list(data)
     nav = Navigator(replace(cfg, smoother=False))
     tot, n = 0.0, 0
     for d in runs:
         sol = nav.run(d.imu, d.nav0, gnss=d.gnss, odometer=d.odometer, gnss_mask=d.gnss_mask)
-        v, k = innovation_neg2ll(sol.updates)
+        v, k = innovation_neg2ll(sol.updates, kinds)
         tot += v
         n += k
     return tot, n
@@ -168,35 +210,43 @@ def neg2ll(cfg: FilterConfig, data: Sequence[TuningData] | TuningData) -> tuple[
 
 def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, params: Sequence[str], *,
               max_factor: float = 100.0, max_evaluations: int = 300, xatol: float = 0.02,
-              curvature_step: float = 0.25) -> TuningResult:
+              curvature_step: float = 0.25, score: str = "gnss") -> TuningResult:
     """Maximum-likelihood factors for ``params`` of ``config`` from the innovations.
 
     Parameters
     ----------
     data : one or several :class:`TuningData` (their likelihoods are summed).
     config : the starting configuration (the smoother is off while tuning).
-    params : names from :data:`TUNABLE`.
+    params : names from :data:`TUNABLE`; a tuple of names shares one factor (e.g. both
+        bias correlation times). Results are keyed by the name, or the names joined by "+".
     max_factor : each factor is searched within ``[1 / max_factor, max_factor]``.
     max_evaluations : Nelder-Mead budget (each evaluation runs the filter over every log).
     xatol : convergence tolerance on ln(factor).
     curvature_step : step in ln(factor) of the central differences for ``factor_std``.
+    score : ``"gnss"`` (default: the GNSS innovations only, how well the filter predicts
+        the next fix) or ``"all"`` (every innovation: the likelihood of all measurements,
+        valid only when every measurement error is white; module docstring).
 
     Returns
     -------
     TuningResult
     """
-    params = list(params)
+    from scipy.optimize import minimize
+
+    params = [tuple(p) if isinstance(p, (tuple, list)) else p for p in params]
     if not params:
         raise InputError("give at least one parameter to tune", field="params")
-    for p in params:
+    names = [n for p in params for n in _fields(p)]
+    for p in names:
         if p not in TUNABLE:
             raise InputError(f"cannot tune {p!r}; tunable: {', '.join(TUNABLE)}", field="params")
         v = np.asarray(_get(config, p), dtype=float)
         if not (np.all(np.isfinite(v)) and np.all(v > 0)):
             raise InputError(f"{p} = {v!r}: a tuned value must be positive and finite (a factor scales it)",
                              field=p)
-    if len(set(params)) != len(params):
+    if len(set(names)) != len(names):
         raise InputError("a parameter is listed twice", field="params")
+    _kinds(score)
     if not (max_factor > 1.0 and math.isfinite(max_factor)):
         raise InputError(f"max_factor must be > 1, got {max_factor!r}", field="max_factor")
     base = replace(config, smoother=False)
@@ -206,7 +256,7 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     def f(x):
         key = tuple(np.round(np.asarray(x, float), 10))
         if key not in cache:
-            cache[key] = neg2ll(_scaled(base, base, params, np.asarray(x)), runs)
+            cache[key] = neg2ll(_scaled(base, base, params, np.asarray(x)), runs, score)
         return cache[key][0]
 
     lim = math.log(max_factor)
@@ -223,20 +273,127 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     # marginal sigma when parameters are correlated)
     h = curvature_step
     std, at_bound = {}, {}
-    for i, p in enumerate(params):
+    labels = [_label(p) for p in params]
+    for i, p in enumerate(labels):
         at_bound[p] = bool(abs(x[i]) > lim - 2 * xatol)
         e = np.zeros(len(params))
         e[i] = h
         up, dn = f(np.clip(x + e, -lim, lim)), f(np.clip(x - e, -lim, lim))
         curv = (up - 2.0 * best + dn) / h**2
         std[p] = float(math.sqrt(2.0 / curv)) if curv > 0 else float("inf")
-    ident = {p: bool(std[p] <= IDENTIFIED_MAX_LOG_STD and not at_bound[p]) for p in params}
+    ident = {p: bool(std[p] <= IDENTIFIED_MAX_LOG_STD and not at_bound[p]) for p in labels}
     tuned = replace(_scaled(config, base, params, x), smoother=config.smoother)
     values = {}
-    for p in params:
-        v = np.asarray(_get(tuned, p), dtype=float)
-        values[p] = float(v) if v.ndim == 0 else v.tolist()
-    return TuningResult(tuned, params, {p: float(math.exp(x[i])) for i, p in enumerate(params)}, values, std,
+    for p, lab in zip(params, labels):
+        v = np.asarray(_get(tuned, _fields(p)[0]), dtype=float)
+        values[lab] = float(v) if v.ndim == 0 else v.tolist()
+    return TuningResult(tuned, labels, {p: float(math.exp(x[i])) for i, p in enumerate(labels)}, values, std,
                         ident, at_bound, float(best), float(start), int(cache[tuple(np.round(x, 10))][1]),
-                        len(cache), info={"optimizer": "Nelder-Mead (bounded, ln factor)",
+                        len(cache), info={"optimizer": "Nelder-Mead (bounded, ln factor)", "score": score,
                                           "converged": bool(res.success), "message": str(res.message)})
+
+
+# --------------------------------------------------------------------------------------
+# run configurations (terranav tune)
+# --------------------------------------------------------------------------------------
+#: configuration key (datasheet units) -> the FilterConfig fields it sets (one factor)
+CONFIG_PARAMS = {
+    "imu.arw_deg_sqrth": ("noise.gyro_arw",),
+    "imu.vrw_mps_sqrth": ("noise.accel_vrw",),
+    "imu.gyro_bias_dph": ("noise.gyro_bias_sigma",),
+    "imu.accel_bias_mg": ("noise.accel_bias_sigma",),
+    "imu.corr_time_h": ("noise.gyro_bias_tau", "noise.accel_bias_tau"),
+    "gnss.vel_sigma_mps": ("gnss_vel_sigma",),
+    "odometer.sigma_mps": ("odometer_sigma",),
+    "odometer.nhc_sigma_lateral_mps": ("nhc_sigma_lateral",),
+    "odometer.nhc_sigma_vertical_mps": ("nhc_sigma_vertical",),
+    "filter.init_pos_std_m": ("init_pos_std",),
+    "filter.init_vel_std_mps": ("init_vel_std",),
+    "filter.init_att_std_deg": ("init_att_std",),
+}
+_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_h",
+             "gyro_scale_ppm", "accel_scale_ppm")
+
+
+def _explicit_imu(noise) -> dict:
+    """``[imu]`` datasheet values that give ``noise`` through ImuNoise.from_datasheet."""
+    from .filter_config import D2R
+
+    if not math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9):
+        raise InputError("the gyro and accelerometer bias correlation times differ; [imu] has one "
+                         "corr_time_h, so give explicit values before tuning", field="imu.corr_time_h")
+
+    def num(x, k):
+        a = np.asarray(x, dtype=float) * k
+        return float(a) if a.ndim == 0 else [float(v) for v in a]
+
+    return {"arw_deg_sqrth": num(noise.gyro_arw, 60.0 / D2R), "vrw_mps_sqrth": num(noise.accel_vrw, 60.0),
+            "gyro_bias_dph": num(noise.gyro_bias_sigma, 3600.0 / D2R),
+            "accel_bias_mg": num(noise.accel_bias_sigma, 1.0 / 9.80665e-3),
+            "corr_time_h": float(noise.gyro_bias_tau) / 3600.0,
+            "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6)}
+
+
+def tune_run_config(cfg, keys: Sequence[str], *, source: dict | None = None, progress=None, **fit_kw):
+    """Tune the configuration keys ``keys`` (:data:`CONFIG_PARAMS`) of a run
+    configuration by the likelihood of its innovations.
+
+    The inputs are prepared once (:func:`terranav.pipeline.prepare_run`: read, simulated,
+    cropped, initialized, time-aligned with the starting configuration); the outages of
+    ``[outages]`` are left out of the fixes as in the run.
+
+    ``source`` is the configuration file's own content (its TOML tables); the tuned
+    configuration keeps it and replaces only the tuned keys. Without it, every key of
+    ``cfg`` is written.
+
+    Returns
+    -------
+    (TuningResult, dict)
+        The fit (labels are the configuration keys) and the tuned configuration as a
+        dict of TOML tables (an ``[imu]`` preset is expanded into its datasheet values
+        first).
+    """
+    import copy
+    from .pipeline import prepare_run
+
+    keys = list(keys)
+    for k in keys:
+        if k not in CONFIG_PARAMS:
+            raise InputError(f"cannot tune {k!r}; tunable keys: {', '.join(CONFIG_PARAMS)}", field="params")
+    if len(set(keys)) != len(keys):
+        raise InputError("a key is listed twice", field="params")
+    if cfg.run.mode in ("gnss", "odo"):
+        raise InputError(f"run.mode = {cfg.run.mode!r} runs no filter; nothing to tune", field="run.mode")
+    if cfg.run.init != "reference" and any(k.startswith("filter.init_") for k in keys):
+        raise InputError(f"run.init = {cfg.run.init!r}: the initial sigmas come from the initialization, not "
+                         "from [filter]; tune them only with init = 'reference'", field="params")
+    if any(k.startswith("imu.") for k in keys) and cfg.imu is None:
+        raise InputError("tuning [imu] keys needs an [imu] section", field="imu")
+    prep = prepare_run(cfg, progress=progress)
+    data = TuningData(prep.imu, prep.nav0, gnss=prep.gnss, odometer=prep.odometer,
+                      gnss_mask=prep.gnss_mask if prep.uses_gnss else None)
+    res = fit_noise(data, prep.filter_config, [CONFIG_PARAMS[k] for k in keys], **fit_kw)
+    rename = {_label(CONFIG_PARAMS[k]): k for k in keys}
+    for d in (res.factor, res.value, res.factor_std, res.identified, res.at_bound):
+        for old, new in rename.items():
+            d[new] = d.pop(old)
+    res.params = keys
+    res.info["time_offset"] = prep.info.get("time_offset")
+    # the tuned configuration in datasheet units: each key's value times its factor
+    src = (copy.deepcopy(source) if source is not None
+           else cfg.model_dump(mode="python", exclude_none=True, exclude={"base_dir"}))
+    if cfg.imu is not None and cfg.imu.preset is not None and any(k.startswith("imu.") for k in keys):
+        if cfg.imu.scale_factors:
+            raise InputError("an [imu] preset with scale_factors = true cannot be written back as datasheet "
+                             "values (the preset's scale factors keep a 10 h correlation time); give explicit "
+                             "[imu] values before tuning", field="imu.preset")
+        imu = {k: v for k, v in src.get("imu", {}).items() if k not in ("preset",) + _IMU_KEYS}
+        imu.update(_explicit_imu(cfg.imu_noise()))
+        src["imu"] = imu
+    for k in keys:
+        sec, name = k.split(".", 1)
+        table = src.setdefault(sec, {})
+        v = table.get(name, getattr(getattr(cfg, sec), name))
+        f = res.factor[k]
+        table[name] = [float(x) * f for x in v] if isinstance(v, (list, tuple)) else float(v) * f
+    return res, src
