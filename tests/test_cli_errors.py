@@ -168,3 +168,14 @@ def test_kitti_wrong_field_count_and_bad_options(tmp_path, shared_data):
     _expect_error(["kitti", d, "--out", tmp_path / "o"], "0000000003.txt", "expected 30 fields")
     _expect_error(["kitti", src, "--out", tmp_path / "o", "--outages", "every=x"], "outages")
     _expect_error(["kitti", src, "--out", tmp_path / "o", "--gnss-sigma", "-1"], "gnss_sigma")
+
+
+def test_tune_bad_requests(sim, tmp_path):
+    cfg = sim / "config.toml"
+    _expect_error(["tune", cfg, "-p", "imu.accel_bias", "--out", tmp_path / "t"], "cannot tune", "imu.accel_bias_mg")
+    _expect_error(["tune", cfg, "-p", "imu.accel_bias_mg", "-p", "imu.accel_bias_mg", "--out", tmp_path / "t"],
+                  "twice")
+    _expect_error(["tune", cfg, "-p", "imu.accel_bias_mg", "--score", "nis", "--out", tmp_path / "t"], "score")
+    _expect_error(["tune", tmp_path / "missing.toml", "-p", "imu.accel_bias_mg", "--out", tmp_path / "t"],
+                  "missing.toml")
+    assert not (tmp_path / "t" / "tuned_config.toml").exists()

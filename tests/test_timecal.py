@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _sim_drives import turning_drive
 
 from terranav import ins, timecal
 from terranav.exceptions import InputError
@@ -77,12 +78,7 @@ def test_bad_arguments_raise_input_error():
 @pytest.fixture(scope="module")
 def sim_drive():
     """A 4-minute tactical-grade drive with turns and speed changes, 100 Hz, 1 Hz GNSS."""
-    lla0 = np.array([43.25 * D2R, 76.95 * D2R, 800.0])
-    traj = (TrajectoryBuilder(lla0, yaw0=0.3, speed0=8.0)
-            .cruise(10.0).turn(np.pi / 2, radius=40.0).accelerate(15.0, accel=1.5).cruise(15.0)
-            .turn(-np.pi, radius=30.0).cruise(10.0).turn(np.pi / 3, rate=0.2).accelerate(8.0, accel=1.0)
-            .turn(-np.pi / 2, radius=25.0).cruise(10.0).turn(np.pi, radius=35.0).accelerate(14.0, accel=1.2)
-            .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
+    traj = turning_drive()
     imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
     imu, _ = corrupt_imu(imu_true, get_preset("tactical"), seed=3)
     gnss = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=4).data

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from _sim_drives import turning_drive
 
 from terranav import ins, tuning
 from terranav.exceptions import InputError
@@ -15,7 +16,6 @@ from terranav.filter_config import FilterConfig
 from terranav.imu import filter_noise, get_preset
 from terranav.sim.gnss import simulate_gnss
 from terranav.sim.imu import corrupt_imu, ideal_imu
-from terranav.sim.trajectory import TrajectoryBuilder
 
 D2R = np.pi / 180.0
 
@@ -24,12 +24,7 @@ D2R = np.pi / 180.0
 def drives():
     """Eight 3-minute drives (turns, speed changes) with MEMS-like Gauss-Markov biases of a
     60 s correlation time and no other IMU error: the filter's model holds exactly."""
-    lla0 = np.array([43.25 * D2R, 76.95 * D2R, 800.0])
-    traj = (TrajectoryBuilder(lla0, yaw0=0.3, speed0=8.0)
-            .cruise(10.0).turn(np.pi / 2, radius=40.0).accelerate(15.0, accel=1.5).cruise(15.0)
-            .turn(-np.pi, radius=30.0).cruise(10.0).turn(np.pi / 3, rate=0.2).accelerate(8.0, accel=1.0)
-            .turn(-np.pi / 2, radius=25.0).cruise(10.0).turn(np.pi, radius=35.0).accelerate(14.0, accel=1.2)
-            .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
+    traj = turning_drive()
     imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
     model = replace(get_preset("mems"), gyro_scale_sigma=0.0, accel_scale_sigma=0.0, gyro_misalignment_sigma=0.0,
                     accel_misalignment_sigma=0.0, gyro_nonorthogonality_sigma=0.0,
@@ -160,3 +155,42 @@ def test_tuned_configuration_reproduces_the_tuned_filter(tmp_path):
     gn = m["innovations"]["by_type"]
     assert gn["gnss_pos"]["neg2ll"] + gn.get("gnss_vel", {}).get("neg2ll", 0.0) == pytest.approx(fit["neg2ll"],
                                                                                              rel=1e-9, abs=1e-6)
+
+
+def test_several_configurations_are_tuned_jointly(tmp_path):
+    """Two drives tuned together: one factor per key, one tuned file per drive, and the
+    joint -2 log L is the sum of the two written configurations' own."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+
+    runner = CliRunner()
+    cfgs = []
+    for seed in (1, 2):
+        d = tmp_path / f"sim{seed}"
+        r = runner.invoke(app, ["simulate", "--out", str(d), "--duration", "90", "--imu", "mems", "--seed",
+                                str(seed), "-q"])
+        assert r.exit_code == 0, r.output
+        text = (d / "config.toml").read_text()
+        name = next(ln for ln in text.splitlines() if ln.startswith("name = "))
+        (d / "config.toml").write_text(text.replace(name, f'name = "drive{seed}"', 1))
+        cfgs.append(d / "config.toml")
+    same = runner.invoke(app, ["tune", str(cfgs[0]), str(cfgs[0]), "-p", "imu.accel_bias_mg", "--out",
+                               str(tmp_path / "x")])
+    assert same.exit_code == 2 and "run.name" in same.output
+    r = runner.invoke(app, ["tune", *map(str, cfgs), "-p", "imu.accel_bias_mg", "--out", str(tmp_path / "t"),
+                            "--json", "--max-evaluations", "25"])
+    assert r.exit_code == 0, r.output
+    fit = json.loads(r.output)
+    assert fit["logs"] == 2 and len(fit["config"]) == 2
+    total = 0.0
+    for seed in (1, 2):
+        p = tmp_path / "t" / f"tuned_drive{seed}.toml"
+        assert p.is_file()
+        r = runner.invoke(app, ["run", str(p), "--out", str(tmp_path / f"run{seed}"), "-q"])
+        assert r.exit_code == 0, r.output
+        m = json.loads((tmp_path / f"run{seed}" / "metrics.json").read_text())["innovations"]["by_type"]
+        total += m["gnss_pos"]["neg2ll"] + m.get("gnss_vel", {}).get("neg2ll", 0.0)
+    assert total == pytest.approx(fit["neg2ll"], rel=1e-9, abs=1e-6)

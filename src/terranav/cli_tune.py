@@ -15,7 +15,8 @@ __all__ = ["register", "tune_command"]
 
 
 def tune_command(
-        config: Path = typer.Argument(..., help="TOML run configuration"),
+        config: List[Path] = typer.Argument(..., help="TOML run configuration(s); several are tuned jointly "
+                                                       "(one factor per key for all)"),
         param: List[str] = typer.Option(..., "--param", "-p",
                                         help="configuration key to tune (repeatable), e.g. imu.accel_bias_mg; "
                                              "tunable: " + ", ".join(CONFIG_PARAMS)),
@@ -32,33 +33,48 @@ def tune_command(
         as_json: bool = typer.Option(False, "--json", help="print the result as JSON")):
     """Tune CONFIG's noise and constraint values by the likelihood of the filter's
     innovations (no reference used): writes OUT/tuning.json and OUT/tuned_config.toml
-    (the configuration with the tuned values; run it with `terranav run`)."""
+    (the configuration with the tuned values; run it with `terranav run`). With several
+    configurations (e.g. several drives of one vehicle) the factors are fitted jointly and
+    OUT/tuned_<run.name>.toml is written for each."""
     from .batch.items import _read_toml
     from .batch.studies import _absolute_paths, toml_dumps
     from .cli import _progress, _user_errors
     from .config import load_config
     from .evaluate import atomic_write, to_jsonable, write_metrics_json
+    from .exceptions import ConfigError
     from .tuning import tune_run_config
 
     with _user_errors():
-        cfg = load_config(config)
-        source = _absolute_paths(_read_toml(Path(config)), Path(config).resolve().parent)
-        with _progress(not (quiet or as_json), f"tune {cfg.run.name}") as cb:
-            res, tuned = tune_run_config(cfg, param, source=source, progress=cb, max_evaluations=max_evaluations,
-                                         max_factor=max_factor, score=score)
+        cfgs = [load_config(c) for c in config]
+        names = [c.run.name for c in cfgs]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"the configurations need different run.name values to name their outputs, got "
+                              f"{', '.join(names)}")
+        sources = [_absolute_paths(_read_toml(Path(c)), Path(c).resolve().parent) for c in config]
+        many = len(cfgs) > 1
+        with _progress(not (quiet or as_json), f"tune {', '.join(names)}") as cb:
+            res, tuned = tune_run_config(cfgs if many else cfgs[0], param, source=sources if many else sources[0],
+                                         progress=cb, max_evaluations=max_evaluations, max_factor=max_factor,
+                                         score=score)
         out.mkdir(parents=True, exist_ok=True)
-        result = {"config": str(config), **res.to_dict()}
+        result = {"config": [str(c) for c in config] if many else str(config[0]), **res.to_dict()}
         write_metrics_json(out / "tuning.json", to_jsonable(result))
-        header = (f"tuned by terranav tune from {config} (relative input paths made absolute)\n"
-                  f"-2 log L of the innovations {res.neg2ll_start:.2f} -> {res.neg2ll:.2f}; "
-                  + "; ".join(f"{k} x{res.factor[k]:.3g}" + ("" if res.identified[k] else " (not identified)")
-                              for k in res.params))
-        atomic_write(out / "tuned_config.toml", toml_dumps(tuned, header))
+        written = []
+        for c, cfg, data in zip(config, cfgs, tuned if many else [tuned]):
+            header = (f"tuned by terranav tune from {c} (relative input paths made absolute)"
+                      + (f", jointly with {len(cfgs) - 1} more configuration(s)" if many else "") + "\n"
+                      f"-2 log L of the innovations ({res.info.get('score')}) {res.neg2ll_start:.2f} -> "
+                      f"{res.neg2ll:.2f}; "
+                      + "; ".join(f"{k} x{res.factor[k]:.3g}" + ("" if res.identified[k] else " (not identified)")
+                                  for k in res.params))
+            p = out / (f"tuned_{cfg.run.name}.toml" if many else "tuned_config.toml")
+            atomic_write(p, toml_dumps(data, header))
+            written.append(p)
     if as_json:
         typer.echo(json.dumps(to_jsonable(result), indent=2))
     elif not quiet:
         typer.echo(res.summary())
-        typer.echo(f"  wrote {out / 'tuning.json'} and {out / 'tuned_config.toml'}")
+        typer.echo(f"  wrote {out / 'tuning.json'} and {', '.join(str(p) for p in written)}")
 
 
 def register(app: typer.Typer) -> None:

@@ -352,10 +352,11 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
         if not tab:
             continue
         out.append(f"<h2>Measurement updates: {_esc(name)}</h2>")
-        rows = [[kind, d["updates"], d["accepted"], d["rejected"], d["dof"], d["nis_mean"], d["fraction_inside_95"]]
-                for kind, d in tab.items()]
+        rows = [[kind, d["updates"], d["accepted"], d["rejected"], d["dof"], d["nis_mean"], d["fraction_inside_95"],
+                 d.get("neg2ll", float("nan"))] for kind, d in tab.items()]
         out.append(_table(["type", "updates", "accepted", "rejected", "dimension", "mean NIS (expect dimension)",
-                           "NIS inside 95 % bounds [share]"], rows))
+                           "NIS inside 95 % bounds [share]", "-2 log L (lower: better supported; "
+                           "terranav tune)"], rows))
 
     if figures:
         out.append("<h2>Figures</h2>")

@@ -130,7 +130,7 @@ class TuningResult:
                 "factor_std": {k: (None if not math.isfinite(v) else v) for k, v in self.factor_std.items()},
                 "identified": dict(self.identified), "at_bound": dict(self.at_bound),
                 "neg2ll": self.neg2ll, "neg2ll_start": self.neg2ll_start, "updates": self.updates,
-                "evaluations": self.evaluations, **self.info}
+                "evaluations": self.evaluations, **{k: v for k, v in self.info.items() if k != "configs"}}
 
     def summary(self) -> str:
         lines = [f"-2 log L {self.neg2ll_start:.2f} -> {self.neg2ll:.2f} ({self.updates} innovations, "
@@ -208,7 +208,8 @@ def neg2ll(cfg: FilterConfig, data: Sequence[TuningData] | TuningData, score: st
     return tot, n
 
 
-def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, params: Sequence[str], *,
+def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig | Sequence[FilterConfig],
+              params: Sequence[str], *,
               max_factor: float = 100.0, max_evaluations: int = 300, xatol: float = 0.02,
               curvature_step: float = 0.25, score: str = "gnss") -> TuningResult:
     """Maximum-likelihood factors for ``params`` of ``config`` from the innovations.
@@ -216,7 +217,9 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     Parameters
     ----------
     data : one or several :class:`TuningData` (their likelihoods are summed).
-    config : the starting configuration (the smoother is off while tuning).
+    config : the starting configuration, or one per log of ``data`` (several logs of
+        different set-ups: each keeps its own values, one factor scales them all). The
+        smoother is off while tuning.
     params : names from :data:`TUNABLE`; a tuple of names shares one factor (e.g. both
         bias correlation times). Results are keyed by the name, or the names joined by "+".
     max_factor : each factor is searched within ``[1 / max_factor, max_factor]``.
@@ -230,8 +233,20 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     Returns
     -------
     TuningResult
+        With several configurations, ``config`` is the first tuned one and
+        ``info["configs"]`` holds them all; ``value`` is that of the first.
     """
     from scipy.optimize import minimize
+
+    runs = [data] if isinstance(data, TuningData) else list(data)
+    configs = [config] if isinstance(config, FilterConfig) else list(config)
+    if not runs:
+        raise InputError("no log to tune on", field="data")
+    if len(configs) == 1:
+        configs = configs * len(runs)
+    if len(configs) != len(runs):
+        raise InputError(f"{len(configs)} configurations for {len(runs)} logs: give one, or one per log",
+                         field="config")
 
     params = [tuple(p) if isinstance(p, (tuple, list)) else p for p in params]
     if not params:
@@ -240,23 +255,24 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     for p in names:
         if p not in TUNABLE:
             raise InputError(f"cannot tune {p!r}; tunable: {', '.join(TUNABLE)}", field="params")
-        v = np.asarray(_get(config, p), dtype=float)
-        if not (np.all(np.isfinite(v)) and np.all(v > 0)):
-            raise InputError(f"{p} = {v!r}: a tuned value must be positive and finite (a factor scales it)",
-                             field=p)
+        for c in configs:
+            v = np.asarray(_get(c, p), dtype=float)
+            if not (np.all(np.isfinite(v)) and np.all(v > 0)):
+                raise InputError(f"{p} = {v!r}: a tuned value must be positive and finite (a factor scales it)",
+                                 field=p)
     if len(set(names)) != len(names):
         raise InputError("a parameter is listed twice", field="params")
     _kinds(score)
     if not (max_factor > 1.0 and math.isfinite(max_factor)):
         raise InputError(f"max_factor must be > 1, got {max_factor!r}", field="max_factor")
-    base = replace(config, smoother=False)
-    runs = [data] if isinstance(data, TuningData) else list(data)
+    bases = [replace(c, smoother=False) for c in configs]
     cache: dict[tuple, tuple[float, int]] = {}
 
     def f(x):
         key = tuple(np.round(np.asarray(x, float), 10))
         if key not in cache:
-            cache[key] = neg2ll(_scaled(base, base, params, np.asarray(x)), runs, score)
+            vals = [neg2ll(_scaled(b, b, params, np.asarray(x)), d, score) for b, d in zip(bases, runs)]
+            cache[key] = (sum(v for v, _ in vals), sum(n for _, n in vals))
         return cache[key][0]
 
     lim = math.log(max_factor)
@@ -282,7 +298,8 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
         curv = (up - 2.0 * best + dn) / h**2
         std[p] = float(math.sqrt(2.0 / curv)) if curv > 0 else float("inf")
     ident = {p: bool(std[p] <= IDENTIFIED_MAX_LOG_STD and not at_bound[p]) for p in labels}
-    tuned = replace(_scaled(config, base, params, x), smoother=config.smoother)
+    tuned_all = [replace(_scaled(c, b, params, x), smoother=c.smoother) for c, b in zip(configs, bases)]
+    tuned = tuned_all[0]
     values = {}
     for p, lab in zip(params, labels):
         v = np.asarray(_get(tuned, _fields(p)[0]), dtype=float)
@@ -290,7 +307,8 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig, par
     return TuningResult(tuned, labels, {p: float(math.exp(x[i])) for i, p in enumerate(labels)}, values, std,
                         ident, at_bound, float(best), float(start), int(cache[tuple(np.round(x, 10))][1]),
                         len(cache), info={"optimizer": "Nelder-Mead (bounded, ln factor)", "score": score,
-                                          "converged": bool(res.success), "message": str(res.message)})
+                                          "converged": bool(res.success), "message": str(res.message),
+                                          "logs": len(runs), "configs": tuned_all})
 
 
 # --------------------------------------------------------------------------------------
@@ -334,66 +352,80 @@ def _explicit_imu(noise) -> dict:
             "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6)}
 
 
-def tune_run_config(cfg, keys: Sequence[str], *, source: dict | None = None, progress=None, **fit_kw):
-    """Tune the configuration keys ``keys`` (:data:`CONFIG_PARAMS`) of a run
-    configuration by the likelihood of its innovations.
+def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, **fit_kw):
+    """Tune the configuration keys ``keys`` (:data:`CONFIG_PARAMS`) of one run
+    configuration, or jointly of several (one factor per key for all of them), by the
+    likelihood of their innovations.
 
-    The inputs are prepared once (:func:`terranav.pipeline.prepare_run`: read, simulated,
-    cropped, initialized, time-aligned with the starting configuration); the outages of
-    ``[outages]`` are left out of the fixes as in the run.
+    The inputs of each configuration are prepared once
+    (:func:`terranav.pipeline.prepare_run`: read, simulated, cropped, initialized,
+    time-aligned with the starting configuration); the outages of ``[outages]`` are left
+    out of the fixes as in the run.
 
-    ``source`` is the configuration file's own content (its TOML tables); the tuned
-    configuration keeps it and replaces only the tuned keys. Without it, every key of
-    ``cfg`` is written.
+    ``source`` is the configuration file's own content (its TOML tables; a list with
+    several configurations); the tuned configuration keeps it and replaces only the tuned
+    keys. Without it, every key of ``cfg`` is written.
 
     Returns
     -------
-    (TuningResult, dict)
-        The fit (labels are the configuration keys) and the tuned configuration as a
-        dict of TOML tables (an ``[imu]`` preset is expanded into its datasheet values
-        first).
+    (TuningResult, dict or list of dict)
+        The fit (labels are the configuration keys) and the tuned configuration(s) as
+        dicts of TOML tables (an ``[imu]`` preset is expanded into its datasheet values
+        first); a list when ``cfg`` is a list.
     """
     import copy
     from .pipeline import prepare_run
 
+    many = isinstance(cfg, (list, tuple))
+    cfgs = list(cfg) if many else [cfg]
+    sources = (list(source) if many else [source]) if source is not None else [None] * len(cfgs)
+    if not cfgs or len(sources) != len(cfgs):
+        raise InputError("give one source per configuration", field="source")
     keys = list(keys)
     for k in keys:
         if k not in CONFIG_PARAMS:
             raise InputError(f"cannot tune {k!r}; tunable keys: {', '.join(CONFIG_PARAMS)}", field="params")
     if len(set(keys)) != len(keys):
         raise InputError("a key is listed twice", field="params")
-    if cfg.run.mode in ("gnss", "odo"):
-        raise InputError(f"run.mode = {cfg.run.mode!r} runs no filter; nothing to tune", field="run.mode")
-    if cfg.run.init != "reference" and any(k.startswith("filter.init_") for k in keys):
-        raise InputError(f"run.init = {cfg.run.init!r}: the initial sigmas come from the initialization, not "
-                         "from [filter]; tune them only with init = 'reference'", field="params")
-    if any(k.startswith("imu.") for k in keys) and cfg.imu is None:
-        raise InputError("tuning [imu] keys needs an [imu] section", field="imu")
-    prep = prepare_run(cfg, progress=progress)
-    data = TuningData(prep.imu, prep.nav0, gnss=prep.gnss, odometer=prep.odometer,
-                      gnss_mask=prep.gnss_mask if prep.uses_gnss else None)
-    res = fit_noise(data, prep.filter_config, [CONFIG_PARAMS[k] for k in keys], **fit_kw)
+    _kinds(fit_kw.get("score", "gnss"))
+    for c in cfgs:
+        name = f"{c.run.name}: "
+        if c.run.mode in ("gnss", "odo"):
+            raise InputError(f"{name}run.mode = {c.run.mode!r} runs no filter; nothing to tune", field="run.mode")
+        if c.run.init != "reference" and any(k.startswith("filter.init_") for k in keys):
+            raise InputError(f"{name}run.init = {c.run.init!r}: the initial sigmas come from the initialization, "
+                             "not from [filter]; tune them only with init = 'reference'", field="params")
+        if any(k.startswith("imu.") for k in keys) and c.imu is None:
+            raise InputError(f"{name}tuning [imu] keys needs an [imu] section", field="imu")
+        if (c.imu is not None and c.imu.preset is not None and c.imu.scale_factors
+                and any(k.startswith("imu.") for k in keys)):
+            raise InputError(f"{name}an [imu] preset with scale_factors = true cannot be written back as "
+                             "datasheet values (the preset's scale factors keep a 10 h correlation time); give "
+                             "explicit [imu] values before tuning", field="imu.preset")
+    preps = [prepare_run(c, progress=progress) for c in cfgs]
+    data = [TuningData(p.imu, p.nav0, gnss=p.gnss, odometer=p.odometer,
+                       gnss_mask=p.gnss_mask if p.uses_gnss else None) for p in preps]
+    res = fit_noise(data, [p.filter_config for p in preps], [CONFIG_PARAMS[k] for k in keys], **fit_kw)
     rename = {_label(CONFIG_PARAMS[k]): k for k in keys}
     for d in (res.factor, res.value, res.factor_std, res.identified, res.at_bound):
         for old, new in rename.items():
             d[new] = d.pop(old)
     res.params = keys
-    res.info["time_offset"] = prep.info.get("time_offset")
-    # the tuned configuration in datasheet units: each key's value times its factor
-    src = (copy.deepcopy(source) if source is not None
-           else cfg.model_dump(mode="python", exclude_none=True, exclude={"base_dir"}))
-    if cfg.imu is not None and cfg.imu.preset is not None and any(k.startswith("imu.") for k in keys):
-        if cfg.imu.scale_factors:
-            raise InputError("an [imu] preset with scale_factors = true cannot be written back as datasheet "
-                             "values (the preset's scale factors keep a 10 h correlation time); give explicit "
-                             "[imu] values before tuning", field="imu.preset")
-        imu = {k: v for k, v in src.get("imu", {}).items() if k not in ("preset",) + _IMU_KEYS}
-        imu.update(_explicit_imu(cfg.imu_noise()))
-        src["imu"] = imu
-    for k in keys:
-        sec, name = k.split(".", 1)
-        table = src.setdefault(sec, {})
-        v = table.get(name, getattr(getattr(cfg, sec), name))
-        f = res.factor[k]
-        table[name] = [float(x) * f for x in v] if isinstance(v, (list, tuple)) else float(v) * f
-    return res, src
+    res.info["time_offset"] = [p.info.get("time_offset") for p in preps] if many else preps[0].info.get("time_offset")
+    tuned = []
+    for c, src0 in zip(cfgs, sources):
+        # the tuned configuration in datasheet units: each key's value times its factor
+        src = (copy.deepcopy(src0) if src0 is not None
+               else c.model_dump(mode="python", exclude_none=True, exclude={"base_dir"}))
+        if c.imu is not None and c.imu.preset is not None and any(k.startswith("imu.") for k in keys):
+            imu = {k: v for k, v in src.get("imu", {}).items() if k not in ("preset",) + _IMU_KEYS}
+            imu.update(_explicit_imu(c.imu_noise()))
+            src["imu"] = imu
+        for k in keys:
+            sec, name = k.split(".", 1)
+            table = src.setdefault(sec, {})
+            v = table.get(name, getattr(getattr(c, sec), name))
+            f = res.factor[k]
+            table[name] = [float(x) * f for x in v] if isinstance(v, (list, tuple)) else float(v) * f
+        tuned.append(src)
+    return res, (tuned if many else tuned[0])
