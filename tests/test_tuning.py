@@ -59,7 +59,7 @@ def test_bias_instabilities_and_correlation_time_are_recovered(drives):
         got = res.value[p]
         assert res.identified[p], res.summary()
         # within 3 of the stated sigmas of ln(factor), and within 35 % (measured: accelerometer
-        # sigma -8 %, gyro sigma +12 %, correlation time -22 % at 1.8 sigma; the sigma and the
+        # sigma -8 %, gyro sigma +12 %, correlation time -22 %, 0.8 of its marginal sigma; the sigma and the
         # correlation time trade against each other through the driving PSD 2 sigma^2 / tau)
         err = abs(np.log(got / want))
         assert err < 3.0 * res.factor_std[p] + 0.05 and err < np.log(1.35), (p, got, want, res.summary())

@@ -41,7 +41,7 @@ value, or add data with more excitation (turns, speed changes, standstills).
 
 Measured on eight simulated 3-minute drives whose IMU errors follow the filter's model
 exactly (``tests/test_tuning.py``), starting 3x / 0.4x / 4x off: accelerometer bias sigma
--8 %, gyro bias sigma +12 %, accelerometer correlation time -22 % (1.8 of its stated
+-8 %, gyro bias sigma +12 %, accelerometer correlation time -22 % (0.8 of its marginal
 sigma; sigma and correlation time trade against each other through the driving PSD
 ``2 sigma^2 / tau``). ARW and VRW are flagged unidentified.
 
@@ -103,7 +103,8 @@ class TuningResult:
     factor : {name: factor on the starting value}.
     value : {name: tuned value (SI; a list for vector parameters; the first field of a
         shared factor)}.
-    factor_std : {name: 1-sigma of ln(factor)} from the curvature (inf where flat).
+    factor_std : {name: marginal 1-sigma of ln(factor)} from the Hessian of -2 log L
+        (``2 H^-1``; inf on a flat direction).
     identified : {name: bool} (module docstring).
     at_bound : {name: bool} the optimum lies on the search bound.
     neg2ll, neg2ll_start : -2 log L at the optimum and at the start (summed over the logs).
@@ -225,7 +226,8 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
     max_factor : each factor is searched within ``[1 / max_factor, max_factor]``.
     max_evaluations : Nelder-Mead budget (each evaluation runs the filter over every log).
     xatol : convergence tolerance on ln(factor).
-    curvature_step : step in ln(factor) of the central differences for ``factor_std``.
+    curvature_step : step in ln(factor) of the central differences of the Hessian that gives
+        ``factor_std`` (``2 n^2`` more runs for ``n`` parameters).
     score : ``"gnss"`` (default: the GNSS innovations only, how well the filter predicts
         the next fix) or ``"all"`` (every innovation: the likelihood of all measurements,
         valid only when every measurement error is white; module docstring).
@@ -284,19 +286,36 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
                             "initial_simplex": simplex})
     x = np.clip(np.asarray(res.x, float), -lim, lim)
     best = f(x)
-    # curvature: central second differences per parameter (the diagonal of the Hessian;
-    # the off-diagonal terms are left out -- factor_std is then a lower bound on the
-    # marginal sigma when parameters are correlated)
+    # curvature: the Hessian of -2 log L in ln(factor) by central differences (4 runs per
+    # pair of parameters); the covariance of ln(factor) is 2 H^-1 (inverse Fisher
+    # information), its diagonal the marginal variances. Where H is not positive definite
+    # (a flat direction), the parameters on that direction get inf.
     h = curvature_step
-    std, at_bound = {}, {}
+    n = len(params)
     labels = [_label(p) for p in params]
-    for i, p in enumerate(labels):
-        at_bound[p] = bool(abs(x[i]) > lim - 2 * xatol)
-        e = np.zeros(len(params))
-        e[i] = h
-        up, dn = f(np.clip(x + e, -lim, lim)), f(np.clip(x - e, -lim, lim))
-        curv = (up - 2.0 * best + dn) / h**2
-        std[p] = float(math.sqrt(2.0 / curv)) if curv > 0 else float("inf")
+    at_bound = {p: bool(abs(x[i]) > lim - 2 * xatol) for i, p in enumerate(labels)}
+
+    def fx(d):
+        return f(np.clip(x + d, -lim, lim))
+
+    eye = np.eye(n) * h
+    H = np.empty((n, n))
+    for i in range(n):
+        H[i, i] = (fx(eye[i]) - 2.0 * best + fx(-eye[i])) / h**2
+        for j in range(i):
+            H[i, j] = H[j, i] = (fx(eye[i] + eye[j]) - fx(eye[i] - eye[j]) - fx(eye[j] - eye[i])
+                                 + fx(-eye[i] - eye[j])) / (4.0 * h**2)
+    std = {}
+    try:
+        np.linalg.cholesky(H)
+        cov = 2.0 * np.linalg.inv(H)
+        for i, p in enumerate(labels):
+            std[p] = float(math.sqrt(cov[i, i]))
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(H)
+        flat = np.abs(V[:, w <= 0]).max(axis=1) > 0.1 if np.any(w <= 0) else np.zeros(n, bool)
+        for i, p in enumerate(labels):
+            std[p] = float("inf") if flat[i] or H[i, i] <= 0 else float(math.sqrt(2.0 / H[i, i]))
     ident = {p: bool(std[p] <= IDENTIFIED_MAX_LOG_STD and not at_bound[p]) for p in labels}
     tuned_all = [replace(_scaled(c, b, params, x), smoother=c.smoother) for c, b in zip(configs, bases)]
     tuned = tuned_all[0]
