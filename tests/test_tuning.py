@@ -155,6 +155,7 @@ def test_tuned_configuration_reproduces_the_tuned_filter(tmp_path):
     gn = m["innovations"]["by_type"]
     assert gn["gnss_pos"]["neg2ll"] + gn.get("gnss_vel", {}).get("neg2ll", 0.0) == pytest.approx(fit["neg2ll"],
                                                                                              rel=1e-9, abs=1e-6)
+    assert m["innovations"]["neg2ll_gnss"] == pytest.approx(fit["neg2ll"], rel=1e-9, abs=1e-6)
 
 
 def test_several_configurations_are_tuned_jointly(tmp_path):

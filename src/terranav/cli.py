@@ -94,7 +94,9 @@ def _summary_lines(s: dict):
               ("cep95_m", "CEP95", "m"), ("vertical_rmse_m", "vertical RMSE", "m"),
               ("yaw_rmse_deg", "yaw RMSE", "deg"), ("gnss_horizontal_rmse_m", "GNSS input horizontal RMSE", "m"),
               ("outage_horizontal_error_max_rms_m", "outages: RMS of max horizontal error", "m"),
-              ("smoothed_horizontal_rmse_m", "smoothed horizontal RMSE", "m")]
+              ("smoothed_horizontal_rmse_m", "smoothed horizontal RMSE", "m"),
+              ("innovation_neg2ll_gnss", "GNSS innovations: -2 log L (no reference needed; terranav tune's score)",
+               "")]
     head = f"{s.get('run', s.get('mode', 'run'))}: {s.get('mode', '')}, {s.get('imu_samples', 0)} IMU samples, " \
            f"{s.get('wall_time_s', 0):.1f} s"
     out.append(head)

@@ -1128,10 +1128,14 @@ def innovation_neg2ll(nis, innovation_var) -> tuple[float, int]:
 
 def innovation_summary(log: FilterLog, alpha: float = 0.05) -> dict:
     """The filter's self-assessment from its innovations alone (no reference needed):
-    ``{"neg2ll", "updates", "by_type": nis_summary(log)}`` with the -2 log-likelihood of
-    :func:`innovation_neg2ll` over every processed update, accepted or not."""
+    ``{"neg2ll", "neg2ll_gnss", "updates", "by_type": nis_summary(log)}`` with the
+    -2 log-likelihood of :func:`innovation_neg2ll` over every processed update, accepted
+    or not, and over the GNSS updates only (the score ``terranav tune`` minimizes by
+    default, :mod:`terranav.tuning`)."""
     val, n = innovation_neg2ll(log.nis, log.innovation_var)
-    return {"neg2ll": val, "updates": n, "by_type": nis_summary(log, alpha)}
+    by_type = nis_summary(log, alpha)
+    gnss = sum(by_type[k]["neg2ll"] for k in ("gnss_pos", "gnss_vel") if k in by_type)
+    return {"neg2ll": val, "neg2ll_gnss": float(gnss), "updates": n, "by_type": by_type}
 
 
 def nis_summary(log: FilterLog, alpha: float = 0.05) -> dict:

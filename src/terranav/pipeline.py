@@ -612,6 +612,7 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
             summary["smoothed_horizontal_rmse_m"] = metrics_out["smoothed"].get("horizontal_rmse_m")
         if isinstance(metrics_out.get("innovations"), dict):
             summary["innovation_neg2ll"] = metrics_out["innovations"]["neg2ll"]
+            summary["innovation_neg2ll_gnss"] = metrics_out["innovations"]["neg2ll_gnss"]
     summary["files"] = sorted(p.name for p in files.values())
     step("done", 1.0)
     return RunResult(traj, smoothed, metrics_out, files, to_jsonable(summary), sol, inp)
