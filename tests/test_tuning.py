@@ -75,6 +75,10 @@ def test_white_noise_densities_are_flagged_unidentified(drives):
     res = tuning.fit_noise(data[:4], true, ["noise.gyro_arw", "noise.accel_vrw"], max_evaluations=60, score="all")
     assert not res.identified["noise.gyro_arw"] or not res.identified["noise.accel_vrw"], res.summary()
     assert "NOT identified" in res.summary()
+    # and what is not identified is kept at its starting value
+    for p in res.info["kept_at_start"]:
+        assert res.factor[p] == 1.0 and res.value[p] == pytest.approx(float(getattr(true.noise, p[6:])))
+    assert res.info["kept_at_start"]
 
 
 def test_bad_requests_are_refused(drives):
@@ -93,7 +97,8 @@ def test_bad_requests_are_refused(drives):
 def test_tuning_a_real_log_without_its_reference_improves_it(shared_data, tmp_path):
     """comma2k19 (real phone IMU, u-blox, CAN speed; 30 s outage): `terranav tune` on the
     GNSS innovations, then both configurations scored against the reference the tuning never
-    saw. Measured: forward 1.92 -> 1.68 m, worst outage error 2.22 -> 2.02 m, yaw 1.39 -> 1.28 deg."""
+    saw. Measured: forward 1.92 -> 1.71 m, worst outage error 2.22 -> 2.06 m, yaw 1.39 -> 1.21 deg
+    (the accelerometer bias and correlation time were not identified and kept)."""
     import json
     from pathlib import Path
 
@@ -111,6 +116,10 @@ def test_tuning_a_real_log_without_its_reference_improves_it(shared_data, tmp_pa
     assert res.exit_code == 0, res.output
     fit = json.loads(res.output)
     assert fit["score"] == "gnss" and fit["neg2ll"] < fit["neg2ll_start"] - 50.0
+    # what the data cannot identify is not changed
+    for k in fit["kept_at_start"]:
+        assert fit["factor"][k] == 1.0 and not fit["identified"][k]
+    assert all(fit["identified"][k] for k in keys if k not in fit["kept_at_start"])
     out = {}
     for name, c in (("base", cfg), ("tuned", tmp_path / "tune" / "tuned_config.toml")):
         r = runner.invoke(app, ["run", str(c), "--out", str(tmp_path / name), "--json", "-q"])

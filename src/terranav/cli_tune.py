@@ -29,6 +29,10 @@ def tune_command(
                                   help="gnss: the GNSS innovations only (how well the filter predicts the next "
                                        "fix); all: every innovation, valid only when every measurement error is "
                                        "white (not NHC or odometer, whose errors are correlated in time)"),
+        keep_unidentified: bool = typer.Option(False, "--keep-unidentified",
+                                               help="one joint fit, writing every factor (default: parameters the "
+                                                    "data cannot identify are kept at their configured values and "
+                                                    "the others fitted again)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
         as_json: bool = typer.Option(False, "--json", help="print the result as JSON")):
     """Tune CONFIG's noise and constraint values by the likelihood of the filter's
@@ -55,7 +59,7 @@ def tune_command(
         with _progress(not (quiet or as_json), f"tune {', '.join(names)}") as cb:
             res, tuned = tune_run_config(cfgs if many else cfgs[0], param, source=sources if many else sources[0],
                                          progress=cb, max_evaluations=max_evaluations, max_factor=max_factor,
-                                         score=score)
+                                         score=score, refit=not keep_unidentified)
         out.mkdir(parents=True, exist_ok=True)
         result = {"config": [str(c) for c in config] if many else str(config[0]), **res.to_dict()}
         write_metrics_json(out / "tuning.json", to_jsonable(result))

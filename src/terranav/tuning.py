@@ -138,8 +138,10 @@ class TuningResult:
                  f"{self.evaluations} runs per log)"]
         for p in self.params:
             sd = self.factor_std[p]
-            spread = f"x/ {math.exp(sd):.2f}" if math.isfinite(sd) else "flat"
-            flag = "" if self.identified[p] else "  NOT identified" + (" (at bound)" if self.at_bound[p] else "")
+            spread = f"x/ {math.exp(sd):.2f}" if math.isfinite(sd) and sd < math.log(100.0) else "flat"
+            kept = p in self.info.get("kept_at_start", ())
+            flag = "" if self.identified[p] else ("  NOT identified" + (" (at bound)" if self.at_bound[p] else "")
+                                                  + ("; kept at its starting value" if kept else ""))
             lines.append(f"  {p}: factor {self.factor[p]:.3g} ({spread}){flag}")
         return "\n".join(lines)
 
@@ -210,10 +212,65 @@ def neg2ll(cfg: FilterConfig, data: Sequence[TuningData] | TuningData, score: st
 
 
 def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig | Sequence[FilterConfig],
+              params: Sequence[str], *, refit: bool = True, **kw) -> TuningResult:
+    """Maximum-likelihood factors for ``params`` of ``config`` from the innovations.
+
+    With ``refit`` (the default), parameters the data cannot identify (module docstring)
+    are put back to their starting values and the others fitted again without them, until
+    every remaining one is identified: a value the data cannot determine is not changed.
+    The dropped parameters are reported with factor 1, ``identified`` False, the
+    ``factor_std`` of the fit in which they were dropped, and listed in
+    ``info["kept_at_start"]``. ``refit=False`` returns the single joint fit.
+
+    The other keyword arguments and the result are those of the single fit (below).
+    """
+    norm = [tuple(p) if isinstance(p, (tuple, list)) else p for p in params]
+    res = _fit_once(data, config, norm, **kw)
+    if not refit:
+        return res
+    first = res
+    dropped: dict = {}
+    evaluations = res.evaluations
+    while not all(res.identified.values()):
+        for lab in res.params:
+            if not res.identified[lab]:
+                dropped[lab] = (res.factor_std[lab], res.at_bound[lab])
+        keep = [p for p in norm if _label(p) not in dropped]
+        if not keep:
+            break
+        res = _fit_once(data, config, keep, **kw)
+        evaluations += res.evaluations
+    if not dropped:
+        return res
+    labels = [_label(p) for p in norm]
+    fitted = res if any(lab not in dropped for lab in labels) else None
+    base_cfgs = [config] if isinstance(config, FilterConfig) else list(config)
+    factor, value, std, ident, bound = {}, {}, {}, {}, {}
+    for p, lab in zip(norm, labels):
+        if lab in dropped:
+            v = np.asarray(_get(base_cfgs[0], _fields(p)[0]), dtype=float)
+            factor[lab], value[lab] = 1.0, (float(v) if v.ndim == 0 else v.tolist())
+            std[lab], bound[lab] = dropped[lab]
+            ident[lab] = False
+        else:
+            factor[lab], value[lab] = fitted.factor[lab], fitted.value[lab]
+            std[lab], ident[lab], bound[lab] = fitted.factor_std[lab], fitted.identified[lab], fitted.at_bound[lab]
+    if fitted is not None:
+        cfg, best, n, info = fitted.config, fitted.neg2ll, fitted.updates, dict(fitted.info)
+    else:
+        configs = base_cfgs
+        cfg, best, n, info = configs[0], first.neg2ll_start, first.updates, dict(first.info)
+        info["configs"] = configs
+    info["kept_at_start"] = [lab for lab in labels if lab in dropped]
+    return TuningResult(cfg, labels, factor, value, std, ident, bound, float(best), first.neg2ll_start, n,
+                        evaluations, info=info)
+
+
+def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Sequence[FilterConfig],
               params: Sequence[str], *,
               max_factor: float = 100.0, max_evaluations: int = 300, xatol: float = 0.02,
               curvature_step: float = 0.25, score: str = "gnss") -> TuningResult:
-    """Maximum-likelihood factors for ``params`` of ``config`` from the innovations.
+    """One joint maximum-likelihood fit of the factors for ``params`` of ``config`` (no refit).
 
     Parameters
     ----------
@@ -430,6 +487,8 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, **f
         for old, new in rename.items():
             d[new] = d.pop(old)
     res.params = keys
+    if "kept_at_start" in res.info:
+        res.info["kept_at_start"] = [rename.get(k, k) for k in res.info["kept_at_start"]]
     res.info["time_offset"] = [p.info.get("time_offset") for p in preps] if many else preps[0].info.get("time_offset")
     tuned = []
     for c, src0 in zip(cfgs, sources):
