@@ -387,6 +387,8 @@ def test_config_runs_sweep_and_best_config_is_a_loadable_run_configuration(clien
     assert res.n_ok == 2, [r["error"] for r in res.failed]
     vals = sorted(flatten(r["metrics"])[metric] for r in res.rows)
     assert vals[0] < vals[1]
+    # every run carries the reference-free score, so a sweep can also rank by it
+    assert all(math.isfinite(flatten(r["metrics"])["innovations.neg2ll_gnss"]) for r in res.rows)
     cfg = load_config(res.extra["best_config"])
     assert cfg.filter.cov_every == res.extra["best"]["params"]["set"]["filter"]["cov_every"]
     assert os.path.isabs(str(cfg.path_of("imu"))) and os.path.exists(str(cfg.path_of("imu")))
