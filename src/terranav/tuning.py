@@ -23,7 +23,7 @@ the forward error against the (unused) reference grew from 1.92 to 2.52 m.
 ``score = "gnss"`` (the default) scores only the GNSS innovations: how well the filter,
 with all its aiding, predicts the next fix. That is a predictive criterion, not the full
 likelihood, and it penalizes a constraint that is too tight. On the same segment it gave
-1.68 m forward (2.02 m at the worst point of the 30 s outage, against 2.22 m), with the
+1.71 m forward (2.06 m at the worst point of the 30 s outage, against 2.22 m), with the
 fixes inside the outage left out of the fit (``tests/test_tuning.py``). ``score = "all"``
 is right for GNSS-only aiding with white errors, e.g. simulations.
 
@@ -32,12 +32,14 @@ What the data can identify
 Only what changes the innovations. With GNSS fixes at 1 Hz, the bias instabilities and
 correlation times of a MEMS IMU are well determined, the white noise densities (ARW,
 VRW) usually are not: their effect over one second is small beside the fixes' noise.
-:class:`TuningResult` says so per parameter: ``factor_std`` is the 1-sigma of
-``ln(factor)`` from the curvature of ``-2 log L`` (the inverse Fisher information);
-``identified`` is False where it exceeds ``ln 2`` (the data cannot tell the value within
-a factor of two) or the optimum sits at a bound. Unidentified parameters keep the value
-the optimizer reached; treat them as unconstrained by the data, keep your datasheet
-value, or add data with more excitation (turns, speed changes, standstills).
+:class:`TuningResult` says so per parameter: ``factor_std`` is the marginal 1-sigma of
+``ln(factor)`` from the Hessian of ``-2 log L`` (``2 H^-1``, the inverse Fisher
+information); ``identified`` is False where it exceeds ``ln 2`` (the data cannot tell the
+value within a factor of two) or the optimum sits at a bound. By default
+(:func:`fit_noise` ``refit``) such parameters are put back to their starting values and
+the others fitted again: a value the data cannot determine is not changed. On the KITTI
+example (62 fixes after its 60 s outage) none of five keys is identified, and the
+joint fit that changes them all anyway makes the run worse (forward 2.70 -> 4.19 m).
 
 Measured on eight simulated 3-minute drives whose IMU errors follow the filter's model
 exactly (``tests/test_tuning.py``), starting 3x / 0.4x / 4x off: accelerometer bias sigma
