@@ -38,6 +38,8 @@ def _mount_subcommands() -> None:
     register_batch(app)
     from .cli_tune import register as register_tune
     register_tune(app)
+    from .cli_budget import register as register_budget
+    register_budget(app)
 
 
 def _fail(exc: Exception) -> None:

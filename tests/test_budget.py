@@ -1,0 +1,81 @@
+"""Error budget by superposition (terranav.budget): the sources' variances add up to the
+all-sources run, the shares are consistent, the budget tells IMU grades apart, and the
+command writes its files and rejects bad input in one line."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from terranav.budget import ALL, GNSS_SOURCE, INIT_SOURCE, error_budget
+from terranav.cli import app
+from terranav.imu import ImuErrorModel, get_preset
+
+
+@pytest.fixture(scope="module")
+def mems():
+    return error_budget("mems", duration_s=300.0, seeds=range(6), gnss_sigma_ned=(1.5, 1.5, 3.0))
+
+
+def test_sources_add_in_variance(mems):
+    # independent sources, a nearly linear filter: root sum of squares = the all-sources run
+    assert 0.85 < mems.rss_over_total < 1.2, mems.table()
+    shares = [r["variance_share"] for r in mems.rows if r["source"] != ALL]
+    assert sum(shares) == pytest.approx(1.0) and all(s >= 0 for s in shares)
+    assert mems.rows[-1]["source"] == ALL
+    rmse = [r["horizontal_rmse_m"] for r in mems.rows[:-1]]
+    assert rmse == sorted(rmse, reverse=True)
+    names = {r["source"] for r in mems.rows}
+    assert {GNSS_SOURCE, INIT_SOURCE, "gyro white noise (ARW)", "accelerometer bias (turn-on, in-run, rate random walk)"} <= names
+    # the filter averages the fixes: below the 1-sigma horizontal noise of one fix (1.5 * sqrt(2) m)
+    g = next(r for r in mems.rows if r["source"] == GNSS_SOURCE)
+    assert g["horizontal_rmse_m"] < 1.5 * np.sqrt(2.0) and g["outage_max_m"] is None
+
+
+@pytest.mark.slow
+def test_budget_tells_imu_grades_apart():
+    """Same drive, same 40 s outage. Measured: the IMU's share of the horizontal error variance
+    is 0.8 % with a navigation-grade IMU (the initial yaw error 9.9 %, the GNSS noise the
+    rest) and 13.6 % with MEMS; worst outage error 1.13 m against 9.5 m."""
+    kw = dict(duration_s=300.0, seeds=range(6), gnss_sigma_ned=(1.5, 1.5, 3.0), outages=[(150.0, 40.0)])
+    nav, mems = error_budget("navigation", **kw), error_budget("mems", **kw)
+
+    def imu_share(b):
+        return sum(r["variance_share"] for r in b.rows if r["source"] not in (ALL, GNSS_SOURCE, INIT_SOURCE))
+
+    assert imu_share(nav) < 0.03 < 0.08 < imu_share(mems), (nav.table(), mems.table())
+    assert nav.rows[-1]["outage_max_m"] < 0.3 * mems.rows[-1]["outage_max_m"]
+    assert all(r["outage_max_m"] is not None and r["outage_max_m"] >= 0 for r in nav.rows)
+    for b in (nav, mems):
+        assert 0.8 < b.rss_over_total < 1.3, b.table()
+
+
+def test_only_the_sources_a_model_has_are_listed():
+    from terranav.filter_config import FilterConfig
+    from terranav.imu import filter_noise
+
+    mems = get_preset("mems")
+    m = ImuErrorModel(name="arw only", gyro_arw=mems.gyro_arw)
+    cfg = FilterConfig(noise=filter_noise(mems, scale_factors=False), use_gnss_velocity=False)
+    b = error_budget(m, duration_s=120.0, seeds=range(2), config=cfg)
+    assert {r["source"] for r in b.rows} == {"gyro white noise (ARW)", GNSS_SOURCE, INIT_SOURCE, ALL}
+
+
+def test_budget_command(tmp_path):
+    runner = CliRunner()
+    r = runner.invoke(app, ["budget", "--out", str(tmp_path / "b"), "--duration", "120", "--seeds", "2",
+                            "--outage", "60,20", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["settings"]["outages_s"] == [[60.0, 20.0]]
+    assert json.loads((tmp_path / "b" / "budget.json").read_text())["rows"] == d["rows"]
+    assert (tmp_path / "b" / "budget.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "| source |" in (tmp_path / "b" / "budget.md").read_text()
+    for args, frag in ((["--outage", "60"], "START,LENGTH"), (["--outage", "500,20"], "outside the drive"),
+                       (["--imu", "potato"], "potato"), (["--gnss-sigma", "0"], "gnss-sigma")):
+        r = runner.invoke(app, ["budget", "--out", str(tmp_path / "x"), "--duration", "120", "--seeds", "1", *args])
+        lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
+        assert r.exit_code == 2 and len(lines) == 1 and frag in lines[0], r.output
