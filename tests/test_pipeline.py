@@ -205,3 +205,21 @@ def test_kitti_baselines_side_by_side_in_one_report(shared_data, tmp_path):
     c = res.metrics["INS/GNSS/odometry (centralized)"]["outages"][0]["horizontal_error_max_m"]
     i = res.metrics["INS only"]["outages"][0]["horizontal_error_max_m"]
     assert c < i
+
+
+def test_reference_init_errors_say_what_to_do():
+    from terranav.exceptions import InputError
+    from terranav.pipeline import _init_from_reference
+    from terranav.types import ImuData, Trajectory
+
+    t = np.arange(100.0, 110.0, 0.1)
+    ref = Trajectory(t, np.c_[np.full_like(t, 0.8), np.full_like(t, 0.1), np.zeros_like(t)],
+                     np.zeros((len(t), 3)), np.zeros((len(t), 3)), source="ref.csv")
+    imu = ImuData(np.arange(0.0, 1.0, 0.01), np.zeros((100, 3)), np.tile([0.0, 0.0, -9.8], (100, 1)))
+    with pytest.raises(InputError) as e:
+        _init_from_reference(imu, ref)
+    msg = str(e.value)
+    assert msg.startswith("ref.csv") and "outside" in msg and "run.start_s or init = 'gnss'" in msg
+    nav0, info = _init_from_reference(ImuData(t[5:20], np.zeros((15, 3)), np.tile([0.0, 0.0, -9.8], (15, 1))), ref,
+                                      0.05)
+    assert info["init_velocity_offset_s"] == 0.05 and np.allclose(nav0[0:3], [0.8, 0.1, 0.0])

@@ -320,8 +320,12 @@ def _init_from_reference(imu, ref, velocity_offset_s=0.0):
     from .ins import nav_from_reference
 
     t0 = float(imu.t[0])
-    return (nav_from_reference(ref, t0, velocity_offset_s),
-            {"init": "reference", "init_time_s": t0, "init_velocity_offset_s": float(velocity_offset_s)})
+    try:
+        nav0 = nav_from_reference(ref, t0, velocity_offset_s)
+    except InputError as e:
+        raise InputError(f"init = 'reference': {e.message}; use run.start_s or init = 'gnss'", e.source or ref.source,
+                         e.line, e.field) from None
+    return nav0, {"init": "reference", "init_time_s": t0, "init_velocity_offset_s": float(velocity_offset_s)}
 
 
 # ----------------------------------------------------------------------------- run
