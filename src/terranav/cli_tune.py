@@ -59,7 +59,7 @@ def tune_command(
         with _progress(not (quiet or as_json), f"tune {', '.join(names)}") as cb:
             res, tuned = tune_run_config(cfgs if many else cfgs[0], param, source=sources if many else sources[0],
                                          progress=cb, max_evaluations=max_evaluations, max_factor=max_factor,
-                                         score=score, refit=not keep_unidentified)
+                                         score=score, refit=not keep_unidentified, progress_fit=cb)
         out.mkdir(parents=True, exist_ok=True)
         result = {"config": [str(c) for c in config] if many else str(config[0]), **res.to_dict()}
         write_metrics_json(out / "tuning.json", to_jsonable(result))

@@ -271,7 +271,7 @@ def fit_noise(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
 def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Sequence[FilterConfig],
               params: Sequence[str], *,
               max_factor: float = 100.0, max_evaluations: int = 300, xatol: float = 0.02,
-              curvature_step: float = 0.25, score: str = "gnss") -> TuningResult:
+              curvature_step: float = 0.25, score: str = "gnss", progress=None) -> TuningResult:
     """One joint maximum-likelihood fit of the factors for ``params`` of ``config`` (no refit).
 
     Parameters
@@ -287,6 +287,8 @@ def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
     xatol : convergence tolerance on ln(factor).
     curvature_step : step in ln(factor) of the central differences of the Hessian that gives
         ``factor_std`` (``2 n^2`` more runs for ``n`` parameters).
+    progress : callable ``progress(stage: str, fraction: float)``, optional, called after
+        every filter run.
     score : ``"gnss"`` (default: the GNSS innovations only, how well the filter predicts
         the next fix) or ``"all"`` (every innovation: the likelihood of all measurements,
         valid only when every measurement error is white; module docstring).
@@ -329,11 +331,16 @@ def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
     bases = [replace(c, smoother=False) for c in configs]
     cache: dict[tuple, tuple[float, int]] = {}
 
+    budget = max_evaluations + 2 * len(params) ** 2 + 2
+
     def f(x):
         key = tuple(np.round(np.asarray(x, float), 10))
         if key not in cache:
             vals = [neg2ll(_scaled(b, b, params, np.asarray(x)), d, score) for b, d in zip(bases, runs)]
             cache[key] = (sum(v for v, _ in vals), sum(n for _, n in vals))
+            if progress is not None:
+                progress(f"tuning {len(params)} parameter(s): {len(cache)} runs, -2 log L {cache[key][0]:.1f}",
+                         min(0.99, len(cache) / budget))
         return cache[key][0]
 
     lim = math.log(max_factor)
@@ -430,7 +437,7 @@ def _explicit_imu(noise) -> dict:
             "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6)}
 
 
-def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, **fit_kw):
+def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, progress_fit=None, **fit_kw):
     """Tune the configuration keys ``keys`` (:data:`CONFIG_PARAMS`) of one run
     configuration, or jointly of several (one factor per key for all of them), by the
     likelihood of their innovations.
@@ -439,6 +446,8 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, **f
     (:func:`terranav.pipeline.prepare_run`: read, simulated, cropped, initialized,
     time-aligned with the starting configuration); the outages of ``[outages]`` are left
     out of the fixes as in the run.
+
+    ``progress`` is passed to the preparation, ``progress_fit`` to :func:`fit_noise`.
 
     ``source`` is the configuration file's own content (its TOML tables; a list with
     several configurations); the tuned configuration keeps it and replaces only the tuned
@@ -483,7 +492,8 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, **f
     preps = [prepare_run(c, progress=progress) for c in cfgs]
     data = [TuningData(p.imu, p.nav0, gnss=p.gnss, odometer=p.odometer,
                        gnss_mask=p.gnss_mask if p.uses_gnss else None) for p in preps]
-    res = fit_noise(data, [p.filter_config for p in preps], [CONFIG_PARAMS[k] for k in keys], **fit_kw)
+    res = fit_noise(data, [p.filter_config for p in preps], [CONFIG_PARAMS[k] for k in keys], progress=progress_fit,
+                    **fit_kw)
     rename = {_label(CONFIG_PARAMS[k]): k for k in keys}
     for d in (res.factor, res.value, res.factor_std, res.identified, res.at_bound):
         for old, new in rename.items():
