@@ -79,3 +79,22 @@ def test_budget_command(tmp_path):
         r = runner.invoke(app, ["budget", "--out", str(tmp_path / "x"), "--duration", "120", "--seeds", "1", *args])
         lines = [ln for ln in r.output.strip().splitlines() if ln.strip()]
         assert r.exit_code == 2 and len(lines) == 1 and frag in lines[0], r.output
+
+
+def test_budget_along_a_given_drive(tmp_path):
+    """--trajectory: the budget along a drive from a solution file (here the turning drive,
+    sampled at 10 Hz and written as a terranav solution CSV)."""
+    from _sim_drives import turning_drive
+
+    from terranav.io.writers import write_csv
+
+    write_csv(tmp_path / "drive.csv", turning_drive().sample(10.0))
+    runner = CliRunner()
+    r = runner.invoke(app, ["budget", "--out", str(tmp_path / "b"), "--trajectory", str(tmp_path / "drive.csv"),
+                            "--seeds", "2", "--outage", "60,20", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    assert d["settings"]["trajectory"].endswith("drive.csv")
+    assert d["settings"]["duration_s"] == pytest.approx(175.6, abs=0.2)
+    assert d["settings"]["trajectory_fit_residual"]["position_max_m"] < 0.05
+    assert sum(r["variance_share"] for r in d["rows"] if r["source"] != ALL) == pytest.approx(1.0)

@@ -115,8 +115,10 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
         (:func:`terranav.imu.filter_noise`, 15 states), initial sigmas 0.1 m, 0.05 m/s,
         (0.1, 0.1, 0.5) deg.
     seeds : realizations per source.
-    trajectory : a :class:`~terranav.sim.trajectory.SimTrajectory` to use instead of the
-        demo drive.
+    trajectory : a :class:`~terranav.sim.trajectory.SimTrajectory`, or a
+        :class:`~terranav.sim.from_trajectory.SplineTrajectory` through a real drive (a
+        reference or a solution), to use instead of the demo drive (``duration_s`` is then
+        ignored).
 
     Returns
     -------
@@ -134,7 +136,7 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
     seeds = list(seeds)
     if not seeds:
         raise ConfigError("error_budget: give at least one seed")
-    if not (math.isfinite(duration_s) and duration_s >= 60.0):
+    if trajectory is None and not (math.isfinite(duration_s) and duration_s >= 60.0):
         raise ConfigError(f"duration_s: expected >= 60 s, got {duration_s!r}")
     traj = trajectory if trajectory is not None else demo_drive(duration_s)
     imu_true, truth = ideal_imu(traj, imu_rate_hz, kind="increment")

@@ -61,6 +61,12 @@ def budget_command(
                                          help="GNSS noise per horizontal axis, 1 sigma [m]; twice that vertically"),
         outage: List[str] = typer.Option([], "--outage", help="GNSS outage START,LENGTH [s] (repeatable)"),
         seeds: int = typer.Option(5, "--seeds", min=1, help="realizations per source"),
+        trajectory: Path = typer.Option(None, "--trajectory",
+                                        help="simulate along this drive instead of the demo drive: a terranav "
+                                             "solution CSV (e.g. solution_smoothed.csv of a run); --duration "
+                                             "is then ignored"),
+        knot_spacing: float = typer.Option(0.5, "--knot-spacing",
+                                           help="with --trajectory: spline knot spacing [s] (smooths the samples)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
         as_json: bool = typer.Option(False, "--json", help="print the budget as JSON")):
     """Error budget of a GNSS/INS filter on a simulated land-vehicle drive: the same filter
@@ -75,9 +81,18 @@ def budget_command(
         if not (gnss_sigma > 0):
             raise ConfigError(f"--gnss-sigma: expected a positive number of metres, got {gnss_sigma!r}")
         outs = [_parse_outage(o) for o in outage]
+        traj = None
+        if trajectory is not None:
+            from .io.writers import read_csv
+            from .sim.from_trajectory import SplineTrajectory
+
+            traj = SplineTrajectory(read_csv(trajectory), knot_spacing_s=knot_spacing)
         b = error_budget(imu, duration_s=duration, imu_rate_hz=imu_rate, gnss_rate_hz=gnss_rate,
                          gnss_sigma_ned=(gnss_sigma, gnss_sigma, 2.0 * gnss_sigma), outages=outs,
-                         seeds=range(seeds))
+                         seeds=range(seeds), trajectory=traj)
+        if trajectory is not None:
+            b.settings["trajectory"] = str(trajectory)
+            b.settings["trajectory_fit_residual"] = traj.fit_residual
         out.mkdir(parents=True, exist_ok=True)
         write_metrics_json(out / "budget.json", to_jsonable(b.to_dict()))
         atomic_write(out / "budget.md", "# terranav error budget\n\n" + b.table() + "\n")
