@@ -31,6 +31,8 @@ def test_sources_add_in_variance(mems):
     names = {r["source"] for r in mems.rows}
     assert {GNSS_SOURCE, INIT_SOURCE, "gyro white noise (ARW)", "accelerometer bias (turn-on, in-run, rate random walk)"} <= names
     # the filter averages the fixes: below the 1-sigma horizontal noise of one fix (1.5 * sqrt(2) m)
+    # the filter's own sigma matches the error it makes (measured 1.03 m against 0.94 m)
+    assert 0.7 < mems.predicted_horizontal_sigma_m / mems.rows[-1]["horizontal_rmse_m"] < 1.5
     g = next(r for r in mems.rows if r["source"] == GNSS_SOURCE)
     assert g["horizontal_rmse_m"] < 1.5 * np.sqrt(2.0) and g["outage_max_m"] is None
 

@@ -66,15 +66,20 @@ class Budget:
         ``variance_share`` (of the sum over sources), ``outage_max_m`` (RMS over seeds of
         the largest horizontal error inside an outage; None without outages).
     rss_over_total : root sum of squares of the sources' RMSE over the all-sources RMSE.
+    predicted_horizontal_sigma_m : the filter's own horizontal 1-sigma (RMS over the run
+        and the seeds) in the all-sources runs: near the all-sources RMSE when the filter's
+        model of the sensors is right, smaller when the filter is over-confident.
     settings : the trajectory, IMU, GNSS and filter settings used.
     """
 
     rows: list
     rss_over_total: float
     settings: dict = field(default_factory=dict)
+    predicted_horizontal_sigma_m: float = float("nan")
 
     def to_dict(self) -> dict:
-        return {"rows": self.rows, "rss_over_total": self.rss_over_total, "settings": self.settings}
+        return {"rows": self.rows, "rss_over_total": self.rss_over_total,
+                "predicted_horizontal_sigma_m": self.predicted_horizontal_sigma_m, "settings": self.settings}
 
     def table(self) -> str:
         """The budget as a Markdown table."""
@@ -84,6 +89,7 @@ class Budget:
             om = "–" if r["outage_max_m"] is None else f"{r['outage_max_m']:.3f}"
             out.append(f"| {r['source']} | {r['horizontal_rmse_m']:.3f} | {share} | {om} |")
         out.append(f"\nroot sum of squares of the sources / all sources: {self.rss_over_total:.3f}")
+        out.append(f"the filter's own horizontal 1-sigma (RMS, all sources): {self.predicted_horizontal_sigma_m:.3f} m")
         return "\n".join(out)
 
 
@@ -182,6 +188,12 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
             omax = max(float(np.max(e.e_h[(e.t >= a) & (e.t <= b)], initial=0.0)) for a, b in outs)
         return rmse, omax
 
+    def predicted(sol):
+        """RMS over the run of the filter's own horizontal 1-sigma, sqrt(P_NN + P_EE)."""
+        return float(np.sqrt(np.mean(sol.std[:, 0] ** 2 + sol.std[:, 1] ** 2)))
+
+    pred = []
+
     runs: dict[str, list] = {}
     sources = [(label, fields) for label, fields in IMU_SOURCES.items() if _has(model, fields)]
     for k, seed in enumerate(seeds):
@@ -194,7 +206,9 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
         start = perturbed_start(seed)
         runs.setdefault(INIT_SOURCE, []).append(score(nav.run(imu_true, start, gnss=g_clean, gnss_mask=m)))
         imu_all, _ = corrupt_imu(imu_true, model, seed=seed)
-        runs.setdefault(ALL, []).append(score(nav.run(imu_all, start, gnss=g_noisy, gnss_mask=m)))
+        sol_all = nav.run(imu_all, start, gnss=g_noisy, gnss_mask=m)
+        runs.setdefault(ALL, []).append(score(sol_all))
+        pred.append(predicted(sol_all))
 
     def rms(vals):
         return float(np.sqrt(np.mean(np.square(vals))))
@@ -211,6 +225,7 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
     all_row = next(r for r in rows if r["source"] == ALL)
     rss = math.sqrt(total_var)
     return Budget(parts + [all_row], rss / all_row["horizontal_rmse_m"] if all_row["horizontal_rmse_m"] else math.nan,
+                  predicted_horizontal_sigma_m=float(np.sqrt(np.mean(np.square(pred)))),
                   settings={"imu": model.name, "duration_s": float(imu_true.t[-1] - t0), "imu_rate_hz": imu_rate_hz,
                             "gnss_rate_hz": gnss_rate_hz, "gnss_sigma_ned_m": sig.tolist(),
                             "outages_s": [[a - t0, b - a] for a, b in outs], "seeds": seeds})
