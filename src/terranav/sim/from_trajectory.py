@@ -37,7 +37,7 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import Trajectory
-from .trajectory import TruthState, gravity_array, truth_to_trajectory
+from .trajectory import TruthState, gravity_array, regular_times, truth_to_trajectory
 
 __all__ = ["SplineTrajectory"]
 
@@ -117,12 +117,7 @@ class SplineTrajectory:
 
     def times(self, rate_hz: float, t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
         """Regular epochs ``t_start + k / rate_hz`` within ``[t_start, t_end]``."""
-        if not rate_hz > 0:
-            raise InputError(f"rate must be > 0, got {rate_hz!r}", field="rate_hz")
-        a = self.t_start if t_start is None else float(t_start)
-        b = self.t_end if t_end is None else float(t_end)
-        n = int(np.floor((b - a) * rate_hz + 1e-9))
-        return a + np.arange(n + 1) / rate_hz
+        return regular_times(self, rate_hz, t_start, t_end)
 
     def evaluate(self, t, clamp: bool = False) -> TruthState:
         """The state at times ``t`` (scalar or 1-D array) within the span."""

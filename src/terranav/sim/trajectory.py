@@ -332,12 +332,7 @@ class SimTrajectory:
 
     def times(self, rate_hz: float, t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
         """Regular epochs ``t_start + k / rate_hz`` within ``[t_start, t_end]``."""
-        if not rate_hz > 0:
-            raise InputError(f"rate must be > 0, got {rate_hz!r}", field="rate_hz")
-        a = self.t_start if t_start is None else float(t_start)
-        b = self.t_end if t_end is None else float(t_end)
-        n = int(np.floor((b - a) * rate_hz + 1e-9))
-        return a + np.arange(n + 1) / rate_hz
+        return regular_times(self, rate_hz, t_start, t_end)
 
     def sample(self, rate_hz: float | None = None, t=None, source: str = "truth") -> Trajectory:
         """The truth as a :class:`terranav.types.Trajectory` at ``t`` or at a regular rate.
@@ -349,6 +344,17 @@ class SimTrajectory:
                 raise InputError("give rate_hz or t", field="rate_hz")
             t = self.times(rate_hz)
         return truth_to_trajectory(self.evaluate(t), source=source)
+
+
+def regular_times(traj, rate_hz: float, t_start: float | None = None, t_end: float | None = None) -> np.ndarray:
+    """Regular epochs ``t_start + k / rate_hz`` within ``[t_start, t_end]`` (default: the
+    span ``[traj.t_start, traj.t_end]`` of a trajectory)."""
+    if not rate_hz > 0:
+        raise InputError(f"rate must be > 0, got {rate_hz!r}", field="rate_hz")
+    a = traj.t_start if t_start is None else float(t_start)
+    b = traj.t_end if t_end is None else float(t_end)
+    n = int(np.floor((b - a) * rate_hz + 1e-9))
+    return a + np.arange(n + 1) / rate_hz
 
 
 def truth_to_trajectory(st: TruthState, source: str = "truth") -> Trajectory:
