@@ -100,3 +100,29 @@ def test_budget_along_a_given_drive(tmp_path):
     assert d["settings"]["duration_s"] == pytest.approx(175.6, abs=0.2)
     assert d["settings"]["trajectory_fit_residual"]["position_max_m"] < 0.05
     assert sum(r["variance_share"] for r in d["rows"] if r["source"] != ALL) == pytest.approx(1.0)
+
+
+def test_budget_from_a_run_configuration(tmp_path):
+    """--config: the IMU as the configuration's filter models it, its GNSS settings and its
+    outage schedule."""
+    runner = CliRunner()
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "sim"), "--duration", "120", "-q"])
+    assert r.exit_code == 0, r.output
+    text = (tmp_path / "sim" / "config.toml").read_text().replace(
+        '[imu]\npreset = "mems"',
+        "[imu]\narw_deg_sqrth = 0.3\nvrw_mps_sqrth = 0.1\ngyro_bias_dph = 5.0\naccel_bias_mg = 1.0\n"
+        "corr_time_h = 0.1\n\n[gnss]\nsigma_h_m = 2.0\nsigma_v_m = 4.0\nuse_velocity = true\nvel_sigma_mps = 0.2\n\n"
+        "[outages]\nintervals = [[50.0, 20.0]]")
+    assert "arw_deg_sqrth" in text
+    (tmp_path / "run.toml").write_text(text)
+    r = runner.invoke(app, ["budget", "--out", str(tmp_path / "b"), "--config", str(tmp_path / "run.toml"),
+                            "--duration", "120", "--seeds", "2", "--json"])
+    assert r.exit_code == 0, r.output
+    d = json.loads(r.output)
+    st = d["settings"]
+    assert st["imu"] == "simulated [imu]" and st["gnss_sigma_ned_m"] == [2.0, 2.0, 4.0]
+    assert st["gnss_velocity_sigma_mps"] == 0.2 and st["outages_s"] == [[50.0, 20.0]]
+    names = {r["source"] for r in d["rows"]}
+    # the filter's model has no scale factors or quantization: neither does the simulated IMU
+    assert not any("scale" in n or "quantization" in n for n in names)
+    assert all(r["outage_max_m"] is not None for r in d["rows"])

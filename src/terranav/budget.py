@@ -33,7 +33,7 @@ import numpy as np
 from .exceptions import ConfigError
 from .filter_config import FilterConfig
 
-__all__ = ["IMU_SOURCES", "Budget", "error_budget"]
+__all__ = ["IMU_SOURCES", "Budget", "error_budget", "budget_inputs_of_config"]
 
 #: IMU error sources: label -> the ImuErrorModel fields that make it up
 IMU_SOURCES = {
@@ -107,7 +107,8 @@ def _has(model, fields) -> bool:
 
 def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0, gnss_rate_hz: float = 1.0,
                  gnss_sigma_ned=(1.5, 1.5, 3.0), outages: Sequence[tuple[float, float]] = (),
-                 config: FilterConfig | None = None, seeds: Sequence[int] = range(5), trajectory=None) -> Budget:
+                 config: FilterConfig | None = None, seeds: Sequence[int] = range(5), trajectory=None,
+                 gnss_velocity_sigma: float | None = None) -> Budget:
     """Error budget of a GNSS/INS filter on a simulated drive.
 
     Parameters
@@ -116,6 +117,8 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
     duration_s, imu_rate_hz, gnss_rate_hz : the drive (:func:`terranav.sim.trajectory.demo_drive`)
         and the sensor rates.
     gnss_sigma_ned : GNSS position noise, 1 sigma N, E, D [m].
+    gnss_velocity_sigma : with a value, the fixes also carry a velocity with this noise
+        (1 sigma per axis [m/s]), and the default filter uses it.
     outages : GNSS outages as (start, length) [s] after the start of the drive.
     config : the filter; default: GNSS position updates, noise from the whole ``model``
         (:func:`terranav.imu.filter_noise`, 15 states), initial sigmas 0.1 m, 0.05 m/s,
@@ -152,8 +155,11 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
         if not (t0 < a < b <= float(imu_true.t[-1])):
             raise ConfigError(f"outage ({a - t0:g}, {b - a:g}) s lies outside the drive")
     sig = np.asarray(gnss_sigma_ned, dtype=float)
+    vel = gnss_velocity_sigma is not None
+    if vel and not (math.isfinite(gnss_velocity_sigma) and gnss_velocity_sigma > 0):
+        raise ConfigError(f"gnss_velocity_sigma: expected a positive number of m/s, got {gnss_velocity_sigma!r}")
     if config is None:
-        config = FilterConfig(noise=filter_noise(model, scale_factors=False), use_gnss_velocity=False,
+        config = FilterConfig(noise=filter_noise(model, scale_factors=False), use_gnss_velocity=vel,
                               gnss_sigma_ned=sig, init_pos_std=np.full(3, 0.1), init_vel_std=np.full(3, 0.05),
                               init_att_std=np.radians([0.1, 0.1, 0.5]))
     cfg = replace(config, smoother=False)
@@ -162,9 +168,13 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
     ref = truth
 
     def gnss(noisy: bool, seed: int):
-        g = simulate_gnss(traj, gnss_rate_hz, sigma_ned=tuple(sig if noisy else np.zeros(3)), seed=seed).data
+        vs = np.full(3, gnss_velocity_sigma if vel else 0.0)
+        g = simulate_gnss(traj, gnss_rate_hz, sigma_ned=tuple(sig if noisy else np.zeros(3)), velocity=vel,
+                          vel_sigma=tuple(vs if noisy else np.zeros(3)), seed=seed).data
         # the filter weighs every fix with the configured sigma, whatever the data's noise
         g.std_ned = np.tile(sig, (len(g), 1))
+        if vel:
+            g.vel_std = np.tile(vs, (len(g), 1))
         mask = np.ones(len(g), bool)
         for a, b in outs:
             mask &= (g.t < a) | (g.t > b)
@@ -228,4 +238,46 @@ def error_budget(model, *, duration_s: float = 600.0, imu_rate_hz: float = 100.0
                   predicted_horizontal_sigma_m=float(np.sqrt(np.mean(np.square(pred)))),
                   settings={"imu": model.name, "duration_s": float(imu_true.t[-1] - t0), "imu_rate_hz": imu_rate_hz,
                             "gnss_rate_hz": gnss_rate_hz, "gnss_sigma_ned_m": sig.tolist(),
-                            "outages_s": [[a - t0, b - a] for a, b in outs], "seeds": seeds})
+                            "outages_s": [[a - t0, b - a] for a, b in outs], "seeds": seeds,
+                            "gnss_velocity_sigma_mps": gnss_velocity_sigma})
+
+
+def budget_inputs_of_config(cfg, gnss_sigma_h: float = 1.5) -> dict:
+    """The :func:`error_budget` arguments a run configuration implies: the IMU the filter
+    believes it has, the filter itself, the GNSS noise and the outages.
+
+    * IMU: an ``[imu]`` preset as is; explicit datasheet values as the filter models them
+      (white noise densities; Gauss-Markov biases of the configured sigma and correlation
+      time, started from their stationary distribution; scale factors with
+      ``scale_factors = true``). Per-axis values become their RMS over the axes.
+    * Filter: ``cfg.filter_config()`` as GNSS/INS: no odometer, NHC, odometer-scale or
+      mounting states (the budget has no odometer sources).
+    * GNSS: ``[gnss] sigma_h_m`` / ``sigma_v_m`` (default ``gnss_sigma_h`` and twice it);
+      velocity with ``vel_sigma_mps`` when ``use_velocity``.
+    * Outages: ``[outages]`` over the drive's length (resolved by the caller).
+    """
+    from .imu import ImuErrorModel, get_preset
+
+    if cfg.imu is None:
+        raise ConfigError("a budget from a run configuration needs its [imu] section")
+    if cfg.imu.preset is not None:
+        model = get_preset(cfg.imu.preset)
+    else:
+        n = cfg.imu_noise()
+
+        def rms(x):
+            return float(np.sqrt(np.mean(np.square(np.asarray(x, dtype=float)))))
+
+        sf = bool(cfg.imu.scale_factors)
+        model = ImuErrorModel(name=f"{cfg.run.name} [imu]", gyro_arw=rms(n.gyro_arw), accel_vrw=rms(n.accel_vrw),
+                              gyro_bias_instability=rms(n.gyro_bias_sigma), gyro_bias_corr_time=float(n.gyro_bias_tau),
+                              accel_bias_instability=rms(n.accel_bias_sigma),
+                              accel_bias_corr_time=float(n.accel_bias_tau),
+                              gyro_scale_sigma=rms(n.gyro_scale_sigma) if sf else 0.0,
+                              accel_scale_sigma=rms(n.accel_scale_sigma) if sf else 0.0)
+    sh = cfg.gnss.sigma_h_m if cfg.gnss.sigma_h_m is not None else gnss_sigma_h
+    sv = cfg.gnss.sigma_v_m if cfg.gnss.sigma_v_m is not None else 2.0 * sh
+    vel = float(cfg.gnss.vel_sigma_mps) if cfg.gnss.use_velocity else None
+    fc = replace(cfg.filter_config(), use_nhc=False, estimate_odometer_scale=False, estimate_mounting=False,
+                 use_gnss_velocity=vel is not None, gnss_sigma_ned=np.array([sh, sh, sv], float))
+    return {"model": model, "config": fc, "gnss_sigma_ned": (sh, sh, sv), "gnss_velocity_sigma": vel}

@@ -67,6 +67,10 @@ def budget_command(
                                              "is then ignored"),
         knot_spacing: float = typer.Option(0.5, "--knot-spacing",
                                            help="with --trajectory: spline knot spacing [s] (smooths the samples)"),
+        config: Path = typer.Option(None, "--config",
+                                    help="take the IMU, the filter, the GNSS noise and the outages from this run "
+                                         "configuration (as GNSS/INS; --imu, --gnss-sigma and --outage are then "
+                                         "ignored)"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
         as_json: bool = typer.Option(False, "--json", help="print the budget as JSON")):
     """Error budget of a GNSS/INS filter on a simulated land-vehicle drive: the same filter
@@ -87,9 +91,20 @@ def budget_command(
             from .sim.from_trajectory import SplineTrajectory
 
             traj = SplineTrajectory(read_csv(trajectory), knot_spacing_s=knot_spacing)
-        b = error_budget(imu, duration_s=duration, imu_rate_hz=imu_rate, gnss_rate_hz=gnss_rate,
-                         gnss_sigma_ned=(gnss_sigma, gnss_sigma, 2.0 * gnss_sigma), outages=outs,
-                         seeds=range(seeds), trajectory=traj)
+        kw = dict(model=imu, gnss_sigma_ned=(gnss_sigma, gnss_sigma, 2.0 * gnss_sigma), outages=outs)
+        if config is not None:
+            from .budget import budget_inputs_of_config
+            from .config import load_config
+            from .kitti_experiment import resolve_outages
+
+            cfg = load_config(config)
+            kw = budget_inputs_of_config(cfg, gnss_sigma)
+            length = traj.duration if traj is not None else duration
+            kw["outages"] = [(a, b - a) for a, b in resolve_outages(cfg.outages.spec(), 0.0, length)]
+        b = error_budget(duration_s=duration, imu_rate_hz=imu_rate, gnss_rate_hz=gnss_rate, seeds=range(seeds),
+                         trajectory=traj, **kw)
+        if config is not None:
+            b.settings["config"] = str(config)
         if trajectory is not None:
             b.settings["trajectory"] = str(trajectory)
             b.settings["trajectory_fit_residual"] = traj.fit_residual
