@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from terranav import ins
-from terranav.baselines import BASELINES, calibrate_latency, odometry_config, outage_table, run_baselines
+from terranav.baselines import calibrate_latency, odometry_config, outage_table, run_baselines
 from terranav.evaluate import compare, outage_metrics, remove_constant_offset
 from terranav.filter_config import FilterConfig, ImuNoise
 from terranav.navigator import Navigator

@@ -179,7 +179,6 @@ def main() -> int:
                     else:
                         sn.push_odometer(p[0], p[1], 0.1)
                     ai += 1
-                ks = k_h[j0:j1]
                 special = [j for j in range(j0, j1) if int(k_h[j]) in f_nan or int(k_h[j]) in f_dup
                            or int(k_h[j]) in f_glitch]
                 if not special:

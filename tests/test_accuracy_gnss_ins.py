@@ -12,7 +12,6 @@ import importlib.util
 import sys
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from conftest import DATA, require_path

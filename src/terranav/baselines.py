@@ -25,7 +25,7 @@ from .exceptions import InputError
 from .federated import federate
 from .filter_config import FilterConfig
 from .ins import mechanize, nav_to_trajectory
-from .navigator import Navigator, Solution
+from .navigator import Navigator
 from .odometry import odometry_navigator
 from .types import GnssData, ImuData, OdometerData, Trajectory
 

@@ -66,7 +66,7 @@ import numpy as np
 from . import __version__, rotation
 from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
 from .exceptions import ConfigError, InputError
-from .filter_config import D2R, FilterConfig, ImuNoise
+from .filter_config import FilterConfig, ImuNoise
 from .ins import nav_from, nav_from_reference
 from .io.kitti import read_oxts, simulate_gnss, simulate_odometer
 from .io.writers import write_csv

@@ -19,7 +19,7 @@ from . import rotation
 from .errors import StateLayout, sparsity_pattern
 from .exceptions import InputError
 from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS,
-                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST, U_K,
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST,
                             U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y, FilterState, apply_correction_s, run_filter,
                             upd_cols)
 from .health import HealthConfig, HealthLog, flag_counts, hold_increments_over_gaps

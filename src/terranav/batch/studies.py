@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..exceptions import ConfigError
-from .spec import RunSpec, set_dotted, to_plain
+from .spec import RunSpec, to_plain
 
 __all__ = ["Distribution", "parse_distribution", "montecarlo_specs", "grid_specs", "random_specs",
            "distribution_summary", "rank", "write_best_config", "toml_dumps", "run_montecarlo", "run_sweep",

@@ -75,7 +75,7 @@ import numpy as np
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ._common import ReadReport, check_range, read_text, report_gaps
+from ._common import ReadReport, read_text, report_gaps
 
 #: the 30 fields of an OXTS line (KITTI devkit dataformat.txt)
 OXTS_FIELDS = ("lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu",

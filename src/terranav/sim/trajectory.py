@@ -301,7 +301,7 @@ class SimTrajectory:
         idx = np.clip(np.searchsorted(self._tg, tc, side="right") - 1, 0, len(self._tg) - 2)
         pos = np.stack([_hermite(self._tg, self._pos[:, j], self._posd[:, j], tc, idx) for j in range(4)],
                        axis=1)
-        lat, lon, h = pos[:, 0], pos[:, 1], pos[:, 2]
+        lat, h = pos[:, 0], pos[:, 2]
         ct, st = np.cos(th), np.sin(th)
         cp, sp = np.cos(psi), np.sin(psi)
         cr, sr = np.cos(phi), np.sin(phi)
