@@ -18,3 +18,23 @@ def turning_drive():
             .turn(-np.pi, radius=30.0).cruise(10.0).turn(np.pi / 3, rate=0.2).accelerate(8.0, accel=1.0)
             .turn(-np.pi / 2, radius=25.0).cruise(10.0).turn(np.pi, radius=35.0).accelerate(14.0, accel=1.2)
             .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
+
+
+def tactical_streams(duration_s: float, seed: int):
+    """The demo drive over ``duration_s`` with a tactical IMU at 100 Hz (errors: ``seed``),
+    5 Hz GNSS position and velocity (``seed + 1``) and a 10 Hz odometer with 0.05 m/s noise
+    (``seed + 2``): ``(imu, gnss, odometer, truth, nav0)``, nav0 the truth at the start."""
+    from terranav import ins
+    from terranav.imu import IMU_PRESETS
+    from terranav.sim.gnss import simulate_gnss
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+    from terranav.sim.trajectory import demo_drive
+
+    traj = demo_drive(duration_s)
+    imu0, truth = ideal_imu(traj, 100.0)
+    imu, _ = corrupt_imu(imu0, IMU_PRESETS["tactical"], seed=seed)
+    gnss = simulate_gnss(traj, 5.0, velocity=True, seed=seed + 1).data
+    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.05, seed=seed + 2).data
+    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
+    return imu, gnss, odo, truth, nav0

@@ -6,31 +6,22 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _sim_drives import tactical_streams
 
-from terranav import earth, ins
+from terranav import earth
 from terranav.filter_config import FilterConfig
 from terranav.filter_kernel import (FL_COV_REPAIRED, FL_DEGRADED, FL_IMU_GAP, FL_REINIT, FL_RESTORED,
                                     FL_SATURATED, FL_STUCK, SM_P, SV_NAV)
 from terranav.health import HealthConfig
-from terranav.imu import IMU_PRESETS, filter_noise
+from terranav.imu import filter_noise
 from terranav.navigator import Navigator
-from terranav.sim.gnss import simulate_gnss
-from terranav.sim.imu import corrupt_imu, ideal_imu
-from terranav.sim.odometer import simulate_odometer
-from terranav.sim.trajectory import demo_drive
 from terranav.streaming import StreamNavigator
 from terranav.types import GnssData, ImuData
 
 
 @pytest.fixture(scope="module")
 def drive():
-    traj = demo_drive(180.0)
-    imu0, truth = ideal_imu(traj, 100.0)
-    imu, _ = corrupt_imu(imu0, IMU_PRESETS["tactical"], seed=11)
-    gnss = simulate_gnss(traj, 5.0, velocity=True, seed=12).data
-    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.05, seed=13).data
-    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
-    return imu, gnss, odo, truth, nav0
+    return tactical_streams(180.0, seed=11)
 
 
 def config(**kw):

@@ -6,30 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _sim_drives import tactical_streams
 
 from terranav import ins
 from terranav.checkpoint import load_state, save_state
 from terranav.exceptions import ConfigError, InputError
 from terranav.filter_config import FilterConfig
-from terranav.imu import IMU_PRESETS, filter_noise
+from terranav.imu import filter_noise
 from terranav.navigator import Navigator
-from terranav.sim.gnss import simulate_gnss
-from terranav.sim.imu import corrupt_imu, ideal_imu
-from terranav.sim.odometer import simulate_odometer
-from terranav.sim.trajectory import demo_drive
 from terranav.streaming import GnssFix, ImuSample, OdometerSample, StreamNavigator
 
 
 @pytest.fixture(scope="module")
 def drive():
     """120 s of a simulated drive: tactical IMU at 100 Hz, 5 Hz GNSS (pos + vel), 10 Hz odometer."""
-    traj = demo_drive(120.0)
-    imu0, truth = ideal_imu(traj, 100.0)
-    imu, _ = corrupt_imu(imu0, IMU_PRESETS["tactical"], seed=3)
-    gnss = simulate_gnss(traj, 5.0, velocity=True, seed=4).data
-    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.05, seed=5).data
-    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
-    return imu, gnss, odo, truth, nav0
+    return tactical_streams(120.0, seed=3)
 
 
 def config(**kw):

@@ -67,7 +67,7 @@ from . import __version__, rotation
 from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
 from .exceptions import ConfigError, InputError
 from .filter_config import FilterConfig, ImuNoise
-from .ins import nav_from, nav_from_reference
+from .ins import nav_from_reference
 from .io.kitti import read_oxts, simulate_gnss, simulate_odometer
 from .io.writers import write_csv
 from .navigator import Navigator
@@ -234,7 +234,7 @@ def _initial_state(imu, ref, init, cfg, gnss, odometer):
         i0 = int(np.searchsorted(ref.t, imu.t[0]))
         if i0 >= len(ref.t) or abs(ref.t[i0] - imu.t[0]) > 1e-6:
             raise InputError("the reference has no epoch at the first IMU sample", ref.source, field="time")
-        nav0 = nav_from(ref.lla[i0], ref.v_n[i0], rpy=ref.rpy[i0])
+        nav0 = nav_from_reference(ref, float(imu.t[0]))
         return nav0, {"init": "reference", "init_time_s": float(imu.t[0]), "init_velocity_offset_s": 0.0}, None
     if init == "self":
         try:

@@ -438,10 +438,10 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
             # a reference velocity on the IMU's clock moves with the candidate offset
             spec = cfg.inputs.reference
             vel_on_imu_clock = r.init == "reference" and spec is not None and spec.velocity_clock == "imu"
-            ref_t0 = imu
+            imu_at_start = imu          # the stamps (so t0) stay the same after apply_offset
             if r.time_offset == "estimate":
                 step("estimating the IMU time offset", 0.3)
-                nav0_of = ((lambda tau: _init_from_reference(ref_t0, inp.reference, tau)[0])
+                nav0_of = ((lambda tau: _init_from_reference(imu_at_start, inp.reference, tau)[0])
                            if vel_on_imu_clock else nav0)
                 est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0_of, fcfg,
                                                    odometer=odo, search_s=r.time_offset_search_s)
@@ -452,7 +452,7 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
                 info["time_offset"] = {"offset_s": offset, "method": "configured"}
             imu = timecal.apply_offset(imu, offset)
             if vel_on_imu_clock:
-                nav0, info0 = _init_from_reference(ref_t0, inp.reference, offset)
+                nav0, info0 = _init_from_reference(imu_at_start, inp.reference, offset)
                 info.update(info0)
 
     if imu is not None and mode != "gnss":

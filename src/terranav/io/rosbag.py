@@ -219,15 +219,21 @@ def _one_frame(ids, s, field):
                          "topic must be in one frame", s, line=bad + 1, field=field)
 
 
-def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
-    topic = conns[0].topic
-    s = f"{src}:{topic}"
+def _topic_messages(reader, conns, src, time, what: str, at_least: int):
+    """The messages of one topic with their times: ``(source label, report, messages, t)``;
+    fewer than ``at_least`` messages raise, naming the topic."""
+    s = f"{src}:{conns[0].topic}"
     rep = ReadReport(s)
     msgs = _messages(reader, conns, s)
     rep.n_read = len(msgs)
-    if len(msgs) < 2:
-        raise InputError(f"{len(msgs)} IMU messages, need at least 2", s, field="topic")
-    t = _times(msgs, time, s, rep)
+    if len(msgs) < at_least:
+        raise InputError(f"no {what} messages" if not msgs else
+                         f"{len(msgs)} {what} messages, need at least {at_least}", s, field="topic")
+    return s, rep, msgs, _times(msgs, time, s, rep)
+
+
+def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
+    s, rep, msgs, t = _topic_messages(reader, conns, src, time, "IMU", 2)
     gyro = np.array([_vec(m.angular_velocity) for _, m in msgs])
     accel = np.array([_vec(m.linear_acceleration) for _, m in msgs])
     q = np.array([(m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z) for _, m in msgs], float)
@@ -278,14 +284,7 @@ def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
 
 
 def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor):
-    topic = conns[0].topic
-    s = f"{src}:{topic}"
-    rep = ReadReport(s)
-    msgs = _messages(reader, conns, s)
-    rep.n_read = len(msgs)
-    if not msgs:
-        raise InputError("no NavSatFix messages", s, field="topic")
-    t_all = _times(msgs, time, s, rep)
+    s, rep, msgs, t_all = _topic_messages(reader, conns, src, time, "NavSatFix", 1)
     keep, lat, lon, alt, std = [], [], [], [], []
     n_nofix = n_nan = 0
     n_unknown_cov = 0
@@ -359,15 +358,8 @@ def _yaw_from_q(q_xyzw):
 
 
 def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
-    topic = conns[0].topic
     msgtype = conns[0].msgtype
-    s = f"{src}:{topic}"
-    rep = ReadReport(s)
-    msgs = _messages(reader, conns, s)
-    rep.n_read = len(msgs)
-    if len(msgs) < 2:
-        raise InputError(f"{len(msgs)} odometry messages, need at least 2", s, field="topic")
-    t = _times(msgs, time, s, rep)
+    s, rep, msgs, t = _topic_messages(reader, conns, src, time, "odometry", 2)
     lines = np.arange(1, len(msgs) + 1)
     if msgtype in ODOM_TYPES:
         v = np.array([float(m.twist.twist.linear.x) for _, m in msgs])
