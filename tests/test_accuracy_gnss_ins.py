@@ -8,7 +8,6 @@ Targets that are not met are strict xfails whose reason carries the measured fig
 
 from __future__ import annotations
 
-import importlib.util
 import sys
 from pathlib import Path
 
@@ -127,7 +126,6 @@ def test_run_kitti_reproduces_the_benchmark_row(kitti_rows):
     assert m["yaw_rmse_deg"] == pytest.approx(r.fwd_yaw_rmse_deg, rel=1e-9)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
 def test_kitti_self_initialized_runs_are_reported_and_beat_the_fixes(kitti_rows):
     """Nothing from the reference, the time offset included (estimated after the in-motion
     alignment: +11.0 +- 43.5 ms and -27.8 +- 30.3 ms measured, weak because the alignment
@@ -142,7 +140,6 @@ def test_kitti_self_initialized_runs_are_reported_and_beat_the_fixes(kitti_rows)
     assert kitti_rows[2].fwd_yaw_rmse_deg < kitti_rows[1].fwd_yaw_rmse_deg
 
 
-@pytest.mark.skipif(importlib.util.find_spec("terranav.align") is None, reason="terranav.align not landed")
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit, time offset "
                    "estimated after it): fwd 1.904 m (target 1.2), smoother 0.603 m (0.7, met), yaw 1.558 deg "
                    "(0.3), scored from 10 s; the issue asks only to report this run")

@@ -22,7 +22,7 @@ def _run(name, shared_data, dataset, tmp_path):
     res = run_config(cfg, tmp_path / name)
     out = tmp_path / name
     html = (out / "report.html").read_text()
-    assert "data:image/png;base64," in html and "Filter health" in html or "data:image/png;base64," in html
+    assert "data:image/png;base64," in html
     assert (out / "trajectory_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     with open(out / "solution.csv") as f:
         rows = list(csv.reader(f))

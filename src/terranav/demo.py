@@ -242,7 +242,3 @@ def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odom
     return {"report": str(out / "report.html"), "metrics": metrics, "wall_time_s": wall,
             "updates": sol.updates.counts()}
 
-
-def run_gnss_ins_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True) -> dict:
-    """:func:`run_fusion_demo` without the odometer (GNSS/INS only)."""
-    return run_fusion_demo(out_dir, outage=outage, smoother=smoother, odometer=False)

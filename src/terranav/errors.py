@@ -368,31 +368,3 @@ def propagate_state_s(x, F, rows, cols, dt, tmp):
         tmp[rows[k]] += F[rows[k], cols[k]] * x[cols[k]]
     for i in range(n):
         x[i] += tmp[i] * dt
-
-
-def transition_matrix(F: np.ndarray, dt: float, order: int = 2) -> np.ndarray:
-    """Discrete transition Phi = expm(F dt) by its Taylor series to ``order``."""
-    n = F.shape[0]
-    A = F * dt
-    Phi = np.eye(n)
-    term = np.eye(n)
-    for k in range(1, order + 1):
-        term = term @ A / k
-        Phi = Phi + term
-    return Phi
-
-
-def van_loan(F: np.ndarray, GQGt: np.ndarray, dt: float):
-    """Exact discretization (Phi, Qd) of ``x' = F x + w``, ``E[w w^T] = GQG^T`` by
-    van Loan's method (C. F. van Loan, IEEE TAC 23(3), 1978)."""
-    from scipy.linalg import expm
-
-    n = F.shape[0]
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = -F
-    M[:n, n:] = GQGt
-    M[n:, n:] = F.T
-    E = expm(M * dt)
-    Phi = E[n:, n:].T
-    Qd = Phi @ E[:n, n:]
-    return Phi, 0.5 * (Qd + Qd.T)

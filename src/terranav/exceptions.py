@@ -44,6 +44,3 @@ class InputError(TerranavError, ValueError):
 class ConfigError(TerranavError, ValueError):
     """Invalid configuration: names the key and what is expected."""
 
-
-class FilterDivergence(TerranavError, RuntimeError):
-    """The filter's covariance or state became invalid."""

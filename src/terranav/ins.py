@@ -202,12 +202,12 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
         Receives the specific-force increment in n, ``C_bn dv_f`` [m/s] (for the
         error-state dynamics).
     """
-    lat0 = nav[0]
-    lon0 = nav[1]
-    h0 = nav[2]
-    vn0 = nav[3]
-    ve0 = nav[4]
-    vd0 = nav[5]
+    lat0 = nav[LAT]
+    lon0 = nav[LON]
+    h0 = nav[H]
+    vn0 = nav[VN]
+    ve0 = nav[VE]
+    vd0 = nav[VD]
     # extrapolated midpoint position and velocity
     hdt = 0.5 * dt
     latm = lat0 + hdt * mem[0]
@@ -224,13 +224,13 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     # Earth rate and transport rate at the midpoint
     wie_n = earth.OMEGA_IE * cl
     wie_d = -earth.OMEGA_IE * sl
-    if opts[0] == 0:
+    if opts[OPT_EARTH_RATE] == 0:
         wie_n = 0.0
         wie_d = 0.0
     wen_n = vem / (r_n + hm)
     wen_e = -vnm / (r_m + hm)
     wen_d = -vem * sl / cl / (r_n + hm)
-    if opts[1] == 0:
+    if opts[OPT_TRANSPORT_RATE] == 0:
         wen_n = 0.0
         wen_e = 0.0
         wen_d = 0.0
@@ -238,7 +238,7 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     fx = dvb[0]
     fy = dvb[1]
     fz = dvb[2]
-    if opts[4] != 0:
+    if opts[OPT_CONING] != 0:
         # dth x dv / 2
         fx += 0.5 * (dth[1] * dvb[2] - dth[2] * dvb[1])
         fy += 0.5 * (dth[2] * dvb[0] - dth[0] * dvb[2])
@@ -248,10 +248,10 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
         fy += (dth_p[2] * dvb[0] - dth_p[0] * dvb[2] + dv_p[2] * dth[0] - dv_p[0] * dth[2]) / 12.0
         fz += (dth_p[0] * dvb[1] - dth_p[1] * dvb[0] + dv_p[0] * dth[1] - dv_p[1] * dth[0]) / 12.0
     # C_bn at t[k-1]
-    qw = nav[6]
-    qx = nav[7]
-    qy = nav[8]
-    qz = nav[9]
+    qw = nav[QW]
+    qx = nav[QX]
+    qy = nav[QY]
+    qz = nav[QZ]
     c00 = qw * qw + qx * qx - qy * qy - qz * qz
     c01 = 2.0 * (qx * qy - qw * qz)
     c02 = 2.0 * (qx * qz + qw * qy)
@@ -275,8 +275,8 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     fn_out[1] = dve
     fn_out[2] = dvd
     # gravity and Coriolis at the midpoint
-    if opts[3] != 0:
-        if opts[5] == 1:
+    if opts[OPT_GRAVITY] != 0:
+        if opts[OPT_GRAVITY_MODEL] == 1:
             s2 = sl * sl
             s4 = s2 * s2
             g = 9.7803267715 * (1.0 + 0.0052790414 * s2 + 0.0000232718 * s4
@@ -287,11 +287,11 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
             g = g * (1.0 - 2.0 / earth.A * (1.0 + earth.F + earth.M_GRAV - 2.0 * earth.F * sl * sl) * hm
                      + 3.0 * hm * hm / (earth.A * earth.A))
         dvd += g * dt
-    if opts[2] != 0:
+    if opts[OPT_CORIOLIS] != 0:
         # -(2 w_ie + w_en) x v
-        cn = 2.0 * earth.OMEGA_IE * cl + wen_n if opts[0] != 0 else wen_n
+        cn = 2.0 * earth.OMEGA_IE * cl + wen_n if opts[OPT_EARTH_RATE] != 0 else wen_n
         ce = wen_e
-        cd = -2.0 * earth.OMEGA_IE * sl + wen_d if opts[0] != 0 else wen_d
+        cd = -2.0 * earth.OMEGA_IE * sl + wen_d if opts[OPT_EARTH_RATE] != 0 else wen_d
         dvn -= (ce * vdm - cd * vem) * dt
         dve -= (cd * vnm - cn * vdm) * dt
         dvd -= (cn * vem - ce * vnm) * dt
@@ -306,12 +306,12 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     hb = h0 + 0.5 * dh
     dlat = vnb / (r_m + hb) * dt
     dlon = veb / ((r_n + hb) * cl) * dt
-    nav[0] = lat0 + dlat
-    nav[1] = lon0 + dlon
-    nav[2] = h0 + dh
-    nav[3] = vn1
-    nav[4] = ve1
-    nav[5] = vd1
+    nav[LAT] = lat0 + dlat
+    nav[LON] = lon0 + dlon
+    nav[H] = h0 + dh
+    nav[VN] = vn1
+    nav[VE] = ve1
+    nav[VD] = vd1
     inv_dt = 1.0 / dt
     mem[0] = dlat * inv_dt
     mem[1] = dlon * inv_dt
@@ -323,7 +323,7 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     px = dth[0]
     py = dth[1]
     pz = dth[2]
-    if opts[4] != 0:
+    if opts[OPT_CONING] != 0:
         px += (dth_p[1] * dth[2] - dth_p[2] * dth[1]) / 12.0
         py += (dth_p[2] * dth[0] - dth_p[0] * dth[2]) / 12.0
         pz += (dth_p[0] * dth[1] - dth_p[1] * dth[0]) / 12.0
@@ -334,7 +334,7 @@ def ins_step_s(nav, mem, dth, dvb, dth_p, dv_p, dt, opts, fn_out):
     tx = qw * bx + qx * bw + qy * bz - qz * by
     ty = qw * by - qx * bz + qy * bw + qz * bx
     tz = qw * bz + qx * by - qy * bx + qz * bw
-    nav[6], nav[7], nav[8], nav[9] = rotation.quat_mult_unit_t(nw, nx, ny, nz, tw, tx, ty, tz)
+    nav[QW], nav[QX], nav[QY], nav[QZ] = rotation.quat_mult_unit_t(nw, nx, ny, nz, tw, tx, ty, tz)
 
 
 @njit(cache=True)

@@ -237,11 +237,7 @@ def _initial_state(imu, ref, init, cfg, gnss, odometer):
         nav0 = nav_from_reference(ref, float(imu.t[0]))
         return nav0, {"init": "reference", "init_time_s": float(imu.t[0]), "init_velocity_offset_s": 0.0}, None
     if init == "self":
-        try:
-            from . import align
-        except ImportError:
-            raise ConfigError("init = 'self' needs terranav.align (self-initialization), which this "
-                              "installation does not have; use init = 'reference'") from None
+        from . import align
         if gnss is None:
             raise ConfigError("init = 'self' needs GNSS (position and heading); use a mode with GNSS or "
                               "init = 'reference'")

@@ -98,11 +98,8 @@ def rotate_imu(imu: ImuData, rotation_deg) -> ImuData:
 
 
 def _table(path, spec_dict, stream):
-    try:
-        from .io import table as _tab
-    except ImportError:
-        raise ConfigError(f"inputs.{stream}.format = 'table' needs terranav.io.table, which this installation "
-                          "does not have") from None
+    from .io import table as _tab
+
     d = dict(spec_dict)
     d.setdefault("kind", stream)
     if d["kind"] != stream:
@@ -118,11 +115,8 @@ def _table(path, spec_dict, stream):
 
 def _rosbag(path, topic, stream):
     """One stream of a ROS1/ROS2 bag (:func:`terranav.io.rosbag.read_bag`)."""
-    try:
-        from .io import rosbag as _bag
-    except ImportError:
-        raise ConfigError(f"inputs.{stream}.format = 'rosbag' needs terranav.io.rosbag, which this installation "
-                          "does not have") from None
+    from .io import rosbag as _bag
+
     kw = {"imu": "imu_topic", "gnss": "gnss_topic", "odometer": "odom_topic"}
     res = _bag.read_bag(path, streams=(stream,), **{kw[stream]: topic})
     data = getattr(res, stream, None)
@@ -418,11 +412,8 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
                                                      level_s=r.init_level_s)
             imu = imu.slice_time(ts, np.inf)
         else:
-            try:
-                from . import align
-            except ImportError:
-                raise ConfigError("run.init = 'self' needs terranav.align, which this installation does not have; "
-                                  "use init = 'gnss' or 'reference'") from None
+            from . import align
+
             if inp.gnss is None:
                 raise ConfigError("run.init = 'self' needs [inputs.gnss]")
             res = align.initialize(imu, gnss=inp.gnss, odometer=inp.odometer, config=fcfg)
