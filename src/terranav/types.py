@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .exceptions import InputError
+from .timebase import as_seconds
 
 IMU_KINDS = ("rate", "increment")
 
@@ -21,6 +22,15 @@ def _f64(a, shape_tail, name, source):
         raise InputError(f"expected shape (N{''.join(', ' + str(s) for s in shape_tail)}), got {a.shape}",
                          source, field=name)
     return a
+
+
+def _time(obj) -> None:
+    """Convert ``obj.t`` to float64 seconds (datetime64 / pandas time handled, numbers that
+    are evidently not seconds refused) and fill an empty ``time_base`` from it."""
+    t, tb = as_seconds(obj.t, "time", obj.source)
+    obj.t = _f64(t, (), "time", obj.source)
+    if tb and not obj.time_base:
+        obj.time_base = tb
 
 
 def check_finite(a, name, source=None, row_offset=1):
@@ -62,7 +72,7 @@ class ImuData:
     def __post_init__(self):
         if self.kind not in IMU_KINDS:
             raise InputError(f"IMU kind must be one of {IMU_KINDS}, got {self.kind!r}", self.source, field="kind")
-        self.t = _f64(self.t, (), "time", self.source)
+        _time(self)
         self.gyro = _f64(self.gyro, (3,), "gyro", self.source)
         self.accel = _f64(self.accel, (3,), "accel", self.source)
         n = len(self.t)
@@ -108,6 +118,14 @@ class ImuData:
     def dt_median(self) -> float:
         return float(np.median(np.diff(self.t)))
 
+    @classmethod
+    def from_dataframe(cls, df, columns=None, units=None, *, time=None, kind="rate", source="DataFrame",
+                       time_base="") -> "ImuData":
+        """IMU samples from a pandas DataFrame (:func:`terranav.dataframes.imu_from_dataframe`)."""
+        from .dataframes import imu_from_dataframe
+
+        return imu_from_dataframe(df, columns, units, time=time, kind=kind, source=source, time_base=time_base)
+
     def slice_time(self, t0=-np.inf, t1=np.inf) -> "ImuData":
         m = (self.t >= t0) & (self.t <= t1)
         return ImuData(self.t[m], self.gyro[m], self.accel[m], self.kind, self.source, self.time_base)
@@ -128,7 +146,7 @@ class GnssData:
     simulated: bool = False
 
     def __post_init__(self):
-        self.t = _f64(self.t, (), "time", self.source)
+        _time(self)
         self.lla = _f64(self.lla, (3,), "lla", self.source)
         check_time(self.t, "time", self.source)
         check_finite(self.lla, "lla", self.source)
@@ -149,6 +167,14 @@ class GnssData:
     def __len__(self):
         return len(self.t)
 
+    @classmethod
+    def from_dataframe(cls, df, columns=None, units=None, *, time=None, source="DataFrame",
+                       time_base="") -> "GnssData":
+        """GNSS fixes from a pandas DataFrame (:func:`terranav.dataframes.gnss_from_dataframe`)."""
+        from .dataframes import gnss_from_dataframe
+
+        return gnss_from_dataframe(df, columns, units, time=time, source=source, time_base=time_base)
+
 
 @dataclass
 class OdometerData:
@@ -162,13 +188,21 @@ class OdometerData:
     simulated: bool = False
 
     def __post_init__(self):
-        self.t = _f64(self.t, (), "time", self.source)
+        _time(self)
         self.speed = _f64(self.speed, (), "speed", self.source)
         check_time(self.t, "time", self.source)
         check_finite(self.speed, "speed", self.source)
 
     def __len__(self):
         return len(self.t)
+
+    @classmethod
+    def from_dataframe(cls, df, columns=None, units=None, *, time=None, source="DataFrame",
+                       time_base="") -> "OdometerData":
+        """Wheel speeds from a pandas DataFrame (:func:`terranav.dataframes.odometer_from_dataframe`)."""
+        from .dataframes import odometer_from_dataframe
+
+        return odometer_from_dataframe(df, columns, units, time=time, source=source, time_base=time_base)
 
 
 @dataclass
@@ -187,7 +221,7 @@ class Trajectory:
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.t = _f64(self.t, (), "time", self.source)
+        _time(self)
         self.lla = _f64(self.lla, (3,), "lla", self.source)
         self.v_n = _f64(self.v_n, (3,), "v_n", self.source)
         self.rpy = _f64(self.rpy, (3,), "rpy", self.source)
@@ -199,6 +233,15 @@ class Trajectory:
 
     def __len__(self):
         return len(self.t)
+
+    def to_dataframe(self, include_extra: bool = True):
+        """The trajectory as a pandas DataFrame (:func:`terranav.dataframes.trajectory_to_dataframe`):
+        the solution file's columns (degrees, sigmas), indexed by a UTC ``DatetimeIndex``
+        when the time base is UNIX time (with GPS week / seconds of week columns), else by
+        ``time_s``."""
+        from .dataframes import trajectory_to_dataframe
+
+        return trajectory_to_dataframe(self, include_extra=include_extra)
 
     def slice(self, mask_or_slice) -> "Trajectory":
         return Trajectory(self.t[mask_or_slice], self.lla[mask_or_slice], self.v_n[mask_or_slice],
