@@ -205,6 +205,9 @@ class OdometerSection(_Model):
     nhc_sigma_lateral_mps: float = Field(0.5, gt=0)
     nhc_sigma_vertical_mps: float = Field(0.2, gt=0)
     nhc_rate_hz: float = Field(10.0, gt=0)
+    #: average the odometer into blocks of at most this rate [Hz] (CAN speeds at 50-100 Hz
+    #: are not independent samples: their errors are correlated over ~0.1 s)
+    max_rate_hz: float | None = Field(None, gt=0, le=1000.0)
     #: also apply the constraints (at nhc_rate_hz) in modes without an odometer
     nhc_without_odometer: bool = False
     estimate_scale: bool = True
@@ -380,6 +383,7 @@ class RunConfig(_Model):
             use_gnss_velocity=g.use_velocity,
             odometer_sigma=o.sigma_mps, nhc_sigma_lateral=o.nhc_sigma_lateral_mps,
             nhc_sigma_vertical=o.nhc_sigma_vertical_mps, nhc_rate=o.nhc_rate_hz,
+            odometer_max_rate=o.max_rate_hz if odo else None,
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))), estimate_odometer_scale=bool(odo and o.estimate_scale),
             odometer_scale_sigma=o.scale_sigma, estimate_mounting=bool(odo and o.estimate_mounting),
             mounting_sigma=o.mounting_sigma_deg * D2R,
@@ -541,6 +545,7 @@ sigma_mps = 0.1                     # odometer speed noise (1 sigma)
 nhc = true                          # non-holonomic constraints (no lateral/vertical velocity)
 nhc_sigma_lateral_mps = 0.5
 nhc_sigma_vertical_mps = 0.2
+# max_rate_hz = 10.0                # average the odometer into blocks of at most this rate
 nhc_without_odometer = false        # also constrain in modes without an odometer (ins, gnss-ins)
 estimate_scale = true               # odometer scale-factor state
 scale_sigma = 0.02
