@@ -95,3 +95,21 @@ def test_evaluate_and_convert(tmp_path, shared_data):
         res = runner.invoke(app, ["convert", str(out / "solution.csv"), str(tmp_path / f"s{suffix}"), "-q"])
         assert res.exit_code == 0, res.output
         assert (tmp_path / f"s{suffix}").stat().st_size > 0
+
+
+@pytest.mark.slow
+def test_kitti_default_command_estimates_the_imu_latency_and_meets_the_targets(tmp_path, shared_data):
+    """`terranav kitti <0042> --mode gnss-ins --seed 0` with no other flags: the IMU time
+    offset is estimated by default (measured +52.4 +- 12.3 ms) and reported; forward
+    1.126 m, yaw 0.253 deg (targets 1.2 m / 0.3 deg); without it 1.679 m / 0.707 deg."""
+    drive = shared_data("kitti_raw_2011_10_03_drive_0042_extract")
+    out = tmp_path / "k42"
+    res = runner.invoke(app, ["kitti", str(drive), "--out", str(out), "--mode", "gnss-ins", "--seed", "0",
+                              "--no-report"])
+    assert res.exit_code == 0, res.output
+    assert "IMU time offset (estimated, removed): +5" in res.output
+    m = json.loads((out / "metrics.json").read_text())
+    to = m["time_offset"]
+    assert 0.03 < to["offset_s"] < 0.08 and 0.0 < to["std_s"] < 0.03
+    assert m["horizontal_rmse_m"] <= 1.2
+    assert m["yaw_rmse_deg"] <= 0.3

@@ -105,6 +105,11 @@ def _summary_lines(s: dict):
     for k, lab, unit in labels:
         if s.get(k) is not None:
             out.append(f"  {lab}: {s[k]:.3f} {unit}")
+    to = s.get("time_offset")
+    if isinstance(to, dict) and to.get("offset_s") is not None:
+        sd = to.get("std_s")
+        out.append(f"  IMU time offset (estimated, removed): {1e3 * to['offset_s']:+.1f}"
+                   + (f" +- {1e3 * sd:.1f}" if sd is not None else "") + " ms")
     if "output" in s:
         out.append(f"  output: {s['output']} ({', '.join(s.get('files', []))})")
     return out
@@ -159,8 +164,9 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
           init: str = typer.Option("reference", "--init", help="reference|self"),
           seed: int = typer.Option(0, "--seed", help="seed of the simulated measurements"),
           smoother: bool = typer.Option(False, "--smoother", help="also run the RTS smoother"),
-          time_offset: str = typer.Option("", "--time-offset",
-                                          help="IMU latency to remove [s], or 'estimate' (default: none)"),
+          time_offset: str = typer.Option("estimate", "--time-offset",
+                                          help="IMU latency to remove (seconds), 'estimate' (the default: "
+                                               "estimated from the data and reported), or 0 for none"),
           no_report: bool = typer.Option(False, "--no-report", help="skip report.html and the figures"),
           quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
           as_json: bool = typer.Option(False, "--json", help="print the metrics as JSON")):
@@ -175,7 +181,7 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
         if init not in ("reference", "self"):
             raise ConfigError(f"--init: expected reference or self, got {init!r}")
         to = None
-        if time_offset:
+        if time_offset and time_offset.strip() not in ("0", "0.0", "none"):
             if time_offset == "estimate":
                 to = "estimate"
             else:
@@ -196,6 +202,7 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
                                         "cep95_m", "vertical_rmse_m", "yaw_rmse_deg", "gnss_horizontal_rmse_m",
                                         "outage_horizontal_error_max_rms_m")}
     summary["run"] = f"KITTI {Path(drive_dir).name}"
+    summary["time_offset"] = res.get("time_offset")
     if isinstance(res.get("smoothed"), dict):
         summary["smoothed_horizontal_rmse_m"] = res["smoothed"].get("horizontal_rmse_m")
     summary["output"] = str(out)
