@@ -72,7 +72,16 @@ class RunSection(_Model):
     name: str = "run"
     title: str | None = None
     mode: Literal["ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo"] = "gnss-ins"
-    init: Literal["reference", "gnss", "self"] = "reference"
+    init: Literal["reference", "gnss", "self", "given", "local"] = "reference"
+    #: init = "given": the initial position (the IMU's); init = "local": optional, the
+    #: latitude/height then only set gravity and the Earth rate (terranav.local_start)
+    init_lat_deg: float | None = Field(None, ge=-90.0, le=90.0)
+    init_lon_deg: float | None = Field(None, ge=-180.0, le=360.0)
+    init_height_m: float | None = Field(None, ge=-1000.0, le=10000.0)
+    #: init = "given" / "local": initial heading (clockwise from north) and its 1-sigma;
+    #: unset: unknown (sigma of a uniform heading, 104 deg; "local": the frame's x axis)
+    init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
+    init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
     #: IMU latency [s] applied before the run, or "estimate" (terranav.timecal)
     time_offset: Union[float, Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[float, float] = (-0.2, 0.2)
@@ -101,6 +110,13 @@ class RunSection(_Model):
     def _span(self):
         if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
             raise ValueError("run.end_s must be greater than run.start_s")
+        if self.init == "given" and (self.init_lat_deg is None or self.init_lon_deg is None):
+            raise ValueError("run.init = 'given' needs init_lat_deg and init_lon_deg (init = 'local' when the "
+                             "absolute position is unknown)")
+        for k in ("init_lat_deg", "init_lon_deg", "init_height_m", "init_heading_deg", "init_heading_std_deg"):
+            v = getattr(self, k)
+            if v is not None and not math.isfinite(v):
+                raise ValueError(f"run.{k} must be finite")
         return self
 
 

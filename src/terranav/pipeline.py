@@ -411,6 +411,24 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
             ts, nav0, info = initial_state_from_gnss(imu, inp.gnss, min_speed=r.init_min_speed_mps,
                                                      level_s=r.init_level_s)
             imu = imu.slice_time(ts, np.inf)
+        elif r.init in ("given", "local"):
+            from . import local_start
+
+            lla0, note = local_start.origin_from_config(r.init_lat_deg, r.init_lon_deg, r.init_height_m,
+                                                        local=r.init == "local")
+            heading = (np.radians(r.init_heading_deg) if r.init_heading_deg is not None
+                       else (0.0 if r.init == "local" else None))
+            hstd = np.radians(r.init_heading_std_deg) if r.init_heading_std_deg is not None else None
+            if r.init == "local" and r.init_heading_deg is None and hstd is None:
+                hstd = np.radians(1e-3)        # the local frame is defined by the start heading
+            bias = float(np.max(np.atleast_1d(fcfg.noise.accel_bias_sigma)))
+            nav0, att_std, info = local_start.initial_state(
+                imu, inp.odometer, lla0, heading_rad=heading, heading_std_rad=hstd, level_s=r.init_level_s,
+                accel_bias_sigma=bias, standstill_speed=fcfg.standstill_speed)
+            fcfg = replace(fcfg, init_att_std=np.maximum(att_std, np.radians(0.05)))
+            info.update({"init": r.init, "origin": note, "origin_lla_deg": [float(np.degrees(lla0[0])),
+                         float(np.degrees(lla0[1])), float(lla0[2])],
+                         "local_heading0_deg": float(np.degrees(heading)) if heading is not None else None})
         else:
             from . import align
 
