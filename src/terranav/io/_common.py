@@ -10,8 +10,11 @@ or drops is counted in a :class:`ReadReport` that is returned with the data.
 
 from __future__ import annotations
 
+import codecs
+import errno
 import io
 import os
+import stat
 import tempfile
 from collections import Counter
 from contextlib import contextmanager
@@ -87,28 +90,212 @@ class ReadReport:
     __str__ = summary
 
 
-# --- table parsing --------------------------------------------------------------------
-def read_text(path, text=None) -> tuple[str, str]:
-    """Return (decoded text, source name). ``text`` (str or bytes) overrides reading ``path``,
-    which is then only the name used in messages (e.g. a zip member)."""
+# --- safe file access -------------------------------------------------------------------
+#: the longest bad token an error message quotes (characters)
+EXCERPT_CHARS = 80
+#: default cap on the size of a text input [bytes] (a table, a log): far above any drive
+MAX_TEXT_BYTES = 4 << 30
+#: default maximum length of one text line [bytes]
+MAX_LINE_BYTES = 256 << 10
+#: bytes read at a time by :func:`read_text`
+CHUNK_BYTES = 1 << 20
+_BOM = b"\xef\xbb\xbf"
+
+
+def excerpt(token, n: int = EXCERPT_CHARS) -> str:
+    """``repr`` of at most ``n`` characters of ``token`` for an error message; a longer token
+    is cut and its length given (``'abc...' (1234567 characters)``)."""
+    s = token if isinstance(token, str) else str(token)
+    if len(s) <= n:
+        return repr(s)
+    return f"{s[:n]!r}... ({len(s)} characters)"
+
+
+def _kind_of(mode: int) -> str | None:
+    """What a non-regular file is, in words (None for a regular file)."""
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return "is a directory, expected a file"
+    if stat.S_ISFIFO(mode):
+        return "is a FIFO (named pipe), not a regular file: not read"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "is a device, not a regular file: not read"
+    if stat.S_ISSOCK(mode):
+        return "is a socket, not a regular file: not read"
+    return "is not a regular file: not read"
+
+
+def check_regular(path, what: str = "file") -> os.stat_result:
+    """``stat`` of ``path`` (following symbolic links) when it is a regular file; otherwise
+    :class:`InputError` in one line: not found, a symbolic-link loop, a directory, a FIFO, a
+    device or a socket. Nothing is opened (a FIFO would block)."""
     src = str(path)
-    if text is None:
-        p = Path(path)
+    try:
+        return _stat_regular(os.stat(path), src)
+    except FileNotFoundError:
+        if os.path.islink(path):
+            raise InputError(f"{what} is a symbolic link to a missing target", src) from None
+        raise InputError(f"{what} not found", src) from None
+    except OSError as e:
+        raise InputError(_os_reason(e), src) from None
+
+
+def _stat_regular(st: os.stat_result, src: str) -> os.stat_result:
+    why = _kind_of(st.st_mode)
+    if why is not None:
+        raise InputError(why, src)
+    return st
+
+
+def _os_reason(e: OSError) -> str:
+    if e.errno == errno.ELOOP:
+        return "symbolic link loop (too many levels of symbolic links)"
+    if isinstance(e, PermissionError):
+        return "permission denied"
+    return f"cannot open ({e.strerror or type(e).__name__})"
+
+
+def open_regular(path, *, max_bytes: int | None = MAX_TEXT_BYTES, what: str = "file", limit_hint: str = ""):
+    """Open a regular file for binary reading, refusing anything else up front.
+
+    The path is resolved once (``os.stat`` follows links); FIFOs, devices, sockets,
+    directories, missing targets and symbolic-link loops raise :class:`InputError` without
+    being opened. The file is opened non-blocking and ``fstat`` must show the same regular
+    file (no swap between the check and the open). A file larger than ``max_bytes`` is
+    refused with the limit in the message (``limit_hint`` says where it comes from).
+
+    Returns
+    -------
+    f : binary file object (the caller closes it)
+    size : its size in bytes
+    """
+    src = str(path)
+    st = check_regular(path, what)
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise InputError(f"{what} of {st.st_size} bytes exceeds the limit of {max_bytes} bytes"
+                         + (f" ({limit_hint})" if limit_hint else ""), src)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as e:
+        raise InputError(_os_reason(e), src) from None
+    try:
+        st2 = _stat_regular(os.fstat(fd), src)
+        if (st2.st_dev, st2.st_ino) != (st.st_dev, st.st_ino):
+            raise InputError("file changed while it was opened", src)
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        f = os.fdopen(fd, "rb", buffering=0)
+    except BaseException:
+        os.close(fd)
+        raise
+    return f, st2.st_size
+
+
+class _TextCheck:
+    """Incremental NUL / line-length check and UTF-8 decoding of byte chunks."""
+
+    def __init__(self, src: str, max_line: int | None):
+        self.src = src
+        self.max_line = max_line
+        self.line = 1              # 1-based line of the start of the current chunk
+        self.run = 0               # bytes of the current (unterminated) line before this chunk
+        self.first = True
+        self.dec = codecs.getincrementaldecoder("utf-8")()
+        self.parts: list[str] = []
+
+    def feed(self, b: bytes, final: bool = False) -> None:
+        if self.first and b:      # the first chunk holds the whole mark (chunks are >= 3 bytes)
+            if b.startswith(_BOM):
+                b = b[len(_BOM):]
+            self.first = False
+        z = b.find(b"\0")
+        if z >= 0:
+            line = self.line + b.count(b"\n", 0, z)
+            raise InputError("NUL byte: not a text file (binary, or a sparse/damaged file)", self.src, line=line)
+        if self.max_line is not None and b:
+            self._check_lines(b)
         try:
-            data = p.read_bytes()
-        except FileNotFoundError:
-            raise InputError("file not found", src) from None
-        except IsADirectoryError:
-            raise InputError("is a directory, expected a file", src) from None
+            self.parts.append(self.dec.decode(b, final))
+        except UnicodeDecodeError as e:
+            line = self.line + b.count(b"\n", 0, max(e.start, 0))
+            raise InputError(f"not a UTF-8/ASCII text file ({e.reason})", self.src, line=line) from None
+        self.line += b.count(b"\n")
+
+    def _check_lines(self, b: bytes) -> None:
+        m = self.max_line
+        nl = b.find(b"\n")
+        if nl < 0:
+            if self.run + len(b) > m:
+                self._too_long(self.line, b[:EXCERPT_CHARS] if self.run == 0 else b"")
+            self.run += len(b)
+            return
+        if self.run + nl > m:
+            self._too_long(self.line, b[:EXCERPT_CHARS] if self.run == 0 else b"")
+        if len(b) > m:             # a line longer than m can only hide in a chunk longer than m
+            pos = np.flatnonzero(np.frombuffer(b, dtype=np.uint8) == 10)
+            gaps = np.diff(pos) - 1
+            if len(gaps) and gaps.max() > m:
+                k = int(np.argmax(gaps > m))
+                start = int(pos[k]) + 1
+                self._too_long(self.line + k + 1, b[start:start + EXCERPT_CHARS])
+            last = int(pos[-1])
+        else:
+            last = b.rfind(b"\n")
+        self.run = len(b) - last - 1
+        if self.run > m:
+            start = last + 1
+            self._too_long(self.line + b.count(b"\n"), b[start:start + EXCERPT_CHARS])
+
+    def _too_long(self, line: int, head: bytes) -> None:
+        what = f" (starts {excerpt(head.decode('utf-8', 'replace'))})" if head else ""
+        raise InputError(f"line longer than {self.max_line} bytes{what}: not a text table of this format",
+                         self.src, line=line)
+
+    def text(self) -> str:
+        return "".join(self.parts)
+
+
+def read_text(path, text=None, *, max_bytes: int | None = MAX_TEXT_BYTES,
+              max_line: int | None = MAX_LINE_BYTES, limit_hint: str = "") -> tuple[str, str]:
+    """Return (decoded text, source name), read in bounded chunks.
+
+    ``text`` (str or bytes) overrides reading ``path``, which is then only the name used in
+    messages (e.g. a zip member). A file is opened with :func:`open_regular` (regular files
+    only, at most ``max_bytes``); a leading UTF-8 byte-order mark is dropped; a NUL byte, a
+    line longer than ``max_line`` bytes or invalid UTF-8 raise :class:`InputError` naming the
+    line, after reading at most one chunk past it.
+    """
+    src = str(path)
+    chk = _TextCheck(src, max_line)
+    if text is None:
+        f, _size = open_regular(path, max_bytes=max_bytes, limit_hint=limit_hint)
+        with f:
+            n = 0
+            while True:
+                try:
+                    b = f.read(CHUNK_BYTES)      # a regular file: short only at the end
+                except OSError as e:
+                    raise InputError(_os_reason(e), src) from None
+                if not b:
+                    break
+                n += len(b)
+                if max_bytes is not None and n > max_bytes:
+                    raise InputError(f"file grew beyond the limit of {max_bytes} bytes while it was read", src)
+                chk.feed(b)
+            chk.feed(b"", final=True)
     else:
         data = text.encode() if isinstance(text, str) else bytes(text)
-    try:
-        return data.decode("utf-8"), src
-    except UnicodeDecodeError as e:
-        line = data[: e.start].count(b"\n") + 1
-        raise InputError(f"not a UTF-8/ASCII text file ({e.reason})", src, line=line) from None
+        if max_bytes is not None and len(data) > max_bytes:
+            raise InputError(f"{len(data)} bytes exceed the limit of {max_bytes} bytes"
+                             + (f" ({limit_hint})" if limit_hint else ""), src)
+        for k in range(0, max(len(data), 1), CHUNK_BYTES):
+            chk.feed(data[k:k + CHUNK_BYTES])
+        chk.feed(b"", final=True)
+    return chk.text(), src
 
 
+# --- table parsing --------------------------------------------------------------------
 def _locate_bad_value(lines: list[str], first_line_no: int, names: Sequence[str], sep: str | None,
                       source: str, allow_nan: Iterable[str] = ()):
     """Scan the data lines one by one and raise at the first malformed one."""

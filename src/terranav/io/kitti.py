@@ -64,7 +64,9 @@ which matches heights above mean sea level (the WGS-84 ellipsoidal height there 
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import re
+import stat
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -75,7 +77,8 @@ import numpy as np
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ._common import ReadReport, read_text, report_gaps
+from ._common import (EXCERPT_CHARS, ReadReport, _kind_of, _os_reason, excerpt, open_regular, read_text,
+                      report_gaps)
 
 #: the 30 fields of an OXTS line (KITTI devkit dataformat.txt)
 OXTS_FIELDS = ("lat", "lon", "alt", "roll", "pitch", "yaw", "vn", "ve", "vf", "vl", "vu",
@@ -138,7 +141,7 @@ def parse_timestamp_ns(s: str) -> int:
     as UTC (exact; no float rounding). Raises ValueError on a malformed string."""
     m = _TS_RE.match(s.strip())
     if not m:
-        raise ValueError(f"not a 'YYYY-MM-DD hh:mm:ss.nnnnnnnnn' time stamp: {s.strip()!r}")
+        raise ValueError(f"not a 'YYYY-MM-DD hh:mm:ss.nnnnnnnnn' time stamp: {excerpt(s.strip())}")
     y, mo, d, hh, mm, ss = (int(g) for g in m.groups()[:6])
     frac = m.group(7) or "0"
     ns = int(frac.ljust(9, "0"))
@@ -174,56 +177,94 @@ def _utc_offset_ns(tz, first_ns: int, last_ns: int, source: str) -> tuple[int, s
 
 
 # --- locating the files -----------------------------------------------------------------
+#: most bytes an OXTS data file (one line of 30 numbers, about 250 bytes) may have
+MAX_DATA_FILE_BYTES = 16 << 10
+#: bytes per frame allowed in timestamps.txt (a line is 30 bytes), plus a fixed allowance
+TIMESTAMP_BYTES_PER_FRAME = 64
+TIMESTAMP_BYTES_MIN = 64 << 10
+
+
 class _Source:
-    """Directory or zip access to an ``oxts`` folder."""
+    """Directory or zip access to an ``oxts`` folder.
+
+    Only regular files are read (:func:`~terranav.io._common.open_regular`); every file and
+    archive member is read with a size cap (``cap`` of :meth:`text`), and a zip member is
+    inflated only up to that cap whatever its declared size."""
 
     def __init__(self, path, drive: str | None = None):
         self.path = Path(path)
         self.zip = None
-        if self.path.is_file() and zipfile.is_zipfile(self.path):
+        self._zf = None
+        try:
+            st = os.stat(self.path)
+        except FileNotFoundError:
+            raise InputError("file or folder not found", str(self.path)) from None
+        except OSError as e:
+            raise InputError(_os_reason(e), str(self.path)) from None
+        if stat.S_ISREG(st.st_mode):
+            self._zf, _ = open_regular(self.path, max_bytes=None, what="archive")
             try:
-                self.zip = zipfile.ZipFile(self.path)
+                is_zip = zipfile.is_zipfile(self._zf)
+                if is_zip:
+                    self._zf.seek(0)
+                    self.zip = zipfile.ZipFile(self._zf)
             except _ZIP_ERRORS as e:
-                raise InputError(f"damaged zip archive ({type(e).__name__}: {e})", str(self.path)) from None
+                self.close()
+                raise InputError(f"damaged zip archive ({type(e).__name__}: {excerpt(e)})", str(self.path)) from None
+            if not is_zip:
+                self.close()
+                raise InputError("not a folder or zip archive", str(self.path))
             names = [n for n in self.zip.namelist() if n.endswith("oxts/timestamps.txt")]
             if drive:
                 names = [n for n in names if drive in n]
             if not names:
+                self.close()
                 raise InputError("no '<drive>/oxts/timestamps.txt' in the archive"
-                                 + (f" matching drive {drive!r}" if drive else ""), str(self.path))
+                                 + (f" matching drive {excerpt(drive)}" if drive else ""), str(self.path))
             if len(names) > 1:
-                raise InputError(f"the archive holds {len(names)} drives ({', '.join(n[:-len('/oxts/timestamps.txt')] for n in names)}); "
+                self.close()
+                shown = ", ".join(excerpt(n[:-len("/oxts/timestamps.txt")], 60) for n in names[:5])
+                raise InputError(f"the archive holds {len(names)} drives ({shown}{', ...' if len(names) > 5 else ''}); "
                                  "choose one with drive=...", str(self.path))
             self.prefix = names[0][: -len("timestamps.txt")]
             self.label = f"{self.path}!{self.prefix}"
-        elif self.path.is_dir():
-            oxts = self.path if (self.path / "timestamps.txt").exists() else self.path / "oxts"
-            if not (oxts / "timestamps.txt").exists():
+        elif stat.S_ISDIR(st.st_mode):
+            oxts = self.path if os.path.lexists(self.path / "timestamps.txt") else self.path / "oxts"
+            if not os.path.lexists(oxts / "timestamps.txt"):
                 raise InputError("no oxts/timestamps.txt here (expected a KITTI drive folder, its oxts "
                                  "folder or a zip of a drive)", str(self.path))
             self.oxts = oxts
             self.label = str(oxts) + "/"
-        elif not self.path.exists():
-            raise InputError("file or folder not found", str(self.path))
         else:
-            raise InputError("not a folder or zip archive", str(self.path))
+            raise InputError(_kind_of(st.st_mode) or "not a folder or zip archive", str(self.path))
 
     def name(self, rel: str) -> str:
         return self.label + rel
 
-    def read(self, rel: str) -> bytes:
+    def text(self, rel: str, cap: int, hint: str) -> str:
+        """Decoded text of ``rel`` (at most ``cap`` bytes; longer lines than that refused)."""
         if self.zip is not None:
+            name = self.name(rel)
             try:
-                return self.zip.read(self.prefix + rel)
+                info = self.zip.getinfo(self.prefix + rel)
             except KeyError:
-                raise InputError("missing in the archive", self.name(rel)) from None
+                raise InputError("missing in the archive", name) from None
+            if info.file_size > cap:
+                raise InputError(f"archive member declares {info.file_size} bytes, more than the limit of {cap} "
+                                 f"bytes ({hint})", name)
+            try:
+                with self.zip.open(info) as m:
+                    data = m.read(cap + 1)          # inflate at most cap + 1 bytes: declared sizes lie
             except _ZIP_ERRORS as e:
-                raise InputError(f"damaged zip member ({type(e).__name__}: {e})", self.name(rel)) from None
+                raise InputError(f"damaged zip member ({type(e).__name__}: {excerpt(e)})", name) from None
+            if len(data) > cap:
+                raise InputError(f"archive member inflates beyond the limit of {cap} bytes (declares "
+                                 f"{info.file_size}; {hint})", name)
+            return read_text(name, data, max_bytes=cap, max_line=cap)[0]
         p = self.oxts / rel
-        try:
-            return p.read_bytes()
-        except FileNotFoundError:
-            raise InputError("file missing", str(p)) from None
+        if not os.path.lexists(p):
+            raise InputError("file missing", str(p))
+        return read_text(p, max_bytes=cap, max_line=cap, limit_hint=hint)[0]
 
     def data_files(self) -> list[str]:
         if self.zip is not None:
@@ -238,6 +279,9 @@ class _Source:
     def close(self):
         if self.zip is not None:
             self.zip.close()
+        if self._zf is not None:
+            self._zf.close()
+            self._zf = None
 
 
 # --- the reader -------------------------------------------------------------------------
@@ -280,9 +324,9 @@ def _parse_oxts_line(text: str, name: str) -> list[float]:
         try:
             v = float(tok)
         except ValueError:
-            raise InputError(f"not a number: {tok!r}", name, line=1, field=OXTS_FIELDS[j]) from None
+            raise InputError(f"not a number: {excerpt(tok)}", name, line=1, field=OXTS_FIELDS[j]) from None
         if not np.isfinite(v):
-            raise InputError(f"non-finite value {tok!r}", name, line=1, field=OXTS_FIELDS[j])
+            raise InputError(f"non-finite value {excerpt(tok)}", name, line=1, field=OXTS_FIELDS[j])
         out.append(v)
     return out
 
@@ -383,7 +427,13 @@ def read_oxts(path, *, tz=None, drive: str | None = None, repair_time: bool = Tr
     src = _Source(path, drive)
     try:
         ts_name = src.name("timestamps.txt")
-        ts_text, _ = read_text(ts_name, src.read("timestamps.txt"))
+        try:
+            n_files = len(src.data_files())
+        except InputError:
+            n_files = 0                    # reported below, after the time stamps
+        ts_cap = TIMESTAMP_BYTES_MIN + TIMESTAMP_BYTES_PER_FRAME * n_files
+        ts_text = src.text("timestamps.txt", ts_cap, f"{TIMESTAMP_BYTES_PER_FRAME} bytes per frame for "
+                                                     f"{n_files} OXTS data files")
         ts_lines = ts_text.splitlines()
         while ts_lines and not ts_lines[-1].strip():
             ts_lines.pop()
@@ -405,13 +455,12 @@ def read_oxts(path, *, tz=None, drive: str | None = None, repair_time: bool = Tr
             if missing:
                 raise InputError(f"{len(missing)} of {n} OXTS data files missing (first: {missing[0]}); "
                                  f"timestamps.txt has {n} lines", src.name(missing[0]), field="frame")
-            raise InputError(f"{len(extra)} OXTS data files have no time stamp (first: {extra[0]}); "
-                             f"timestamps.txt has {n} lines", src.name(extra[0]), field="frame")
+            raise InputError(f"{len(extra)} OXTS data files have no time stamp (first: {excerpt(extra[0])}); "
+                             f"timestamps.txt has {n} lines", src.name(extra[0][:EXCERPT_CHARS]), field="frame")
         raw = np.empty((n, len(OXTS_FIELDS)))
         for i, rel in enumerate(expect):
             name = src.name(rel)
-            txt, _ = read_text(name, src.read(rel))
-            raw[i] = _parse_oxts_line(txt, name)
+            raw[i] = _parse_oxts_line(src.text(rel, MAX_DATA_FILE_BYTES, "one line of 30 numbers"), name)
     finally:
         src.close()
     report = ReadReport(source=src.label, n_read=n)
