@@ -111,6 +111,11 @@ def excerpt(token, n: int = EXCERPT_CHARS) -> str:
     return f"{s[:n]!r}... ({len(s)} characters)"
 
 
+def clip(text: str, n: int = EXCERPT_CHARS) -> str:
+    """``text`` unquoted, cut to ``n`` characters (with its length) when longer."""
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
 def _kind_of(mode: int) -> str | None:
     """What a non-regular file is, in words (None for a regular file)."""
     if stat.S_ISREG(mode):
@@ -314,9 +319,9 @@ def _locate_bad_value(lines: list[str], first_line_no: int, names: Sequence[str]
             try:
                 v = float(tok)
             except ValueError:
-                raise InputError(f"not a number: {tok.strip()!r}", source, line=line_no, field=names[j]) from None
+                raise InputError(f"not a number: {excerpt(tok.strip())}", source, line=line_no, field=names[j]) from None
             if not np.isfinite(v) and not (np.isnan(v) and names[j] in allow_nan):
-                raise InputError(f"non-finite value {tok.strip()!r}", source, line=line_no, field=names[j])
+                raise InputError(f"non-finite value {excerpt(tok.strip())}", source, line=line_no, field=names[j])
     return None
 
 
@@ -352,14 +357,19 @@ def read_table(path, names: Sequence[str], *, sep: str | None = ",", header: boo
             raise InputError("empty file (no header line)", src, line=k + 1)
         hdr = [h.strip() for h in (all_lines[k].split(sep) if sep else all_lines[k].split())]
         want = list(require_header if require_header is not None else names)
+        if hdr != want and not set(hdr) & set(want):
+            # not this table's header at all (another file?): name it, do not echo its text
+            raise InputError(f"not the expected header: none of the columns {', '.join(want[:4])}"
+                             f"{', ...' if len(want) > 4 else ''} is in this line ({len(hdr)} fields; wrong file?)",
+                             src, line=k + 1, field=want[0])
         if hdr != want:
             for j in range(max(len(hdr), len(want))):
                 a = hdr[j] if j < len(hdr) else "<missing>"
                 b = want[j] if j < len(want) else "<none>"
                 if a != b:
-                    raise InputError(f"unexpected header column {j + 1}: {a!r}, expected {b!r} "
+                    raise InputError(f"unexpected header column {j + 1}: {excerpt(a)}, expected {b!r} "
                                      "(wrong file, column order or units?)", src, line=k + 1,
-                                     field=b if b != "<none>" else a)
+                                     field=b if b != "<none>" else a[:EXCERPT_CHARS])
         k += 1
     first = k + 1
     data_lines = all_lines[k:]

@@ -46,7 +46,11 @@ and the message field. The IMU and odometry vectors of one topic must all be in 
 
 from __future__ import annotations
 
+import io
 import math
+import os
+import stat
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,7 +59,7 @@ import numpy as np
 from .. import rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData
-from ._common import ReadReport, enforce_increasing, report_gaps
+from ._common import ReadReport, _os_reason, clip, enforce_increasing, excerpt, open_regular, report_gaps
 
 IMU_TYPES = ("sensor_msgs/msg/Imu",)
 GNSS_TYPES = ("sensor_msgs/msg/NavSatFix",)
@@ -115,18 +119,212 @@ class BagStreams:
         return r
 
 
+#: the chunks of a ROS1 bag may inflate to at most this many times their compressed size ...
+BAG_EXPANSION = 32
+#: ... or to this many bytes in all (small bags of constant messages compress very well)
+BAG_MIN_INFLATED_BYTES = 64 << 20
+#: no single chunk may inflate beyond this (rosbag's default chunk is 768 KiB)
+BAG_MAX_CHUNK_BYTES = 256 << 20
+#: the smallest possible ROS1 message-data record (header fields op, conn, time, plus lengths)
+_ROS1_MIN_RECORD = 46
+
+
+def _bounded(compression: str, limit: int, src: str, pos: int):
+    """A chunk decompressor that inflates at most ``limit`` bytes and refuses more (the
+    chunk's declared size may lie). Concatenated bz2 streams / lz4 frames are inflated in
+    turn, as :func:`bz2.decompress` and ``lz4.frame.decompress`` do."""
+    import bz2
+
+    def new_decompressor():
+        if compression == "bz2":
+            return bz2.BZ2Decompressor()
+        import lz4.frame
+
+        return lz4.frame.LZ4FrameDecompressor()
+
+    def run(data: bytes) -> bytes:
+        if compression == "none":
+            return bytes(data)
+        out = bytearray()
+        rest = bytes(data)
+        try:
+            while rest:
+                d = new_decompressor()
+                out += d.decompress(rest, max_length=limit + 1 - len(out))
+                if len(out) > limit:
+                    raise InputError(f"{compression} chunk at byte {pos} inflates beyond its declared {limit} bytes",
+                                     src)
+                if not d.eof:
+                    if d.needs_input:
+                        raise EOFError("compressed data end before the end-of-stream marker")
+                    raise InputError(f"{compression} chunk at byte {pos} inflates beyond its declared {limit} "
+                                     "bytes", src)
+                rest = d.unused_data or b""
+        except (OSError, ValueError, EOFError, RuntimeError) as e:
+            if isinstance(e, InputError):
+                raise
+            raise InputError(f"damaged {compression} chunk at byte {pos} ({type(e).__name__}: {excerpt(e)})",
+                             src) from None
+        return bytes(out)
+
+    return run
+
+
+_MAX_RECORD_HEADER = 1 << 20     #: bytes of one ROS1 record header (its "name=value" fields)
+
+
+def _ros1_record_header(f, src: str) -> dict:
+    """The fields of the ROS1 record header at the current position (then its data length)."""
+    b = f.read(4)
+    if len(b) < 4:
+        raise InputError("not a readable ROS1 bag (truncated record header)", src)
+    (n,) = struct.unpack("<I", b)
+    if n > _MAX_RECORD_HEADER:
+        raise InputError(f"not a readable ROS1 bag (record header of {n} bytes at byte {f.tell() - 4})", src)
+    h = f.read(n)
+    if len(h) < n:
+        raise InputError("not a readable ROS1 bag (truncated record header)", src)
+    out = {}
+    i = 0
+    while i + 4 <= n:
+        (k,) = struct.unpack_from("<I", h, i)
+        name, _, val = h[i + 4:i + 4 + k].partition(b"=")
+        out[name] = val
+        i += 4 + k
+    return out
+
+
+def _field(hdr: dict, name: bytes, fmt: str, src: str, where: int):
+    v = hdr.get(name)
+    if v is None or len(v) != struct.calcsize(fmt):
+        raise InputError(f"not a readable ROS1 bag (record at byte {where}: field {name.decode()} missing)", src)
+    return struct.unpack("<" + fmt, v)[0]
+
+
+def _prescan_ros1(f, src: str) -> dict:
+    """Read a ROS1 bag's index before rosbags does, and refuse what cannot be a real bag.
+
+    From the bag header, the chunk-info records, every chunk's record header and the index
+    records after it (nothing is inflated): each chunk may declare at most
+    ``BAG_MAX_CHUNK_BYTES`` uncompressed, all chunks together at most ``max(BAG_EXPANSION *
+    their compressed bytes, BAG_MIN_INFLATED_BYTES)``, and the messages that the chunk infos
+    and the index list must fit into the declared sizes (``_ROS1_MIN_RECORD`` bytes each).
+    Returns ``{chunk position: (compression, declared size)}``; a file that is not a ROS1
+    2.0 bag returns ``{}`` (rosbags reports it)."""
+    if f.readline(64) != b"#ROSBAG V2.0\n":
+        return {}
+    start = f.tell()
+    hdr = _ros1_record_header(f, src)
+    if hdr.get(b"op") != b"\x03":
+        return {}
+    index_pos = _field(hdr, b"index_pos", "Q", src, start)
+    conn_count = _field(hdr, b"conn_count", "I", src, start)
+    chunk_count = _field(hdr, b"chunk_count", "I", src, start)
+    if index_pos == 0 or chunk_count == 0:
+        return {}
+    f.seek(index_pos)
+    for _ in range(conn_count):
+        _ros1_record_header(f, src)
+        (dlen,) = struct.unpack("<I", f.read(4).ljust(4, b"\0"))
+        f.seek(dlen, os.SEEK_CUR)
+    infos = []
+    n_info_msgs = 0
+    for _ in range(chunk_count):
+        where = f.tell()
+        hdr = _ros1_record_header(f, src)
+        pos = _field(hdr, b"chunk_pos", "Q", src, where)
+        count = _field(hdr, b"count", "I", src, where)
+        (dlen,) = struct.unpack("<I", f.read(4).ljust(4, b"\0"))
+        data = f.read(min(dlen, 8 * count))
+        if len(data) < 8 * count:
+            raise InputError(f"not a readable ROS1 bag (truncated chunk info at byte {where})", src)
+        n_info_msgs += sum(struct.unpack(f"<{2 * count}I", data)[1::2])
+        infos.append((pos, count))
+    declared = compressed = n_index = 0
+    out = {}
+    for pos, count in infos:
+        f.seek(pos)
+        hdr = _ros1_record_header(f, src)
+        comp = hdr.get(b"compression", b"").decode("ascii", "replace")
+        size = _field(hdr, b"size", "I", src, pos)
+        (datasize,) = struct.unpack("<I", f.read(4).ljust(4, b"\0"))
+        if comp not in ("none", "bz2", "lz4"):
+            raise InputError(f"chunk at byte {pos}: unsupported compression {excerpt(comp)}", src)
+        if size > BAG_MAX_CHUNK_BYTES:
+            raise InputError(f"chunk at byte {pos} declares {size} bytes uncompressed, more than the limit of "
+                             f"{BAG_MAX_CHUNK_BYTES} bytes", src)
+        if comp == "none" and size != datasize:
+            raise InputError(f"uncompressed chunk at byte {pos} declares {size} bytes but holds {datasize}", src)
+        declared += size
+        compressed += datasize
+        out[pos] = (comp, size)
+        f.seek(datasize, os.SEEK_CUR)
+        n_chunk_index = 0
+        for _ in range(count):                  # the index records of the chunk follow it
+            where = f.tell()
+            ih = _ros1_record_header(f, src)
+            n_chunk_index += _field(ih, b"count", "I", src, where)
+            (dlen,) = struct.unpack("<I", f.read(4).ljust(4, b"\0"))
+            f.seek(dlen, os.SEEK_CUR)
+        if n_chunk_index * _ROS1_MIN_RECORD > size:
+            raise InputError(f"chunk at byte {pos} indexes {n_chunk_index} messages, more than its declared {size} "
+                             "bytes can hold", src)
+        n_index += n_chunk_index
+    limit = max(BAG_EXPANSION * compressed, BAG_MIN_INFLATED_BYTES)
+    if declared > limit:
+        raise InputError(f"the chunks declare {declared} bytes uncompressed from {compressed} compressed bytes, "
+                         f"more than the limit of {limit} bytes ({BAG_EXPANSION} x, at least "
+                         f"{BAG_MIN_INFLATED_BYTES}): a compression bomb?", src)
+    n = max(n_index, n_info_msgs)
+    if n * _ROS1_MIN_RECORD > declared:
+        raise InputError(f"the index lists {n} messages, more than the chunks' {declared} bytes can hold", src)
+    return out
+
+
+def _guard_ros1(bag, src: str, declared: dict) -> None:
+    """Give every chunk of an opened rosbags ROS1 reader a decompressor that stops at the
+    chunk's declared size (:func:`_bounded`): a lying header cannot inflate further."""
+    from rosbags.rosbag1.reader import Chunk
+
+    for pos, ch in list(bag.chunks.items()):
+        if pos not in declared:
+            raise InputError(f"chunk at byte {pos} is not in the pre-checked index", src)
+        comp, size = declared[pos]
+        bag.chunks[pos] = Chunk(ch.datasize, ch.datapos, _bounded(comp, size, src, pos))
+
+
 def _open(path):
     from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Reader as Reader1
     from rosbags.typesys import Stores, get_typestore
 
     p = Path(path)
-    if not p.exists():
-        raise InputError("file or folder not found", str(p))
+    try:
+        st = os.stat(p)
+    except FileNotFoundError:
+        raise InputError("file or folder not found", str(p)) from None
+    except OSError as e:
+        raise InputError(_os_reason(e), str(p)) from None
+    declared = {}
+    if not stat.S_ISDIR(st.st_mode):
+        f, _ = open_regular(p, max_bytes=None, what="bag file")   # FIFOs, devices, sockets refused unopened
+        with f:
+            try:
+                declared = _prescan_ros1(io.BufferedReader(f), str(p))
+            except (OSError, struct.error, OverflowError) as e:
+                raise InputError(f"not a readable ROS1 bag ({type(e).__name__}: {excerpt(e)})", str(p)) from None
     try:
         reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as e:  # rosbags raises its own reader errors (AnyReaderError, ReaderError, ...)
-        raise InputError(f"not a readable ROS1/ROS2 bag ({type(e).__name__}: {e})", str(p)) from None
+        raise InputError(f"not a readable ROS1/ROS2 bag ({type(e).__name__}: {excerpt(e)})", str(p)) from None
+    try:
+        for bag in getattr(reader, "readers", ()):
+            if isinstance(bag, Reader1) and bag.chunks:
+                _guard_ros1(bag, str(p), declared)
+    except BaseException:
+        reader.close()
+        raise
     return reader
 
 
@@ -135,8 +333,8 @@ def _choose(reader, types, given, stream, src):
     if given is not None:
         sel = [c for c in reader.connections if c.topic == given]
         if not sel:
-            raise InputError(f"topic {given!r} not in the bag; topics: "
-                             + ", ".join(sorted({c.topic for c in reader.connections})), src, field=f"{stream}_topic")
+            raise InputError(f"topic {excerpt(given)} not in the bag; topics: "
+                             + clip(", ".join(sorted({c.topic for c in reader.connections})), 300), src, field=f"{stream}_topic")
         if sel[0].msgtype not in types:
             raise InputError(f"topic {given!r} is {sel[0].msgtype}, expected {' or '.join(types)}", src,
                              field=f"{stream}_topic")
@@ -148,9 +346,55 @@ def _choose(reader, types, given, stream, src):
     return conns
 
 
-def _messages(reader, conns, src_topic):
-    """Deserialised messages of the connections (one topic) with their bag time [ns]."""
-    out = []
+class _Rows:
+    """Growing columns of one topic's messages, filled one message at a time: the values a
+    reader needs (float64), the header stamp and bag time (int64 ns) and frame ids (codes
+    into a table of the distinct ids). About 100 bytes per message instead of the
+    deserialised message objects (a few KB each)."""
+
+    BLOCK = 16384
+
+    def __init__(self, width: int, n_ids: int):
+        self.width = width
+        self.n_ids = n_ids
+        self.blocks: list = []
+        self.n = 0
+        self.ids: dict = {}
+        self._new()
+
+    def _new(self):
+        self.v = np.empty((self.BLOCK, self.width))
+        self.ns = np.empty((self.BLOCK, 2), dtype=np.int64)
+        self.c = np.empty((self.BLOCK, self.n_ids), dtype=np.int32)
+        self.k = 0
+
+    def add(self, values, stamp_ns: int, bag_ns: int, ids) -> None:
+        if self.k == self.BLOCK:
+            self.blocks.append((self.v, self.ns, self.c))
+            self._new()
+        k = self.k
+        self.v[k] = values
+        self.ns[k, 0] = stamp_ns
+        self.ns[k, 1] = bag_ns
+        for j, f in enumerate(ids):
+            self.c[k, j] = self.ids.setdefault(f, len(self.ids))
+        self.k += 1
+        self.n += 1
+
+    def finish(self):
+        """``(values (N, width), stamp_ns (N,), bag_ns (N,), codes (N, n_ids), names)``."""
+        parts = self.blocks + [(self.v[:self.k], self.ns[:self.k], self.c[:self.k])]
+        v = np.concatenate([x[0] for x in parts])
+        ns = np.concatenate([x[1] for x in parts])
+        c = np.concatenate([x[2] for x in parts])
+        self.blocks = []
+        return v, ns[:, 0].copy(), ns[:, 1].copy(), c, list(self.ids)
+
+
+def _messages(reader, conns, src_topic, extract, width: int, n_ids: int) -> _Rows:
+    """Read the messages of the connections (one topic) one at a time, keeping only
+    ``extract(msg) -> (values, stamp_ns, ids)`` of each (no message objects are kept)."""
+    rows = _Rows(width, n_ids)
     it = iter(reader.messages(connections=conns))
     k = 0
     while True:
@@ -159,17 +403,20 @@ def _messages(reader, conns, src_topic):
         except StopIteration:
             break
         except Exception as e:  # a damaged storage file (sqlite3/apsw CorruptError, mcap record errors, ...)
-            raise InputError(f"cannot read the bag storage after {k} messages ({type(e).__name__}: {e})",
+            if isinstance(e, InputError):
+                raise InputError(e.message, src_topic, line=k + 1) from None
+            raise InputError(f"cannot read the bag storage after {k} messages ({type(e).__name__}: {excerpt(e)})",
                              src_topic, line=k + 1) from None
         conn, t_bag, raw = item
         try:
             msg = reader.deserialize(raw, conn.msgtype)
         except Exception as e:  # corrupt payloads surface as various rosbags/struct errors
-            raise InputError(f"cannot deserialize the message ({type(e).__name__}: {e})", src_topic,
+            raise InputError(f"cannot deserialize the message ({type(e).__name__}: {excerpt(e)})", src_topic,
                              line=k + 1) from None
-        out.append((t_bag, msg))
+        values, stamp, ids = extract(msg)
+        rows.add(values, stamp, t_bag, ids)
         k += 1
-    return out
+    return rows
 
 
 def _stamp(msg) -> int:
@@ -177,16 +424,15 @@ def _stamp(msg) -> int:
     return int(s.sec) * 1_000_000_000 + int(s.nanosec)
 
 
-def _times(msgs, time, src, report):
-    ns = np.array([_stamp(m) if time == "header" else tb for tb, m in msgs], dtype=np.int64)
+def _times(stamp_ns, bag_ns, time, src, report):
+    ns = stamp_ns if time == "header" else bag_ns
     if time == "header" and np.any(ns == 0):
         i = int(np.argmax(ns == 0))
         raise InputError("header.stamp is zero (not set by the driver): use time='bag'", src, line=i + 1,
                          field="header.stamp")
     t = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000).astype(np.float64) * 1e-9
     if time == "header":
-        tb = np.array([tb for tb, _ in msgs], dtype=np.int64)
-        lat = (tb - ns) * 1e-9
+        lat = (bag_ns - ns) * 1e-9
         report.note(f"time: header.stamp; recording time - stamp: median {np.median(lat) * 1e3:.1f} ms, "
                     f"range {lat.min() * 1e3:.1f}..{lat.max() * 1e3:.1f} ms")
     return t
@@ -210,37 +456,50 @@ def _check_finite(arr, names, src, first_msg_line):
         raise InputError(f"non-finite value {arr[r, j]!r}", src, line=first_msg_line[r], field=names[j])
 
 
-def _one_frame(ids, s, field):
+def _one_frame(codes, names, s, field):
     """Raise at the first message whose frame id differs from the first message's: the
     vectors of one stream must be in one frame (the reader cannot rotate between frames)."""
-    bad = next((k for k, f in enumerate(ids) if f != ids[0]), None)
-    if bad is not None:
-        raise InputError(f"frame id {ids[bad]!r} differs from {ids[0]!r} of message 1: the vectors of one "
-                         "topic must be in one frame", s, line=bad + 1, field=field)
+    bad = np.nonzero(codes != codes[0])[0]
+    if len(bad):
+        k = int(bad[0])
+        raise InputError(f"frame id {excerpt(names[codes[k]])} differs from {excerpt(names[codes[0]])} of message 1: "
+                         "the vectors of one topic must be in one frame", s, line=k + 1, field=field)
 
 
-def _topic_messages(reader, conns, src, time, what: str, at_least: int):
-    """The messages of one topic with their times: ``(source label, report, messages, t)``;
-    fewer than ``at_least`` messages raise, naming the topic."""
-    s = f"{src}:{conns[0].topic}"
-    rep = ReadReport(s)
-    msgs = _messages(reader, conns, s)
-    rep.n_read = len(msgs)
-    if len(msgs) < at_least:
-        raise InputError(f"no {what} messages" if not msgs else
-                         f"{len(msgs)} {what} messages, need at least {at_least}", s, field="topic")
-    return s, rep, msgs, _times(msgs, time, s, rep)
+def _frames(codes, names) -> list:
+    return sorted({names[c] for c in np.unique(codes)})
+
+
+class _Topic:
+    """One topic's messages as columns (:class:`_Rows`), their times and report."""
+
+    def __init__(self, reader, conns, src, time, what: str, at_least: int, extract, width: int, n_ids: int = 1):
+        self.s = f"{src}:{conns[0].topic}"
+        self.rep = ReadReport(self.s)
+        rows = _messages(reader, conns, self.s, extract, width, n_ids)
+        self.v, self.stamp_ns, self.bag_ns, self.codes, self.names = rows.finish()
+        self.n = len(self.v)
+        self.rep.n_read = self.n
+        if self.n < at_least:
+            raise InputError(f"no {what} messages" if not self.n else
+                             f"{self.n} {what} messages, need at least {at_least}", self.s, field="topic")
+        self.t = _times(self.stamp_ns, self.bag_ns, time, self.s, self.rep)
+
+
+def _imu_row(m):
+    w, f, o = m.angular_velocity, m.linear_acceleration, m.orientation
+    return ((w.x, w.y, w.z, f.x, f.y, f.z, o.w, o.x, o.y, o.z, m.angular_velocity_covariance[0],
+             m.linear_acceleration_covariance[0], m.orientation_covariance[0]), _stamp(m), (m.header.frame_id,))
 
 
 def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
-    s, rep, msgs, t = _topic_messages(reader, conns, src, time, "IMU", 2)
-    gyro = np.array([_vec(m.angular_velocity) for _, m in msgs])
-    accel = np.array([_vec(m.linear_acceleration) for _, m in msgs])
-    q = np.array([(m.orientation.w, m.orientation.x, m.orientation.y, m.orientation.z) for _, m in msgs], float)
-    gcov0 = np.array([float(m.angular_velocity_covariance[0]) for _, m in msgs])
-    acov0 = np.array([float(m.linear_acceleration_covariance[0]) for _, m in msgs])
-    ocov0 = np.array([float(m.orientation_covariance[0]) for _, m in msgs])
-    lines = np.arange(1, len(msgs) + 1)
+    tp = _Topic(reader, conns, src, time, "IMU", 2, _imu_row, 13)
+    s, rep, t, v = tp.s, tp.rep, tp.t, tp.v
+    gyro = v[:, 0:3].copy()
+    accel = v[:, 3:6].copy()
+    q = v[:, 6:10].copy()
+    gcov0, acov0, ocov0 = v[:, 10], v[:, 11], v[:, 12]
+    lines = np.arange(1, tp.n + 1)
     for arr, name in ((gcov0, "angular_velocity"), (acov0, "linear_acceleration")):
         if np.any(arr == -1.0):
             i = int(np.argmax(arr == -1.0))
@@ -249,13 +508,13 @@ def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
     _check_finite(np.column_stack([gyro, accel]), ["angular_velocity.x", "angular_velocity.y", "angular_velocity.z",
                                                    "linear_acceleration.x", "linear_acceleration.y",
                                                    "linear_acceleration.z"], s, lines)
-    _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
+    _one_frame(tp.codes[:, 0], tp.names, s, "header.frame_id")
     big = np.abs(gyro) > 35.0
     if big.any():
         r, j = (int(x) for x in np.argwhere(big)[0])
         raise InputError(f"angular rate {gyro[r, j]!r} above 35 rad/s: deg/s where rad/s is expected?", s,
                          line=int(lines[r]), field="angular_velocity." + "xyz"[j])
-    frames = sorted({m.header.frame_id for _, m in msgs})
+    frames = _frames(tp.codes[:, 0], tp.names)
     vals = {"gyro": gyro, "accel": accel, "q": q}
     t, vals, lines = enforce_increasing(t, vals, lines, on_time_error, s, "header.stamp" if time == "header"
                                         else "bag time", rep, what_line="message")
@@ -283,18 +542,26 @@ def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
     return imu, q, rep, ",".join(frames)
 
 
+def _fix_row(m):
+    c = m.position_covariance
+    return ((m.status.status, m.latitude, m.longitude, m.altitude, m.position_covariance_type, c[0], c[4], c[8]),
+            _stamp(m), (m.header.frame_id,))
+
+
 def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor):
-    s, rep, msgs, t_all = _topic_messages(reader, conns, src, time, "NavSatFix", 1)
+    tp = _Topic(reader, conns, src, time, "NavSatFix", 1, _fix_row, 8)
+    s, rep, t_all = tp.s, tp.rep, tp.t
     keep, lat, lon, alt, std = [], [], [], [], []
     n_nofix = n_nan = 0
     n_unknown_cov = 0
-    for k, (_, m) in enumerate(msgs):
-        if int(m.status.status) < 0:
+    for k, row in enumerate(tp.v):
+        status = int(row[0])
+        if status < 0:
             n_nofix += 1
             if n_nofix <= 20:
-                rep.issues.append(f"no_fix: message {k + 1}: status {int(m.status.status)} (no fix); dropped")
+                rep.issues.append(f"no_fix: message {k + 1}: status {status} (no fix); dropped")
             continue
-        vals = (float(m.latitude), float(m.longitude), float(m.altitude))
+        vals = (float(row[1]), float(row[2]), float(row[3]))
         if not all(math.isfinite(v) for v in vals):
             n_nan += 1
             if n_nan <= 20:
@@ -307,8 +574,7 @@ def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor
             raise InputError(f"longitude {vals[1]!r} outside -180..360 deg", s, line=k + 1, field="longitude")
         if not (-1000.0 <= vals[2] <= 1e5):
             raise InputError(f"altitude {vals[2]!r} m implausible", s, line=k + 1, field="altitude")
-        ctype = int(m.position_covariance_type)
-        c = np.asarray(m.position_covariance, float).reshape(3, 3)
+        ctype = int(row[4])
         if ctype == 0:
             n_unknown_cov += 1
             if gnss_std_ned is None:
@@ -316,7 +582,7 @@ def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor
                                  line=k + 1, field="position_covariance_type")
             sd = tuple(float(x) for x in gnss_std_ned)
         else:
-            dg = np.diag(c)
+            dg = row[5:8]
             if not (np.all(np.isfinite(dg)) and np.all(dg > 0)):
                 raise InputError(f"position covariance diagonal {dg.tolist()} must be positive", s, line=k + 1,
                                  field="position_covariance")
@@ -332,7 +598,7 @@ def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor
             if n > 20:
                 rep.issues.append(f"{name}: ... and {n - 20} more")
     if not keep:
-        raise InputError(f"no usable fix among {len(msgs)} messages (no fix {n_nofix}, NaN {n_nan})", s, line=1,
+        raise InputError(f"no usable fix among {tp.n} messages (no fix {n_nofix}, NaN {n_nan})", s, line=1,
                          field="status")
     lines = np.array(keep) + 1
     t = t_all[keep]
@@ -348,7 +614,7 @@ def _read_gnss(reader, conns, src, time, gnss_std_ned, on_time_error, gap_factor
     rep.note(f"time base: {tb}")
     rep.n_returned = len(t)
     report_gaps(t, rep, factor=gap_factor, line_of=lambda i: int(lines[i]), what="message")
-    frames = ",".join(sorted({msgs[k][1].header.frame_id for k in keep}))
+    frames = ",".join(_frames(tp.codes[keep, 0], tp.names))
     return GnssData(t, vals["lla"], vals["std"], source=s, time_base=tb), rep, frames
 
 
@@ -357,30 +623,45 @@ def _yaw_from_q(q_xyzw):
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def _odom_row(m):
+    tw, po = m.twist.twist, m.pose.pose
+    p, o = po.position, po.orientation
+    return ((tw.linear.x, m.twist.covariance[0], tw.linear.y, p.x, p.y, p.z, o.x, o.y, o.z, o.w), _stamp(m),
+            (m.header.frame_id, m.child_frame_id))
+
+
+def _twist_row(m):
+    tw = m.twist.twist
+    return ((tw.linear.x, m.twist.covariance[0], tw.linear.y), _stamp(m), (m.header.frame_id,))
+
+
+def _twist_stamped_row(m):
+    tw = m.twist
+    return ((tw.linear.x, 0.0, tw.linear.y), _stamp(m), (m.header.frame_id,))
+
+
 def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
     msgtype = conns[0].msgtype
-    s, rep, msgs, t = _topic_messages(reader, conns, src, time, "odometry", 2)
-    lines = np.arange(1, len(msgs) + 1)
     if msgtype in ODOM_TYPES:
-        v = np.array([float(m.twist.twist.linear.x) for _, m in msgs])
-        var = np.array([float(m.twist.covariance[0]) for _, m in msgs])
-        lat = np.array([float(m.twist.twist.linear.y) for _, m in msgs])
-        pos = np.array([_vec(m.pose.pose.position) for _, m in msgs])
-        q = np.array([(m.pose.pose.orientation.x, m.pose.pose.orientation.y, m.pose.pose.orientation.z,
-                       m.pose.pose.orientation.w) for _, m in msgs], float)
-        _one_frame([m.child_frame_id for _, m in msgs], s, "child_frame_id")
-        _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
-        child = sorted({m.child_frame_id for _, m in msgs})
+        tp = _Topic(reader, conns, src, time, "odometry", 2, _odom_row, 10, n_ids=2)
+    elif msgtype.endswith("WithCovarianceStamped"):
+        tp = _Topic(reader, conns, src, time, "odometry", 2, _twist_row, 3)
+    else:
+        tp = _Topic(reader, conns, src, time, "odometry", 2, _twist_stamped_row, 3)
+    s, rep, t, m = tp.s, tp.rep, tp.t, tp.v
+    lines = np.arange(1, tp.n + 1)
+    v, var, lat = m[:, 0].copy(), m[:, 1].copy(), m[:, 2]
+    if msgtype in ODOM_TYPES:
+        pos = m[:, 3:6].copy()
+        q = m[:, 6:10].copy()
+        _one_frame(tp.codes[:, 1], tp.names, s, "child_frame_id")
+        _one_frame(tp.codes[:, 0], tp.names, s, "header.frame_id")
+        child = _frames(tp.codes[:, 1], tp.names)
         rep.note(f"speed = twist.twist.linear.x in {', '.join(child)} (forward, signed)")
     else:
-        tw = [m.twist.twist if msgtype.endswith("WithCovarianceStamped") else m.twist for _, m in msgs]
-        v = np.array([float(x.linear.x) for x in tw])
-        lat = np.array([float(x.linear.y) for x in tw])
-        var = (np.array([float(m.twist.covariance[0]) for _, m in msgs]) if msgtype.endswith("WithCovarianceStamped")
-               else np.zeros(len(msgs)))
         pos = q = None
-        _one_frame([m.header.frame_id for _, m in msgs], s, "header.frame_id")
-        child = sorted({m.header.frame_id for _, m in msgs})
+        _one_frame(tp.codes[:, 0], tp.names, s, "header.frame_id")
+        child = _frames(tp.codes[:, 0], tp.names)
         rep.note(f"speed = twist.linear.x in {', '.join(child)} (forward, signed)")
     _check_finite(v[:, None], ["twist.linear.x"], s, lines)
     bad = np.abs(v) > 150.0
@@ -422,7 +703,7 @@ def _read_odom(reader, conns, src, time, on_time_error, gap_factor, speed_std):
     pose = None
     if pos is not None:
         qn = vals["q"] / np.linalg.norm(vals["q"], axis=1)[:, None]
-        frame = ",".join(sorted({m.header.frame_id for _, m in msgs}))
+        frame = ",".join(_frames(tp.codes[:, 0], tp.names))
         pose = OdomPose(t, vals["pos"][:, 0], vals["pos"][:, 1], vals["pos"][:, 2], _yaw_from_q(qn), qn, frame,
                         ",".join(child), s, tb)
     return odo, pose, rep, ",".join(child)
@@ -478,7 +759,7 @@ def read_bag(path, *, imu_topic: str | None = None, gnss_topic: str | None = Non
             have = {c.topic: c.msgtype for c in reader.connections}
             for tp in want:
                 if tp not in have:
-                    raise InputError(f"topic {tp!r} not in the bag; topics: {', '.join(sorted(have))}", src,
+                    raise InputError(f"topic {excerpt(tp)} not in the bag; topics: {clip(', '.join(sorted(have)), 300)}", src,
                                      field="topics")
                 ty = have[tp]
                 if ty in IMU_TYPES:

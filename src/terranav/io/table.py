@@ -90,7 +90,8 @@ import pandas as pd
 from .. import earth, rotation, utm
 from ..exceptions import ConfigError, InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ._common import ReadReport, enforce_increasing, read_text, report_gaps
+from ._common import (EXCERPT_CHARS, ReadReport, clip, enforce_increasing, excerpt, open_regular, read_text,
+                      report_gaps)
 from .kitti import S_FLU_FRD, T_NED_ENU
 
 KINDS = ("imu", "gnss", "odometer", "reference")
@@ -481,6 +482,17 @@ def _split_line(line: str, delim: str) -> list[str]:
     return line.split(delim)
 
 
+def _header_hint(header_names: list[str], spec: TableSpec) -> str:
+    """The header's columns for a message -- unless none of the mapped columns is among them:
+    then the line is not this table's header (another file?) and its text is not echoed."""
+    mapped = {c for col in spec.columns.values() for c in (col if isinstance(col, list) else [col])}
+    if not mapped & set(header_names):
+        return (f"none of the mapped columns is there: the line ({len(header_names)} fields) is not this table's "
+                "header (wrong file, delimiter or skip_rows?)")
+    shown = ", ".join(clip(h, 40) for h in header_names[:40])
+    return f"columns: {shown}" + (f", ... ({len(header_names)} in all)" if len(header_names) > 40 else "")
+
+
 def _read_csv(path, spec: TableSpec, text, bad: dict):
     txt, src = read_text(path, text)
     lines = txt.splitlines()
@@ -525,11 +537,12 @@ def _read_csv(path, spec: TableSpec, text, bad: dict):
                 idx.append(c)
             else:
                 if header_names.count(c) > 1:
-                    raise InputError(f"column {c!r} appears {header_names.count(c)} times in the header", src,
-                                     line=header_line, field=c)
+                    raise InputError(f"column {excerpt(c)} appears {header_names.count(c)} times in the header", src,
+                                     line=header_line, field=c[:EXCERPT_CHARS])
                 if c not in header_names:
-                    raise InputError(f"no column {c!r} (mapped to {f}) in the header; columns: "
-                                     f"{', '.join(header_names)}", src, line=header_line, field=c)
+                    raise InputError(f"no column {excerpt(c)} (mapped to {f}) in the header; "
+                                     + _header_hint(header_names, spec), src, line=header_line,
+                                     field=c[:EXCERPT_CHARS])
                 idx.append(header_names.index(c))
         col_index[f] = idx
         labels[f] = "+".join(str(header_names[j] if header_names else j) for j in idx)
@@ -595,38 +608,98 @@ def _read_csv(path, spec: TableSpec, text, bad: dict):
     return src, line_no, labels, get
 
 
+#: decoded Parquet values may take this many times the file's size ...
+PARQUET_EXPANSION = 64
+#: ... or at least this many bytes (a small file of constant columns compresses very well)
+PARQUET_MIN_DECODED_BYTES = 64 << 20
+#: estimated decoded bytes per value: numbers (float64) and texts (a Python str each)
+_PQ_NUM_BYTES, _PQ_TEXT_BYTES = 8, 64
+#: nanoseconds per unit of an Arrow timestamp
+_TS_NS = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
+_I64 = int(np.iinfo(np.int64).max)
+
+
+def _parquet_budget(pf, src: str, size: int, read_cols: list[str], schema) -> None:
+    """Refuse a Parquet file whose metadata declare more rows/bytes than its size can hold.
+
+    The decoded size of the mapped columns (float64 per number, a Python string per text,
+    from the row count of every row group and the column chunks' uncompressed sizes) may be
+    at most ``max(PARQUET_EXPANSION * file size, PARQUET_MIN_DECODED_BYTES)``; the row groups'
+    counts must add up to the file's."""
+    import pyarrow as pa
+
+    md = pf.metadata
+    limit = max(PARQUET_EXPANSION * size, PARQUET_MIN_DECODED_BYTES)
+    text_cols = set()
+    for c in read_cols:
+        t = schema.field(c).type
+        if not (pa.types.is_integer(t) or pa.types.is_floating(t) or pa.types.is_boolean(t)
+                or pa.types.is_timestamp(t)):
+            text_cols.add(c)
+    total_rows = 0
+    need = 0
+    for g in range(md.num_row_groups):
+        rg = md.row_group(g)
+        if rg.num_rows < 0:
+            raise InputError(f"row group {g} declares {rg.num_rows} rows", src)
+        total_rows += rg.num_rows
+        need += rg.num_rows * sum(_PQ_TEXT_BYTES if c in text_cols else _PQ_NUM_BYTES for c in read_cols)
+        for j in range(rg.num_columns):
+            cc = rg.column(j)
+            if cc.path_in_schema in text_cols:
+                need += max(int(cc.total_uncompressed_size), 0)
+    if need > limit:
+        raise InputError(f"the metadata declare {md.num_rows} rows ({need} bytes decoded for the mapped columns), "
+                         f"more than the limit of {limit} bytes for a file of {size} bytes "
+                         f"({PARQUET_EXPANSION} x its size, at least {PARQUET_MIN_DECODED_BYTES})", src)
+    if total_rows != md.num_rows:
+        raise InputError(f"the row groups hold {total_rows} rows but the file declares {md.num_rows}", src)
+
+
 def _read_parquet(path, spec: TableSpec):
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     src = str(path)
-    p = Path(path)
-    if not p.exists():
-        raise InputError("file not found", src)
+    fobj, size = open_regular(path, max_bytes=None)
     try:
-        pf = pq.ParquetFile(p)
-    except (pa.ArrowInvalid, OSError) as e:
-        raise InputError(f"not a Parquet file ({e})", src) from None
-    names = pf.schema_arrow.names
-    col_names = {}
-    labels = {}
-    for f, col in spec.columns.items():
-        cols = col if isinstance(col, list) else [col]
-        out = []
-        for c in cols:
-            if isinstance(c, int):
-                if c >= len(names):
-                    raise InputError(f"column index {c} but the file has {len(names)} columns", src, field=f)
-                c = names[c]
-            if c not in names:
-                raise InputError(f"no column {c!r} (mapped to {f}); columns: {', '.join(names)}", src, field=c)
-            out.append(c)
-        col_names[f] = out
-        labels[f] = "+".join(out)
-    try:
-        table = pf.read(columns=sorted({c for cs in col_names.values() for c in cs}))
-    except (pa.ArrowInvalid, OSError) as e:
-        raise InputError(f"cannot read the Parquet file ({e})", src) from None
+        try:
+            pf = pq.ParquetFile(fobj)
+        except (pa.ArrowInvalid, pa.ArrowException, OSError) as e:
+            raise InputError(f"not a Parquet file ({excerpt(e)})", src) from None
+        names = pf.schema_arrow.names
+        col_names = {}
+        labels = {}
+        for f, col in spec.columns.items():
+            cols = col if isinstance(col, list) else [col]
+            out = []
+            for c in cols:
+                if isinstance(c, int):
+                    if c >= len(names):
+                        raise InputError(f"column index {c} but the file has {len(names)} columns", src, field=f)
+                    c = names[c]
+                if c not in names:
+                    shown = ", ".join(excerpt(nm, 40) for nm in names[:50]) + (", ..." if len(names) > 50 else "")
+                    raise InputError(f"no column {excerpt(c)} (mapped to {f}); columns: {shown}", src,
+                                     field=str(c)[:EXCERPT_CHARS])
+                out.append(c)
+            col_names[f] = out
+            labels[f] = "+".join(out)
+        read_cols = sorted({c for cs in col_names.values() for c in cs})
+        _parquet_budget(pf, src, size, read_cols, pf.schema_arrow)
+        parts = []
+        try:
+            for g in range(pf.metadata.num_row_groups):       # one row group at a time
+                part = pf.read_row_group(g, columns=read_cols)
+                declared = pf.metadata.row_group(g).num_rows
+                if part.num_rows != declared:
+                    raise InputError(f"row group {g} holds {part.num_rows} rows, declares {declared}", src)
+                parts.append(part)
+            table = pa.concat_tables(parts) if parts else pf.schema_arrow.empty_table().select(read_cols)
+        except (pa.ArrowException, OSError) as e:
+            raise InputError(f"cannot read the Parquet file ({excerpt(e)})", src) from None
+    finally:
+        fobj.close()
     n = table.num_rows
     if n == 0:
         raise InputError("empty file: no rows", src, line=1)
@@ -638,11 +711,17 @@ def _read_parquet(path, spec: TableSpec):
         arr = table.column(c).combine_chunks()
         typ = arr.type
         if pa.types.is_timestamp(typ):
-            ns = arr.cast(pa.timestamp("ns", tz=typ.tz)).cast(pa.int64())
-            vals = ns.to_numpy(zero_copy_only=False)
-            v = np.asarray(vals, dtype=object)
+            per = _TS_NS[typ.unit]
+            raw = arr.cast(pa.int64()).to_numpy(zero_copy_only=False)
             nulls = np.asarray(arr.is_null().to_numpy(zero_copy_only=False))
-            out = np.array([("" if nl else ("@ns" + str(int(x)))) for x, nl in zip(v, nulls)], dtype=object)
+            out = np.empty(len(raw), dtype=object)
+            for k, (x, nl) in enumerate(zip(raw, nulls)):
+                if nl:
+                    out[k] = ""
+                elif abs(int(x)) > _I64 // per:
+                    out[k] = "@out"                  # outside the int64-nanosecond years 1678..2262
+                else:
+                    out[k] = "@ns" + str(int(x) * per)
         elif pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_boolean(typ):
             vals = arr.cast(pa.float64()).to_numpy(zero_copy_only=False)
             out = np.asarray(vals, dtype=np.float64)
@@ -688,11 +767,14 @@ def _to_time_iso(vals, label, line_no, bad: dict) -> np.ndarray:
     """ISO 8601 texts (or Parquet timestamps '@ns<int>') -> UNIX seconds (naive = UTC)."""
     out = np.full(len(vals), np.nan)
     s = pd.Series(vals).astype(str).str.strip()
+    is_out = s == "@out"
+    for r in np.nonzero(is_out.to_numpy())[0]:
+        bad.setdefault(int(line_no[r]), ("time stamp outside the years 1678..2262 (int64 nanoseconds)", label))
     is_ns = s.str.startswith("@ns")
     if is_ns.any():
         ns = s[is_ns].str[3:].astype(np.int64).to_numpy()
         out[is_ns.to_numpy()] = (ns // 1_000_000_000).astype(np.float64) + (ns % 1_000_000_000) * 1e-9
-    rest = ~is_ns.to_numpy()
+    rest = ~(is_ns.to_numpy() | is_out.to_numpy())
     if rest.any():
         dt = pd.to_datetime(s[rest], utc=True, errors="coerce", format="ISO8601")
         ok = dt.notna().to_numpy()
