@@ -77,7 +77,7 @@ import pynmea2
 
 from ..exceptions import InputError
 from ..types import GnssData
-from ._common import ReadReport, read_text, report_gaps
+from ._common import ReadReport, excerpt, read_text, report_gaps
 
 KNOT = 1852.0 / 3600.0          #: 1 knot in m/s
 KMH = 1000.0 / 3600.0           #: 1 km/h in m/s
@@ -87,6 +87,8 @@ TIMED_TYPES = ("GGA", "GNS", "RMC", "GST", "ZDA")
 GNS_MODE_QUALITY = {"R": 4, "F": 5, "P": 3, "D": 2, "A": 1, "E": 6, "M": 7, "S": 8, "N": 0}
 DEFAULT_ACCEPT_QUALITY = (1, 2, 3, 4, 5, 9)   #: GPS, DGPS, PPS, RTK fixed, RTK float, WAAS/SBAS
 _EPOCH_ORD = _dt.date(1970, 1, 1).toordinal()
+#: longest line accepted (NMEA 0183 sentences are at most 82 characters; proprietary ones longer)
+MAX_SENTENCE_BYTES = 4096
 
 
 def checksum(body: str) -> int:
@@ -170,9 +172,9 @@ class _Sentence:
         try:
             v = int(s) if integer else float(s)
         except ValueError:
-            raise self.err(f"not a{'n integer' if integer else ' number'}: {s!r}", name) from None
+            raise self.err(f"not a{'n integer' if integer else ' number'}: {excerpt(s)}", name) from None
         if not math.isfinite(v):
-            raise self.err(f"non-finite value {s!r}", name)
+            raise self.err(f"non-finite value {excerpt(s)}", name)
         if not lo <= v <= hi:
             raise self.err(f"value {s} outside [{lo:g}, {hi:g}]", name)
         return v
@@ -181,10 +183,10 @@ class _Sentence:
         """UTC time of day ``hhmmss[.sss]`` -> seconds."""
         s = self.raw(name)
         if len(s) < 6 or not s[:6].isdigit() or (len(s) > 6 and (s[6] != "." or not s[7:].isdigit())):
-            raise self.err(f"not a UTC time hhmmss.ss: {s!r}", name)
+            raise self.err(f"not a UTC time hhmmss.ss: {excerpt(s)}", name)
         hh, mm, ss = int(s[0:2]), int(s[2:4]), float(s[4:])
         if hh > 23 or mm > 59 or ss >= 61.0:
-            raise self.err(f"clock field out of range in {s!r}", name)
+            raise self.err(f"clock field out of range in {excerpt(s)}", name)
         return hh * 3600.0 + mm * 60.0 + ss
 
     def angle(self, name: str, dir_name: str, deg_digits: int, hemis: str):
@@ -198,14 +200,14 @@ class _Sentence:
         head = s.split(".")[0]
         if not (s.replace(".", "", 1).isdigit() and len(head) in (deg_digits + 2, deg_digits + 1, deg_digits)
                 and len(head) >= 3):
-            raise self.err(f"not a {'d' * deg_digits}mm.mmmm angle: {s!r}", name)
+            raise self.err(f"not a {'d' * deg_digits}mm.mmmm angle: {excerpt(s)}", name)
         deg = int(head[:-2])
         minutes = float(s[len(head) - 2:])
         lim = 90 if deg_digits == 2 else 180
         if minutes >= 60.0 or deg + minutes / 60.0 > lim:
-            raise self.err(f"angle out of range: {s!r}", name)
+            raise self.err(f"angle out of range: {excerpt(s)}", name)
         if d not in hemis:
-            raise self.err(f"hemisphere must be {' or '.join(hemis)}, got {d!r}", dir_name)
+            raise self.err(f"hemisphere must be {' or '.join(hemis)}, got {excerpt(d)}", dir_name)
         v = deg + minutes / 60.0
         return -v if d == hemis[1] else v
 
@@ -214,13 +216,13 @@ class _Sentence:
         if s == "":
             return None
         if len(s) != 6 or not s.isdigit():
-            raise self.err(f"not a date ddmmyy: {s!r}", name)
+            raise self.err(f"not a date ddmmyy: {excerpt(s)}", name)
         dd, mo, yy = int(s[0:2]), int(s[2:4]), int(s[4:6])
         year = 2000 + yy if yy < 80 else 1900 + yy          # NMEA two-digit year; GPS era from 1980
         try:
             return _dt.date(year, mo, dd)
         except ValueError:
-            raise self.err(f"invalid date {s!r}", name) from None
+            raise self.err(f"invalid date {excerpt(s)}", name) from None
 
 
 def _split(line: str, line_no: int, src: str, require_checksum: bool):
@@ -228,7 +230,7 @@ def _split(line: str, line_no: int, src: str, require_checksum: bool):
     type pynmea2 does not know (the caller counts it)."""
     s = line.strip()
     if not s.startswith("$"):
-        raise InputError(f"not an NMEA sentence (must start with '$'): {s[:40]!r}", src, line=line_no)
+        raise InputError(f"not an NMEA sentence (must start with '$', starts with {excerpt(s[:1])})", src, line=line_no)
     star = s.rfind("*")
     if star < 0:
         if require_checksum:
@@ -238,21 +240,21 @@ def _split(line: str, line_no: int, src: str, require_checksum: bool):
     else:
         body, given = s[1:star], s[star + 1:]
         if len(given) != 2 or any(c not in "0123456789ABCDEFabcdef" for c in given):
-            raise InputError(f"malformed checksum {given!r} (expected two hex digits)", src, line=line_no,
+            raise InputError(f"malformed checksum {excerpt(given)} (expected two hex digits)", src, line=line_no,
                              field="checksum")
         want = checksum(body)
         if int(given, 16) != want:
             raise InputError(f"checksum mismatch: sentence says {given.upper()}, computed {want:02X} "
                              "(corrupted or truncated sentence)", src, line=line_no, field="checksum")
     if "," not in body or len(body.split(",", 1)[0]) < 4:
-        raise InputError(f"malformed sentence: no address field in {s[:40]!r}", src, line=line_no,
+        raise InputError(f"malformed sentence: no address field in {excerpt(s, 40)}", src, line=line_no,
                          field="address")
     try:
         return pynmea2.parse("$" + body + (f"*{checksum(body):02X}"))
     except pynmea2.SentenceTypeError:
         return None
     except (pynmea2.ParseError, ValueError, IndexError, AttributeError, TypeError) as e:
-        raise InputError(f"malformed NMEA sentence ({e.args[0] if e.args else e})", src, line=line_no) from None
+        raise InputError(f"malformed NMEA sentence ({excerpt(e.args[0] if e.args else e)})", src, line=line_no) from None
 
 
 def _date_unix_day(d: _dt.date) -> int:
@@ -307,7 +309,7 @@ def read_nmea(path, *, uere_m: float | Mapping[int, float] = 3.0, vdop_per_hdop:
             raise InputError(f"date must be YYYY-MM-DD, got {date!r}", field="date") from None
     accept_quality = set(int(q) for q in accept_quality)
 
-    txt, src = read_text(path, text)
+    txt, src = read_text(path, text, max_line=MAX_SENTENCE_BYTES)
     lines = txt.splitlines()
     report = ReadReport(source=src)
     epochs: list[_Epoch] = []
@@ -553,10 +555,10 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
             alt = s.num("altitude", -1000.0, 20000.0, required=quality != 0)
             unit = s.raw("altitude_units")
             if alt is not None and unit != "M":
-                raise s.err(f"altitude unit must be 'M' (metres), got {unit!r}", "altitude_units")
+                raise s.err(f"altitude unit must be 'M' (metres), got {excerpt(unit)}", "altitude_units")
             sep = s.num("geo_sep", -200.0, 200.0, required=False)
             if sep is not None and s.raw("geo_sep_units") != "M":
-                raise s.err(f"geoidal separation unit must be 'M', got {s.raw('geo_sep_units')!r}", "geo_sep_units")
+                raise s.err(f"geoidal separation unit must be 'M', got {excerpt(s.raw('geo_sep_units'))}", "geo_sep_units")
             if alt is None:
                 lat = lon = None
         ep.gga = {"lat": lat, "lon": lon, "alt": alt, "sep": sep, "quality": quality, "nsat": nsat, "hdop": hdop,
@@ -566,7 +568,7 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
             raise s.err(f"second, different GNS for the same time (first at line {ep.gns['line']})", "timestamp")
         mode = s.raw("mode_indicator").upper()
         if not mode or any(c not in GNS_MODE_QUALITY for c in mode):
-            raise s.err(f"mode indicator must be letters of {''.join(GNS_MODE_QUALITY)}, got {mode!r}",
+            raise s.err(f"mode indicator must be letters of {''.join(GNS_MODE_QUALITY)}, got {excerpt(mode)}",
                         "mode_indicator")
         quality = next(q for c, q in GNS_MODE_QUALITY.items() if c in mode)
         lat = s.angle("lat", "lat_dir", 2, "NS")
@@ -586,7 +588,7 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
     elif typ == "RMC":
         status = s.raw("status")
         if status not in ("A", "V"):
-            raise s.err(f"status must be A or V, got {status!r}", "status")
+            raise s.err(f"status must be A or V, got {excerpt(status)}", "status")
         d = s.date("datestamp")
         sog = s.num("spd_over_grnd", 0.0, 1000.0, required=False)
         cog = s.num("true_course", 0.0, 360.0, required=False)
@@ -604,7 +606,7 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
         for unit_name, want in (("spd_over_grnd_kmph_sym", "K"), ("spd_over_grnd_kts_sym", "N")):
             u = s.raw(unit_name)
             if u not in ("", want):
-                raise s.err(f"unit must be {want!r}, got {u!r}", unit_name)
+                raise s.err(f"unit must be {want!r}, got {excerpt(u)}", unit_name)
         cog = s.num("true_track", 0.0, 360.0, required=False)
         sog = kmh * KMH if kmh is not None else (kts * KNOT if kts is not None else None)
         ep.vtg = {"sog": sog, "cog": cog, "line": s.line}
@@ -617,7 +619,7 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
             return
         mode = s.raw("mode")
         if mode not in ("", "A", "M"):
-            raise s.err(f"mode must be A or M, got {mode!r}", "mode")
+            raise s.err(f"mode must be A or M, got {excerpt(mode)}", "mode")
         ep.gsa = {"fix_type": s.num("mode_fix_type", 1, 3, required=False, integer=True),
                   "pdop": s.num("pdop", 0.0, 99.99, required=False),
                   "hdop": s.num("hdop", 0.0, 99.99, required=False),
