@@ -217,7 +217,8 @@ def _read_trajectory(path: Path, fmt: str):
         elif p.suffix.lower() == ".nav":
             fmt = "kfgins"
         elif p.suffix.lower() == ".csv" and p.is_file():
-            head = p.open("rb").readline().decode("utf-8", "replace")
+            with p.open("rb") as fh:                  # a bounded look at the header line
+                head = fh.readline(256).decode("utf-8", "replace").lstrip("\ufeff")
             if head.startswith("time_s,lat_deg"):
                 fmt = "solution"
             elif head.startswith("t_boot_s,gps_week"):

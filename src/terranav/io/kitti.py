@@ -141,7 +141,10 @@ def parse_timestamp_ns(s: str) -> int:
     as UTC (exact; no float rounding). Raises ValueError on a malformed string."""
     m = _TS_RE.match(s.strip())
     if not m:
-        raise ValueError(f"not a 'YYYY-MM-DD hh:mm:ss.nnnnnnnnn' time stamp: {excerpt(s.strip())}")
+        st = s.strip()
+        # quote a damaged time stamp; text that does not even start like one (another file?) is not echoed
+        shown = excerpt(st) if re.match(r"\d{4}-", st) else f"a line starting with {excerpt(st[:1])}"
+        raise ValueError(f"not a 'YYYY-MM-DD hh:mm:ss.nnnnnnnnn' time stamp: {shown}")
     y, mo, d, hh, mm, ss = (int(g) for g in m.groups()[:6])
     frac = m.group(7) or "0"
     ns = int(frac.ljust(9, "0"))
