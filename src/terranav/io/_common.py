@@ -161,6 +161,27 @@ def _os_reason(e: OSError) -> str:
     return f"cannot open ({e.strerror or type(e).__name__})"
 
 
+def _open_fd(path, max_bytes: int | None, what: str, limit_hint: str) -> tuple[int, int]:
+    """:func:`open_regular` as a raw descriptor: ``(fd, size)``."""
+    src = str(path)
+    st = check_regular(path, what)
+    if max_bytes is not None and st.st_size > max_bytes:
+        raise InputError(f"{what} of {st.st_size} bytes exceeds the limit of {max_bytes} bytes"
+                         + (f" ({limit_hint})" if limit_hint else ""), src)
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    except OSError as e:
+        raise InputError(_os_reason(e), src) from None
+    try:
+        st2 = _stat_regular(os.fstat(fd), src)
+        if (st2.st_dev, st2.st_ino) != (st.st_dev, st.st_ino):
+            raise InputError("file changed while it was opened", src)
+    except BaseException:
+        os.close(fd)
+        raise
+    return fd, st2.st_size        # O_NONBLOCK has no effect on a regular file's reads
+
+
 def open_regular(path, *, max_bytes: int | None = MAX_TEXT_BYTES, what: str = "file", limit_hint: str = ""):
     """Open a regular file for binary reading, refusing anything else up front.
 
@@ -175,26 +196,12 @@ def open_regular(path, *, max_bytes: int | None = MAX_TEXT_BYTES, what: str = "f
     f : binary file object (the caller closes it)
     size : its size in bytes
     """
-    src = str(path)
-    st = check_regular(path, what)
-    if max_bytes is not None and st.st_size > max_bytes:
-        raise InputError(f"{what} of {st.st_size} bytes exceeds the limit of {max_bytes} bytes"
-                         + (f" ({limit_hint})" if limit_hint else ""), src)
+    fd, size = _open_fd(path, max_bytes, what, limit_hint)
     try:
-        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
-    except OSError as e:
-        raise InputError(_os_reason(e), src) from None
-    try:
-        st2 = _stat_regular(os.fstat(fd), src)
-        if (st2.st_dev, st2.st_ino) != (st.st_dev, st.st_ino):
-            raise InputError("file changed while it was opened", src)
-        if hasattr(os, "set_blocking"):
-            os.set_blocking(fd, True)
-        f = os.fdopen(fd, "rb", buffering=0)
+        return os.fdopen(fd, "rb", buffering=0), size
     except BaseException:
         os.close(fd)
         raise
-    return f, st2.st_size
 
 
 class _TextCheck:
@@ -261,6 +268,24 @@ class _TextCheck:
         return "".join(self.parts)
 
 
+def _read_fd(fd: int, src: str) -> bytes:
+    try:
+        return os.read(fd, CHUNK_BYTES)          # a regular file: short only at the end
+    except OSError as e:
+        raise InputError(_os_reason(e), src) from None
+
+
+def _small_text(b: bytes, src: str) -> str | None:
+    """Decode a whole small file (no line of it can exceed the limit); None when it holds a
+    NUL byte or invalid UTF-8 (the chunked path then names the line)."""
+    if b"\0" in b:
+        return None
+    try:
+        return (b[3:] if b.startswith(_BOM) else b).decode("utf-8")
+    except UnicodeDecodeError:
+        return None
+
+
 def read_text(path, text=None, *, max_bytes: int | None = MAX_TEXT_BYTES,
               max_line: int | None = MAX_LINE_BYTES, limit_hint: str = "") -> tuple[str, str]:
     """Return (decoded text, source name), read in bounded chunks.
@@ -272,24 +297,27 @@ def read_text(path, text=None, *, max_bytes: int | None = MAX_TEXT_BYTES,
     line, after reading at most one chunk past it.
     """
     src = str(path)
-    chk = _TextCheck(src, max_line)
     if text is None:
-        f, _size = open_regular(path, max_bytes=max_bytes, limit_hint=limit_hint)
-        with f:
+        fd, size = _open_fd(path, max_bytes, "file", limit_hint)
+        try:
+            b = _read_fd(fd, src)
+            if len(b) < CHUNK_BYTES and (max_line is None or len(b) <= max_line):
+                small = _small_text(b, src)       # the common case: one read, no line scan needed
+                if small is not None:
+                    return small, src
+            chk = _TextCheck(src, max_line)
             n = 0
-            while True:
-                try:
-                    b = f.read(CHUNK_BYTES)      # a regular file: short only at the end
-                except OSError as e:
-                    raise InputError(_os_reason(e), src) from None
-                if not b:
-                    break
+            while b:
                 n += len(b)
                 if max_bytes is not None and n > max_bytes:
                     raise InputError(f"file grew beyond the limit of {max_bytes} bytes while it was read", src)
                 chk.feed(b)
+                b = _read_fd(fd, src)
             chk.feed(b"", final=True)
+        finally:
+            os.close(fd)
     else:
+        chk = _TextCheck(src, max_line)
         data = text.encode() if isinstance(text, str) else bytes(text)
         if max_bytes is not None and len(data) > max_bytes:
             raise InputError(f"{len(data)} bytes exceed the limit of {max_bytes} bytes"

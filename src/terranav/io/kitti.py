@@ -265,9 +265,12 @@ class _Source:
                                  f"{info.file_size}; {hint})", name)
             return read_text(name, data, max_bytes=cap, max_line=cap)[0]
         p = self.oxts / rel
-        if not os.path.lexists(p):
-            raise InputError("file missing", str(p))
-        return read_text(p, max_bytes=cap, max_line=cap, limit_hint=hint)[0]
+        try:
+            return read_text(p, max_bytes=cap, max_line=cap, limit_hint=hint)[0]
+        except InputError as e:
+            if e.message == "file not found":
+                raise InputError("file missing", str(p)) from None
+            raise
 
     def data_files(self) -> list[str]:
         if self.zip is not None:
