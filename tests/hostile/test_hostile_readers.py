@@ -96,7 +96,7 @@ def kitti_copy(tmp_path: Path) -> Path:
 
 
 def _call(expr: str) -> str:
-    return f"from terranav.io import kitti, nmea, table, comma2k19, cpet, kfgins, rosbag\n{expr}\n"
+    return f"from terranav.io import kitti, nmea, table, comma2k19, cpet, kfgins, rosbag, writers\n{expr}\n"
 
 
 NMEA_GGA = "$GPGGA,123519,4807.038,N,01131.000,E,1,08,0.9,545.4,M,46.9,M,,*47\n"
@@ -371,9 +371,10 @@ def test_devices_fifos_loops_and_links(tmp_path):
         ("pw_nmea", _call(f"nmea.read_nmea({str(pw['pw.nmea'])!r})"), "not an NMEA sentence"),
         ("pw_kfgins", _call(f"kfgins.read_gnss({str(pw['pw.txt'])!r})"), "line 1"),
         ("pw_kitti", _call(f"kitti.read_oxts({str(dp)!r})"), "timestamps.txt, line 1"),
+        ("pw_solution", _call(f"writers.read_csv({str(pw['pw.csv'])!r})"), "header must start with"),
     ], tmp_path)
     secret = Path("/etc/passwd").read_text().splitlines()[0]
-    for name in ("pw_comma", "pw_table", "pw_nmea", "pw_kfgins", "pw_kitti"):
+    for name in ("pw_comma", "pw_table", "pw_nmea", "pw_kfgins", "pw_kitti", "pw_solution"):
         assert secret[:12] not in msgs[name], msgs[name]
 
 

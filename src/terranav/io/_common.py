@@ -1,6 +1,14 @@
-"""Shared machinery of the readers and writers: the read report, strict table parsing
-with exact line/field error locations, plausibility checks, time-stamp checks and
-atomic file writing.
+"""Shared machinery of the readers and writers: the read report, safe file access, strict
+table parsing with exact line/field error locations, plausibility checks, time-stamp
+checks and atomic file writing.
+
+Safe file access (issue #13): every reader opens its files through :func:`open_regular`
+(regular files only -- FIFOs, devices, sockets, directories and symbolic-link loops are
+refused before anything opens them -- and a size cap with the limit in the message) and
+reads text through :func:`read_text`, which reads in bounded chunks and refuses a NUL byte
+(binary, sparse or damaged files), a line longer than the format's limit and invalid UTF-8
+at their line, and drops a leading UTF-8 byte-order mark. Error messages quote at most
+:data:`EXCERPT_CHARS` characters of a bad token (:func:`excerpt`).
 
 Every reader in :mod:`terranav.io` validates its input and raises
 :class:`~terranav.exceptions.InputError` naming the file, the 1-based line (text files:

@@ -596,7 +596,7 @@ def _read_csv(path, spec: TableSpec, text, bad: dict):
                              keep_default_na=False, na_filter=False, engine="c", skip_blank_lines=False,
                              quotechar='"')
         except (ValueError, pd.errors.ParserError) as e:
-            raise InputError(f"CSV parse error: {e}", src) from None
+            raise InputError(f"CSV parse error: {excerpt(e, 200)}", src) from None
         if len(df) != len(good):
             raise InputError(f"{len(good)} data lines but {len(df)} rows parsed (quoted line breaks?)", src)
         raw.update({j: df[j].to_numpy(dtype=object) for j in slow})

@@ -115,16 +115,18 @@ def read_csv(path) -> Trajectory:
     (lat [-90, 90], lon [-180, 360], roll [-180, 180], pitch [-90, 90], yaw [-180, 360];
     lon and yaw above 180 are wrapped), std columns not negative. Raises InputError naming
     the file, line and column."""
-    from ._common import read_text
+    from ._common import EXCERPT_CHARS, excerpt, read_text
 
     txt, src = read_text(path)
     first = txt.split("\n", 1)[0]
     names = [h.strip() for h in first.split(",")]
     if tuple(names[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
-        raise InputError(f"header must start with {', '.join(BASE_COLUMNS)}", src, line=1, field=names[0] if names else None)
+        j = next(j for j, b in enumerate(BASE_COLUMNS) if j >= len(names) or names[j] != b)
+        raise InputError(f"header must start with {', '.join(BASE_COLUMNS)} (column {j + 1} is not "
+                         f"{BASE_COLUMNS[j]})", src, line=1, field=BASE_COLUMNS[j])
     if len(set(names)) != len(names):
         dup = next(nm for nm in names if names.count(nm) > 1)
-        raise InputError(f"duplicate column {dup!r} in the header", src, line=1, field=dup)
+        raise InputError(f"duplicate column {excerpt(dup)} in the header", src, line=1, field=dup[:EXCERPT_CHARS])
     v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
     col = {nm: v[:, i] for i, nm in enumerate(names)}
     check_increasing(col["time_s"], src, first, "time_s")
