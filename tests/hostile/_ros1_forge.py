@@ -53,7 +53,8 @@ def imu_message(ts, t_ns: int, frame_id: str = "imu", w=(0.01, 0.02, 0.03), f=(0
                                    frame_id=frame_id)
     v3 = T["geometry_msgs/msg/Vector3"]
     cov = np.zeros(9)
-    msg = T["sensor_msgs/msg/Imu"](header=hdr, orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+    quat = T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)
+    msg = T["sensor_msgs/msg/Imu"](header=hdr, orientation=quat,
                                    orientation_covariance=cov, angular_velocity=v3(x=w[0], y=w[1], z=w[2]),
                                    angular_velocity_covariance=cov, linear_acceleration=v3(x=f[0], y=f[1], z=f[2]),
                                    linear_acceleration_covariance=cov)

@@ -342,7 +342,9 @@ def test_devices_fifos_loops_and_links(tmp_path):
     rnd = tmp_path / "rnd.nmea"
     rnd.symlink_to("/dev/urandom")
     fifo_csv, fifo_bag, fifo_nmea = tmp_path / "fifo.csv", tmp_path / "fifo.bag", tmp_path / "fifo.nmea"
-    for f in (fifo_csv, fifo_bag, fifo_nmea):
+    ros2 = tmp_path / "ros2_bag"
+    ros2.mkdir()
+    for f in (fifo_csv, fifo_bag, fifo_nmea, ros2 / "metadata.yaml"):
         os.mkfifo(f)
     loop = tmp_path / "loop.csv"
     loop.symlink_to(loop)
@@ -364,6 +366,7 @@ def test_devices_fifos_loops_and_links(tmp_path):
         ("fifo_table", _call(f"table.read_mapped({str(fifo_csv)!r}, {odo})"), "FIFO"),
         ("fifo_bag", _call(f"rosbag.read_bag({str(fifo_bag)!r})"), "FIFO"),
         ("fifo_nmea", _call(f"nmea.read_nmea({str(fifo_nmea)!r})"), "FIFO"),
+        ("fifo_ros2", _call(f"rosbag.read_bag({str(ros2)!r})"), "metadata.yaml: is a FIFO"),
         ("loop_csv", _call(f"cpet.read_imu({str(loop)!r})"), "symbolic link loop"),
         ("loop_kitti", _call(f"kitti.read_oxts({str(dl)!r})"), "symbolic link loop"),
         ("pw_comma", _call(f"comma2k19.read_ground_truth({str(pw['pw.csv'])!r})"), "not the expected header"),

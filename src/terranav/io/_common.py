@@ -355,7 +355,8 @@ def _locate_bad_value(lines: list[str], first_line_no: int, names: Sequence[str]
             try:
                 v = float(tok)
             except ValueError:
-                raise InputError(f"not a number: {excerpt(tok.strip())}", source, line=line_no, field=names[j]) from None
+                raise InputError(f"not a number: {excerpt(tok.strip())}", source, line=line_no,
+                                 field=names[j]) from None
             if not np.isfinite(v) and not (np.isnan(v) and names[j] in allow_nan):
                 raise InputError(f"non-finite value {excerpt(tok.strip())}", source, line=line_no, field=names[j])
     return None

@@ -254,7 +254,8 @@ def _split(line: str, line_no: int, src: str, require_checksum: bool):
     except pynmea2.SentenceTypeError:
         return None
     except (pynmea2.ParseError, ValueError, IndexError, AttributeError, TypeError) as e:
-        raise InputError(f"malformed NMEA sentence ({excerpt(e.args[0] if e.args else e)})", src, line=line_no) from None
+        raise InputError(f"malformed NMEA sentence ({excerpt(e.args[0] if e.args else e)})", src,
+                         line=line_no) from None
 
 
 def _date_unix_day(d: _dt.date) -> int:
@@ -558,7 +559,8 @@ def _parse_into(ep: _Epoch, s: _Sentence) -> None:
                 raise s.err(f"altitude unit must be 'M' (metres), got {excerpt(unit)}", "altitude_units")
             sep = s.num("geo_sep", -200.0, 200.0, required=False)
             if sep is not None and s.raw("geo_sep_units") != "M":
-                raise s.err(f"geoidal separation unit must be 'M', got {excerpt(s.raw('geo_sep_units'))}", "geo_sep_units")
+                raise s.err(f"geoidal separation unit must be 'M', got {excerpt(s.raw('geo_sep_units'))}",
+                            "geo_sep_units")
             if alt is None:
                 lat = lon = None
         ep.gga = {"lat": lat, "lon": lon, "alt": alt, "sep": sep, "quality": quality, "nsat": nsat, "hdop": hdop,

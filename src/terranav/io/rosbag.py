@@ -59,7 +59,8 @@ import numpy as np
 from .. import rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData
-from ._common import ReadReport, _os_reason, clip, enforce_increasing, excerpt, open_regular, report_gaps
+from ._common import (ReadReport, _os_reason, check_regular, clip, enforce_increasing, excerpt, open_regular,
+                      report_gaps)
 
 IMU_TYPES = ("sensor_msgs/msg/Imu",)
 GNSS_TYPES = ("sensor_msgs/msg/NavSatFix",)
@@ -306,7 +307,15 @@ def _open(path):
     except OSError as e:
         raise InputError(_os_reason(e), str(p)) from None
     declared = {}
-    if not stat.S_ISDIR(st.st_mode):
+    if stat.S_ISDIR(st.st_mode):           # a ROS2 bag folder: its metadata and storage files
+        try:
+            entries = sorted(p.iterdir())
+        except OSError as e:
+            raise InputError(_os_reason(e), str(p)) from None
+        for e in entries:
+            if e.name == "metadata.yaml" or e.suffix in (".db3", ".mcap", ".yaml", ".zstd"):
+                check_regular(e, "bag file")   # a FIFO would block rosbags forever
+    else:
         f, _ = open_regular(p, max_bytes=None, what="bag file")   # FIFOs, devices, sockets refused unopened
         with f:
             try:
@@ -334,7 +343,8 @@ def _choose(reader, types, given, stream, src):
         sel = [c for c in reader.connections if c.topic == given]
         if not sel:
             raise InputError(f"topic {excerpt(given)} not in the bag; topics: "
-                             + clip(", ".join(sorted({c.topic for c in reader.connections})), 300), src, field=f"{stream}_topic")
+                             + clip(", ".join(sorted({c.topic for c in reader.connections})), 300), src,
+                             field=f"{stream}_topic")
         if sel[0].msgtype not in types:
             raise InputError(f"topic {given!r} is {sel[0].msgtype}, expected {' or '.join(types)}", src,
                              field=f"{stream}_topic")
