@@ -123,7 +123,14 @@ def imu_chunk(ts, times_ns, compression="bz2", frame_id="imu"):
         payload = imu_message(ts, int(t), frame_id)
         index.append((int(t), len(raw)))
         raw += message_record(0, int(t), len(payload)) + payload
-    data = bz2.compress(bytes(raw)) if compression == "bz2" else bytes(raw)
+    if compression == "bz2":
+        data = bz2.compress(bytes(raw))
+    elif compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.compress(bytes(raw))
+    else:
+        data = bytes(raw)
     return {"data": data, "compression": compression, "size": len(raw), "index": index}
 
 

@@ -256,10 +256,12 @@ def test_ros1_bag_bombs(tmp_path):
     assert honest.stat().st_size < 16 << 10 and many.stat().st_size < 24 << 20
     ok = tmp_path / "ok.bag"                                   # the forge writes readable bags
     t = 1_600_000_000 * 10**9 + np.arange(300) * 10_000_000
-    forge.write_bag(ok, [forge.imu_chunk(ts, t[:150]), forge.imu_chunk(ts, t[150:], "none")], msgdef=msgdef, md5=md5)
+    forge.write_bag(ok, [forge.imu_chunk(ts, t[:100]), forge.imu_chunk(ts, t[100:200], "lz4"),
+                         forge.imu_chunk(ts, t[200:], "none")], msgdef=msgdef, md5=md5)
     from terranav.io import rosbag
 
-    assert len(rosbag.read_bag(ok).imu.t) == 300
+    got = rosbag.read_bag(ok).imu                              # through the bounded decompressors
+    assert len(got.t) == 300 and np.allclose(got.t - got.t[0], np.arange(300) * 0.01)
     refuse_all([
         ("frame_id_1g", _call(f"rosbag.read_bag({str(honest)!r})"), "more than the limit of 268435456"),
         ("frame_id_lie", _call(f"rosbag.read_bag({str(lying)!r})"), "inflates beyond its declared 4096"),

@@ -359,41 +359,41 @@ def _choose(reader, types, given, stream, src):
 class _Rows:
     """Growing columns of one topic's messages, filled one message at a time: the values a
     reader needs (float64), the header stamp and bag time (int64 ns) and frame ids (codes
-    into a table of the distinct ids). About 100 bytes per message instead of the
+    into a table of the distinct ids). At most ``BLOCK`` rows are held as Python tuples
+    before they are packed into arrays: about 100 bytes per message instead of the
     deserialised message objects (a few KB each)."""
 
-    BLOCK = 16384
+    BLOCK = 8192
 
     def __init__(self, width: int, n_ids: int):
         self.width = width
         self.n_ids = n_ids
         self.blocks: list = []
-        self.n = 0
         self.ids: dict = {}
-        self._new()
-
-    def _new(self):
-        self.v = np.empty((self.BLOCK, self.width))
-        self.ns = np.empty((self.BLOCK, 2), dtype=np.int64)
-        self.c = np.empty((self.BLOCK, self.n_ids), dtype=np.int32)
-        self.k = 0
+        self.rows: list = []
+        self.times: list = []
+        self.codes: list = []
 
     def add(self, values, stamp_ns: int, bag_ns: int, ids) -> None:
-        if self.k == self.BLOCK:
-            self.blocks.append((self.v, self.ns, self.c))
-            self._new()
-        k = self.k
-        self.v[k] = values
-        self.ns[k, 0] = stamp_ns
-        self.ns[k, 1] = bag_ns
-        for j, f in enumerate(ids):
-            self.c[k, j] = self.ids.setdefault(f, len(self.ids))
-        self.k += 1
-        self.n += 1
+        self.rows.append(values)
+        self.times.append((stamp_ns, bag_ns))
+        get = self.ids.setdefault
+        self.codes.append(tuple(get(f, len(self.ids)) for f in ids))
+        if len(self.rows) == self.BLOCK:
+            self._pack()
+
+    def _pack(self) -> None:
+        if self.rows:
+            self.blocks.append((np.array(self.rows, dtype=np.float64).reshape(-1, self.width),
+                                np.array(self.times, dtype=np.int64).reshape(-1, 2),
+                                np.array(self.codes, dtype=np.int32).reshape(-1, self.n_ids)))
+        self.rows, self.times, self.codes = [], [], []
 
     def finish(self):
         """``(values (N, width), stamp_ns (N,), bag_ns (N,), codes (N, n_ids), names)``."""
-        parts = self.blocks + [(self.v[:self.k], self.ns[:self.k], self.c[:self.k])]
+        self._pack()
+        parts = self.blocks or [(np.empty((0, self.width)), np.empty((0, 2), np.int64),
+                                 np.empty((0, self.n_ids), np.int32))]
         v = np.concatenate([x[0] for x in parts])
         ns = np.concatenate([x[1] for x in parts])
         c = np.concatenate([x[2] for x in parts])
