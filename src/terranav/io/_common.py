@@ -201,12 +201,12 @@ def open_regular(path, *, max_bytes: int | None = MAX_TEXT_BYTES, what: str = "f
 
     Returns
     -------
-    f : binary file object (the caller closes it)
+    f : buffered binary file object (the caller closes it)
     size : its size in bytes
     """
     fd, size = _open_fd(path, max_bytes, what, limit_hint)
     try:
-        return os.fdopen(fd, "rb", buffering=0), size
+        return os.fdopen(fd, "rb"), size
     except BaseException:
         os.close(fd)
         raise
@@ -330,6 +330,10 @@ def read_text(path, text=None, *, max_bytes: int | None = MAX_TEXT_BYTES,
         if max_bytes is not None and len(data) > max_bytes:
             raise InputError(f"{len(data)} bytes exceed the limit of {max_bytes} bytes"
                              + (f" ({limit_hint})" if limit_hint else ""), src)
+        if len(data) < CHUNK_BYTES and (max_line is None or len(data) <= max_line):
+            small = _small_text(data, src)
+            if small is not None:
+                return small, src
         for k in range(0, max(len(data), 1), CHUNK_BYTES):
             chk.feed(data[k:k + CHUNK_BYTES])
         chk.feed(b"", final=True)

@@ -46,7 +46,6 @@ and the message field. The IMU and odometry vectors of one topic must all be in 
 
 from __future__ import annotations
 
-import io
 import math
 import os
 import stat
@@ -319,7 +318,7 @@ def _open(path):
         f, _ = open_regular(p, max_bytes=None, what="bag file")   # FIFOs, devices, sockets refused unopened
         with f:
             try:
-                declared = _prescan_ros1(io.BufferedReader(f), str(p))
+                declared = _prescan_ros1(f, str(p))
             except (OSError, struct.error, OverflowError) as e:
                 raise InputError(f"not a readable ROS1 bag ({type(e).__name__}: {excerpt(e)})", str(p)) from None
     try:
