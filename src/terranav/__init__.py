@@ -22,6 +22,10 @@ def _numba_source_digest(pkg) -> str:
 _NUMBA_DIGEST = ""            #: digest of the numba sources at import (names the cache folder)
 
 
+#: marker file inside every numba cache folder terranav creates; only such folders are pruned
+NUMBA_CACHE_MARKER = ".terranav-numba-cache"
+
+
 def _configure_numba_cache(keep: int = 8) -> None:
     """Key numba's on-disk cache by the package's source.
 
@@ -31,8 +35,13 @@ def _configure_numba_cache(keep: int = 8) -> None:
     mechanization of ``ins``, ...). A stale cache then runs old code silently. The cache
     therefore lives in a folder named by a digest of the package's numba-compiled sources
     (every module that uses numba),
-    under ``$NUMBA_CACHE_DIR`` when set, else ``~/.cache/terranav/numba``; the newest
-    ``keep`` such folders are kept.
+    under ``$NUMBA_CACHE_DIR`` when set, else ``~/.cache/terranav/numba``.
+
+    Each such folder carries the marker file :data:`NUMBA_CACHE_MARKER`. Pruning keeps the
+    newest ``keep`` of them and considers only folders directly inside the cache root that
+    carry the marker: ``$NUMBA_CACHE_DIR`` may be a working folder holding other
+    ``terranav-*`` folders (``terranav run`` names its default output ``terranav-<name>``),
+    and those are never touched.
     """
     import os
     import shutil
@@ -51,11 +60,18 @@ def _configure_numba_cache(keep: int = 8) -> None:
         os.utime(target)
     except OSError:              # read-only home: numba's default (__pycache__) stays in force
         return
+    try:
+        marker = target / NUMBA_CACHE_MARKER
+        if not marker.exists():
+            marker.write_bytes(b"numba cache of terranav (this folder may be deleted by terranav)\n")
+    except OSError:              # a read-only shared cache is still used, just never pruned
+        pass
     numba.config.CACHE_DIR = str(target)
     try:
-        old = sorted((d for d in base.glob("terranav-*") if d.is_dir() and d != target),
-                     key=lambda d: d.stat().st_mtime, reverse=True)
-        for d in old[keep - 1:]:
+        ours = [d for d in base.glob("terranav-*")
+                if d != target and not d.is_symlink() and d.is_dir() and (d / NUMBA_CACHE_MARKER).is_file()]
+        ours.sort(key=lambda d: d.stat().st_mtime, reverse=True)
+        for d in ours[keep - 1:]:
             shutil.rmtree(d, ignore_errors=True)
     except OSError:
         pass

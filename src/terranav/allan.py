@@ -388,9 +388,14 @@ def noise_config_toml(res: AllanResult) -> str:
 
 
 def write_noise_config(res: AllanResult, path) -> Path:
-    """Write :func:`noise_config_toml` to ``path``."""
+    """Write :func:`noise_config_toml` to ``path`` (atomically: a kill leaves the old file or
+    the new one, never a truncated one)."""
+    from .io._common import atomic_open
+
     path = Path(path)
-    path.write_text(noise_config_toml(res), encoding="utf-8")
+    text = noise_config_toml(res)
+    with atomic_open(path) as f:
+        f.write(text)
     return path
 
 
@@ -460,9 +465,14 @@ def plot_allan(res: AllanResult, path, title: str | None = None) -> Path:
         ax.legend(fontsize=7)
     fig.suptitle(title or f"Allan deviation {res.source} ({res.duration_s:.1f} s at {res.rate_hz:.0f} Hz)")
     fig.tight_layout()
+    from .io._common import atomic_path
+
     path = Path(path)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_path(path) as tmp:          # the PNG appears whole or not at all
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
     return path
 
 

@@ -423,9 +423,14 @@ class Calibration:
         return "\n".join(lines) + "\n"
 
     def write(self, path) -> Path:
-        """Write :meth:`to_toml` to ``path``."""
+        """Write :meth:`to_toml` to ``path`` (atomically: the old file or the new one, never a
+        truncated one)."""
+        from .io._common import atomic_open
+
         path = Path(path)
-        path.write_text(self.to_toml(), encoding="utf-8")
+        text = self.to_toml()
+        with atomic_open(path) as f:
+            f.write(text)
         return path
 
 

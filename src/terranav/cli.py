@@ -120,7 +120,8 @@ def version():
 @app.command()
 def run(config: Path = typer.Argument(..., help="TOML run configuration (see `terranav config --example`)"),
         out: Optional[Path] = typer.Option(None, "--out", "-o",
-                                           help="output folder (default: ./terranav-<run.name>)"),
+                                           help="output folder (default: ./terranav-<run.name>, the name "
+                                                "reduced to letters, digits, '.', '_' and '-')"),
         check: bool = typer.Option(False, "--check", help="only validate the configuration"),
         quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
         as_json: bool = typer.Option(False, "--json", help="print a JSON summary")):
@@ -137,7 +138,10 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
             return
         from .pipeline import run_config
 
-        out_dir = out if out is not None else Path(f"terranav-{cfg.run.name}")
+        from .io.publish import safe_name
+
+        # run.name is free text: only a sanitised form names the default folder (no "../")
+        out_dir = out if out is not None else Path(f"terranav-{safe_name(cfg.run.name)}")
         with _progress(not (quiet or as_json), cfg.run.name) as cb:
             res = run_config(cfg, out_dir, progress=cb)
     _print_summary(res.summary, as_json, quiet)
@@ -368,15 +372,21 @@ def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output f
     (odometer + non-holonomic constraints) with a 30 s GNSS outage; writes plots,
     solution.csv, metrics.json and report.html into OUT."""
     from .demo import run_fusion_demo, run_ins_demo
+    from .io.publish import output_folder
 
     with _user_errors():
-        with _progress(not (quiet or as_json), "demo") as cb:
+        # both parts are written into one staging folder and published together as OUT
+        with _progress(not (quiet or as_json), "demo") as cb, output_folder(out, command="terranav demo") as stage:
             if cb:
                 cb("INS only", 0.05)
-            ins_res = run_ins_demo(out, seconds=seconds)
+            ins_res = run_ins_demo(stage.path, seconds=seconds)
             if cb:
                 cb("GNSS/INS/odometry", 0.3)
-            fus = run_fusion_demo(out)
+            fus = run_fusion_demo(stage.path)
+        for d in (ins_res, fus):
+            for k in ("png", "solution_csv", "report"):
+                if isinstance(d.get(k), str):
+                    d[k] = str(stage.final(d[k]))
     keys = ("horizontal_rmse_m", "horizontal_max_m", "cep95_m", "yaw_rmse_deg", "outage_horizontal_error_max_rms_m")
     summary = {"ins_only": {k: v for k, v in ins_res.items() if not isinstance(v, list)},
                "fusion": {name: {k: m.get(k) for k in keys if k in m} for name, m in fus["metrics"].items()},

@@ -29,6 +29,13 @@ _QUIET = typer.Option(False, "--quiet", help="no progress bar, print only the su
 _JSON = typer.Option(False, "--json", help="print a JSON summary")
 
 
+def _check_out_folder(out):
+    """:func:`terranav.io.publish.check_out_folder` (imported when needed: keeps start-up light)."""
+    from .io.publish import check_out_folder as check
+
+    return check(out)
+
+
 def _fail(exc: Exception):
     typer.echo(f"terranav: error: {exc}", err=True)
     raise typer.Exit(code=2)
@@ -119,6 +126,7 @@ def batch_command(
     from .batch import montecarlo_specs
 
     try:
+        _check_out_folder(out)
         specs = _specs(items, sets)
         if vary and not seeds:
             raise TerranavError("--vary needs --seeds N")
@@ -151,6 +159,7 @@ def montecarlo_command(
     from .batch.studies import MC_DEFAULT_METRICS
 
     try:
+        _check_out_folder(out)
         base = _one_spec(item, sets)
         kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         res = run_montecarlo(base, runs, out, seed0=seed0, vary=_assignments(vary), metrics=metric or None, **kw)
@@ -186,6 +195,7 @@ def sweep_command(
     from .batch import parse_assignment, run_sweep
 
     try:
+        _check_out_folder(out)
         if bool(grid) == bool(random):
             raise TerranavError("give --grid KEY=V1,V2,... or --random KEY=DISTRIBUTION (not both)")
         base = _one_spec(item, sets)

@@ -81,7 +81,10 @@ def budget_command(
     from .evaluate import atomic_write, to_jsonable, write_metrics_json
     from .exceptions import ConfigError
 
+    from .io.publish import check_out_folder, make_out_folder
+
     with _user_errors():
+        check_out_folder(out)          # before the minutes of simulation, not after
         if not (gnss_sigma > 0):
             raise ConfigError(f"--gnss-sigma: expected a positive number of metres, got {gnss_sigma!r}")
         outs = [_parse_outage(o) for o in outage]
@@ -108,7 +111,7 @@ def budget_command(
         if trajectory is not None:
             b.settings["trajectory"] = str(trajectory)
             b.settings["trajectory_fit_residual"] = traj.fit_residual
-        out.mkdir(parents=True, exist_ok=True)
+        make_out_folder(out)
         write_metrics_json(out / "budget.json", to_jsonable(b.to_dict()))
         atomic_write(out / "budget.md", "# terranav error budget\n\n" + b.table() + "\n")
         _plot(out / "budget.png", b)

@@ -116,7 +116,10 @@ def _html_report(path: Path, title: str, png: Path, sections: list[tuple[str, st
     parts.append(f"<h2>Figure</h2><img alt='{html.escape(title)}' style='max-width:100%' "
                  f"src='data:image/png;base64,{img}'/>")
     parts.append("</body></html>")
-    path.write_text("\n".join(parts), encoding="utf-8")
+    from .io._common import atomic_open
+
+    with atomic_open(path) as f:
+        f.write("\n".join(parts))
 
 
 def _table(header, rows) -> str:
@@ -179,8 +182,13 @@ def _cal_plot(path: Path, imu_list: list[ImuData], cal: _cal.Calibration, interv
     ax.grid(alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from .io._common import atomic_path
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
 
 
 def _fail(e: Exception):
@@ -197,8 +205,11 @@ def _gravity(lat_deg, height_m, gravity):
 
 def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, window_s: float,
                      min_static_s: float) -> _cal.Calibration:
+    from .io.publish import check_out_folder, make_out_folder
+
+    check_out_folder(out)
     imus = [read_imu_csv(p) for p in csv_files]
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_folder(out)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", _cal.CalibrationWarning)
         if method == "six-position":
@@ -261,13 +272,16 @@ def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | Non
               min_static_s: float = 1.0) -> _allan.AllanResult:
     """Library form of ``terranav allan``: analyse, then write imu_noise.toml, allan.png and
     allan.html into ``out``."""
+    from .io.publish import check_out_folder, make_out_folder
+
+    check_out_folder(out)
     imu = read_imu_csv(csv_file)
     if segment == "whole":
         res = _allan.analyze(imu)
         res.segment_s = (float(imu.t[0]), float(imu.t[-1]))
     else:
         res = _allan.analyze_static_segment(imu, segment=segment, t0=t0, t1=t1, min_duration_s=min_static_s)
-    out.mkdir(parents=True, exist_ok=True)
+    make_out_folder(out)
     toml = _allan.write_noise_config(res, out / "imu_noise.toml")
     png = _allan.plot_allan(res, out / "allan.png")
     rows = []

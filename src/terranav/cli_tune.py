@@ -48,9 +48,12 @@ def tune_command(
     from .exceptions import ConfigError
     from .tuning import tune_run_config
 
+    from .io.publish import check_out_folder, make_out_folder, safe_name
+
     with _user_errors():
+        check_out_folder(out)
         cfgs = [load_config(c) for c in config]
-        names = [c.run.name for c in cfgs]
+        names = [safe_name(c.run.name) for c in cfgs]      # they name files: no "../"
         if len(set(names)) != len(names):
             raise ConfigError(f"the configurations need different run.name values to name their outputs, got "
                               f"{', '.join(names)}")
@@ -60,7 +63,7 @@ def tune_command(
             res, tuned = tune_run_config(cfgs if many else cfgs[0], param, source=sources if many else sources[0],
                                          progress=cb, max_evaluations=max_evaluations, max_factor=max_factor,
                                          score=score, refit=not keep_unidentified, progress_fit=cb)
-        out.mkdir(parents=True, exist_ok=True)
+        make_out_folder(out)
         result = {"config": [str(c) for c in config] if many else str(config[0]), **res.to_dict()}
         write_metrics_json(out / "tuning.json", to_jsonable(result))
         written = []
@@ -71,7 +74,7 @@ def tune_command(
                       f"{res.neg2ll:.2f}; "
                       + "; ".join(f"{k} x{res.factor[k]:.3g}" + ("" if res.identified[k] else " (not identified)")
                                   for k in res.params))
-            p = out / (f"tuned_{cfg.run.name}.toml" if many else "tuned_config.toml")
+            p = out / (f"tuned_{safe_name(cfg.run.name)}.toml" if many else "tuned_config.toml")
             atomic_write(p, toml_dumps(data, header))
             written.append(p)
     if as_json:

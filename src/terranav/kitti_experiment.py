@@ -375,7 +375,30 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
         ``cep95_m``, ``yaw_rmse_deg``, ``relative_translation_error_percent``, ``outages``...),
         ``gnss_horizontal_rmse_m`` (of the used GNSS input; ``None`` in modes without GNSS),
         ``imu_samples``, ``wall_time_s``, and the run settings (``mode``, ``seed``, ...).
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` is a file, holds the drive or files terranav did not write, or another
+        process is writing it. The outputs are published as a whole
+        (:func:`terranav.io.publish.output_folder`): ``out_dir`` keeps its previous content
+        until the new one is complete.
     """
+    kw = dict(mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma, odometer_scale_error=odometer_scale_error,
+              outages=outages, init=init, seed=seed, write_report=write_report, odometer_rate=odometer_rate,
+              odometer_noise=odometer_noise, smoother=smoother, config=config, prepared=prepared,
+              time_offset=time_offset)
+    if out_dir is None:
+        return _run_kitti(drive_dir, None, **kw)
+    from .io.publish import output_folder
+
+    with output_folder(out_dir, command=f"terranav kitti {drive_dir}", protect=[drive_dir]) as stage:
+        return _run_kitti(drive_dir, stage.path, **kw)
+
+
+def _run_kitti(drive_dir, out_dir, *, mode, gnss_rate, gnss_sigma, odometer_scale_error, outages, init, seed,
+               write_report, odometer_rate, odometer_noise, smoother, config, prepared, time_offset) -> dict:
+    """:func:`run_kitti`'s work, writing into ``out_dir`` (the staging folder, or None)."""
     if mode not in MODES:
         raise ConfigError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
     if init not in ("reference", "self"):

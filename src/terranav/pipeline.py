@@ -471,19 +471,43 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
 def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     """Run the configured experiment and write its outputs into ``out_dir``.
 
+    The outputs are written into a staging folder beside ``out_dir`` and published as a
+    whole when the run succeeds (:func:`terranav.io.publish.output_folder`): ``out_dir``
+    holds either the complete previous output or the complete new one, never a mix, and
+    a second run into the same folder while this one runs is refused.
+
     Parameters
     ----------
     cfg : RunConfig
         From :func:`terranav.config.load_config`.
     out_dir : str or Path
-        Output folder (created).
+        Output folder (created; a previous terranav output there is replaced as a whole).
     progress : callable, optional
         ``progress(stage: str, fraction: float)``, called at the start of every step.
 
     Returns
     -------
     RunResult
+        ``files`` and ``summary["output"]`` name the published paths.
+
+    Raises
+    ------
+    InputError
+        ``out_dir`` is a file, holds an input of the run or files terranav did not write,
+        or another process is writing it (see :mod:`terranav.io.publish`).
     """
+    from .io.publish import output_folder
+
+    inputs = [cfg.path_of(s) for s in ("imu", "gnss", "odometer", "reference")]
+    with output_folder(out_dir, command=f"terranav run {cfg.run.name}", protect=inputs) as stage:
+        res = _run_into(cfg, stage.path, progress)
+    res.files = {k: stage.final(p) for k, p in res.files.items()}
+    res.summary["output"] = str(out_dir)
+    return res
+
+
+def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
+    """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder)."""
     from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
     from .io import writers
     from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning

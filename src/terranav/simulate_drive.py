@@ -24,14 +24,14 @@ __all__ = ["simulate_drive"]
 def simulate_drive(out_dir, *, duration: float = 600.0, imu_grade: str = "mems", imu_rate: float = 100.0,
                    gnss_rate: float = 1.0, gnss_sigma: float = 1.0, seed: int = 0) -> dict:
     """Write ``imu.txt``, ``gnss.txt``, ``truth.nav`` and ``config.toml`` into ``out_dir``;
-    returns a JSON-ready summary (files, duration, distance, settings)."""
-    from .earth import lla_to_local_ne
+    returns a JSON-ready summary (files, duration, distance, settings).
+
+    The folder is published as a whole (:func:`terranav.io.publish.output_folder`): a
+    previous ``terranav simulate`` output there is replaced only once the new one is
+    complete; a file, a folder holding other files, or a concurrent writer is refused
+    (``InputError``).
+    """
     from .imu import get_preset
-    from .io.kfgins import write_nav
-    from .io.writers import write_kfgins_gnss, write_kfgins_imu
-    from .sim.gnss import simulate_gnss
-    from .sim.imu import corrupt_imu, ideal_imu
-    from .sim.trajectory import demo_drive
 
     if not (np.isfinite(duration) and 60.0 <= duration <= 86400.0):
         raise ConfigError(f"--duration: expected 60 .. 86400 s, got {duration!r}")
@@ -44,8 +44,24 @@ def simulate_drive(out_dir, *, duration: float = 600.0, imu_grade: str = "mems",
     if seed < 0:
         raise ConfigError(f"--seed: expected a non-negative integer, got {seed}")
     model = get_preset(imu_grade)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    from .io.publish import output_folder
+
+    # written into a staging folder and published whole: the four files always belong together
+    with output_folder(out_dir, command="terranav simulate") as stage:
+        res = _write_drive(stage.path, model, duration, imu_rate, gnss_rate, gnss_sigma, seed)
+    res["output"] = str(out_dir)
+    return res
+
+
+def _write_drive(out: Path, model, duration, imu_rate, gnss_rate, gnss_sigma, seed) -> dict:
+    """Simulate and write the drive's files into ``out`` (the staging folder)."""
+    from .earth import lla_to_local_ne
+    from .io.kfgins import write_nav
+    from .io.writers import write_kfgins_gnss, write_kfgins_imu
+    from .sim.gnss import simulate_gnss
+    from .sim.imu import corrupt_imu, ideal_imu
+    from .sim.trajectory import demo_drive
+
     traj = demo_drive(duration)
     imu, truth = ideal_imu(traj, imu_rate, kind="increment")
     imu_c, _ = corrupt_imu(imu, model, seed=seed)
