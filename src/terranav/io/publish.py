@@ -278,7 +278,15 @@ def _foreign_files(target: Path) -> list[str]:
 
 
 def _ours(d: Path) -> bool:
-    return d.is_dir() and not d.is_symlink() and ((d / _STAGE_MARK).is_file() or read_manifest(d) is not None)
+    """A staging/retired folder terranav made: it carries the staging marker or a manifest,
+    or is still empty (killed between creating it and writing the marker)."""
+    if not d.is_dir() or d.is_symlink():
+        return False
+    try:
+        empty = next(os.scandir(d), None) is None
+    except OSError:
+        return False
+    return empty or (d / _STAGE_MARK).is_file() or read_manifest(d) is not None
 
 
 def _leftovers(parent: Path, name: str, prefix: str) -> list[Path]:
@@ -290,14 +298,40 @@ def _leftovers(parent: Path, name: str, prefix: str) -> list[Path]:
     return sorted((p for p in entries if pat.fullmatch(p.name) and _ours(p)), key=lambda p: p.stat().st_mtime)
 
 
+def _remove_tree(d: Path) -> None:
+    """Delete a staging/retired folder so that a kill at any moment leaves it recognisable
+    (:func:`_ours`): the marker goes in first and comes out last."""
+    try:
+        (d / _STAGE_MARK).touch()
+        for e in list(os.scandir(d)):
+            if e.name == _STAGE_MARK:
+                continue
+            if e.is_dir(follow_symlinks=False):
+                shutil.rmtree(e.path, ignore_errors=True)
+            else:
+                os.unlink(e.path)
+        os.unlink(d / _STAGE_MARK)
+        os.rmdir(d)
+    except OSError:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _whole(d: Path) -> bool:
+    try:
+        verify_folder(d)
+    except (InputError, OSError):
+        return False
+    return not (d / _STAGE_MARK).exists()
+
+
 def _recover_and_clean(target: Path) -> None:
     parent, name = target.parent, target.name
-    retired = _leftovers(parent, name, _RETIRED)
+    retired = [d for d in _leftovers(parent, name, _RETIRED) if _whole(d)]
     if not target.exists() and retired:
         os.rename(retired[-1], target)        # the complete old output, put back
         _fsync_dir(parent)
     for d in _leftovers(parent, name, _STAGING) + _leftovers(parent, name, _RETIRED):
-        shutil.rmtree(d, ignore_errors=True)
+        _remove_tree(d)
 
 
 def _check_place(target: Path, shown: str) -> None:
@@ -359,6 +393,7 @@ def output_folder(target, *, command: str = "", protect=()):
         target = target.resolve()
     target = target.parent.resolve() / target.name
     _check_place(target, shown)
+    check_out_folder(shown)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -377,7 +412,7 @@ def output_folder(target, *, command: str = "", protect=()):
             yield stage
             _publish(stage, command, shown)
         except BaseException:
-            shutil.rmtree(stage.path, ignore_errors=True)
+            _remove_tree(stage.path)
             raise
     finally:
         _unlock(fd, lock_path)
@@ -402,10 +437,10 @@ def _publish(stage: Staging, command: str, shown: str) -> None:
                 os.rename(retired, target)
                 raise
             _fsync_dir(target.parent)
-            shutil.rmtree(retired, ignore_errors=True)
+            _remove_tree(retired)
             return
         _fsync_dir(target.parent)
-        shutil.rmtree(stage.path, ignore_errors=True)    # the old output, swapped out
+        _remove_tree(stage.path)                          # the old output, swapped out
     else:
         os.rename(stage.path, target)
         _fsync_dir(target.parent)
