@@ -265,6 +265,10 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
     from .kitti_experiment import resolve_outages
 
     with _user_errors():
+        if out is not None:
+            from .io.publish import check_out_folder
+
+            check_out_folder(out)
         sol = _read_trajectory(solution, solution_format)
         ref = _read_trajectory(reference, reference_format)
         la = None
@@ -281,7 +285,9 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
             raise ConfigError(f"cannot compare {solution} with {reference}: {exc}") from None
         m = to_jsonable(metrics(err, outages=out_list or None))
         if out is not None:
-            Path(out).mkdir(parents=True, exist_ok=True)
+            from .io.publish import make_out_folder
+
+            make_out_folder(out)         # a file there: one line, not a FileExistsError
             write_metrics_json(Path(out) / "metrics.json", m)
             from .report import RunInfo, write_report
             write_report(Path(out) / "report.html",

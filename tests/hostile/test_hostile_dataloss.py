@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _harness import REPO, _env, assert_refused, run_cli, run_python, tree_snapshot
+from _harness import REPO, _env, assert_refused, run_cli, tree_snapshot
 
 from terranav.exceptions import InputError
 from terranav.io import publish
-from terranav.io.publish import MANIFEST, output_folder, read_manifest, safe_name, verify_folder
+from terranav.io.publish import MANIFEST, output_folder, safe_name, verify_folder
 
 COMMA = REPO / "src" / "terranav" / "data" / "comma2k19"
 CLI = "import sys; from terranav.cli import app; sys.argv[0] = 'terranav'; app()"
@@ -103,7 +103,8 @@ def test_out_naming_an_existing_file_is_refused(tmp_path):
     runner = CliRunner()
     for args in (["simulate", "--out", f, "--duration", "60"], ["allan", csv, "--out", f],
                  ["budget", "--out", f, "--duration", "60", "--seeds", "1"],
-                 ["demo", "--out", f], ["calibrate", "six-position", csv, "--out", f, "--gravity", "9.8"],
+                 ["demo", "--out", f], ["evaluate", csv, csv, "--out", f],
+                 ["calibrate", "six-position", csv, "--out", f, "--gravity", "9.8"],
                  ["tune", cfg, "-p", "imu.accel_bias_mg", "--out", f], ["batch", cfg, "--out", f, "--in-process"],
                  ["montecarlo", cfg, "--out", f, "--runs", "2", "--in-process"],
                  ["run", cfg, "--out", f / "sub"]):
@@ -224,10 +225,12 @@ def _crash_loop(tmp_path, exchange: bool):
                         f.write("new" * 1000)
                     with atomic_open(st.path / "metrics.json") as f:
                         f.write('{"new": 1}')
-            finally:
-                os._exit(0)
+            except BaseException:
+                os._exit(3)
+            os._exit(0)
         _, status = os.waitpid(pid, 0)
         killed = os.WIFSIGNALED(status)
+        assert killed or os.waitstatus_to_exitcode(status) == 0, f"the publish failed (call {k})"
         if out.exists():
             m = verify_folder(out)
             seen["old" if m["run_id"] == old else "new"] += 1
@@ -264,13 +267,12 @@ def _popen_run(cfg, out, cwd):
 
 
 def test_sigkilled_runs_leave_the_old_or_the_new_output_whole(tmp_path):
-    """Before: 8 of 20 timed kills left report.html/solution.csv of the new run beside the old
-    metrics.json, and hidden .NAME.xxxx.tmp files survived later runs."""
+    """Before (the issue's measurement): 8 of 20 timed kills left report.html/solution.csv
+    of the new run beside the old metrics.json, and hidden .NAME.xxxx.tmp files survived
+    later runs. Now every kill leaves one whole output and the next run cleans up."""
     cfg = _fast_config(tmp_path / "c.toml")
     out = tmp_path / "out"
-    p = _popen_run(cfg, out, tmp_path)
-    assert p.wait(300) == 0, p.stderr.read().decode()      # (compiles the kernels on a cold numba cache)
-    ids = {verify_folder(out)["run_id"]}
+    ids = set()
     lock = tmp_path / ".out.terranav-lock"
 
     def started(p):                                        # the run holds the folder (start-up is over)
@@ -280,21 +282,24 @@ def test_sigkilled_runs_leave_the_old_or_the_new_output_whole(tmp_path):
 
     rng = random.Random(1313)
     busy, hit, attempts = None, 0, 0                       # busy: seconds from taking the lock to the end
-    while hit < 3 and attempts < 8:
+    while hit < 3 and attempts < 9:
         attempts += 1
         p = _popen_run(cfg, out, tmp_path)
         t_lock = started(p)
-        if busy is None:                                   # one whole run to time the kill instants
-            assert p.wait(60) == 0, p.stderr.read().decode()
+        if busy is None:                                   # the old output, and the time to kill within
+            assert p.wait(300) == 0, p.stderr.read().decode()   # (300 s: a cold numba cache compiles)
             busy = time.monotonic() - t_lock
         else:
             time.sleep(rng.uniform(0.0, 1.0) * busy)
             if p.poll() is None:
                 os.killpg(p.pid, signal.SIGKILL)
                 hit += 1
+            else:                                          # finished already: kill earlier next time
+                busy = min(busy, time.monotonic() - t_lock)
             p.wait(60)
         m = verify_folder(out)                             # whole: every file as its manifest says, no other
         ids.add(m["run_id"])
+    print(f"{hit} kills in {attempts} runs; {busy:.1f} s from taking the folder to the end")
     assert hit >= 3, f"only {hit} of {attempts} kills hit a running process ({busy:.1f} s holding the folder)"
     # an old-style temporary of 1 MB from an earlier version, then one more run cleans up
     with open(out / ".solution.csv.k3j5l2a_.tmp", "wb") as f:
