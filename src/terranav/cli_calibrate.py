@@ -26,8 +26,6 @@ from typing import List, Optional
 import numpy as np
 import typer
 
-from . import allan as _allan
-from . import calibration as _cal
 from .exceptions import InputError
 from .types import ImuData
 
@@ -134,6 +132,8 @@ def _fmt(x, p=4):
 
 
 def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
+    from . import calibration as _cal
+
     s = cal.accel_scale
     ang = np.rad2deg(cal.accel_misalignment)
     rows = []
@@ -157,6 +157,8 @@ def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
 
 def _cal_plot(path: Path, imu_list: list[ImuData], cal: _cal.Calibration, intervals_s, title: str):
     import matplotlib
+
+    from . import calibration as _cal
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -205,6 +207,7 @@ def _gravity(lat_deg, height_m, gravity):
 
 def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, window_s: float,
                      min_static_s: float) -> _cal.Calibration:
+    from . import calibration as _cal
     from .io.publish import check_out_folder, make_out_folder
 
     check_out_folder(out)
@@ -272,6 +275,7 @@ def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | Non
               min_static_s: float = 1.0) -> _allan.AllanResult:
     """Library form of ``terranav allan``: analyse, then write imu_noise.toml, allan.png and
     allan.html into ``out``."""
+    from . import allan as _allan
     from .io.publish import check_out_folder, make_out_folder
 
     check_out_folder(out)
