@@ -14,6 +14,8 @@ def test_cache_dir_is_keyed_by_the_sources_at_import():
     digest = terranav._NUMBA_DIGEST
     assert len(digest) == 16
     assert Path(numba.config.CACHE_DIR).name == f"terranav-{terranav.__version__}-{digest}"
+    # marked as terranav's own: only marked folders are ever pruned (tests/hostile/test_hostile_dataloss.py)
+    assert (Path(numba.config.CACHE_DIR) / terranav.NUMBA_CACHE_MARKER).is_file()
 
 
 def test_digest_follows_numba_modules_only(tmp_path):

@@ -382,7 +382,7 @@ def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output f
 
     with _user_errors():
         # both parts are written into one staging folder and published together as OUT
-        with _progress(not (quiet or as_json), "demo") as cb, output_folder(out, command="terranav demo") as stage:
+        with output_folder(out, command="terranav demo") as stage, _progress(not (quiet or as_json), "demo") as cb:
             if cb:
                 cb("INS only", 0.05)
             ins_res = run_ins_demo(stage.path, seconds=seconds)
