@@ -152,6 +152,11 @@ def test_publisher_replaces_its_own_output_and_never_user_files(tmp_path, monkey
     (tmp_path / "empty" / ".a.csv.ab12cd_9.tmp").write_bytes(b"\0" * 1000)
     _publish(tmp_path / "empty", {"a.csv": "2"})
     verify_folder(tmp_path / "empty")
+    # a folder name at the file-name limit: the lock and staging names are shortened to fit
+    long = tmp_path / ("n" * 255)
+    _publish(long, {"a.csv": "1"})
+    _publish(long, {"a.csv": "2"})
+    assert (long / "a.csv").read_text() == "2"
     # inputs inside the target, the current folder and its parents
     with pytest.raises(InputError, match="holds an input"):
         _publish(out.parent / "empty", {"a": "1"}, protect=[tmp_path / "empty" / "a.csv"])

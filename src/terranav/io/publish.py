@@ -36,7 +36,9 @@ unit of publication:
    (step 2) by renaming the retired (complete, old) folder back.
 
 A failure or ``KeyboardInterrupt`` inside the ``with`` block removes the staging folder and
-leaves the target untouched. POSIX only (``fcntl``).
+leaves the target untouched. Names longer than 120 bytes appear in the lock and staging
+names cut to 60 bytes plus a digest (a file name may have 255 bytes). POSIX only
+(``fcntl``); the swap needs the parent folder to be writable.
 """
 
 from __future__ import annotations
@@ -289,8 +291,17 @@ def _ours(d: Path) -> bool:
     return empty or (d / _STAGE_MARK).is_file() or read_manifest(d) is not None
 
 
+def _key(name: str) -> str:
+    """``name`` in the names of the lock and staging folders: long names (the limit of a
+    file name is 255 bytes) are cut and completed by a digest so that these names fit."""
+    if len(name.encode("utf-8", "surrogateescape")) <= 120:
+        return name
+    short = name.encode("utf-8", "surrogateescape")[:60].decode("utf-8", "ignore")
+    return f"{short}~{hashlib.sha1(name.encode('utf-8', 'surrogateescape')).hexdigest()[:16]}"
+
+
 def _leftovers(parent: Path, name: str, prefix: str) -> list[Path]:
-    pat = re.compile(re.escape(prefix + name + "-") + _RUN_ID.pattern)
+    pat = re.compile(re.escape(prefix + _key(name) + "-") + _RUN_ID.pattern)
     try:
         entries = list(parent.iterdir())
     except OSError:
@@ -400,14 +411,22 @@ def output_folder(target, *, command: str = "", protect=()):
         raise InputError(f"cannot create the folder that holds the output: {exc.strerror or exc}",
                          str(target.parent)) from None
     run_id = uuid.uuid4().hex[:12]
-    lock_path = target.parent / f".{target.name}.terranav-lock"
-    fd = _lock(lock_path, target, run_id)
+    lock_path = target.parent / f".{_key(target.name)}.terranav-lock"
+    try:
+        fd = _lock(lock_path, target, run_id)
+    except OSError as exc:
+        raise InputError(f"cannot lock the output folder: {exc.strerror or exc}", shown) from None
     try:
         _recover_and_clean(target)
         _check_target(target, shown, protect)
-        stage = Staging(target.parent / f"{_STAGING}{target.name}-{run_id}", target, run_id)
-        stage.path.mkdir()
-        (stage.path / _STAGE_MARK).write_bytes(b"")
+        stage = Staging(target.parent / f"{_STAGING}{_key(target.name)}-{run_id}", target, run_id)
+        try:
+            stage.path.mkdir()
+            (stage.path / _STAGE_MARK).write_bytes(b"")
+        except OSError as exc:
+            _remove_tree(stage.path)
+            raise InputError(f"cannot create the staging folder beside the output: {exc.strerror or exc}",
+                             shown) from None
         try:
             yield stage
             _publish(stage, command, shown)
@@ -429,7 +448,7 @@ def _publish(stage: Staging, command: str, shown: str) -> None:
                          "the new output was not published", shown)
     if target.exists():
         if not _exchange(stage.path, target):
-            retired = target.parent / f"{_RETIRED}{target.name}-{stage.run_id}"
+            retired = target.parent / f"{_RETIRED}{_key(target.name)}-{stage.run_id}"
             os.rename(target, retired)
             try:
                 os.rename(stage.path, target)
