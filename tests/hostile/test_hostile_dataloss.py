@@ -139,6 +139,12 @@ def test_publisher_replaces_its_own_output_and_never_user_files(tmp_path, monkey
     with pytest.raises(InputError, match="notes.txt"):
         _publish(out, {"a.csv": "x"})
     assert tree_snapshot(tmp_path) == snap
+    (out / "notes.txt").unlink()
+    (out / "x\nrm -rf").write_text("mine")              # a hostile name stays on one line
+    with pytest.raises(InputError) as ei:
+        _publish(out, {"a.csv": "x"})
+    assert "\n" not in str(ei.value) and "'x\\nrm -rf'" in str(ei.value)
+    (out / "x\nrm -rf").rename(out / "notes.txt")
     # an output of an older terranav (no manifest) or any other folder: refused too
     legacy = tmp_path / "legacy"
     legacy.mkdir()

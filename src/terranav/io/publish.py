@@ -276,7 +276,7 @@ def _foreign_files(target: Path) -> list[str]:
         for d in dirs:
             if os.path.islink(Path(root) / d):
                 foreign.append((Path(root) / d).relative_to(target).as_posix())
-    return sorted(foreign)
+    return sorted(n if n.isprintable() else repr(n) for n in foreign)     # one line, whatever the names
 
 
 def _ours(d: Path) -> bool:
