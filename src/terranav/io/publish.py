@@ -262,8 +262,9 @@ def _write_manifest(stage: Staging, command: str) -> None:
 
 
 # --- checks and cleaning ---------------------------------------------------------------
-def _foreign_files(target: Path) -> list[str]:
-    """Entries of ``target`` that terranav did not write (per its manifest)."""
+def _foreign_files(target: Path, limit: int = 6) -> list[str]:
+    """Up to ``limit`` entries of ``target`` that terranav did not write (per its manifest);
+    the walk stops there (``--out ~`` must not walk the whole home folder)."""
     if not target.exists():
         return []
     listed = set((read_manifest(target) or {}).get("files", {})) | {MANIFEST}
@@ -276,7 +277,9 @@ def _foreign_files(target: Path) -> list[str]:
         for d in dirs:
             if os.path.islink(Path(root) / d):
                 foreign.append((Path(root) / d).relative_to(target).as_posix())
-    return sorted(n if n.isprintable() else repr(n) for n in foreign)     # one line, whatever the names
+        if len(foreign) >= limit:
+            break
+    return sorted(n if n.isprintable() else repr(n) for n in foreign[:limit])   # one line, whatever the names
 
 
 def _ours(d: Path) -> bool:
@@ -364,7 +367,7 @@ def _check_target(target: Path, shown: str, protect) -> None:
             raise InputError(f"holds an input of this run ({p}); choose another --out", shown)
     foreign = _foreign_files(target)
     if foreign:
-        more = f" and {len(foreign) - 5} more" if len(foreign) > 5 else ""
+        more = " and more" if len(foreign) > 5 else ""
         why = ("has no terranav manifest" if read_manifest(target) is None
                else "lists files terranav wrote, and these are not among them")
         raise InputError(f"holds files terranav did not write ({', '.join(foreign[:5])}{more}; the folder {why}); "
