@@ -10,8 +10,8 @@ from _sim_drives import tactical_streams
 
 from terranav import earth
 from terranav.filter_config import FilterConfig
-from terranav.filter_kernel import (FL_COV_REPAIRED, FL_DEGRADED, FL_IMU_GAP, FL_REINIT, FL_RESTORED,
-                                    FL_SATURATED, FL_STUCK, SM_P, SV_NAV)
+from terranav.filter_kernel import (FL_COV_REPAIRED, FL_IMU_GAP, FL_REINIT, FL_RESTORED, FL_SATURATED,
+                                    FL_STUCK, FL_UNTRUSTED, SM_P, SV_NAV)
 from terranav.health import HealthConfig
 from terranav.imu import filter_noise
 from terranav.navigator import Navigator
@@ -132,14 +132,19 @@ def test_fault_campaign_streaming(drive):
     # the stuck receiver (the fix before the window and the window's fixes are identical):
     # from the gnss_stuck_fixes-th identical fix on, rejected
     assert rej["gnss_stuck"] == int(stuck_g.sum()) + 1 - (hc.gnss_stuck_fixes - 1)
-    # long gap flagged degraded until the next GNSS fix
-    assert ((flags & FL_IMU_GAP) > 0).sum() == 1 and (flags & FL_DEGRADED).any()
-    # multipath outliers gated; the 60 m jump: gated, then re-initialization (twice: onto
-    # the jumped track and back)
+    # long gap flagged (the fixes inside it are accepted: degraded ends there), untrusted
+    gap_epoch = (flags & FL_IMU_GAP) > 0
+    assert gap_epoch.sum() == 1 and (flags[gap_epoch] & FL_UNTRUSTED).all()
+    # multipath outliers gated; the 60 m receiver jump: detected as a jump (the INS cannot
+    # drift 60 m in 0.2 s), its fixes stay rejected, no re-initialization onto them, and
+    # every epoch while they are rejected is flagged untrusted
     g = counts["gnss_pos"]
-    assert g["rejected"] >= len(outl)
-    assert kc["reinit_gnss"] == 2
-    assert ((flags & FL_REINIT) > 0).sum() == 2
+    assert g["rejected"] >= len(outl) + int(jump.sum())
+    assert kc["reinit_gnss"] == 0 and not (flags & FL_REINIT).any()
+    assert kc["gnss_jump"] >= 1 and kc["reinit_refused"] >= 1
+    t_out = sol.t
+    in_jump = (t_out >= 100.3) & (t_out < 115.0)
+    assert (flags[in_jump] & FL_UNTRUSTED).all()
     # wheel slip: odometer updates rejected by the innovation gate
     ok_odo = sol.updates.accepted[(sol.updates.kind == 2) & (sol.updates.t >= 60.0) & (sol.updates.t < 63.0)]
     assert (~ok_odo).sum() >= 10
@@ -152,31 +157,42 @@ def test_fault_campaign_streaming(drive):
     err = horizontal_error(sol.nav, truth.lla[kept])
     t_k = t[kept]
     assert err[(t_k > 20) & (t_k < 95)].max() < 6.0
+    print(f"horizontal error while the receiver is 60 m off: max {err[(t_k >= 100) & (t_k < 116)].max():.2f} m")
+    assert err[(t_k >= 100) & (t_k < 116)].max() < 6.0
     assert err[t_k > 165].max() < 6.0
     # everything is in the health log of the solution
     h = sol.info["health"]
-    for kind in ("imu_nonfinite", "imu_clock_jump", "imu_gap", "reinit_gnss", "gnss_too_late", "imu_stuck"):
+    for kind in ("imu_nonfinite", "imu_clock_jump", "imu_gap", "gnss_jump", "reinit_refused", "gnss_too_late",
+                 "imu_stuck"):
         assert h["counts"].get(kind, 0) > 0, kind
 
 
-def test_batch_run_reports_gap_and_reinit(drive):
-    """The batch run has the same supervision: gap flag, re-initialization, health log."""
+def test_batch_run_reports_gap_and_gnss_jump(drive):
+    """The batch run has the same supervision: gap flag, a GNSS jump kept rejected (not
+    re-initialized onto), untrusted flags, health log."""
     imu, gnss, _, truth, nav0 = drive
     keep = (imu.t < 50.0) | (imu.t > 52.0)
     imu_g = ImuData(imu.t[keep], imu.gyro[keep], imu.accel[keep], kind="increment")
     lla = gnss.lla.copy()
-    j = (gnss.t >= 100.0) & (gnss.t < 130.0)
+    j = (gnss.t >= 100.0) & (gnss.t < 120.0)
     lla[j, 1] += 80.0 / (float(earth.radii(lla[0, 0])[1]) * np.cos(lla[0, 0]))
     g2 = GnssData(gnss.t, lla, gnss.std_ned, gnss.vel_n, gnss.vel_std)
     sol = Navigator(config()).run(imu_g, nav0, gnss=g2)
     h = sol.info["health"]
-    assert h["counters"]["imu_gap"] == 1 and h["counters"]["reinit_gnss"] >= 2
-    assert h["flags"]["imu_gap"] == 1 and h["flags"]["reinit"] >= 2
-    ev = [e for e in h["events"] if e["kind"] == "reinit_gnss"]
-    assert 100.0 <= ev[0]["t_s"] < 104.0 and ev[0]["measurement"] == "gnss_pos"
-    # std grows over the gap
+    assert h["counters"]["imu_gap"] == 1 and h["counters"]["reinit_gnss"] == 0
+    assert h["flags"]["imu_gap"] == 1 and h["flags"]["reinit"] == 0
+    ev = [e for e in h["events"] if e["kind"] == "gnss_jump"]
+    assert 100.0 <= ev[0]["t_s"] < 100.5 and ev[0]["measurement"] == "gnss_pos" and ev[0]["value"] > 70.0
+    assert any(e["kind"] == "reinit_refused" and 100.0 < e["t_s"] < 103.0 for e in h["events"])
+    # every epoch with the jumped fixes rejected is untrusted; trusted again after
+    fl = sol.flags
+    assert (fl[(sol.t >= 100.2) & (sol.t < 120.0)] & FL_UNTRUSTED).all()
+    assert not (fl[(sol.t > 121.0) & (sol.t < 150.0)] & FL_UNTRUSTED).any()
+    err = horizontal_error(sol.nav, truth.lla[keep])
+    assert err[(sol.t >= 100.0) & (sol.t < 125.0)].max() < 5.0
+    # std grows over the gap; the gap epoch is untrusted
     k = int(np.searchsorted(sol.t, 52.0))
-    assert sol.std[k, 3] > 3 * sol.std[k - 1, 3]
+    assert sol.std[k, 3] > 3 * sol.std[k - 1, 3] and fl[k] & FL_UNTRUSTED
     assert np.isfinite(sol.nav).all()
 
 

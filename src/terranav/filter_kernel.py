@@ -29,8 +29,12 @@ navigator makes one call over the whole record; the streaming navigator
 same numbers. Health supervision is part of the loop (so batch and stream agree on
 it too): long IMU gaps inflate the covariance, non-finite updates are reverted, the
 covariance is checked for positive definiteness, a state that became non-finite is
-restored from the last good copy, and the filter re-initializes its position from
-GNSS after a run of rejected fixes. Every such event is written to a health log.
+restored from the last good copy, and GNSS positions are supervised
+(:func:`_gnss_supervise`): a fix that jumps by more than the INS can have drifted is a
+GNSS fault and stays rejected; a consistent run of rejected fixes is INS drift, answered
+by inflating the position covariance or, when the filter has really diverged, by
+re-initializing the position from GNSS. Every such event is written to a health log, and
+every output epoch whose solution is not trusted carries ``FL_UNTRUSTED``.
 """
 
 from __future__ import annotations
@@ -83,8 +87,13 @@ SV_PENDT = 32     # pending covariance-propagation time (cov_every > 1) [s]
 SV_PENDTQ = 33    # pending process-noise time, scaled by the saturation factor [s]
 SV_NIS = 34       # 6: moving average of NIS/m per event type
 SV_NAVGOOD = 40   # 10: last state that passed the health check
-SV_EST = 50       # n: total estimates of the non-navigation states; then x (n), est_good (n)
-SV_FIXED = 50
+SV_GNSS = SV_NAVGOOD + 10  # GNSS position supervision (offsets G_*), SV_GNSS_SIZE values
+G_T_ANCHOR = 0    #: time of the last GNSS position accepted inside the gate [s]
+G_T_PREV = 1      #: time of the previous GNSS position (accepted or not) [s]
+G_R_PREV = 2      #: 3: its residual INS minus GNSS after its update, NED [m]
+SV_GNSS_SIZE = 5
+SV_EST = SV_GNSS + SV_GNSS_SIZE  # n: total estimates of the non-navigation states; then x (n), est_good (n)
+SV_FIXED = SV_EST
 
 SM_P, SM_PHI, SM_FSUM, SM_PGOOD = range(4)
 SM_SIZE = 4
@@ -108,8 +117,15 @@ SI_SINCE_CHECK = 30
 SI_DEGRADED = 31
 SI_N_NIS_HIGH = 32
 SI_N_STUCK = 33
-SI_HL_COUNT = 39   # health rows written by the current call
-SI_SIZE = 40
+SI_GNSS_HAVE = SI_N_STUCK + 1      # bits: 1 a previous GNSS position, 2 an anchor exists; 4 the last
+                                   # accepted one was forced outside the gate
+SI_GNSS_JUMP = SI_GNSS_HAVE + 1    # the current run of rejected GNSS positions is a jump (GNSS fault suspect)
+SI_CONFIRM = SI_GNSS_JUMP + 1      # accepted GNSS positions still needed after a re-initialization
+SI_N_INFLATE = SI_CONFIRM + 1      # position covariance inflations (soft recovery)
+SI_N_REFUSED = SI_N_INFLATE + 1    # runs of rejected GNSS positions not justifying a re-initialization
+SI_N_JUMP = SI_N_REFUSED + 1       # GNSS position jumps detected
+SI_HL_COUNT = SI_N_JUMP + 1        # health rows written by the current call
+SI_SIZE = SI_HL_COUNT + 1
 
 # ---- robustness options (float vector ``ropts``) ------------------------------------------------
 RO_GAP_DEGRADED = 0     # IMU interval longer than this [s]: covariance inflated, flagged
@@ -124,7 +140,13 @@ RO_MIN_EIG = 8          # relative eigenvalue floor of the covariance repair
 RO_REINIT_POS_STD = 9   # position 1-sigma after re-initialization = max(this, fix sigma) [m]
 RO_REINIT_VEL_STD = 10  # velocity 1-sigma after re-initialization [m/s]
 RO_REINIT_ATT_STD = 11  # attitude 1-sigma after re-initialization [rad]
-ROPTS_SIZE = 12
+RO_DRIFT_VEL = 12       # INS velocity error that a land vehicle's drift can plausibly reach [m/s]
+RO_DRIFT_ACC = 13       # INS acceleration error that its drift can plausibly reach [m/s^2]
+RO_JUMP_SIGMAS = 14     # consistency bound of consecutive GNSS residuals, in sigmas of their noise
+RO_REINIT_MIN_SIGMAS = 15  # re-initialization only for a residual above this many fix sigmas
+RO_SOFT_RECOVERY = 16   # 1: inflate the position covariance on a consistent drift below that
+RO_REINIT_CONFIRM = 17  # accepted GNSS positions after a re-initialization before trusted again
+ROPTS_SIZE = RO_REINIT_CONFIRM + 1
 
 # ---- per-sample input flags (``iflag``) and output flags (``out_flag``) -------------------------
 IF_SATURATED = 1
@@ -137,7 +159,10 @@ FL_COV_REPAIRED = 8     #: covariance was not positive definite and was repaired
 FL_RESTORED = 16        #: state became non-finite and was restored from the last good copy
 FL_SATURATED = 32       #: IMU sample at its range limit
 FL_STUCK = 64           #: IMU output frozen (identical samples)
-FLAG_NAMES = ("reinit", "imu_gap", "degraded", "cov_repaired", "restored", "saturated", "stuck")
+FL_UNTRUSTED = 128      #: solution not trusted: re-initialized and not yet confirmed, after a long IMU
+                        #: gap or a restore (degraded), coasting on rejected GNSS positions, or
+                        #: the last GNSS position forced through outside the gate
+FLAG_NAMES = ("reinit", "imu_gap", "degraded", "cov_repaired", "restored", "saturated", "stuck", "untrusted")
 
 # ---- health-log codes (``hl`` rows: t, code, value, k) ------------------------------------------
 HE_IMU_GAP = 0            #: value: interval length [s]
@@ -150,8 +175,12 @@ HE_UPDATE_NONFINITE = 6   #: update gave a non-finite state and was reverted; va
 HE_EVENT_INVALID = 7      #: event data not usable (non-finite innovation); value: event type
 HE_IMU_SATURATED = 8      #: start of a run of saturated samples
 HE_IMU_STUCK = 9          #: start of a run of frozen samples
+HE_GNSS_JUMP = 10         #: GNSS position jumped by more than the INS can drift; value: the jump [m]
+HE_COV_INFLATED = 11      #: consistent drift of the GNSS residual: position covariance inflated; value: factor
+HE_REINIT_REFUSED = 12    #: run of rejected fixes that does not justify a re-initialization; value: residual [m]
 KERNEL_HEALTH_NAMES = ("imu_gap", "cov_repaired", "state_restored", "reinit_gnss", "nis_high", "nis_normal",
-                       "update_nonfinite", "event_invalid", "imu_saturated", "imu_stuck")
+                       "update_nonfinite", "event_invalid", "imu_saturated", "imu_stuck", "gnss_jump",
+                       "cov_inflated", "reinit_refused")
 HL_COLS = 5               # t, code, value, k, event type (-1: none)
 
 # ---- update-log columns (``upd`` rows) -----------------------------------------------------------
@@ -284,6 +313,112 @@ def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, es
         for j in range(n):
             Phi[i, j] = 0.0
         Phi[i, i] = 1.0
+
+
+@njit(cache=True)
+def _gnss_supervise(y, H, R, s_diag, x, x_bak, nis, ok, thr, P, sv, si, ropts, t_now, kg, hl, PI, VI,
+                    reinit_after):
+    """Supervision of one GNSS position update (finite NIS): is the filter or the fix
+    the suspect? Returns True when the position is to be re-initialized from this fix.
+
+    The residual r (INS minus GNSS, NED) of consecutive fixes may change by at most
+    ``RO_JUMP_SIGMAS`` sigmas of their noise (fix and INS prediction) plus the drift the
+    INS can plausibly reach over the interval (``RO_DRIFT_VEL`` dt + ``RO_DRIFT_ACC``
+    dt^2 / 2). A rejected fix that breaks this is a jump: a GNSS fault, whose fixes stay
+    rejected until the residual is within the drift possible since the last fix accepted
+    inside the gate (the anchor) -- a jump larger than the possible motion is never
+    accepted. A run of at least two consistent rejected fixes without such a jump is
+    INS drift: when the residual is at least ``RO_REINIT_MIN_SIGMAS`` fix sigmas and the
+    run has ``reinit_after`` fixes, the filter has really diverged and is re-initialized;
+    a smaller drift (an over-confident filter) inflates the position covariance so that
+    the next fix is accepted inside the gate, and the velocity variances by the same
+    factor (``RO_SOFT_RECOVERY``). No allocation.
+    """
+    n = x.shape[0]
+    r0 = y[0]
+    r1 = y[1]
+    r2 = y[2]
+    q0 = y[0]
+    q1 = y[1]
+    q2 = y[2]
+    for j in range(n):
+        r0 -= H[0, j] * x_bak[j]
+        r1 -= H[1, j] * x_bak[j]
+        r2 -= H[2, j] * x_bak[j]
+        q0 -= H[0, j] * x[j]
+        q1 -= H[1, j] * x[j]
+        q2 -= H[2, j] * x[j]
+    g = SV_GNSS
+    have = si[SI_GNSS_HAVE]
+    ks = ropts[RO_JUMP_SIGMAS]
+    dvel = ropts[RO_DRIFT_VEL]
+    dacc = ropts[RO_DRIFT_ACC]
+    s_r = R[0, 0] + R[1, 1] + R[2, 2]
+    s_s = s_diag[0] + s_diag[1] + s_diag[2]
+    rn = np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+    cons = True
+    d = 0.0
+    if have & 1:
+        dt = t_now - sv[g + G_T_PREV]
+        e0 = r0 - sv[g + G_R_PREV]
+        e1 = r1 - sv[g + G_R_PREV + 1]
+        e2 = r2 - sv[g + G_R_PREV + 2]
+        d = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+        cons = d <= ks * np.sqrt(s_s + s_r) + dvel * dt + 0.5 * dacc * dt * dt
+    reinit = False
+    rejrun = si[SI_REJRUN + GNSS_POS]
+    if ok and nis > thr:
+        have |= 4              # forced through outside the gate: not an anchor, not trusted
+    elif ok:
+        sv[g + G_T_ANCHOR] = t_now
+        have = (have | 2) & ~4
+        si[SI_GNSS_JUMP] = 0
+        if si[SI_CONFIRM] > 0:
+            si[SI_CONFIRM] -= 1
+    else:
+        if not cons:
+            if si[SI_GNSS_JUMP] == 0:
+                si[SI_N_JUMP] += 1
+                _log_health(hl, si, t_now, HE_GNSS_JUMP, d, kg, GNSS_POS)
+            si[SI_GNSS_JUMP] = 1
+        elif si[SI_GNSS_JUMP] != 0:
+            T = t_now - sv[g + G_T_ANCHOR]
+            if (have & 2) == 0 or rn <= ks * np.sqrt(s_s) + dvel * T + 0.5 * dacc * T * T:
+                si[SI_GNSS_JUMP] = 0   # the drift possible since the anchor now covers it
+        if si[SI_GNSS_JUMP] == 0 and cons and rejrun >= 2:
+            m2 = r0 * r0 / R[0, 0] + r1 * r1 / R[1, 1] + r2 * r2 / R[2, 2]
+            if m2 >= ropts[RO_REINIT_MIN_SIGMAS] ** 2:
+                reinit = reinit_after > 0 and rejrun >= reinit_after
+            elif ropts[RO_SOFT_RECOVERY] != 0.0:
+                f = nis / (0.9 * thr)
+                for i in range(3):
+                    P[PI + i, PI + i] += (f - 1.0) * s_diag[i]
+                    P[VI + i, VI + i] *= f   # the drift came through the velocity
+                si[SI_N_INFLATE] += 1
+                if rejrun == 2:
+                    _log_health(hl, si, t_now, HE_COV_INFLATED, f, kg, GNSS_POS)
+        if not reinit and reinit_after > 0 and rejrun == reinit_after:
+            si[SI_N_REFUSED] += 1
+            _log_health(hl, si, t_now, HE_REINIT_REFUSED, rn, kg, GNSS_POS)
+    sv[g + G_T_PREV] = t_now
+    sv[g + G_R_PREV] = q0
+    sv[g + G_R_PREV + 1] = q1
+    sv[g + G_R_PREV + 2] = q2
+    si[SI_GNSS_HAVE] = have | 1
+    return reinit
+
+
+@njit(cache=True)
+def _after_reinit(sv, si, t_now, ropts):
+    """GNSS supervision state after a re-initialization onto the fix at ``t_now``."""
+    g = SV_GNSS
+    sv[g + G_T_ANCHOR] = t_now
+    sv[g + G_T_PREV] = t_now
+    for i in range(3):
+        sv[g + G_R_PREV + i] = 0.0
+    si[SI_GNSS_HAVE] = 3
+    si[SI_GNSS_JUMP] = 0
+    si[SI_CONFIRM] = int(ropts[RO_REINIT_CONFIRM])
 
 
 @njit(cache=True)
@@ -546,6 +681,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                 si[SI_FIRST + GNSS_VEL] = 0
                 si[SI_DEGRADED] = 1
                 flag |= FL_REINIT | FL_DEGRADED
+                _after_reinit(sv, si, t_now, ropts)
                 _log_health(hl, si, t_now, HE_REINIT_GNSS, 0.0, kg, et)
             m = build_measurement_s(et, ev_data[ei], nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             if m > 0:
@@ -623,9 +759,11 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     row[U_EST + j] = est[j] if closed else est[j] + x[j]
                     row[U_EST + n + j] = np.sqrt(max(P[j, j], 0.0))
                 n_upd += 1
-                if (et == GNSS_POS and not ok and reinit_after > 0
-                        and si[SI_REJRUN + GNSS_POS] >= reinit_after and np.isfinite(nis)):
-                    # NIS persistently out of bounds: the INS has left the GNSS track
+                if (et == GNSS_POS and m == 3 and np.isfinite(nis)
+                        and _gnss_supervise(ym, Hm, Rm, sd, x, x_bak, nis, ok, thr[m], P, sv, si, ropts, t_now,
+                                            kg, hl, PI, VI, reinit_after)):
+                    # a consistent run of rejected fixes far beyond their noise: the INS has
+                    # really left the GNSS track
                     _log_health(hl, si, t_now, HE_REINIT_GNSS, si[SI_REJRUN + GNSS_POS], kg, et)
                     _reinit_from_gnss(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est)
                     quat_to_dcm_s(nav[6:10], C)
@@ -635,6 +773,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     si[SI_FIRST + GNSS_VEL] = 0
                     si[SI_DEGRADED] = 1
                     flag |= FL_REINIT | FL_DEGRADED
+                    _after_reinit(sv, si, t_now, ropts)
             ei += 1
         if not started:
             started = True
@@ -653,6 +792,9 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
             quat_to_dcm_s(nav[6:10], C)
         if si[SI_DEGRADED] != 0:
             flag |= FL_DEGRADED
+        if (flag & (FL_REINIT | FL_IMU_GAP | FL_DEGRADED | FL_RESTORED)) != 0 or si[SI_REJRUN + GNSS_POS] > 0 \
+                or si[SI_CONFIRM] > 0 or (si[SI_GNSS_HAVE] & 4) != 0:
+            flag |= FL_UNTRUSTED
         ko = k - k0
         if closed:
             for j in range(10):
@@ -792,7 +934,9 @@ class FilterState:
                 "cov_repaired": int(s[SI_N_REPAIR]), "state_restored": int(s[SI_N_RESTORE]),
                 "update_nonfinite": int(s[SI_N_UPD_NONFINITE]), "event_invalid": int(s[SI_N_EV_INVALID]),
                 "imu_saturated": int(s[SI_N_SAT]), "imu_stuck": int(s[SI_N_STUCK]),
-                "nis_high": int(s[SI_N_NIS_HIGH]), "health_rows_dropped": int(s[SI_HL_DROPPED])}
+                "nis_high": int(s[SI_N_NIS_HIGH]), "gnss_jump": int(s[SI_N_JUMP]),
+                "cov_inflated": int(s[SI_N_INFLATE]), "reinit_refused": int(s[SI_N_REFUSED]),
+                "health_rows_dropped": int(s[SI_HL_DROPPED])}
 
     def equal(self, other: "FilterState") -> bool:
         """Bit-identical (NaN-aware) comparison."""

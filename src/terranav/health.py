@@ -30,7 +30,8 @@ from .exceptions import ConfigError
 from .filter_kernel import (FLAG_NAMES, HL_COLS, KERNEL_HEALTH_NAMES, RO_CHECK_EVERY, RO_GAP_ACC_SIGMA,
                             RO_GAP_DEGRADED, RO_GAP_RATE_SIGMA, RO_MIN_EIG, RO_NIS_ALPHA, RO_NIS_HIGH,
                             RO_REINIT_AFTER, RO_REINIT_ATT_STD, RO_REINIT_POS_STD, RO_REINIT_VEL_STD,
-                            RO_SAT_Q_SCALE, ROPTS_SIZE, IF_SATURATED, IF_STUCK)
+                            RO_SAT_Q_SCALE, ROPTS_SIZE, IF_SATURATED, IF_STUCK, RO_DRIFT_ACC, RO_DRIFT_VEL,
+                            RO_JUMP_SIGMAS, RO_REINIT_CONFIRM, RO_REINIT_MIN_SIGMAS, RO_SOFT_RECOVERY)
 from .measurements import EVENT_NAMES
 
 D2R = np.pi / 180.0
@@ -50,14 +51,37 @@ class HealthConfig:
     max_gap_s : (streaming) an IMU time step longer than this, or backwards, is not a
         data gap but a timing fault: a clock jump if it persists, a glitch otherwise [s].
     clock_confirm : (streaming) consecutive samples that must continue from a jumped
-        time stamp before the jump is accepted as a clock jump.
+        time stamp before the jump is a clock jump or a data gap.
+    clock_decide_s : (streaming) a forward step longer than ``max_gap_s`` is a data gap
+        (the stamps are kept) when aiding measurements stamped inside the gap arrived,
+        a clock jump (re-based) when aiding arrives stamped on the jumped clock and none
+        inside the gap; the samples after the step are held for up to this long (their
+        own time) for that evidence; without it the step is ambiguous: the stamps of the
+        source are kept and the gap flagged [s].
     gyro_range_rps, accel_range_mps2 : sensor range; a sample with a component at
         (99.9 % of) the range is flagged saturated (None: not checked).
     saturation_q_scale : process-noise factor for saturated samples.
     stuck_samples : this many bit-identical consecutive IMU samples mark the IMU as
         stuck (frozen output), flagged until the output changes.
-    reinit_after : consecutive rejected GNSS positions after which the position is
-        re-initialized from GNSS (0: never).
+    reinit_after : consecutive rejected GNSS positions after which the position may be
+        re-initialized from GNSS (0: never). Only when the filter has really diverged:
+        the run is consistent (no jump, below), and the residual is at least
+        ``reinit_min_sigmas`` fix sigmas; otherwise the fixes stay rejected, the run is
+        logged ``reinit_refused`` and its epochs are flagged ``untrusted``.
+    reinit_drift_speed_mps, reinit_drift_accel_mps2 : the velocity [m/s] and acceleration
+        [m/s^2] error that the INS drift of a land vehicle can plausibly reach: over an
+        interval dt the GNSS residual (INS minus GNSS) can grow by at most
+        ``speed dt + accel dt^2 / 2`` beyond the noise.
+    gnss_jump_sigmas : consecutive GNSS residuals differing by more than this many
+        sigmas of their noise (fix and INS prediction) plus the possible drift are a
+        jump: a GNSS fault, whose fixes stay rejected until the drift possible since the
+        last fix accepted inside the gate covers the residual.
+    reinit_min_sigmas : residual (Mahalanobis, in fix sigmas) below which a consistent
+        drift is not a divergence: the position covariance is inflated instead
+        (``soft_recovery``) so that the next fix is accepted inside the gate.
+    soft_recovery : see ``reinit_min_sigmas``.
+    reinit_confirm : accepted GNSS positions after a re-initialization before the
+        solution is trusted again (flagged ``untrusted`` until then).
     nis_window : length of the NIS moving average (per measurement type).
     nis_high : bound on the moving average of NIS / m (its expectation is 1).
     check_every : full positive-definiteness check of the covariance every N IMU
@@ -86,11 +110,18 @@ class HealthConfig:
     gap_rate_sigma_rps: float = 3.0 * D2R
     max_gap_s: float = 5.0
     clock_confirm: int = 5
+    clock_decide_s: float = 1.0
     gyro_range_rps: float | None = None
     accel_range_mps2: float | None = None
     saturation_q_scale: float = 100.0
     stuck_samples: int = 50
     reinit_after: int = 10
+    reinit_drift_speed_mps: float = 0.5
+    reinit_drift_accel_mps2: float = 0.1
+    gnss_jump_sigmas: float = 5.0
+    reinit_min_sigmas: float = 10.0
+    soft_recovery: bool = True
+    reinit_confirm: int = 3
     nis_window: int = 20
     nis_high: float = 3.0
     check_every: int = 100
@@ -127,7 +158,20 @@ class HealthConfig:
             v = getattr(self, name)
             if v is not None and not (np.isfinite(v) and v > 0):
                 raise ConfigError(f"health.{name} must be positive or None, got {v!r}")
+        self._validate_gnss_supervision()
         return self
+
+    def _validate_gnss_supervision(self) -> None:
+        for name in ("reinit_drift_speed_mps", "reinit_drift_accel_mps2", "clock_decide_s"):
+            v = getattr(self, name)
+            if v is None or not np.isfinite(v) or v < 0:
+                raise ConfigError(f"health.{name} must be non-negative, got {v!r}")
+        for name in ("gnss_jump_sigmas", "reinit_min_sigmas"):
+            v = getattr(self, name)
+            if v is None or not np.isfinite(v) or v <= 0:
+                raise ConfigError(f"health.{name} must be positive, got {v!r}")
+        if int(self.reinit_confirm) < 0:
+            raise ConfigError(f"health.reinit_confirm must be >= 0, got {self.reinit_confirm!r}")
 
     def to_array(self) -> np.ndarray:
         """The kernel's float option vector (``RO_*`` offsets)."""
@@ -145,6 +189,12 @@ class HealthConfig:
         r[RO_REINIT_POS_STD] = self.reinit_pos_std_m
         r[RO_REINIT_VEL_STD] = self.reinit_vel_std_mps
         r[RO_REINIT_ATT_STD] = self.reinit_att_std_rad
+        r[RO_DRIFT_VEL] = self.reinit_drift_speed_mps
+        r[RO_DRIFT_ACC] = self.reinit_drift_accel_mps2
+        r[RO_JUMP_SIGMAS] = self.gnss_jump_sigmas
+        r[RO_REINIT_MIN_SIGMAS] = self.reinit_min_sigmas
+        r[RO_SOFT_RECOVERY] = 1.0 if self.soft_recovery else 0.0
+        r[RO_REINIT_CONFIRM] = int(self.reinit_confirm)
         return r
 
     def imu_flags(self, gyro_rate: np.ndarray, accel: np.ndarray, prev_gyro=None, prev_accel=None,
