@@ -12,10 +12,15 @@ time order, both give the same numbers. What the streaming front end adds:
   ``HealthConfig.snapshot_every`` samples, kept for ``latency_s``), inserts it, and
   re-processes the buffered IMU samples. Older measurements are rejected and counted.
 * **IMU timing faults.** Duplicate stamps and backward or far-forward stamps are
-  rejected; a step that persists for ``clock_confirm`` samples is a clock jump: the
-  IMU clock is re-based (an offset applied to it and to the aiding stamps) and the
-  event logged. Gaps up to ``max_gap_s`` are propagated with the held increments; the
-  kernel inflates the covariance and flags those longer than ``gap_degraded_s``.
+  rejected; a step that persists for ``clock_confirm`` samples is a clock jump or a
+  data gap. A backward step is a clock jump. A forward step longer than ``max_gap_s`` is
+  judged by the other sensors' clocks: aiding measurements stamped inside it mean a
+  data gap (the stamps are kept); aiding stamped on the jumped clock and none inside
+  mean a clock jump: the clock is re-based (an offset applied to the IMU and the
+  aiding stamps); without evidence within ``clock_decide_s`` the step is ambiguous: the
+  stamps of the source are kept and the gap flagged. Every verdict is logged. Gaps are
+  propagated with the held increments; the kernel inflates the covariance and flags
+  those longer than ``gap_degraded_s``.
 * **Bad values.** NaN/inf, out-of-range positions, non-positive sigmas, duplicates, a
   GNSS receiver repeating its last fix while the vehicle moves, saturated or frozen
   IMU output: detected, rejected (or flagged), counted in :attr:`rejections` and in
@@ -631,15 +636,66 @@ class StreamNavigator:
         else:
             self._suspects = [(t_raw, vals)]
         if len(self._suspects) >= hc.clock_confirm:
-            step = self._dt_nominal or 0.01
-            jump = (self._suspects[0][0] + self._clock_offset) - (self._t_last + step)
-            self._clock_offset -= jump
-            self.rejections["imu_clock_jump"] += 1
-            self.health_log.add(self._t_last, "imu_clock_jump", jump, self.state.samples)
+            t_s0 = self._suspects[0][0] + self._clock_offset
+            gap = t_s0 - self._t_last
+            verdict = "jump"
+            if gap > 0.0:
+                # forward: a clock jump or a data gap? The aiding clocks decide
+                verdict = self._gap_evidence(self._t_last, t_s0)
+                if verdict == "":
+                    if self._suspects[-1][0] - self._suspects[0][0] < hc.clock_decide_s:
+                        return  # hold the samples until evidence arrives
+                    verdict = "ambiguous"
             sus = self._suspects
             self._suspects = []
+            if verdict == "jump":
+                step = self._dt_nominal or 0.01
+                jump = t_s0 - (self._t_last + step)
+                self._clock_offset -= jump
+                self.rejections["imu_clock_jump"] += 1
+                self.health_log.add(self._t_last, "imu_clock_jump", jump, self.state.samples)
+                if jump > 0.0:
+                    self._rebase_pending(self._t_last + 0.5 * gap, jump)
+            else:
+                # a data gap (aiding stamped inside it arrived) or ambiguous: the stamps of
+                # the source are kept; the kernel propagates over the gap with an inflated
+                # covariance and flags it (imu_gap, degraded, untrusted)
+                kind = "imu_data_gap" if verdict == "gap" else "imu_gap_ambiguous"
+                self.rejections[kind] += 1
+                self.health_log.add(self._t_last, kind, gap, self.state.samples)
             for tr, v in sus:
                 self._accept_imu(tr + self._clock_offset, v)
+
+    def _gap_evidence(self, t_last: float, t_next: float) -> str:
+        """Verdict on a forward IMU step from ``t_last`` to ``t_next`` (internal time) from
+        the pending aiding events (not NHC pseudo-measurements): "gap" when one is stamped
+        in the middle half of the step (the aiding clocks ran through it), "jump" when none
+        is but one is stamped on the far side (the aiding clock jumped too), "" otherwise."""
+        p = self._pending
+        gap = t_next - t_last
+        lo = t_last + 0.25 * gap
+        hi = t_last + 0.75 * gap
+        far = False
+        for i in range(bisect.bisect_left(p, (lo,)), len(p)):
+            te, kind = p[i][0], p[i][1]
+            if kind == NHC:
+                continue
+            if te <= hi:
+                return "gap"
+            far = True
+            break
+        return "jump" if far else ""
+
+    def _rebase_pending(self, t_from: float, jump: float) -> None:
+        """Move the pending events stamped after ``t_from`` (on the jumped clock) back by
+        ``jump`` (a forward clock jump of every stream)."""
+        p = self._pending
+        i = bisect.bisect_right(p, (t_from, _INF))
+        if i < len(p):
+            moved = [(e[0] - jump,) + tuple(e[1:]) for e in p[i:]]
+            del p[i:]
+            for e in moved:
+                bisect.insort(p, e)
 
     def _accept_imu(self, t: float, vals: tuple) -> None:
         """An IMU sample with a valid, increasing (internal) time stamp."""
