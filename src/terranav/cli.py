@@ -105,6 +105,9 @@ def _summary_lines(s: dict):
     for k, lab, unit in labels:
         if s.get(k) is not None:
             out.append(f"  {lab}: {s[k]:.3f} {unit}")
+    if s.get("reinit_gnss") is not None:
+        out.append(f"  re-initializations from GNSS: {s['reinit_gnss']}; untrusted epochs: "
+                   f"{s.get('untrusted_epochs', 0)} of {s.get('imu_samples', 0)}")
     if "output" in s:
         out.append(f"  output: {s['output']} ({', '.join(s.get('files', []))})")
     return out

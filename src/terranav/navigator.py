@@ -18,7 +18,7 @@ from numba import njit
 from . import rotation
 from .errors import StateLayout, sparsity_pattern
 from .exceptions import InputError
-from .filter_kernel import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS,
+from .filter_kernel import (EVENT_NAMES, FL_UNTRUSTED, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS,
                             IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST,
                             U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y, FilterState, apply_correction_s, run_filter,
                             upd_cols)
@@ -95,6 +95,10 @@ class Solution:
                         source="terranav-smoothed" if smoothed else "terranav", time_base=self.time_base)
         tr.std = {"pos_ned": std[:, 0:3], "vel_ned": std[:, 3:6], "att": std[:, 6:9]}
         tr.extra = {"q_bn": nav[:, 6:10]}
+        if self.flags is not None and len(self.flags) == len(self.t):
+            # health per epoch (written with every solution, io.writers.HEALTH_COLUMNS)
+            tr.extra["untrusted"] = ((self.flags & FL_UNTRUSTED) != 0).astype(np.int64)
+            tr.extra["flags"] = np.asarray(self.flags, np.int64)
         blocks = self.smoothed_cov_blocks if smoothed else self.cov_blocks
         if blocks is not None:
             # full blocks for terranav.evaluate (NEES with the full 3x3 forms)

@@ -555,11 +555,14 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     if "time_offset" in info:
         details["IMU time offset [s]"] = info["time_offset"].get("offset_s")
     health = _health(inp, sol)
+    fhealth = _filter_health(sol) if sol is not None else None
     if cfg.output.report:
         from .report import RunInfo, write_report
 
         rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
-                        description=_description(cfg, inp), details=details, events=health)
+                        description=_description(cfg, inp), details=details, events=health,
+                        untrusted_spans=[[a - float(sol.t[0]), b - float(sol.t[0])]
+                                         for a, b in fhealth["untrusted_spans_s"]] if fhealth else [])
         rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
                            else None, logs=logs, outages=outages, lever_arm_b=lever_ref)
         files["report"] = rep.html
@@ -597,6 +600,7 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
         run_info["updates"] = sol.updates.counts()
+        run_info["filter_health"] = fhealth
         # the filter's self-assessment: needs no reference, so it is written for every run
         run_info["innovations"] = innovation_summary(logs[primary])
         if metrics_out is None:
@@ -617,9 +621,39 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         if isinstance(metrics_out.get("innovations"), dict):
             summary["innovation_neg2ll"] = metrics_out["innovations"]["neg2ll"]
             summary["innovation_neg2ll_gnss"] = metrics_out["innovations"]["neg2ll_gnss"]
+    if sol is not None:
+        fh = run_info["filter_health"]
+        summary["reinit_gnss"] = fh["reinit_gnss"]
+        summary["untrusted_epochs"] = fh["untrusted_epochs"]
     summary["files"] = sorted(p.name for p in files.values())
     step("done", 1.0)
     return RunResult(traj, smoothed, metrics_out, files, to_jsonable(summary), sol, inp)
+
+
+def _filter_health(sol) -> dict:
+    """Re-initializations and the other GNSS supervision counts, and the epochs whose
+    solution is not trusted (count, fraction and time spans) for the summary and metrics."""
+    from .filter_kernel import FL_UNTRUSTED
+
+    c = (sol.info or {}).get("health", {}).get("counters", {})
+    out = {k: int(c.get(k, 0)) for k in ("reinit_gnss", "gnss_jump", "reinit_refused", "cov_inflated",
+                                         "imu_gap", "state_restored")}
+    u = np.zeros(len(sol.t), bool) if sol.flags is None else (np.asarray(sol.flags) & FL_UNTRUSTED) != 0
+    out["untrusted_epochs"] = int(u.sum())
+    out["untrusted_fraction"] = float(u.mean()) if len(u) else 0.0
+    out["untrusted_spans_s"] = untrusted_spans(sol.t, u)
+    return out
+
+
+def untrusted_spans(t, untrusted, max_spans: int = 200) -> list:
+    """[start, end] times [s] of the runs of untrusted epochs (at most ``max_spans``)."""
+    u = np.asarray(untrusted, bool)
+    if not u.any():
+        return []
+    d = np.diff(np.r_[0, u.astype(np.int8), 0])
+    i0 = np.nonzero(d == 1)[0]
+    i1 = np.nonzero(d == -1)[0] - 1
+    return [[float(t[a]), float(t[b])] for a, b in zip(i0[:max_spans], i1[:max_spans])]
 
 
 def _subset_gnss(g: GnssData, m) -> GnssData:

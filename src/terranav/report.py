@@ -51,6 +51,10 @@ class RunInfo:
         Filter health and events, one line each: what the readers repaired or dropped,
         updates rejected by the gate, time offset applied, ... (the "Filter health and
         events" section).
+    untrusted_spans : list of [start, end]
+        Time spans [s after the first epoch] of the epochs whose solution the filter does
+        not trust (coasting on rejected GNSS, after a long IMU gap or a re-initialization;
+        the ``untrusted`` column of solution.csv), shown in that section.
     """
 
     title: str
@@ -59,6 +63,7 @@ class RunInfo:
     description: str = ""
     details: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
+    untrusted_spans: list = field(default_factory=list)
 
     def __post_init__(self):
         if not str(self.reference).strip():
@@ -294,8 +299,18 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
         out.append(_table(["item", "value"], [[k, v] for k, v in det.items()]))
     for name, why in (failures or {}).items():
         out.append(f'<div class="box warn">Solution <b>{_esc(name)}</b> could not be evaluated: {_esc(why)}</div>')
-    if info.events:
+    if info.events or info.untrusted_spans:
         out.append("<h2>Filter health and events</h2>")
+    if info.untrusted_spans:
+        sp = info.untrusted_spans
+        tot = sum(b - a for a, b in sp)
+        out.append(f"<p>Solution not trusted (column <code>untrusted</code> of solution.csv) in {len(sp)} "
+                   f"span(s), {tot:.1f} s in all:</p>")
+        out.append(_table(["from [s after the first epoch]", "to [s]", "length [s]"],
+                          [[f"{a:.2f}", b, b - a] for a, b in sp[:50]]))
+        if len(sp) > 50:
+            out.append(f"<p>{len(sp) - 50} further spans (see metrics.json, filter_health).</p>")
+    if info.events:
         out.append("<ul>" + "".join(f"<li>{_esc(e)}</li>" for e in info.events) + "</ul>")
 
     if primary is not None and primary in metrics_by_name:

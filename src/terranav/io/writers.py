@@ -8,8 +8,11 @@ Columns (CSV and Parquet), degrees at this edge::
 
     time_s, lat_deg, lon_deg, height_m, vn_mps, ve_mps, vd_mps, roll_deg, pitch_deg, yaw_deg,
 
-then one column per standard deviation in ``traj.std`` (see :func:`std_columns`), then,
-with ``include_extra=True``, the ``traj.extra`` columns under their own names. Yaw is
+then one column per standard deviation in ``traj.std`` (see :func:`std_columns`), then
+the health columns of a filter solution when ``traj.extra`` has them (always written,
+:data:`HEALTH_COLUMNS`: ``untrusted``, 1 for an epoch whose solution is not trusted, and
+``flags``, the health bits ``terranav.filter_kernel.FL_*``), then, with
+``include_extra=True``, the other ``traj.extra`` columns under their own names. Yaw is
 written in (-180, 180].
 """
 
@@ -24,6 +27,9 @@ from .. import rotation
 from ..exceptions import InputError
 from ..types import Trajectory
 from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
+
+#: ``traj.extra`` keys written with every solution (after the std columns)
+HEALTH_COLUMNS = ("untrusted", "flags")
 
 BASE_COLUMNS = ("time_s", "lat_deg", "lon_deg", "height_m", "vn_mps", "ve_mps", "vd_mps",
                 "roll_deg", "pitch_deg", "yaw_deg")
@@ -73,9 +79,14 @@ def solution_columns(traj: Trajectory, include_extra: bool = False) -> list[tupl
             ("vd_mps", traj.v_n[:, 2]), ("roll_deg", d(traj.rpy[:, 0])), ("pitch_deg", d(traj.rpy[:, 1])),
             ("yaw_deg", rotation.wrap_deg(d(traj.rpy[:, 2])))]
     cols += std_columns(traj)
+    n = len(traj)
+    for k in HEALTH_COLUMNS:
+        if k in traj.extra:
+            cols.append((k, np.asarray(traj.extra[k], dtype=float).reshape(n)))
     if include_extra:
-        n = len(traj)
         for k, v in traj.extra.items():
+            if k in HEALTH_COLUMNS:
+                continue
             a = np.asarray(v, dtype=float).reshape(n, -1)
             cols += [(k, a[:, 0])] if a.shape[1] == 1 else [(f"{k}_{i}", a[:, i]) for i in range(a.shape[1])]
     names = [c[0] for c in cols]
