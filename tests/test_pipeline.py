@@ -112,6 +112,19 @@ def test_husky_without_reference(shared_data, tmp_path):
     # the loop ends where the GPS ends (measured: 0.1 m height, < 1 m horizontally)
     last_fix = res.inputs.gnss.lla[-1]
     assert abs(res.solution.lla[-1, 2] - last_fix[2]) < 3.0
+    # issue #15 point 4: no routine re-initialization from GNSS (there were 4, each a 4-5.5 m
+    # jump in one 33 ms epoch); the over-confident drift is answered by covariance inflation
+    # (measured: 6 inflations, largest horizontal step 2.6 m against a GNSS error of about
+    # 2 m; 193 of 11707 epochs untrusted)
+    fh = m["filter_health"]
+    assert res.summary["reinit_gnss"] == 0 and fh["reinit_gnss"] == 0 and fh["cov_inflated"] >= 1
+    assert res.summary["untrusted_epochs"] == fh["untrusted_epochs"] > 0
+    from terranav import earth
+    ne = earth.lla_to_local_ne(res.solution.lla, res.solution.lla[0])
+    assert np.hypot(*np.diff(ne[:, :2], axis=0).T).max() < 3.0
+    with open(out / "solution.csv") as f:
+        header = f.readline().strip().split(",")
+    assert "untrusted" in header and "flags" in header
 
 
 @pytest.mark.slow

@@ -184,3 +184,28 @@ def test_ambiguous_forward_step_keeps_the_stamps_and_flags(drive):
     k_gap = int(np.searchsorted(sol.t, 20.0))
     assert sol.flags[k_gap] & FL_IMU_GAP and (sol.flags[k_gap:] & FL_UNTRUSTED).all()
     assert any(e["kind"] == "imu_gap_ambiguous" for e in sol.info["health"]["events"])
+
+
+def test_checkpoint_inside_a_data_gap_resumes_bit_identically(drive, tmp_path):
+    """Saved while the IMU is silent and while the samples after the step are held for
+    evidence: the resumed run takes the same decision and the same numbers."""
+    imu, gnss, odo, _, nav0 = drive
+    keep = ~((imu.t > 30.0) & (imu.t <= 40.0))
+    keep[int(np.searchsorted(imu.t, 50.0)):] = False
+    msgs = _merged(imu, gnss, odo, imu_keep=keep)
+    full = _stream(msgs, nav0)
+    t_msg = np.array([m[0] for m in msgs])
+    first_after = int(np.nonzero((t_msg > 40.0) & np.array([m[2] == "imu" for m in msgs]))[0][0])
+    for split in (int(np.searchsorted(t_msg, 35.0)), first_after + 2):
+        sn = _stream(msgs[:split], nav0)
+        path = tmp_path / f"gap{split}.npz"
+        sn.save(path)
+        sn2 = StreamNavigator.resume(path, config())
+        push = {"imu": sn2.push_imu, "gnss": sn2.push_gnss, "odo": sn2.push_odometer}
+        for _, _, kind, p in msgs[split:]:
+            push[kind](*p)
+        assert sn2.state.equal(full.state) and sn2.rejections == full.rejections
+        a, b = sn2.solution(), full.solution()
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.nav, b.nav)
+        np.testing.assert_array_equal(a.flags, b.flags)
