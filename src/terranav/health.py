@@ -48,8 +48,10 @@ class HealthConfig:
         is flagged ``degraded`` until the next accepted GNSS position [s].
     gap_accel_sigma_mps2, gap_rate_sigma_rps : the unknown specific force [m/s^2] and
         angular rate [rad/s] over a long gap (1-sigma) that inflate the covariance.
-    max_gap_s : (streaming) an IMU time step longer than this, or backwards, is not a
-        data gap but a timing fault: a clock jump if it persists, a glitch otherwise [s].
+    max_gap_s : (streaming) an IMU time step longer than this, or backwards, is a timing
+        suspect: a glitch if it does not persist; if it does, a clock jump (backwards, or
+        forwards with the other clocks jumping too) or a data gap (forwards with aiding
+        stamped inside it), see ``clock_decide_s`` [s].
     clock_confirm : (streaming) consecutive samples that must continue from a jumped
         time stamp before the jump is a clock jump or a data gap.
     clock_decide_s : (streaming) a forward step longer than ``max_gap_s`` is a data gap
