@@ -209,3 +209,43 @@ def test_checkpoint_inside_a_data_gap_resumes_bit_identically(drive, tmp_path):
         np.testing.assert_array_equal(a.t, b.t)
         np.testing.assert_array_equal(a.nav, b.nav)
         np.testing.assert_array_equal(a.flags, b.flags)
+
+
+def test_streamed_far_off_receiver_equals_batch(drive, far_off):
+    """The GNSS supervision is in the kernel: the streamed run of the 1000 km fault gives
+    the batch numbers and flags."""
+    imu, gnss, _, _, nav0 = drive
+    lla = gnss.lla.copy()
+    bad = (gnss.t >= 40.0) & (gnss.t < 60.0)
+    lla[bad, 0] += 1.0e6 / float(earth.radii(lla[0, 0])[0])
+    g2 = GnssData(gnss.t, lla, gnss.std_ned, gnss.vel_n, gnss.vel_std)
+    sol_s = _stream(_merged(imu, g2, None), nav0).solution()
+    sol_b = far_off[0]
+    np.testing.assert_allclose(sol_s.nav, sol_b.nav, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(sol_s.std, sol_b.std, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(sol_s.flags, sol_b.flags)
+    assert sol_s.info["health"]["counters"] == sol_b.info["health"]["counters"]
+
+
+def test_persistent_shift_is_followed_once_the_possible_drift_covers_it(drive):
+    """A receiver shifted 100 m for good (a datum change, or the INS was wrong): refused
+    while the drift possible since the last good fix is smaller than the shift, then
+    re-initialized onto it (logged and flagged, never silent)."""
+    imu, gnss, _, truth, nav0 = drive
+    lla = gnss.lla.copy()
+    shifted = gnss.t >= 30.0
+    lla[shifted, 1] += 100.0 / (float(earth.radii(lla[0, 0])[1]) * np.cos(lla[0, 0]))
+    sol = Navigator(config()).run(imu, nav0, gnss=GnssData(gnss.t, lla, gnss.std_ned, gnss.vel_n, gnss.vel_std))
+    h = sol.info["health"]
+    assert h["counters"]["reinit_gnss"] == 1 and h["counters"]["gnss_jump"] == 1
+    t_re = next(e["t_s"] for e in h["events"] if e["kind"] == "reinit_gnss")
+    # drift bound 5 sigma + 0.5 T + 0.05 T^2 reaches 100 m after about 30-40 s
+    assert 55.0 < t_re < 80.0
+    t = sol.t
+    assert (sol.flags[(t >= 30.0) & (t <= t_re)] & FL_UNTRUSTED).all()
+    assert (sol.flags[(t >= t_re) & (t < t_re + 0.01)] & FL_REINIT).any()
+    ne_s = earth.lla_to_local_ne(sol.nav[:, :3], truth.lla[0])
+    ne_t = earth.lla_to_local_ne(truth.lla, truth.lla[0])
+    east_off = ne_s[:, 1] - ne_t[:, 1]
+    assert np.abs(east_off[(t > 31.0) & (t < t_re)]).max() < 2.0        # on the INS while refused
+    assert np.abs(east_off[t > t_re + 5.0] - 100.0).max() < 2.0          # on the shifted fixes after
