@@ -91,7 +91,8 @@ SV_GNSS = SV_NAVGOOD + 10  # GNSS position supervision (offsets G_*), SV_GNSS_SI
 G_T_ANCHOR = 0    #: time of the last GNSS position accepted inside the gate [s]
 G_T_PREV = 1      #: time of the previous GNSS position (accepted or not) [s]
 G_R_PREV = 2      #: 3: its residual INS minus GNSS after its update, NED [m]
-SV_GNSS_SIZE = 5
+G_T_UNTIL = 5     #: the solution is untrusted before this time (end of a long IMU gap + its length) [s]
+SV_GNSS_SIZE = 6
 SV_EST = SV_GNSS + SV_GNSS_SIZE  # n: total estimates of the non-navigation states; then x (n), est_good (n)
 SV_FIXED = SV_EST
 
@@ -160,8 +161,9 @@ FL_RESTORED = 16        #: state became non-finite and was restored from the las
 FL_SATURATED = 32       #: IMU sample at its range limit
 FL_STUCK = 64           #: IMU output frozen (identical samples)
 FL_UNTRUSTED = 128      #: solution not trusted: re-initialized and not yet confirmed, after a long IMU
-                        #: gap or a restore (degraded), coasting on rejected GNSS positions, or
-                        #: the last GNSS position forced through outside the gate
+                        #: gap (for as long again, and until a GNSS position is accepted) or a
+                        #: restore, coasting on rejected GNSS positions, or the last GNSS
+                        #: position forced through outside the gate
 FLAG_NAMES = ("reinit", "imu_gap", "degraded", "cov_repaired", "restored", "saturated", "stuck", "untrusted")
 
 # ---- health-log codes (``hl`` rows: t, code, value, k) ------------------------------------------
@@ -583,6 +585,9 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     P[AI + i, AI + i] += sw2
                 flag |= FL_IMU_GAP
                 si[SI_DEGRADED] = 1
+                # unaided that long, the attitude needs about as long again to re-converge
+                if t_end + gap > sv[SV_GNSS + G_T_UNTIL]:
+                    sv[SV_GNSS + G_T_UNTIL] = t_end + gap
                 si[SI_N_GAP] += 1
                 _log_health(hl, si, t_end, HE_IMU_GAP, gap, kg, -1)
         # events up to the end of this interval
@@ -793,7 +798,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
         if si[SI_DEGRADED] != 0:
             flag |= FL_DEGRADED
         if (flag & (FL_REINIT | FL_IMU_GAP | FL_DEGRADED | FL_RESTORED)) != 0 or si[SI_REJRUN + GNSS_POS] > 0 \
-                or si[SI_CONFIRM] > 0 or (si[SI_GNSS_HAVE] & 4) != 0:
+                or si[SI_CONFIRM] > 0 or (si[SI_GNSS_HAVE] & 4) != 0 or t_now < sv[SV_GNSS + G_T_UNTIL]:
             flag |= FL_UNTRUSTED
         ko = k - k0
         if closed:
@@ -853,6 +858,7 @@ class FilterState:
         sv[SV_EST:SV_EST + n] = est0
         sv[SV_EST + 2 * n:SV_EST + 3 * n] = est0
         sv[SV_NIS:SV_NIS + 6] = 1.0
+        sv[SV_GNSS + G_T_UNTIL] = -np.inf
         sm = np.zeros((SM_SIZE, n, n))
         sm[SM_P] = P0
         sm[SM_PHI] = np.eye(n)

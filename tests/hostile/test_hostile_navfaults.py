@@ -147,7 +147,9 @@ def test_imu_data_gap_with_gnss_running_keeps_the_stamps(drive):
     err = horizontal_error(sol.nav, truth.lla[keep])
     t = sol.t
     k_gap = int(np.searchsorted(t, 40.0))
-    assert sol.flags[k_gap] & FL_IMU_GAP and sol.flags[k_gap] & FL_UNTRUSTED
+    assert sol.flags[k_gap] & FL_IMU_GAP
+    # untrusted for as long again as the gap lasted (the attitude re-converges)
+    assert (sol.flags[(t >= 40.0) & (t < 50.0)] & FL_UNTRUSTED).all()
     print(f"\n10 s IMU data gap: horizontal error at the stamped time just after it {err[k_gap]:.3f} m, "
           f"max over 40-60 s {err[(t > 40.0) & (t < 60.0)].max():.3f} m")
     # (taken as a clock jump, every later output was stamped 10 s early: 110-150 m off at
