@@ -110,6 +110,9 @@ def _summary_lines(s: dict):
         sd = to.get("std_s")
         out.append(f"  IMU time offset (estimated, removed): {1e3 * to['offset_s']:+.1f}"
                    + (f" +- {1e3 * sd:.1f}" if sd is not None else "") + " ms")
+    if s.get("reinit_gnss") is not None:
+        out.append(f"  re-initializations from GNSS: {s['reinit_gnss']}; untrusted epochs: "
+                   f"{s.get('untrusted_epochs', 0)} of {s.get('imu_samples', 0)}")
     if "output" in s:
         out.append(f"  output: {s['output']} ({', '.join(s.get('files', []))})")
     return out
