@@ -1183,8 +1183,19 @@ def stream_state(sn: StreamNavigator) -> tuple[dict, dict]:
     return arrays, meta
 
 
-def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict) -> None:
-    """Inverse of :func:`stream_state` on a freshly constructed navigator (same config)."""
+def restore_stream(sn: StreamNavigator, arrays: dict, meta: dict, source: str = "checkpoint") -> None:
+    """Inverse of :func:`stream_state` on a freshly constructed navigator (same config).
+
+    ``arrays`` and ``meta`` are checked first (:func:`terranav.checkpoint.check_stream`:
+    dtypes, shapes from the kernel layout, value ranges, invariants between members);
+    anything wrong raises a one-line InputError naming ``source`` and the member, and
+    nothing of ``sn`` is changed.
+    """
+    from .checkpoint import check_stream
+
+    check_stream(arrays, meta, sn.config, sn.health, source)
+    if bool(meta["keep_history"]) != sn.keep_history:
+        raise InputError("meta.keep_history differs from the navigator's", source, field="meta")
     sn.state = FilterState(arrays["sv"].copy(), arrays["sm"].copy(), arrays["si"].copy())
     sn._snaps = deque((int(g), float(t), FilterState(a.copy(), b.copy(), c.copy())) for g, t, a, b, c in
                       zip(arrays["snap_g"], arrays["snap_t"], arrays["snap_sv"], arrays["snap_sm"], arrays["snap_si"]))
