@@ -305,13 +305,15 @@ _SI_MAX = 2**53                   #: counters and sample indices (exact in a flo
 
 def check_state_arrays(data: dict, n: int, src: str, prefix: str = "") -> tuple:
     """Check ``sv``, ``sm``, ``si`` of an ``n``-state filter (dtype, shape from the kernel
-    layout, counters in range); returns them."""
+    layout, finite floats, counters in range); returns them."""
     from .filter_kernel import SI_SIZE, SI_STARTED, SM_SIZE, sv_size
 
     c = _Checker(src)
     sv = c.array(data, prefix + "sv", _F8, (sv_size(n),))
     sm = c.array(data, prefix + "sm", _F8, (SM_SIZE, n, n))
     si = c.array(data, prefix + "si", _I8, (SI_SIZE,))
+    c.finite(sv, prefix + "sv")
+    c.finite(sm, prefix + "sm")
     c.ints(si, prefix + "si", 0, _SI_MAX)
     c.ints(si[SI_STARTED:SI_STARTED + 1], prefix + "si", 0, 1)
     return sv, sm, si
@@ -451,8 +453,8 @@ def check_stream(data: dict, meta: dict, config: FilterConfig, health: HealthCon
     g = c.array(data, "snap_g", _I8, (None,))
     S = len(g)
     ts = c.array(data, "snap_t", _F8, (S,))
-    c.array(data, "snap_sv", _F8, (S, sv_size(n)))
-    c.array(data, "snap_sm", _F8, (S, SM_SIZE, n, n))
+    c.finite(c.array(data, "snap_sv", _F8, (S, sv_size(n))), "snap_sv")
+    c.finite(c.array(data, "snap_sm", _F8, (S, SM_SIZE, n, n)), "snap_sm")
     ssi = c.array(data, "snap_si", _I8, (S, SI_SIZE))
     allowed |= {"snap_g", "snap_t", "snap_sv", "snap_sm", "snap_si"}
     c.ints(ssi, "snap_si", 0, _SI_MAX)
@@ -477,11 +479,13 @@ def check_stream(data: dict, meta: dict, config: FilterConfig, health: HealthCon
         if cap < lo:
             c.fail(f"meta.cap = {cap}, the ring of this configuration holds at least {lo} samples", "meta")
         rt = c.array(data, "ring_t", _F8, (cap,))
-        c.array(data, "ring_dth", _F8, (cap, 3))
-        c.array(data, "ring_dv", _F8, (cap, 3))
+        rg = c.array(data, "ring_dth", _F8, (cap, 3))
+        ra = c.array(data, "ring_dv", _F8, (cap, 3))
         rf = c.array(data, "ring_fl", _I8, (cap,))
         written = np.arange(max(0, K - cap), K) % cap     # the other slots were never filled
         c.finite(rt[written], "ring_t")
+        c.finite(rg[written], "ring_dth")
+        c.finite(ra[written], "ring_dv")
         c.ints(rf[written], "ring_fl", 0, 3)
         allowed |= {"ring_t", "ring_dth", "ring_dv", "ring_fl"}
         if S and g[0] < K - 1 - cap:
@@ -513,6 +517,7 @@ def check_stream(data: dict, meta: dict, config: FilterConfig, health: HealthCon
         for name, tail, dt in (("h_t", (), _F8), ("h_nav", (NAV_SIZE,), _F8), ("h_std", (9,), _F8),
                                ("h_flag", (), _I8)):
             a = c.array(data, name, dt, (K,) + tail)
+            c.finite(a, name)
             allowed.add(name)
         c.ints(a, "h_flag", 0, _SI_MAX)
     c.no_extra(data, allowed)
