@@ -78,13 +78,13 @@ def client():
 def test_run_id_depends_on_params_and_input_content_not_name(tmp_path):
     f = tmp_path / "data.txt"
     f.write_text("abc\n")
-    a = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="one")
-    b = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="other label")
+    a = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="one", allow_code=True)
+    b = RunSpec("test_batch:noisy_estimate", {"seed": 1, "path": str(f)}, name="other label", allow_code=True)
     assert run_id(a) == run_id(b)
     assert run_id(a) != run_id(a.with_params(seed=2))
     assert run_id(a) != run_id(a.with_params(n=2000))  # explicit default is a different configuration
     # numpy scalars and tuples are normalised: same id
-    assert run_id(RunSpec(a.kind, {"seed": np.int64(1), "path": str(f)})) == run_id(a)
+    assert run_id(RunSpec(a.kind, {"seed": np.int64(1), "path": str(f)}, allow_code=True)) == run_id(a)
     before = run_id(a)
     os.utime(f, (1e9, 1e9))  # time stamp only: a small file is hashed whole
     spec_mod._FP_CACHE.clear()
@@ -126,7 +126,7 @@ def test_bad_kind_and_params_are_rejected():
 # study generators
 # --------------------------------------------------------------------------------------
 def test_montecarlo_specs_are_deterministic_and_draw_inside_bounds():
-    base = RunSpec("test_batch:noisy_estimate", {"n": 100}, name="mc")
+    base = RunSpec("test_batch:noisy_estimate", {"n": 100}, name="mc", allow_code=True)
     vary = {"bias": "normal(0, 0.5)", "outages": "outage(length=20, start=10:80, count=2)"}
     s1 = montecarlo_specs(base, 50, seed0=7, vary=vary)
     s2 = montecarlo_specs(base, 50, seed0=7, vary=vary)
@@ -187,11 +187,11 @@ def test_rank_summary_and_best_config_roundtrip(tmp_path):
 # execution, storage, fault tolerance
 # --------------------------------------------------------------------------------------
 def _toy_specs():
-    base = RunSpec("test_batch:noisy_estimate", {"n": 500})
+    base = RunSpec("test_batch:noisy_estimate", {"n": 500}, allow_code=True)
     specs = montecarlo_specs(base, 4, seed0=10)
     specs.append(base.with_params(name="bad", seed=99, fail=True))
-    specs.append(RunSpec("test_batch:not_a_dict", {"seed": 1}, name="wrong return"))
-    specs.append(RunSpec("no_such_module_xyz:f", {}, name="missing module"))
+    specs.append(RunSpec("test_batch:not_a_dict", {"seed": 1}, name="wrong return", allow_code=True))
+    specs.append(RunSpec("no_such_module_xyz:f", {}, name="missing module", allow_code=True))
     specs.append(specs[0])  # duplicate: run once
     return specs
 
@@ -227,7 +227,7 @@ def test_sequential_batch_reports_failures_and_resumes(tmp_path):
 
 def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_path):
     specs = _toy_specs()
-    specs.append(RunSpec("test_batch:noisy_estimate", {"seed": 5, "crash": True}, name="crash"))
+    specs.append(RunSpec("test_batch:noisy_estimate", {"seed": 5, "crash": True}, name="crash", allow_code=True))
     res = run_batch(specs, tmp_path / "dask", client=client, progress=False)
     assert res.workers == 2 and len(res.warm_up) == 2
     by_name = {r["name"]: r for r in res.rows}
@@ -243,7 +243,7 @@ def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_p
     # an existing cluster named by its scheduler address (as --scheduler does)
     addr = client.scheduler.address
     assert addr.startswith("tcp://127.0.0.1:")
-    extra = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 50}), 2, seed0=500)
+    extra = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 50}, allow_code=True), 2, seed0=500)
     res3 = run_batch(extra, tmp_path / "addr", scheduler=addr, progress=False, report=False)
     assert res3.scheduler == addr and res3.workers == 2 and res3.n_ok == 2
     from terranav.evaluate import to_jsonable
@@ -341,22 +341,22 @@ def test_cli_batch_montecarlo_and_sweep_in_process(tmp_path):
     bf.write_text('[batch]\nkind = "test_batch:noisy_estimate"\nname = "toy"\n[batch.params]\nn = 300\n')
     runner = CliRunner()
     r = runner.invoke(app, ["batch", str(bf), "--out", str(tmp_path / "b"), "--seeds", "3", "--in-process",
-                            "--vary", "bias=uniform(0, 1)", "--json"])
+                            "--allow-code", "--vary", "bias=uniform(0, 1)", "--json"])
     assert r.exit_code == 0, r.output
     out = json.loads(r.output)
     assert out["ok"] == 3 and out["failed"] == 0
     # a failing run: listed, exit code 1, the other runs still done
     r = runner.invoke(app, ["batch", str(bf), "--out", str(tmp_path / "b"), "--seeds", "3", "--in-process",
-                            "--vary", "bias=uniform(0, 1)", "--set", "fail=true", "--quiet"])
+                            "--allow-code", "--vary", "bias=uniform(0, 1)", "--set", "fail=true", "--quiet"])
     assert r.exit_code == 1 and "FAILED" in r.output and "requested failure" in r.output
     r = runner.invoke(app, ["montecarlo", str(bf), "--out", str(tmp_path / "mc"), "--runs", "5", "--in-process",
-                            "--metric", "mean", "--metric", "abs_p95"])
+                            "--allow-code", "--metric", "mean", "--metric", "abs_p95"])
     assert r.exit_code == 0, r.output
     x = np.array([noisy_estimate(s, 300)["mean"] for s in range(5)])
     line = next(ln for ln in r.output.splitlines() if ln.startswith("mean "))
     assert f"{np.median(x):.4g}" in line and f"{np.percentile(x, 95):.4g}" in line
     r = runner.invoke(app, ["sweep", str(bf), "--out", str(tmp_path / "sw"), "--metric", "mean", "--in-process",
-                            "--grid", "bias=0.0,0.5,-0.5", "--grid", "n=100,200", "--set", "seed=1"])
+                            "--allow-code", "--grid", "bias=0.0,0.5,-0.5", "--grid", "n=100,200", "--set", "seed=1"])
     assert r.exit_code == 0, r.output
     best = tomllib.loads((tmp_path / "sw" / "best_config.toml").read_text())["batch"]
     assert best["params"]["bias"] == -0.5
@@ -365,7 +365,7 @@ def test_cli_batch_montecarlo_and_sweep_in_process(tmp_path):
                             "--in-process"])
     assert r.exit_code == 2 and "not found" in r.output
     r = runner.invoke(app, ["sweep", str(bf), "--out", str(tmp_path / "x"), "--metric", "mean", "--in-process",
-                            "--random", "bias=gauss(0, 1)"])
+                            "--allow-code", "--random", "bias=gauss(0, 1)"])
     assert r.exit_code == 2 and "unknown" in r.output
 
 

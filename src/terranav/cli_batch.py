@@ -27,6 +27,9 @@ _FRESH = typer.Option(False, "--no-resume", help="run everything again even if a
 _KEEP = typer.Option(False, "--keep-failed", help="on resume, keep stored failures instead of retrying them")
 _QUIET = typer.Option(False, "--quiet", help="no progress bar, print only the summary line")
 _JSON = typer.Option(False, "--json", help="print a JSON summary")
+_CODE = typer.Option(False, "--allow-code", help="allow run kinds 'package.module:function' in batch files: they "
+                                                 "import and run that Python code (only for files you trust; "
+                                                 "without this flag only the built-in kinds kitti and config run)")
 
 
 def _fail(exc: Exception):
@@ -113,18 +116,21 @@ def batch_command(
         vary: list[str] = typer.Option(None, "--vary", help="with --seeds: KEY=DISTRIBUTION drawn per seed, e.g. "
                                                             "odometer_scale_error='normal(0, 0.005)'"),
         in_process: bool = _INPROC, no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET,
-        as_json: bool = _JSON):
+        as_json: bool = _JSON, allow_code: bool = _CODE):
     """Run many configurations, logs or seeds in parallel on Dask; gather every run's metrics
     into OUT/runs.parquet and OUT/summary.html (CDFs, per-run table, failed runs)."""
     from .batch import montecarlo_specs
+    from .batch.spec import allow_code as code_allowed
 
     try:
-        specs = _specs(items, sets)
+        with code_allowed(allow_code):
+            specs = _specs(items, sets)
         if vary and not seeds:
             raise TerranavError("--vary needs --seeds N")
         if seeds:
             dist = _assignments(vary)
-            specs = [m for s in specs for m in montecarlo_specs(s, seeds, seed0=seed0, vary=dist)]
+            with code_allowed(allow_code):
+                specs = [m for s in specs for m in montecarlo_specs(s, seeds, seed0=seed0, vary=dist)]
         kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         res = _run_plain(specs, out, kw)
     except TerranavError as exc:
@@ -143,15 +149,18 @@ def montecarlo_command(
         metric: list[str] = typer.Option(None, "--metric", help="metrics to summarise (default: outage and "
                                                                 "accuracy metrics)"),
         scheduler: str = _SCHED, workers: int = _WORKERS, sets: list[str] = _SET, in_process: bool = _INPROC,
-        no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON):
+        no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON,
+        allow_code: bool = _CODE):
     """Monte Carlo error budget: one dataset with N seeds of simulated GNSS noise, outages and
     odometer errors; prints the median and 95th percentile of the outage metrics and writes
     OUT/montecarlo.json besides the batch outputs."""
     from .batch import run_montecarlo
+    from .batch.spec import allow_code as code_allowed
     from .batch.studies import MC_DEFAULT_METRICS
 
     try:
-        base = _one_spec(item, sets)
+        with code_allowed(allow_code):
+            base = _one_spec(item, sets)
         kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         res = run_montecarlo(base, runs, out, seed0=seed0, vary=_assignments(vary), metrics=metric or None, **kw)
     except TerranavError as exc:
@@ -179,16 +188,19 @@ def sweep_command(
         seed: int = typer.Option(0, "--seed", help="random-search seed"),
         maximize: bool = typer.Option(False, "--maximize", help="higher metric is better"),
         scheduler: str = _SCHED, workers: int = _WORKERS, sets: list[str] = _SET, in_process: bool = _INPROC,
-        no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON):
+        no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON,
+        allow_code: bool = _CODE):
     """Parameter sweep (grid or random search) over tuning parameters -- noise densities
     (filter.noise.*), gating (filter.gate_probability), NHC noise (filter.nhc_sigma_*),
     covariance interval (filter.cov_every) -- ranked by METRIC; writes OUT/best_config.toml."""
     from .batch import parse_assignment, run_sweep
+    from .batch.spec import allow_code as code_allowed
 
     try:
         if bool(grid) == bool(random):
             raise TerranavError("give --grid KEY=V1,V2,... or --random KEY=DISTRIBUTION (not both)")
-        base = _one_spec(item, sets)
+        with code_allowed(allow_code):
+            base = _one_spec(item, sets)
         kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
         if grid:
             axes = {}

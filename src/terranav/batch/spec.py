@@ -11,7 +11,11 @@ A :class:`RunSpec` names a kind of run and its parameters:
     with the dotted-key overrides ``params["set"]`` (e.g. ``{"filter.gate_probability": 0.999}``).
 ``"package.module:function"``
     Any importable Python callable, called as ``function(**params)`` (plus ``out_dir=`` when
-    it takes one); it returns a ``dict`` of metrics.
+    it takes one); it returns a ``dict`` of metrics. Such a kind imports and runs code, so a
+    batch file naming one could run anything (``kind = "os:system"``): it is refused unless
+    allowed explicitly, by ``RunSpec(..., allow_code=True)`` in Python or, on the command
+    line, ``terranav batch|montecarlo|sweep --allow-code`` (which creates the runs inside
+    :func:`allow_code`).
 
 The run id (:func:`run_id`) is a SHA-256 over the kind, the parameters (canonical JSON),
 the terranav version and the *content* fingerprints of the input files and folders
@@ -21,6 +25,8 @@ configuration and data are unchanged.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import hashlib
 import json
 import math
@@ -32,7 +38,7 @@ import numpy as np
 from ..exceptions import ConfigError
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "to_plain",
-           "BUILTIN_KINDS", "SMALL_FILE_BYTES"]
+           "BUILTIN_KINDS", "SMALL_FILE_BYTES", "allow_code", "is_code_kind"]
 
 #: kinds implemented by terranav itself (any other kind is a "module:function" path)
 BUILTIN_KINDS = ("kitti", "config")
@@ -41,6 +47,26 @@ SMALL_FILE_BYTES = 4 * 1024 * 1024
 _EDGE_BYTES = 1024 * 1024
 #: parameter names whose string value is an input path for the built-in kinds
 _PATH_PARAMS = {"kitti": ("drive_dir",), "config": ("config",)}
+#: default of ``RunSpec.allow_code`` when not given (set by :func:`allow_code`)
+_ALLOW_CODE: contextvars.ContextVar = contextvars.ContextVar("terranav_batch_allow_code", default=False)
+
+
+@contextlib.contextmanager
+def allow_code(allowed: bool = True):
+    """Within the block, :class:`RunSpec` objects created without an explicit ``allow_code``
+    (e.g. from batch files by :func:`terranav.batch.expand_items`) may name
+    ``"package.module:function"`` kinds. This is what ``--allow-code`` does on the command
+    line; only use it for batch files you trust, since such a kind runs arbitrary code."""
+    token = _ALLOW_CODE.set(bool(allowed))
+    try:
+        yield
+    finally:
+        _ALLOW_CODE.reset(token)
+
+
+def is_code_kind(kind: str) -> bool:
+    """True for a ``"package.module:function"`` kind (imports and calls Python code)."""
+    return kind not in BUILTIN_KINDS
 
 
 def to_plain(obj):
@@ -100,30 +126,45 @@ class RunSpec:
         added automatically).
     name : str
         Label shown in reports (not part of the run id).
+    allow_code : bool, optional
+        Must be True for a ``"package.module:function"`` kind, which imports and runs that
+        code (ConfigError otherwise). None (the default) takes the setting of the enclosing
+        :func:`allow_code` block, False outside one. Not part of the run id.
     """
 
     kind: str
     params: dict = field(default_factory=dict)
     inputs: tuple = ()
     name: str = ""
+    allow_code: bool | None = field(default=None, compare=False)
 
     def __post_init__(self):
         if not isinstance(self.kind, str) or not self.kind:
             raise ConfigError("run kind must be a non-empty string")
-        if self.kind not in BUILTIN_KINDS:
+        allowed = _ALLOW_CODE.get() if self.allow_code is None else self.allow_code is True
+        object.__setattr__(self, "allow_code", bool(allowed))
+        if is_code_kind(self.kind):
             mod, sep, fn = self.kind.partition(":")
-            if not sep or not mod or not fn.isidentifier():
-                raise ConfigError(f"unknown run kind {self.kind!r}: expected one of {', '.join(BUILTIN_KINDS)} "
+            if not sep or not mod or not fn.isidentifier() or not all(p.isidentifier() for p in mod.split(".")):
+                raise ConfigError(f"unknown run kind {self.kind[:200]!r}: expected one of {', '.join(BUILTIN_KINDS)} "
                                   "or a callable path 'package.module:function'")
+            if not allowed:
+                raise ConfigError(f"run kind {self.kind[:200]!r} would import and run Python code: refused; only "
+                                  f"{' and '.join(BUILTIN_KINDS)} run by default (pass --allow-code to terranav "
+                                  "batch/montecarlo/sweep, or allow_code=True to RunSpec, for code you trust)")
         object.__setattr__(self, "params", to_plain(dict(self.params)))
         object.__setattr__(self, "inputs", tuple(os.fspath(p) for p in self.inputs))
 
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "params": self.params, "inputs": list(self.inputs), "name": self.name}
+        d = {"kind": self.kind, "params": self.params, "inputs": list(self.inputs), "name": self.name}
+        if self.allow_code and is_code_kind(self.kind):
+            d["allow_code"] = True          # carried to the worker, which checks again
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunSpec":
-        return cls(d["kind"], d.get("params", {}), tuple(d.get("inputs", ())), d.get("name", ""))
+        return cls(d["kind"], d.get("params", {}), tuple(d.get("inputs", ())), d.get("name", ""),
+                   allow_code=d.get("allow_code") is True)
 
     def param_key(self, key: str) -> str:
         """Where a (dotted) parameter name goes in ``params``: for ``config`` runs every
@@ -139,7 +180,8 @@ class RunSpec:
         params = json.loads(json.dumps(self.params))
         for key, value in updates.items():
             set_dotted(params, self.param_key(key), value)
-        return RunSpec(self.kind, params, self.inputs, self.name if name is None else name)
+        return RunSpec(self.kind, params, self.inputs, self.name if name is None else name,
+                       allow_code=self.allow_code)
 
 
 def set_dotted(d: dict, key: str, value) -> None:

@@ -68,8 +68,13 @@ def warm_up(cache_dir: str | None = None) -> dict:
             "seconds": time.perf_counter() - t0}
 
 
-def resolve_callable(path: str):
-    """``"package.module:function"`` -> the callable (imported here, on the worker)."""
+def resolve_callable(path: str, allow_code: bool = False):
+    """``"package.module:function"`` -> the callable (imported here, on the worker).
+
+    ``allow_code`` must be True (the run's :attr:`RunSpec.allow_code`): importing a module
+    runs its code, so nothing is imported otherwise (ConfigError)."""
+    if allow_code is not True:
+        raise ConfigError(f"run kind {path[:200]!r} would import and run Python code: refused without --allow-code")
     mod_name, _, fn_name = path.partition(":")
     try:
         mod = importlib.import_module(mod_name)
@@ -203,8 +208,8 @@ def config_task(params: dict, out_dir: str | None) -> dict:
     return mets
 
 
-def _call_user(kind: str, params: dict, out_dir: str | None) -> dict:
-    fn = resolve_callable(kind)
+def _call_user(kind: str, params: dict, out_dir: str | None, allow_code: bool) -> dict:
+    fn = resolve_callable(kind, allow_code)
     kw = dict(params)
     try:
         sig = inspect.signature(fn)
@@ -250,7 +255,7 @@ def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> di
         elif spec.kind == "config":
             m = config_task(spec.params, out_dir)
         else:
-            m = _call_user(spec.kind, spec.params, out_dir)
+            m = _call_user(spec.kind, spec.params, out_dir, spec.allow_code)
         row["metrics"] = _clean_metrics(m)
     except Exception as exc:  # noqa: BLE001 - a failing run is data, never the batch's end
         row["status"] = "failed"
