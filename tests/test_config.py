@@ -71,7 +71,7 @@ def test_preset_gives_the_preset_noise():
 @pytest.mark.parametrize("patch, key, words", [
     ({"filter__gate_probabilty": 0.99}, "filter.gate_probabilty", "unknown key"),
     ({"run__mode": "gps-ins"}, "run.mode", "expected"),
-    ({"filter__gate_probability": 2.0}, "filter.gate_probability", "less than or equal to 1"),
+    ({"filter__gate_probability": 2.0}, "filter.gate_probability", "in (0.5, 1], got 2.0"),
     ({"filter__init_pos_std_m": [1.0, 2.0]}, "filter.init_pos_std_m", ""),
     ({"imu__arw_deg_sqrth": "lots"}, "imu.arw_deg_sqrth", ""),
     ({"inputs__imu__format": "csvv"}, "inputs.imu.format", "expected one of"),

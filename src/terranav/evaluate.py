@@ -548,6 +548,13 @@ def outage_schedule(t_start: float, t_end: float, every: float = 180.0, length: 
                          f"length={length}, first={first}")
     if length > every:
         raise ValueError(f"outage length {length} s exceeds the period {every} s")
+    from .config import MAX_OUTAGE_INTERVALS
+
+    span = t_end - t_start - first - length
+    count = math.floor(span / every) + 1 if span >= -1e-9 and math.isfinite(span) else 0
+    if count > MAX_OUTAGE_INTERVALS:
+        raise ValueError(f"every={every:g} s gives {count} outages over {t_end - t_start:.0f} s; at most "
+                         f"{MAX_OUTAGE_INTERVALS} (a longer period)")
     out = []
     k = 0
     while True:
@@ -574,9 +581,16 @@ def outage_intervals(intervals, t_start: float = 0.0) -> list[tuple[float, float
     -------
     list of (t0, t1), sorted; overlapping outages raise ``ValueError``.
     """
+    from .config import MAX_OUTAGE_INTERVALS
+
+    intervals = list(intervals)
+    if len(intervals) > MAX_OUTAGE_INTERVALS:
+        raise ValueError(f"{len(intervals)} outages; at most {MAX_OUTAGE_INTERVALS}")
     out = []
     for item in intervals:
         s, length = (float(v) for v in item)
+        if not (math.isfinite(s) and math.isfinite(length)):
+            raise ValueError(f"outage start and length must be finite, got {s}:{length}")
         if not length > 0:
             raise ValueError(f"outage length must be positive, got {length}")
         out.append((t_start + s, t_start + s + length))

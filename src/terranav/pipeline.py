@@ -399,6 +399,8 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
         gnss_mask = np.ones(len(inp.gnss), bool)
         for a, b in outages:
             gnss_mask &= (inp.gnss.t < a) | (inp.gnss.t > b)
+        if not gnss_mask.any() and mode.startswith("gnss"):
+            raise ConfigError("outages: every GNSS fix falls inside an outage")
         gnss_used = _subset_gnss(inp.gnss, gnss_mask)
 
     fcfg = cfg.filter_config()

@@ -1,0 +1,162 @@
+"""Hostile run configurations and KITTI options (issue 13, "Tracebacks where a one-line
+error is promised: Configuration" and ``kitti --gnss-rate``): NaN / inf / negative values,
+rates and outage schedules that size huge allocations, outages covering every fix, deeply
+nested or huge TOML. Every case is one ConfigError line naming the key and the allowed
+range; the ones that used to allocate or crash run through the CLI in a bounded child."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+from _harness import assert_refused, run_cli
+
+from terranav.config import (MAX_NHC_RATE_HZ, MAX_OUTAGE_INTERVALS, MAX_SIM_GNSS_RATE_HZ, MAX_SIM_ODOMETER_RATE_HZ,
+                             MAX_TOML_DEPTH, load_config, parse_config)
+from terranav.exceptions import ConfigError
+
+KITTI_0001 = "kitti_raw_2011_09_26_drive_0001_extract"
+NAN, INF = float("nan"), float("inf")
+
+BASE = {
+    "run": {"mode": "gnss-ins"},
+    "inputs": {"imu": {"format": "kfgins", "path": "imu.txt"}, "gnss": {"format": "simulate"},
+               "odometer": {"format": "simulate"}, "reference": {"format": "kfgins", "path": "truth.nav"}},
+    "imu": {"preset": "tactical"},
+}
+
+TOML_HEAD = """[run]
+mode = "gnss-ins"
+[inputs.imu]
+format = "kfgins"
+path = "imu.txt"
+[inputs.gnss]
+format = "kfgins"
+path = "gnss.txt"
+[inputs.reference]
+format = "kfgins"
+path = "truth.nav"
+[imu]
+preset = "tactical"
+"""
+
+
+def _with(section: str, key: str, value) -> dict:
+    d = copy.deepcopy(BASE)
+    cur = d
+    parts = section.split(".")
+    for p in parts:
+        cur = cur.setdefault(p, {})
+    cur[key] = value
+    return d
+
+
+# (section, key, value, words in the message); every case the issue lists and the sigmas
+CASES = [
+    ("filter", "init_pos_std_m", [NAN, 1.0, 1.0], "in (0, 1e+06] m, got nan"),
+    ("filter", "init_att_std_deg", [INF, 1.0, 1.0], "in (0, 180] deg, got inf"),
+    ("filter", "init_vel_std_mps", [0.1, -0.1, 0.1], "in (0, 1000] m/s, got -0.1"),
+    ("odometer", "mounting_pitch_yaw_deg", [NAN, 0.0], "in [-90, 90] deg, got nan"),
+    ("inputs.gnss", "rate_hz", INF, f"in (0, {MAX_SIM_GNSS_RATE_HZ:g}] Hz, got inf"),
+    ("inputs.gnss", "rate_hz", 1e9, f"in (0, {MAX_SIM_GNSS_RATE_HZ:g}] Hz, got 1000000000.0"),
+    ("inputs.odometer", "rate_hz", 1e8, f"in (0, {MAX_SIM_ODOMETER_RATE_HZ:g}] Hz"),
+    ("odometer", "nhc_rate_hz", 1e7, f"in (0, {MAX_NHC_RATE_HZ:g}] Hz"),
+    ("outages", "every_s", 1e-6, "in [1, 1e+07] s, got 1e-06"),
+    ("outages", "intervals", [[1.0, 1.0]] * (MAX_OUTAGE_INTERVALS + 1), f"at most {MAX_OUTAGE_INTERVALS}"),
+    ("outages", "intervals", [[NAN, 10.0]], "got nan"),
+    ("gnss", "sigma_h_m", -3.0, "in (0, 1e+06] m, got -3.0"),
+    ("gnss", "vel_sigma_mps", 0.0, "in (0, 1000] m/s"),
+    ("gnss", "lever_arm_m", [0.0, INF, 0.0], "in [-100, 100] m, got inf"),
+    ("odometer", "sigma_mps", -0.1, "got -0.1"),
+    ("odometer", "nhc_sigma_lateral_mps", NAN, "got nan"),
+    ("filter", "zupt_sigma_mps", -1.0, "got -1.0"),
+    ("filter", "gate_probability", NAN, "in (0.5, 1]"),
+    ("inputs.gnss", "sigma_h_m", -1.0, "got -1.0"),
+    ("inputs.odometer", "noise_mps", INF, "in [0, 100] m/s"),
+    ("imu", "corr_time_h", INF, "in (0, 1e+06] h"),
+    ("run", "start_s", NAN, "in [0, 1e+07] s"),
+    ("run", "time_offset", NAN, "within +-10"),
+]
+
+
+@pytest.mark.parametrize("section, key, value, words", CASES, ids=[f"{c[0]}.{c[1]}={str(c[2])[:12]}" for c in CASES])
+def test_config_numbers_are_validated_with_the_range(section, key, value, words):
+    with pytest.raises(ConfigError) as ei:
+        parse_config(_with(section, key, value), source="cfg.toml")
+    msg = str(ei.value)
+    assert "\n" not in msg and msg.startswith("cfg.toml: ")
+    assert f"{section}.{key}" in msg, msg
+    assert words in msg, msg
+
+
+def test_periodic_outages_covering_every_fix_are_refused():
+    d = _with("outages", "every_s", 10.0)
+    d["outages"]["length_s"] = 10.0
+    with pytest.raises(ConfigError, match="shorter than the period"):
+        parse_config(d, source="cfg.toml")
+    d["outages"]["length_s"] = 9.0
+    assert parse_config(d).outages.spec() == {"length": 9.0, "every": 10.0}
+
+
+@pytest.mark.parametrize("body, words", [
+    ("[outages]\nintervals = " + "[" * 5000 + "]" * 5000 + "\n", f"deeper than {MAX_TOML_DEPTH}"),
+    ("x = " + "{a = " * 5000 + "1" + "}" * 5000 + "\n", f"deeper than {MAX_TOML_DEPTH}"),
+    ("[outages]\nintervals = [" + ",".join(["[1.0, 1.0]"] * 60_000) + "]\n", "table headers"),
+])
+def test_deep_or_huge_toml_refused_before_parsing(tmp_path, body, words):
+    """Nesting that made tomllib raise RecursionError, and a list of 60 000 arrays (a
+    million took tomllib 58 s and 406 MB): refused by the text scan."""
+    p = tmp_path / "c.toml"
+    p.write_text(TOML_HEAD + body)
+    with pytest.raises(ConfigError) as ei:
+        load_config(p)
+    assert words in str(ei.value) and "line " in str(ei.value) and "\n" not in str(ei.value)
+
+
+def test_brackets_in_strings_and_comments_do_not_count(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(TOML_HEAD.replace('preset = "tactical"', 'preset = "tactical"  # ' + "[" * 100)
+                 .replace('mode = "gnss-ins"', 'mode = "gnss-ins"\ntitle = "' + "{[" * 100 + '"'))
+    assert load_config(p).run.title.startswith("{[{[")
+
+
+def test_cli_nan_sigma_is_one_line(tmp_path):
+    """``terranav run --check``: NaN in a TOML array (was LinAlgError at run time)."""
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+
+    p = tmp_path / "c.toml"
+    p.write_text(TOML_HEAD + "[filter]\ninit_pos_std_m = [nan, 1.0, 1.0]\n")
+    r = CliRunner().invoke(app, ["run", "--check", str(p)])
+    assert r.exit_code == 2, r.output
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "filter.init_pos_std_m" in lines[0] and "got nan" in lines[0], r.output
+
+
+def test_cli_million_outage_intervals_bounded(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(TOML_HEAD + "[outages]\nintervals = [" + ",".join(["[1.0, 1.0]"] * 1_000_000) + "]\n")
+    assert_refused(run_cli(["run", "--check", p], tmp_path), contains="more than 50000 arrays")
+
+
+def test_kitti_gnss_rate_and_outage_schedule_bounded(tmp_path, shared_data):
+    """``kitti --gnss-rate 1e9`` (was an allocation error) and ``--outages every=1e-6``
+    (was 7.2 GB after 132 s) on a real 11 s drive: one line each."""
+    drive = shared_data(KITTI_0001)
+    o = run_cli(["kitti", drive, "--out", tmp_path / "o", "--gnss-rate", "1e9", "--quiet"], tmp_path)
+    assert_refused(o, contains=f"--gnss-rate: expected a finite number in (0, {MAX_SIM_GNSS_RATE_HZ:g}] Hz")
+    o = run_cli(["kitti", drive, "--out", tmp_path / "o2", "--mode", "gnss-ins", "--outages",
+                 "every=1e-6,length=1e-7,first=0", "--no-report", "--quiet"], tmp_path)
+    assert_refused(o, contains=f"at most {MAX_OUTAGE_INTERVALS}")
+
+
+def test_run_with_outages_covering_every_fix(tmp_path, shared_data):
+    """Explicit outages over the whole drive: one line (was a ValueError traceback)."""
+    drive = shared_data(KITTI_0001)
+    p = tmp_path / "c.toml"
+    p.write_text(f'[run]\nmode = "gnss-ins"\n[inputs.imu]\nformat = "kitti"\npath = "{drive}"\n'
+                 f'[inputs.reference]\nformat = "kitti"\npath = "{drive}"\n[inputs.gnss]\nformat = "simulate"\n'
+                 '[imu]\npreset = "mems"\n[outages]\nintervals = [[0.0, 1000.0]]\n[output]\nreport = false\n')
+    o = run_cli(["run", p, "--out", tmp_path / "o", "--quiet"], tmp_path)
+    assert_refused(o, contains="every GNSS fix falls inside an outage")
