@@ -167,7 +167,7 @@ def test_kitti_wrong_field_count_and_bad_options(tmp_path, shared_data):
     f.write_text(" ".join(f.read_text().split()[:29]) + "\n")
     _expect_error(["kitti", d, "--out", tmp_path / "o"], "0000000003.txt", "expected 30 fields")
     _expect_error(["kitti", src, "--out", tmp_path / "o", "--outages", "every=x"], "outages")
-    _expect_error(["kitti", src, "--out", tmp_path / "o", "--gnss-sigma", "-1"], "gnss_sigma")
+    _expect_error(["kitti", src, "--out", tmp_path / "o", "--gnss-sigma", "-1"], "--gnss-sigma", "(0, 1e+06]")
 
 
 def test_tune_bad_requests(sim, tmp_path):

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import StateLayout
-from .exceptions import InputError
+from .exceptions import ConfigError, InputError
 from .ins import InsOptions
 
 D2R = np.pi / 180.0
@@ -72,6 +72,50 @@ class ImuNoise:
                    gyro_scale_sigma=np.asarray(gyro_scale_ppm, dtype=float) * 1e-6,
                    accel_scale_sigma=np.asarray(accel_scale_ppm, dtype=float) * 1e-6,
                    gyro_scale_tau=corr_time_h * 3600.0, accel_scale_tau=corr_time_h * 3600.0)
+
+
+def _check(name: str, v, lo: float, hi: float, lo_open: bool, size: int | None) -> bool:
+    """``v`` (a number, or ``size`` numbers; None: a number or any 1-D array) finite and in
+    [lo, hi] ((lo, hi] with ``lo_open``); ConfigError naming ``name`` and the range otherwise."""
+    rng = f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    what = "a finite number" if size is None else f"{size} finite numbers"
+    try:
+        a = np.asarray(v, dtype=float)
+        ok = (a.ndim <= 1 and a.size >= 1 and (size is None or a.shape == (size,)) and bool(np.isfinite(a).all())
+              and bool((a > lo).all() if lo_open else (a >= lo).all()) and bool((a <= hi).all()))
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        shown = v.tolist() if isinstance(v, np.ndarray) and v.size <= 9 else v
+        raise ConfigError(f"{name}: expected {what} in {rng}, got {str(shown)[:80]}")
+    return True
+
+
+_PI = float(np.pi)
+#: field -> (low, high, low excluded, vector size or None): the allowed range of every
+#: number of :class:`FilterConfig` (SI units: m, m/s, rad, s, Hz)
+_LIMITS = {
+    "time_offset_sigma": (0.0, 10.0, True, None), "time_offset": (-10.0, 10.0, False, None),
+    "gate_probability": (0.0, 1.0, True, None),
+    "lever_arm_gnss_b": (-100.0, 100.0, False, 3), "lever_arm_odo_b": (-100.0, 100.0, False, 3),
+    "init_pos_std": (0.0, 1e6, False, 3), "init_vel_std": (0.0, 1e3, False, 3), "init_att_std": (0.0, _PI, False, 3),
+    "init_gyro_bias_std": (0.0, 1e3, False, 3), "init_accel_bias_std": (0.0, 1e3, False, 3),
+    "init_gyro_scale_std": (0.0, 1.0, False, 3), "init_accel_scale_std": (0.0, 1.0, False, 3),
+    "init_gyro_bias": (-1e3, 1e3, False, 3), "init_accel_bias": (-1e3, 1e3, False, 3),
+    "gnss_sigma_ned": (0.0, 1e6, False, 3), "gnss_vel_sigma": (0.0, 1e3, False, None),
+    "odometer_sigma": (0.0, 1e3, False, None), "odometer_sigma_min": (0.0, 1e3, False, None),
+    "odometer_time_offset": (-10.0, 10.0, False, None), "odometer_max_rate": (0.0, 1e4, True, None),
+    "nhc_sigma_lateral": (-1e3, 1e3, False, None), "nhc_sigma_vertical": (-1e3, 1e3, False, None),
+    "nhc_rate": (0.0, 1000.0, True, None), "odometer_scale_sigma": (0.0, 1.0, False, None),
+    "mounting_sigma": (0.0, _PI, False, None), "mounting_pitch_yaw": (-_PI, _PI, False, 2),
+    "zupt_sigma": (0.0, 1e3, False, None), "zaru_sigma": (0.0, 1e3, False, None),
+    "standstill_speed": (0.0, 10.0, False, None), "standstill_speed_imu_max": (0.0, 100.0, False, None),
+    "zupt_rate": (0.0, 1000.0, True, None), "zupt_imu_window_s": (0.0, 3600.0, True, None),
+    "zupt_imu_min_duration_s": (0.0, 86400.0, False, None), "zupt_imu_accel_std": (0.0, 1e3, False, None),
+    "zupt_imu_gyro_std": (0.0, 1e3, False, None), "zaru_max_rate": (0.0, 1e3, False, None),
+}
+_OPTIONAL = {"init_gyro_bias_std", "init_accel_bias_std", "init_gyro_scale_std", "init_accel_scale_std",
+             "odometer_max_rate"}
 
 
 @dataclass
@@ -141,6 +185,34 @@ class FilterConfig:
     zupt_imu_accel_std: float = 0.05       #: per-axis rms std of a static specific force [m/s^2]
     zupt_imu_gyro_std: float = 0.005       #: per-axis rms std of a static angular rate [rad/s]
     zaru_max_rate: float = 0.02            #: no ZARU where the 1 s mean |gyro| exceeds this [rad/s] (turning in place)
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self) -> "FilterConfig":
+        """Check every number: finite, sign and range (:data:`_LIMITS`); ConfigError
+        ``"filter.<field>: expected ... in [lo, hi], got ..."`` otherwise. Run at
+        construction (also by :func:`dataclasses.replace`)."""
+        for name, (lo, hi, lo_open, size) in _LIMITS.items():
+            v = getattr(self, name)
+            if v is None and name in _OPTIONAL:
+                continue
+            _check(f"filter.{name}", v, lo, hi, lo_open, size)
+        if not isinstance(self.cov_every, (int, np.integer)) or not 1 <= self.cov_every <= 10_000:
+            raise ConfigError(f"filter.cov_every: expected an integer in [1, 10000], got {self.cov_every!r}")
+        if not isinstance(self.force_first, (int, np.integer)) or not 0 <= self.force_first <= 10**9:
+            raise ConfigError(f"filter.force_first: expected an integer in [0, 1000000000], got {self.force_first!r}")
+        n = self.noise
+        if isinstance(n, ImuNoise):
+            for name in ("gyro_arw", "accel_vrw", "gyro_bias_sigma", "accel_bias_sigma", "gyro_scale_sigma",
+                         "accel_scale_sigma"):
+                _check(f"filter.noise.{name}", getattr(n, name), 0.0, 1e6, False, None)
+            for name in ("gyro_bias_tau", "accel_bias_tau", "gyro_scale_tau", "accel_scale_tau"):
+                tau = getattr(n, name)
+                if not (isinstance(tau, (int, float, np.number)) and (tau == np.inf or _check(
+                        f"filter.noise.{name}", tau, 0.0, 1e12, True, None))):
+                    raise ConfigError(f"filter.noise.{name}: expected a number in (0, 1e+12] s or inf, got {tau!r}")
+        return self
 
     def layout(self) -> StateLayout:
         return StateLayout(scale_factors=self.scale_factors, time_offset=self.estimate_time_offset,

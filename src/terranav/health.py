@@ -104,11 +104,34 @@ class HealthConfig:
     stuck_speed_mps: float = 1.0
     hold_increments: bool = True
 
+    #: upper bounds of the settings (``latency_s`` and ``snapshot_every`` size the
+    #: streaming navigator's IMU ring and stored states; the others are sanity limits)
+    LIMITS = {"gap_degraded_s": 3600.0, "max_gap_s": 86400.0, "saturation_q_scale": 1e12, "nis_high": 1e12,
+              "latency_s": 600.0, "gap_accel_sigma_mps2": 1e4, "gap_rate_sigma_rps": 1e3, "min_eig_rel": 1.0,
+              "reinit_pos_std_m": 1e7, "reinit_vel_std_mps": 1e4, "reinit_att_std_rad": 10.0,
+              "stuck_speed_mps": 1e3, "clock_confirm": 10_000, "stuck_samples": 10**9, "nis_window": 10**9,
+              "check_every": 10**9, "snapshot_every": 10_000, "gnss_stuck_fixes": 10**6, "reinit_after": 10**9}
+
     def validate(self) -> "HealthConfig":
+        """Check every setting: finite, sign, and at most :attr:`LIMITS` (ConfigError with
+        the allowed range)."""
+        lim = self.LIMITS
+
         def pos(name, strict=True):
             v = getattr(self, name)
-            if v is None or not np.isfinite(v) or (v <= 0 if strict else v < 0):
-                raise ConfigError(f"health.{name} must be {'positive' if strict else 'non-negative'}, got {v!r}")
+            try:
+                ok = v is not None and bool(np.isfinite(v)) and (v > 0 if strict else v >= 0) and v <= lim[name]
+            except TypeError:
+                ok = False
+            if not ok:
+                raise ConfigError(f"health.{name}: expected a finite number in {'(' if strict else '['}0, "
+                                  f"{lim[name]:g}], got {v!r}")
+
+        def count(name, lo):
+            v = getattr(self, name)
+            whole = isinstance(v, (int, np.integer)) or (isinstance(v, float) and v.is_integer())
+            if isinstance(v, bool) or not whole or not lo <= v <= lim[name]:
+                raise ConfigError(f"health.{name}: expected an integer in [{lo}, {lim[name]}], got {v!r}")
 
         for name in ("gap_degraded_s", "max_gap_s", "saturation_q_scale", "nis_high", "latency_s"):
             pos(name)
@@ -117,10 +140,8 @@ class HealthConfig:
             pos(name, strict=False)
         for name in ("clock_confirm", "stuck_samples", "nis_window", "check_every", "snapshot_every",
                      "gnss_stuck_fixes"):
-            if int(getattr(self, name)) < 1:
-                raise ConfigError(f"health.{name} must be >= 1, got {getattr(self, name)!r}")
-        if int(self.reinit_after) < 0:
-            raise ConfigError(f"health.reinit_after must be >= 0, got {self.reinit_after!r}")
+            count(name, 1)
+        count("reinit_after", 0)
         if self.max_gap_s < self.gap_degraded_s:
             raise ConfigError("health.max_gap_s must be >= health.gap_degraded_s")
         for name in ("gyro_range_rps", "accel_range_mps2"):

@@ -44,6 +44,9 @@ def parse_assignment(text: str) -> tuple[str, object]:
     if not sep or not key:
         raise ConfigError(f"expected key=value, got {text!r}")
     raw = raw.strip()
+    from ..config import check_toml_depth
+
+    check_toml_depth(raw, f"{key}=")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
@@ -71,12 +74,13 @@ def _merge(a: dict, b: dict) -> dict:
 
 def _read_toml(p: Path) -> dict:
     """A TOML file's content; unreadable or invalid files raise ConfigError naming the file."""
+    from ..config import toml_loads
+
     try:
-        return tomllib.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: cannot read: {exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    return toml_loads(text, str(p))       # nesting checked before tomllib recurses
 
 
 def specs_from_batch_file(path, data: dict | None = None) -> list[RunSpec]:

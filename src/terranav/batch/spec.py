@@ -291,13 +291,14 @@ def _config_inputs(spec: RunSpec) -> list[str]:
     cfg = spec.params.get("config")
     if not isinstance(cfg, str) or not os.path.isfile(cfg):
         return []
-    import tomllib
+    from ..config import toml_loads
 
     try:
         with open(cfg, "rb") as f:
-            data = tomllib.load(f)
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+            text = f.read().decode("utf-8", "replace")
+    except OSError as exc:
         raise ConfigError(f"{cfg}: cannot read run configuration: {exc}") from None
+    data = toml_loads(text, cfg)
     base = os.path.dirname(os.path.abspath(cfg))
     out = []
     for s in _walk_strings(data):

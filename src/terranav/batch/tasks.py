@@ -138,6 +138,13 @@ def kitti_task(params: dict, out_dir: str | None) -> dict:
     bad = [k for k in kw if k not in sig.parameters or k in ("config", "prepared", "out_dir")]
     if bad:
         raise ConfigError(f"kitti run: unknown parameter(s) {', '.join(sorted(bad))}")
+    from ..config import MAX_SIM_GNSS_RATE_HZ, MAX_SIM_ODOMETER_RATE_HZ, check_range
+
+    # the simulated rates size the run's arrays: the limits of the run configuration
+    for name, hi, unit in (("gnss_rate", MAX_SIM_GNSS_RATE_HZ, "Hz"), ("odometer_rate", MAX_SIM_ODOMETER_RATE_HZ, "Hz"),
+                           ("gnss_sigma", 1e6, "m"), ("odometer_noise", 100.0, "m/s")):
+        if name in kw:
+            check_range(f"kitti run: {name}", kw[name], 0.0, hi, lo_open=name != "odometer_noise", unit=unit)
     if filt:
         if not isinstance(filt, dict):
             raise ConfigError("kitti run: 'filter' must be a table of FilterConfig fields")
@@ -176,8 +183,6 @@ def config_task(params: dict, out_dir: str | None) -> dict:
     e.g. ``{"filter": {"gate_probability": 0.999}}`` or ``{"filter.gate_probability": 0.999}``);
     returns the run's metrics (``RunResult.metrics``; its ``summary`` when the run has no
     reference). Without ``out_dir`` the run writes into a temporary folder."""
-    import tomllib
-
     try:
         from .. import config as tn_config
         from .. import pipeline
@@ -191,7 +196,8 @@ def config_task(params: dict, out_dir: str | None) -> dict:
     if extra:
         raise ConfigError(f"config run: unknown parameter(s) {', '.join(sorted(extra))} (use 'set' for overrides)")
     with open(path, "rb") as f:
-        data = tomllib.load(f)
+        text = f.read().decode("utf-8", "replace")
+    data = tn_config.toml_loads(text, path)
     data = _apply_sets(data, params.get("set") or {})
     cfg = tn_config.parse_config(data, base_dir=Path(path).resolve().parent, source=path)
     if out_dir is None:
