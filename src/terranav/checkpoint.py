@@ -154,6 +154,10 @@ def _read_members(path: Path) -> dict:
         infos = zf.infolist()
         if len(infos) > MAX_MEMBERS:
             raise InputError(f"not a checkpoint: {len(infos)} members in the archive (at most {MAX_MEMBERS})", src)
+        for info in infos:
+            if info.compress_type != zipfile.ZIP_STORED:
+                raise InputError("compressed member (checkpoints are written uncompressed)", src,
+                                 field=info.filename[:-4] if info.filename.endswith(".npy") else info.filename[:80])
         total = sum(i.file_size for i in infos)
         if total > file_size:   # stored members cannot overlap: more bytes than the file is a crafted archive
             raise InputError(f"members claim {total} bytes, more than the file's {file_size}", src)
