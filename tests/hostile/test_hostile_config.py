@@ -161,3 +161,53 @@ def test_run_with_outages_covering_every_fix(tmp_path):
                  '[outages]\nintervals = [[0.0, 1000.0]]\n[output]\nreport = false\n')
     o = run_cli(["run", p, "--out", tmp_path / "o", "--quiet"], tmp_path)
     assert_refused(o, contains="every GNSS fix falls inside an outage")
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("init_pos_std", [NAN, 1.0, 1.0], "filter.init_pos_std: expected 3 finite numbers in [0, 1e+06], got [nan"),
+    ("init_att_std", [INF, 0.1, 0.1], "filter.init_att_std: expected 3 finite numbers in [0, 6.28319]"),
+    ("mounting_pitch_yaw", [NAN, 0.0], "filter.mounting_pitch_yaw: expected 2 finite numbers"),
+    ("gnss_sigma_ned", [-3.0, 3.0, 5.0], "got [-3.0, 3.0, 5.0]"),
+    ("nhc_rate", 1e8, "filter.nhc_rate: expected a finite number in (0, 1000], got 100000000.0"),
+    ("gate_probability", NAN, "filter.gate_probability"),
+    ("cov_every", 0, "filter.cov_every: expected an integer in [1, 10000]"),
+])
+def test_filter_config_validated_at_construction(field, value, words):
+    """The Python API and batch overrides (``filter_config_with``) build FilterConfig
+    directly: the same checks, with the range, at construction."""
+    import dataclasses
+
+    from terranav.batch.tasks import filter_config_with
+    from terranav.filter_config import FilterConfig
+
+    with pytest.raises(ConfigError) as ei:
+        dataclasses.replace(FilterConfig(), **{field: value})
+    assert words in str(ei.value)
+    with pytest.raises(ConfigError):
+        filter_config_with(FilterConfig(), {field: value})
+
+
+def test_health_config_bounds_the_ring_and_snapshots():
+    from terranav.health import HealthConfig
+
+    for kw, words in ((dict(latency_s=1e9), "health.latency_s: expected a finite number in (0, 600]"),
+                      (dict(snapshot_every=10**8), "health.snapshot_every: expected an integer in [1, 10000]"),
+                      (dict(max_gap_s=NAN), "health.max_gap_s"), (dict(clock_confirm=0), "[1, 10000], got 0")):
+        with pytest.raises(ConfigError, match=None) as ei:
+            HealthConfig(**kw).validate()
+        assert words in str(ei.value), str(ei.value)
+
+
+def test_batch_toml_and_kitti_runs_are_bounded(tmp_path):
+    """Batch files and ``--set`` values get the nesting check; kitti batch runs the rate limits."""
+    from terranav.batch import expand_items, parse_assignment
+    from terranav.batch.tasks import kitti_task
+
+    bf = tmp_path / "b.toml"
+    bf.write_text('[batch]\nkind = "kitti"\n[batch.params]\ndrive_dir = "x"\nouttages = ' + "[" * 3000 + "]" * 3000)
+    with pytest.raises(ConfigError, match="nested deeper"):
+        expand_items([str(bf)])
+    with pytest.raises(ConfigError, match="nested deeper"):
+        parse_assignment("outages=" + "[" * 3000 + "]" * 3000)
+    with pytest.raises(ConfigError, match=r"gnss_rate: expected a finite number in \(0, 100\] Hz, got 1000000000.0"):
+        kitti_task({"drive_dir": str(tmp_path), "gnss_rate": 1e9}, None)
