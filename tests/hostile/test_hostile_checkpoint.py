@@ -325,3 +325,30 @@ def test_fuzz_checkpoint_members_in_a_subprocess(good, tmp_path):
     stats = json.loads(o.stdout.strip().splitlines()[-1])
     assert stats["refused"] > 0
     assert o.max_rss_mb <= 500, o.describe()
+
+
+@pytest.mark.parametrize("kw, sk", [(dict(smoother=True), dict(keep_history=True)),
+                                    (dict(use_nhc=True), dict(keep_history=False, nhc_pseudo=True))],
+                         ids=["history+smoother", "no-history+nhc"])
+def test_schema_accepts_every_awkward_split_point(tmp_path, kw, sk):
+    """The checks refuse no genuine checkpoint: saved at 10 awkward points (before any
+    sample, after the first, the second, mid-run, right after late fixes, the end) and
+    resumed, the run ends bit-identical to the uninterrupted one."""
+    sys.path.insert(0, str(REPO / "tests"))
+    import test_streaming as ts
+    from _sim_drives import tactical_streams
+
+    from terranav.streaming import StreamNavigator
+
+    imu, gnss, odo, _, nav0 = tactical_streams(21.0, seed=3)
+    cfg = ts.config(**kw)
+    msgs = ts.messages(imu, gnss, None if "use_nhc" in kw else odo, gnss_delay=0.2)
+    full = ts.stream(cfg, nav0, msgs, **sk)
+    for cut in (0, 1, 2, 3, 17, 500, 1234, 2001, len(msgs) - 1, len(msgs)):
+        sn = ts.stream(cfg, nav0, msgs[:cut], **sk)
+        sn.save(tmp_path / "c.npz")
+        sn2 = StreamNavigator.resume(tmp_path / "c.npz", cfg)
+        for m in msgs[cut:]:
+            sn2.push(m)
+        assert sn2.state.equal(full.state), cut
+        np.testing.assert_array_equal(sn2.current.nav, full.current.nav)
