@@ -168,12 +168,12 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
     OXTS reference, fused with the real OXTS IMU, scored against the reference."""
     from .config import MAX_SIM_GNSS_RATE_HZ, check_range
     from .exceptions import ConfigError
-    from .kitti_experiment import run_kitti
 
     with _user_errors():
         check_range("--gnss-rate", gnss_rate, 0.0, MAX_SIM_GNSS_RATE_HZ, lo_open=True, unit="Hz")
         check_range("--gnss-sigma", gnss_sigma, 0.0, 1e6, lo_open=True, unit="m")
         check_range("--odometer-scale-error", odometer_scale_error, -0.5, 0.5, lo_open=True, hi_open=True)
+        from .kitti_experiment import run_kitti
         if mode not in KITTI_MODES:
             raise ConfigError(f"--mode: expected one of {', '.join(KITTI_MODES)}, got {mode!r}")
         if init not in ("reference", "self"):
