@@ -293,7 +293,7 @@ def test_sigkilled_runs_leave_the_old_or_the_new_output_whole(tmp_path):
 
     rng = random.Random(1313)
     busy, hit, attempts = None, 0, 0                       # busy: seconds from taking the lock to the end
-    while hit < 3 and attempts < 9:
+    while hit < 3 and attempts < 20:
         attempts += 1
         p = _popen_run(cfg, out, tmp_path)
         t_lock = started(p)
@@ -306,7 +306,7 @@ def test_sigkilled_runs_leave_the_old_or_the_new_output_whole(tmp_path):
                 os.killpg(p.pid, signal.SIGKILL)
                 hit += 1
             else:                                          # finished already: kill earlier next time
-                busy = min(busy, time.monotonic() - t_lock)
+                busy = 0.7 * min(busy, time.monotonic() - t_lock)
             p.wait(60)
         m = verify_folder(out)                             # whole: every file as its manifest says, no other
         ids.add(m["run_id"])
