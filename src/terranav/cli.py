@@ -110,6 +110,8 @@ def _summary_lines(s: dict):
         sd = to.get("std_s")
         out.append(f"  IMU time offset (estimated, removed): {1e3 * to['offset_s']:+.1f}"
                    + (f" +- {1e3 * sd:.1f}" if sd is not None else "") + " ms")
+    if s.get("consistency"):
+        out.append(f"  {s['consistency']}")
     if s.get("reinit_gnss") is not None:
         out.append(f"  re-initializations from GNSS: {s['reinit_gnss']}; untrusted epochs: "
                    f"{s.get('untrusted_epochs', 0)} of {s.get('imu_samples', 0)}")
@@ -215,6 +217,10 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
                                         "outage_horizontal_error_max_rms_m")}
     summary["run"] = f"KITTI {Path(drive_dir).name}"
     summary["time_offset"] = res.get("time_offset")
+    if isinstance(res.get("consistency"), dict):
+        from .consistency import summary_line
+
+        summary["consistency"] = summary_line(res["consistency"])
     if isinstance(res.get("smoothed"), dict):
         summary["smoothed_horizontal_rmse_m"] = res["smoothed"].get("horizontal_rmse_m")
     summary["output"] = str(out)

@@ -520,6 +520,9 @@ def _run_kitti(drive_dir, out_dir, *, mode, gnss_rate, gnss_sigma, odometer_scal
     for name, m in mets.items():
         if name != primary:
             result["smoothed" if name.endswith("smoothed") else name] = m
+    from .consistency import assess
+
+    result["consistency"] = assess(result)
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         write_csv(out_dir / "solution.csv", traj)

@@ -571,6 +571,15 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
                          if hasattr(s, "updates")}       # the decentralized result is a fusion, not a filter
     primary = next(iter(solutions))
     smoothed = next((v for k, v in solutions.items() if k.endswith("smoothed")), None)
+    if info.get("init") in ("given", "local"):
+        # the local ENU and REP-103 odom frames of the start (terranav.local_start)
+        from .local_start import local_frame_columns
+
+        lat0, lon0, h0 = info["origin_lla_deg"]
+        origin = np.array([np.radians(lat0), np.radians(lon0), h0])
+        head0 = np.radians(info.get("local_heading0_deg") or 0.0)
+        for tr in solutions.values():
+            tr.extra.update(local_frame_columns(tr, origin, head0))
 
     step("evaluating", 0.7)
     out.mkdir(parents=True, exist_ok=True)
@@ -641,7 +650,10 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         if metrics_out is None:
             metrics_out = {"name": primary}
     if metrics_out is not None:
+        from .consistency import assess
+
         metrics_out.update(run_info)
+        metrics_out["consistency"] = assess(metrics_out)
         metrics_out = to_jsonable(metrics_out)
         files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
     summary = {"run": r.name, "mode": mode, "output": str(out), "imu_samples": run_info["imu_samples"],
@@ -656,6 +668,12 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         if isinstance(metrics_out.get("innovations"), dict):
             summary["innovation_neg2ll"] = metrics_out["innovations"]["neg2ll"]
             summary["innovation_neg2ll_gnss"] = metrics_out["innovations"]["neg2ll_gnss"]
+        if isinstance(metrics_out.get("consistency"), dict):
+            from .consistency import summary_line
+
+            summary["consistency"] = summary_line(metrics_out["consistency"])
+    if isinstance(info.get("time_offset"), dict):
+        summary["time_offset"] = info["time_offset"]
     if sol is not None:
         fh = run_info["filter_health"]
         summary["reinit_gnss"] = fh["reinit_gnss"]

@@ -256,6 +256,37 @@ def _outage_table(m: dict) -> str:
                    "max horizontal error [m]", "max / distance [%]", "fully covered"], rows)
 
 
+def _consistency_html(metrics_by_name: dict, primary, nis_tables) -> list[str]:
+    """The consistency verdict (terranav.consistency) of the primary solution: NEES per
+    block (forward and smoothed) when there is a reference, NIS per measurement type."""
+    from .consistency import RATIO_BAND, assess
+
+    m = dict(metrics_by_name.get(primary, {})) if primary is not None else {}
+    sm = next((v for k, v in metrics_by_name.items() if k.endswith("smoothed")), None)
+    if sm is not None and sm is not m:
+        m["smoothed"] = sm
+    if nis_tables and nis_tables.get(primary):
+        m["innovations"] = {"by_type": nis_tables[primary]}
+    a = assess(m)
+    if a["verdict"] == "unknown":
+        return []
+    out = ["<h2>Consistency: is the stated sigma honest?</h2>"]
+    ok = a["verdict"] == "consistent"
+    head = ("The filter is consistent on this run." if ok else "The filter is NOT consistent on this run:")
+    items = "".join(f"<li>{_esc(r)}</li>" for r in a["readings"])
+    out.append(f'<div class="box{"" if ok else " warn"}"><b>{head}</b>'
+               + (f"<ul>{items}</ul>" if items else "") + "</div>")
+    rows = [[c["what"], c["mean"], c["dof"], f"{c['band'][0]:.3g} - {c['band'][1]:.3g}", c["status"]]
+            for c in a["checks"]]
+    out.append(_table(["check", "mean", "expected (dimension)", "accepted band", "status"], rows))
+    out.append(f'<p class="small">NEES (against the reference) and NIS (no reference needed) average to their '
+               f"dimension when the stated sigmas are right. One run's epochs are correlated in time, so the "
+               f"verdict accepts mean / dimension within {RATIO_BAND[0]:.2g}-{RATIO_BAND[1]:g}; above it the "
+               "filter is overconfident (its errors are about sqrt(ratio) times the stated sigma), below it "
+               "pessimistic.</p>")
+    return out
+
+
 def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figures: list, *,
                 gnss: dict | None = None, nis_tables: dict | None = None, failures: dict | None = None,
                 outages=None, t0: float = 0.0) -> str:
@@ -336,6 +367,8 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
             out.append(_table(["metric", "value"], rows))
             if cor.get("outages"):
                 out.append(_outage_table({**cor, "t_start_s": m["t_start_s"]}))
+
+    out += _consistency_html(metrics_by_name, primary, nis_tables)
 
     if len(metrics_by_name) > 1 or gnss:
         out.append("<h2>Comparison of solutions</h2>")

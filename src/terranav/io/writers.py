@@ -30,6 +30,9 @@ from ._common import atomic_open, atomic_path, check_increasing, check_range, re
 
 #: ``traj.extra`` keys written with every solution (after the std columns)
 HEALTH_COLUMNS = ("untrusted", "flags")
+#: local-frame columns (terranav.local_start.local_frame_columns), written when present:
+#: runs started with init = "given" / "local"
+FRAME_COLUMNS = ("x_enu_m", "y_enu_m", "z_enu_m", "x_odom_m", "y_odom_m", "z_odom_m", "yaw_odom_deg")
 
 BASE_COLUMNS = ("time_s", "lat_deg", "lon_deg", "height_m", "vn_mps", "ve_mps", "vd_mps",
                 "roll_deg", "pitch_deg", "yaw_deg")
@@ -80,12 +83,12 @@ def solution_columns(traj: Trajectory, include_extra: bool = False) -> list[tupl
             ("yaw_deg", rotation.wrap_deg(d(traj.rpy[:, 2])))]
     cols += std_columns(traj)
     n = len(traj)
-    for k in HEALTH_COLUMNS:
+    for k in HEALTH_COLUMNS + FRAME_COLUMNS:
         if k in traj.extra:
             cols.append((k, np.asarray(traj.extra[k], dtype=float).reshape(n)))
     if include_extra:
         for k, v in traj.extra.items():
-            if k in HEALTH_COLUMNS:
+            if k in HEALTH_COLUMNS or k in FRAME_COLUMNS:
                 continue
             a = np.asarray(v, dtype=float).reshape(n, -1)
             cols += [(k, a[:, 0])] if a.shape[1] == 1 else [(f"{k}_{i}", a[:, i]) for i in range(a.shape[1])]
