@@ -79,10 +79,24 @@ def test_kitti_0013_sync(shared_data, tmp_path):
 def test_comma2k19(shared_data, tmp_path):
     _, m, _ = _run("comma2k19_highway", shared_data, "comma2k19_example_segment", tmp_path)
     _required_keys(m)
-    # camera reference ~1.4 m from the antenna; measured 1.92 m forward, 1.48 m smoothed, outage max 2.2 m
-    assert m["horizontal_rmse_m"] < 3.5
-    assert m["outages"][0]["horizontal_error_max_m"] < 5.0
-    assert m["updates"]["odometer"]["accepted"] > 4000
+    # camera reference ~1.4 m from the antenna; u-blox latency state and 10 Hz CAN blocks:
+    # measured 0.747 m forward, 0.665 m smoothed, outage max 1.230 m, NEES pos 5.7 (issue #15:
+    # at least as good as the demo, forward <= 0.9 m, smoothed below the u-blox 1.551 m,
+    # outage <= 2 m, position NEES <= 9)
+    assert m["horizontal_rmse_m"] <= 0.9
+    assert m["smoothed"]["horizontal_rmse_m"] < m["gnss_horizontal_rmse_m"]
+    assert m["outages"][0]["horizontal_error_max_m"] <= 2.0
+    assert m["nees_pos_mean"] <= 9.0
+    assert 500 < m["updates"]["odometer"]["accepted"] < 700          # 10 Hz block means over 60 s
+    assert m["consistency"]["verdict"] in ("consistent", "inconsistent")
+
+
+@pytest.mark.xfail(strict=True, reason="measured: GNSS position NIS mean 0.049 against [1, 6] (issue #15): the "
+                   "u-blox errors are correlated over seconds, which white-noise 10 Hz updates cannot represent; "
+                   "needs a Gauss-Markov GNSS error state")
+def test_comma2k19_gnss_nis_within_the_band(shared_data, tmp_path):
+    _, m, _ = _run("comma2k19_highway", shared_data, "comma2k19_example_segment", tmp_path)
+    assert 1.0 <= m["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0
 
 
 @pytest.mark.slow

@@ -858,7 +858,7 @@ class FilterState:
         sv[SV_EST:SV_EST + n] = est0
         sv[SV_EST + 2 * n:SV_EST + 3 * n] = est0
         sv[SV_NIS:SV_NIS + 6] = 1.0
-        sv[SV_GNSS + G_T_UNTIL] = -np.inf
+        sv[SV_GNSS + G_T_UNTIL] = -1.0e300        # "never": finite, so checkpoints stay all-finite
         sm = np.zeros((SM_SIZE, n, n))
         sm[SM_P] = P0
         sm[SM_PHI] = np.eye(n)
