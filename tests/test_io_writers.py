@@ -100,3 +100,93 @@ def test_atomic_no_partial_file(traj, tmp_path):
     assert [x.name for x in tmp_path.iterdir()] == ["sol.csv"]
     with pytest.raises(InputError):
         writers.write_csv(tmp_path / "missing_dir" / "a.csv", traj)
+
+
+# ------------------------------------------------------------------ block formatting (_numfmt)
+def _hard_values(rng, n=4000):
+    """Values that stress decimal rounding: every magnitude, exact binary ties, decimal-looking
+    numbers, values just below a power of ten, powers of ten, zeros, non-finite, extremes."""
+    edge = np.array([0.0, -0.0, np.nan, np.inf, -np.inf, 1e300, -1e-310, 5e-324, 2.0 ** 62, 1e22, 0.5, 1.5, 2.5,
+                     1.03125, -1.03125, 456250.005, 1.7e9 + 0.123456789, 9.9999999995, 99999.99995, 1e-5, 1e-4,
+                     9.99999999995e-5, 1e9, 999999999.95, 123456789012345.6, 0.1, 0.3, 1 / 3])
+    parts = [edge,
+             rng.standard_normal(n) * 10.0 ** rng.integers(-25, 25, n),
+             np.round(rng.standard_normal(n) * 1e4) / 2.0 ** rng.integers(0, 14, n),
+             np.array([round(v, int(k)) for v, k in zip(rng.standard_normal(n), rng.integers(0, 13, n))]),
+             (1 - 1e-11) * 10.0 ** rng.integers(-10, 12, n) * (1 + rng.integers(-3, 4, n) * 2.2e-16),
+             10.0 ** rng.integers(-25, 25, n).astype(float)]
+    return np.concatenate(parts)
+
+
+@pytest.mark.parametrize("spec", ["%.9f", "%.11f", "%.4f", "%.1f", "%.15f", "%.10g", "%.1g", "%.6g", "%.15g",
+                                  "%.12e", "%.0e", "%.14e", "%.17g"])
+def test_block_formatting_is_percent_operator(spec):
+    from terranav.io._numfmt import format_rows
+
+    x = _hard_values(np.random.default_rng(abs(hash(spec)) % 2 ** 32))
+    got = format_rows([x], [spec]).decode("ascii").split("\n")
+    assert got[-1] == ""
+    want = [spec % float(v) for v in x]
+    bad = [(float(v), g, w) for v, g, w in zip(x, got[:-1], want) if g != w]
+    assert not bad, bad[:5]
+
+
+def test_block_formatting_rows_and_separator():
+    from terranav.io._numfmt import format_rows, write_rows
+    import io
+
+    a, b = np.array([1.5, -0.0, np.nan]), np.array([2e-7, 123.25, -np.inf])
+    assert format_rows([a, b], ["%.3f", "%.4g"], " ") == b"1.500 2e-07\n-0.000 123.2\nnan -inf\n"
+    buf = io.BytesIO()
+    write_rows(buf, [np.arange(10.0), np.arange(10.0) / 7], ["%.1f", "%.5e"], ",", chunk_rows=3)
+    assert buf.getvalue().decode() == "".join("%.1f,%.5e\n" % (k, k / 7) for k in range(10))
+    with pytest.raises(ValueError):
+        format_rows([a], ["%.3f", "%.3f"])
+
+
+def test_csv_text_is_the_rowwise_format(tmp_path):
+    """write_csv formats whole blocks; the text is what the row-by-row ``%`` writer gave."""
+    rng = np.random.default_rng(3)
+    n = 3000
+    t = 456250.0 + 0.005 * np.arange(n)
+    lla = np.column_stack([np.radians(30.4 + 1e-6 * rng.standard_normal(n)), np.radians(114.47 + np.zeros(n)),
+                           21.0 + rng.standard_normal(n)])
+    v = rng.standard_normal((n, 3)) * 10.0 ** rng.integers(-12, 3, (n, 3))
+    v[0] = [0.0, -0.0, 1e-300]
+    rpy = np.radians(rng.uniform(-180, 180, (n, 3)) * [0.01, 0.01, 1])
+    std = {"pos_ned": np.abs(rng.standard_normal((n, 3))), "att": np.full((n, 3), np.nan)}
+    std["att"][1::2] = 1e-3
+    tr = Trajectory(t, lla, v, rpy, source="test", std=std)
+    p = tmp_path / "s.csv"
+    writers.write_csv(p, tr)
+    cols = writers.solution_columns(tr)
+    fmts = [{"time_s": "%.9f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}.get(nm, "%.10g")
+            for nm, _ in cols]
+    mat = np.column_stack([c for _, c in cols])
+    line = ",".join(fmts) + "\n"
+    want = ",".join(nm for nm, _ in cols) + "\n" + "".join(line % tuple(row) for row in mat)
+    assert p.read_text() == want
+    back = writers.read_csv(p)
+    assert np.array_equal(back.t, np.array([float("%.9f" % x) for x in t]))
+
+
+def test_kfgins_writers_text(tmp_path):
+    from terranav.types import GnssData, ImuData
+
+    rng = np.random.default_rng(4)
+    n = 500
+    t = 456250.0 + 0.005 * np.arange(n)
+    dv = np.array([0.0, 0.0, -0.049]) + rng.standard_normal((n, 3)) * 1e-3
+    imu = ImuData(t, rng.standard_normal((n, 3)) * 1e-5, dv, kind="increment",
+                  source="test")
+    writers.write_kfgins_imu(tmp_path / "imu.txt", imu)
+    want = "".join("%.4f %.12e %.12e %.12e %.12e %.12e %.12e\n" % tuple(r)
+                   for r in np.column_stack([t, imu.gyro, imu.accel]))
+    assert (tmp_path / "imu.txt").read_text() == want
+    g = GnssData(t[::200], np.column_stack([np.radians([30.1, 30.2, 30.3]), np.radians([114.0] * 3), [21.0] * 3]),
+                 std_ned=np.full((3, 3), 1.0), source="test")
+    writers.write_kfgins_gnss(tmp_path / "gnss.txt", g)
+    want = "".join("%.3f %.10f %.10f %.4f %.4f %.4f %.4f\n" % (g.t[k], np.degrees(g.lla[k, 0]),
+                                                              np.degrees(g.lla[k, 1]), g.lla[k, 2], *g.std_ned[k])
+                   for k in range(3))
+    assert (tmp_path / "gnss.txt").read_text() == want

@@ -24,6 +24,7 @@ from .. import rotation
 from ..exceptions import InputError
 from ..types import Trajectory
 from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
+from ._numfmt import write_rows
 
 BASE_COLUMNS = ("time_s", "lat_deg", "lon_deg", "height_m", "vn_mps", "ve_mps", "vd_mps",
                 "roll_deg", "pitch_deg", "yaw_deg")
@@ -93,17 +94,18 @@ def _check_core_finite(traj: Trajectory):
 
 
 def write_csv(path, traj: Trajectory, *, include_extra: bool = False, precision: int = 10) -> None:
-    """CSV with a header row (columns in the module docstring); NaN written as ``nan``."""
+    """CSV with a header row (columns in the module docstring); NaN written as ``nan``.
+
+    Fields: ``time_s`` as ``%.9f``, ``lat_deg``/``lon_deg`` ``%.11f``, ``height_m`` ``%.4f``,
+    every other column ``%.{precision}g``; the text is that of Python's ``%`` operator,
+    formatted a block of rows at a time (:mod:`terranav.io._numfmt`)."""
     _check_core_finite(traj)
     cols = solution_columns(traj, include_extra)
     fmt = {"time_s": "%.9f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}
     fmts = [fmt.get(nm, f"%.{precision}g") for nm, _ in cols]
-    mat = np.column_stack([c[1] for c in cols])
-    with atomic_open(path) as f:
-        f.write(",".join(nm for nm, _ in cols) + "\n")
-        line = ",".join(fmts) + "\n"
-        for row in mat:
-            f.write(line % tuple(row))
+    with atomic_open(path, "wb") as f:
+        f.write((",".join(nm for nm, _ in cols) + "\n").encode("utf-8"))
+        write_rows(f, [c[1] for c in cols], fmts, ",")
 
 
 def read_csv(path) -> Trajectory:
@@ -269,10 +271,9 @@ def write_kfgins_imu(path, imu) -> None:
     if imu.kind != "increment":
         raise InputError("the KF-GINS IMU format holds increments; got rates", imu.source, field="kind")
     check_written_times(imu.t, 4, imu.source)
-    mat = np.column_stack([imu.t, imu.gyro, imu.accel])
-    with atomic_open(path) as f:
-        for row in mat:
-            f.write("%.4f %.12e %.12e %.12e %.12e %.12e %.12e\n" % tuple(row))
+    cols = [imu.t, *np.asarray(imu.gyro, float).T, *np.asarray(imu.accel, float).T]
+    with atomic_open(path, "wb") as f:
+        write_rows(f, cols, ["%.4f"] + ["%.12e"] * 6, " ")
 
 
 def write_kfgins_gnss(path, gnss) -> None:
@@ -287,7 +288,6 @@ def write_kfgins_gnss(path, gnss) -> None:
         raise InputError(f"position sigma {gnss.std_ned[r].tolist()} m rounds to 0 at the format's 4 decimals",
                          gnss.source, line=r + 1, field="std_ned")
     lat, lon = np.degrees(gnss.lla[:, 0]), np.degrees(gnss.lla[:, 1])
-    with atomic_open(path) as f:
-        for k in range(len(gnss)):
-            f.write("%.3f %.10f %.10f %.4f %.4f %.4f %.4f\n" % (gnss.t[k], lat[k], lon[k], gnss.lla[k, 2],
-                                                                 *gnss.std_ned[k]))
+    with atomic_open(path, "wb") as f:
+        write_rows(f, [gnss.t, lat, lon, gnss.lla[:, 2], *np.asarray(gnss.std_ned, float).T],
+                   ["%.3f", "%.10f", "%.10f"] + ["%.4f"] * 4, " ")
