@@ -403,3 +403,53 @@ def test_solution_without_attitude_or_velocity_gives_position_metrics_only():
     assert m["horizontal_rmse_m"] == pytest.approx(2.0, abs=1e-6)
     assert "yaw_rmse_deg" not in m and "relative_translation_error_percent" not in m
     assert m["outages"][0]["percent"] == pytest.approx(2.0 / 300.0 * 100.0, abs=1e-6)
+
+
+def _relative_error_by_the_definition(err, lengths=ev.KITTI_LENGTHS_M, step=10):
+    """relative_translation_error's docstring (METRICS.md) segment by segment: 4x4 poses
+    T = [C_bn r_n], relative pose T_i^-1 T_j, error pose (T_i^-1 T_j)_sol^-1 (T_i^-1 T_j)_ref."""
+    from terranav.rotation import quat_to_dcm
+
+    def pose(q, r):
+        T = np.eye(4)
+        T[:3, :3] = quat_to_dcm(q[None])[0]
+        T[:3, 3] = r
+        return T
+
+    d, n = err.path_length, len(err.path_length)
+    te, re = [], []
+    for L in lengths:
+        for i in range(0, n, step):
+            j = next((k for k in range(i, n) if d[k] > d[i] + L), None)
+            if j is None:
+                continue
+            rel_ref = np.linalg.inv(pose(err.q_ref[i], err.ref_ned[i])) @ pose(err.q_ref[j], err.ref_ned[j])
+            rel_sol = np.linalg.inv(pose(err.q_sol[i], err.sol_ned[i])) @ pose(err.q_sol[j], err.sol_ned[j])
+            E = np.linalg.inv(rel_sol) @ rel_ref
+            te.append(np.linalg.norm(E[:3, 3]) / L)
+            c = np.clip((np.trace(E[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+            re.append(np.arccos(c) / L)
+    return 100.0 * np.mean(te), np.degrees(np.mean(re)), len(te)
+
+
+def test_relative_error_equals_the_segment_by_segment_definition():
+    """The vectorised relative error against a plain loop over segments, on a curved drive
+    with attitude, position and heading errors that vary along it."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 2401) * 0.1                       # 240 s at 10 Hz, about 2.4 km
+    yaw = 0.3 + 0.004 * t + 0.4 * np.sin(t / 40.0)
+    v_h = 10.0 + 2.0 * np.sin(t / 25.0)
+    vn = np.column_stack([v_h * np.cos(yaw), v_h * np.sin(yaw), 0.1 * np.sin(t / 7.0)])
+    ned = np.cumsum(vn * 0.1, axis=0)
+    rpy = np.column_stack([0.02 * np.sin(t / 9.0), -0.03 + 0.01 * np.cos(t / 13.0), yaw])
+    ref = make_traj(t, ned, vn, rpy, "ref")
+    d_pos = np.cumsum(rng.standard_normal((len(t), 3)) * 0.05, axis=0)
+    d_att = np.cumsum(rng.standard_normal((len(t), 3)) * 2e-4, axis=0)
+    sol = make_traj(t, ned * 1.003 + d_pos, vn, rpy + d_att, "sol")
+    err = ev.compare(sol, ref)
+    r = ev.relative_translation_error(err)
+    te, re, count = _relative_error_by_the_definition(err)
+    assert r["relative_segments"] == count > 1000
+    assert r["relative_translation_error_percent"] == pytest.approx(te, rel=1e-9, abs=1e-12)
+    assert r["relative_rotation_error_deg_per_m"] == pytest.approx(re, rel=1e-7, abs=1e-12)
+    assert r["relative_translation_error_percent"] > 0.2 and r["relative_rotation_error_deg_per_m"] > 1e-4

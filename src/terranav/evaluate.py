@@ -389,9 +389,14 @@ def compare_fixes(gnss: GnssData, reference: Trajectory, lever_arm_b=None, *, ll
     if not inside.any():
         raise ValueError("no GNSS fix inside the reference's span")
     t = gnss.t[inside]
-    ref_ned = _interp_cols(t, tr, lla_to_local_ne(_unwrap_lon(reference.lla[ref_ok], lla0[1]), lla0))
+    # only the reference epochs that bracket a fix enter the interpolation: convert those
+    # (the same knots, so the same interpolated values, as converting all of them)
+    k = np.clip(np.searchsorted(tr, t, side="right") - 1, 0, len(tr) - 2)
+    rows = np.flatnonzero(ref_ok)[np.unique(np.concatenate([k, k + 1]))]
+    tr = reference.t[rows]
+    ref_ned = _interp_cols(t, tr, lla_to_local_ne(_unwrap_lon(reference.lla[rows], lla0[1]), lla0))
     ant = lla_to_local_ne(_unwrap_lon(gnss.lla[inside], lla0[1]), lla0)
-    q_ref = slerp(t, tr, euler_to_quat(reference.rpy[ref_ok]))
+    q_ref = slerp(t, tr, euler_to_quat(reference.rpy[rows]))
     if lever_arm_b is not None:
         ant = ant - quat_to_dcm(q_ref) @ np.asarray(lever_arm_b, dtype=float).reshape(3)
     ned = ant - ref_ned
@@ -724,8 +729,17 @@ def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, ste
     d = errors.path_length
     n = len(d)
     starts = np.arange(0, n, int(step))
-    C_ref = quat_to_dcm(errors.q_ref)
-    C_sol = quat_to_dcm(errors.q_sol)
+    # Per epoch k, M_k = C_sol,k C_ref,k^T (C = C_bn). Then, for a segment (i, j),
+    # |dt_ref - dt_sol| = |C_ref,i^T (dr_ref - M_i^T dr_sol)| = |dr_ref - M_i^T dr_sol|, and the
+    # error rotation dC_sol^T dC_ref = C_sol,j^T (M_i M_j^T) C_sol,j is a conjugate of
+    # F = M_i M_j^T: same angle (trace and |vee(F - F^T)| are invariant). One 3x3 product
+    # per epoch and one per segment instead of five per segment.
+    C_sol, C_ref = quat_to_dcm(errors.q_sol), quat_to_dcm(errors.q_ref)
+    M = np.empty_like(C_sol)
+    for a in range(3):          # M[:, a, b] = sum_c C_sol[:, a, c] C_ref[:, b, c], written out
+        M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
+                      + C_sol[:, a, 2:3] * C_ref[:, :, 2])
+    Mf = M.reshape(n, 9)
     t_err_all, r_err_all, by_len = [], [], {}
     for L in lengths:
         j = np.searchsorted(d, d[starts] + L, side="right")
@@ -734,15 +748,17 @@ def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, ste
         j = j[ok]
         if len(i) == 0:
             continue
-        dt_ref = np.einsum("kji,kj->ki", C_ref[i], errors.ref_ned[j] - errors.ref_ned[i])
-        dt_sol = np.einsum("kji,kj->ki", C_sol[i], errors.sol_ned[j] - errors.sol_ned[i])
-        te = np.linalg.norm(dt_ref - dt_sol, axis=1) / L
-        dC_ref = np.einsum("kji,kjl->kil", C_ref[i], C_ref[j])
-        dC_sol = np.einsum("kji,kjl->kil", C_sol[i], C_sol[j])
-        E = np.einsum("kji,kjl->kil", dC_sol, dC_ref)
-        cos_a = (np.trace(E, axis1=1, axis2=2) - 1.0) / 2.0
-        sin_a = 0.5 * np.linalg.norm(np.stack([E[:, 2, 1] - E[:, 1, 2], E[:, 0, 2] - E[:, 2, 0],
-                                               E[:, 1, 0] - E[:, 0, 1]], axis=1), axis=1)
+        dr_ref = errors.ref_ned[j] - errors.ref_ned[i]
+        dr_sol = errors.sol_ned[j] - errors.sol_ned[i]
+        Mi = M[i]
+        diff = dr_ref - (Mi[:, 0, :] * dr_sol[:, 0:1] + Mi[:, 1, :] * dr_sol[:, 1:2] + Mi[:, 2, :] * dr_sol[:, 2:3])
+        te = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + diff[:, 2] ** 2) / L
+        Mj = M[j]
+        F = lambda a, b: (Mi[:, a, 0] * Mj[:, b, 0] + Mi[:, a, 1] * Mj[:, b, 1]  # noqa: E731
+                          + Mi[:, a, 2] * Mj[:, b, 2])
+        cos_a = (np.sum(Mf[i] * Mf[j], axis=1) - 1.0) / 2.0
+        sx, sy, sz = F(2, 1) - F(1, 2), F(0, 2) - F(2, 0), F(1, 0) - F(0, 1)
+        sin_a = 0.5 * np.sqrt(sx * sx + sy * sy + sz * sz)
         re = np.arctan2(sin_a, cos_a) / L
         t_err_all.append(te)
         r_err_all.append(re)
