@@ -61,4 +61,36 @@ def _configure_numba_cache(keep: int = 8) -> None:
         pass
 
 
-_configure_numba_cache()
+def _configure_numba_cache_on_import() -> None:
+    """Run :func:`_configure_numba_cache` as soon as numba is imported (now if it already
+    is), so that ``import terranav`` itself does not import numba (about 1 s): the CLI's
+    help and configuration checks never need it. The hook finishes numba's own import,
+    then sets its cache folder before any ``@njit(cache=True)`` of terranav runs."""
+    import sys
+
+    if "numba" in sys.modules:
+        _configure_numba_cache()
+        return
+
+    class _AfterNumba:                 # a meta-path finder (duck-typed: importlib.abc costs 50 ms)
+        def find_spec(self, name, path=None, target=None):
+            if name != "numba":
+                return None
+            sys.meta_path.remove(self)
+            spec = next((s for s in (f.find_spec(name, path, target) for f in sys.meta_path
+                                     if hasattr(f, "find_spec")) if s is not None), None)
+            if spec is None or spec.loader is None:
+                return spec
+            exec_numba = spec.loader.exec_module
+
+            def exec_module(module):
+                exec_numba(module)
+                _configure_numba_cache()
+
+            spec.loader.exec_module = exec_module
+            return spec
+
+    sys.meta_path.insert(0, _AfterNumba())
+
+
+_configure_numba_cache_on_import()

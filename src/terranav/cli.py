@@ -22,8 +22,10 @@ import typer
 from . import __version__
 from .exceptions import TerranavError
 
+# rich_markup_mode=None: click's plain help; typer's rich help imports rich.markdown and
+# markdown_it (0.3-0.4 s), most of what `terranav --help` would cost
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="terranav: GNSS/INS/odometry navigation for land vehicles.")
+                  rich_markup_mode=None, help="terranav: GNSS/INS/odometry navigation for land vehicles.")
 
 KITTI_MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
 

@@ -21,15 +21,17 @@ import math
 import sys
 import warnings
 from pathlib import Path
-from typing import List, Optional
+from typing import TYPE_CHECKING, List, Optional
 
-import numpy as np
 import typer
 
-from . import allan as _allan
-from . import calibration as _cal
 from .exceptions import InputError
-from .types import ImuData
+
+if TYPE_CHECKING:   # numpy, terranav.allan (allantools, scipy) and terranav.calibration are
+    # imported by the functions that use them: ``terranav --help`` does not pay for them
+    from . import allan as _allan
+    from . import calibration as _cal
+    from .types import ImuData
 
 REQUIRED_COLUMNS = ("time_s", "ax", "ay", "az", "gx", "gy", "gz")
 
@@ -49,6 +51,10 @@ def read_imu_csv(path) -> ImuData:
         Naming the file, the 1-based line and the column: missing file or columns, a field that
         is not a finite number, a short row, time not increasing, or units that are not SI.
     """
+    import numpy as np
+
+    from .types import ImuData
+
     path = Path(path)
     src = str(path)
     if not path.is_file():
@@ -131,6 +137,10 @@ def _fmt(x, p=4):
 
 
 def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
+    import numpy as np
+
+    from . import calibration as _cal
+
     s = cal.accel_scale
     ang = np.rad2deg(cal.accel_misalignment)
     rows = []
@@ -154,6 +164,9 @@ def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
 
 def _cal_plot(path: Path, imu_list: list[ImuData], cal: _cal.Calibration, intervals_s, title: str):
     import matplotlib
+    import numpy as np
+
+    from . import calibration as _cal
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -197,6 +210,8 @@ def _gravity(lat_deg, height_m, gravity):
 
 def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, window_s: float,
                      min_static_s: float) -> _cal.Calibration:
+    from . import calibration as _cal
+
     imus = [read_imu_csv(p) for p in csv_files]
     out.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings(record=True) as caught:
@@ -261,6 +276,8 @@ def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | Non
               min_static_s: float = 1.0) -> _allan.AllanResult:
     """Library form of ``terranav allan``: analyse, then write imu_noise.toml, allan.png and
     allan.html into ``out``."""
+    from . import allan as _allan
+
     imu = read_imu_csv(csv_file)
     if segment == "whole":
         res = _allan.analyze(imu)

@@ -9,7 +9,7 @@ from typing import List
 
 import typer
 
-from .tuning import CONFIG_PARAMS
+from ._tuning_params import CONFIG_PARAMS
 
 __all__ = ["register", "tune_command"]
 
