@@ -223,3 +223,24 @@ def test_reference_init_errors_say_what_to_do():
     nav0, info = _init_from_reference(ImuData(t[5:20], np.zeros((15, 3)), np.tile([0.0, 0.0, -9.8], (15, 1))), ref,
                                       0.05)
     assert info["init_velocity_offset_s"] == 0.05 and np.allclose(nav0[0:3], [0.8, 0.1, 0.0])
+
+
+def test_first_run_compile_is_a_stage_of_its_own(shared_data, tmp_path, monkeypatch):
+    """With an empty kernel cache the progress shows the compile stage, then the filter
+    stage with the compile time; the warm-up on the first samples changes no result."""
+    from terranav import compile_stage
+
+    shared_data("kitti_raw_2011_09_26_drive_0013_sync")
+    cfg = load_config(EXAMPLES / "kitti_0013_sync.toml")
+    cfg.output.report = False
+    plain = run_config(cfg, tmp_path / "plain")
+    assert compile_stage.needs_compiling() is False          # compiled (or loaded) by now
+    monkeypatch.setattr(compile_stage, "needs_compiling", lambda: True)
+    stages = []
+    staged = run_config(cfg, tmp_path / "staged", progress=lambda s, f: stages.append((s, f)))
+    names = [s for s, _ in stages]
+    k = names.index(compile_stage.STAGE)
+    assert names[k + 1].startswith("running the filter (kernels compiled in ") and names[k + 1].endswith(" s)")
+    assert [f for _, f in stages] == sorted(f for _, f in stages)
+    assert np.array_equal(staged.solution.lla, plain.solution.lla) and staged.metrics["horizontal_rmse_m"] == \
+        plain.metrics["horizontal_rmse_m"]

@@ -377,7 +377,8 @@ def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output f
                 cb("INS only", 0.05)
             ins_res = run_ins_demo(out, seconds=seconds)
             if cb:
-                cb("GNSS/INS/odometry", 0.3)
+                from .compile_stage import STAGE, needs_compiling
+                cb(f"GNSS/INS/odometry, {STAGE}" if needs_compiling() else "GNSS/INS/odometry", 0.3)
             fus = run_fusion_demo(out)
     keys = ("horizontal_rmse_m", "horizontal_max_m", "cep95_m", "yaw_rmse_deg", "outage_horizontal_error_max_rms_m")
     summary = {"ins_only": {k: v for k, v in ins_res.items() if not isinstance(v, list)},

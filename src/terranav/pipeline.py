@@ -502,7 +502,14 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     gnss, odo, gnss_mask, gnss_used = prep.gnss, prep.odometer, prep.gnss_mask, prep.gnss_used
     outages, uses_gnss = prep.outages, prep.uses_gnss
 
-    step("running the filter", 0.4)
+    compiled = ""
+    if mode not in ("gnss", "odo") and progress is not None:
+        from .compile_stage import STAGE, compile_kernels, needs_compiling
+
+        if needs_compiling():
+            step(STAGE, 0.35)
+            compiled = f" (kernels compiled in {compile_kernels(fcfg, imu, nav0, gnss, odo):.0f} s)"
+    step("running the filter" + compiled, 0.4)
     sol = None
     t_run = time.perf_counter()
     if mode == "gnss":
