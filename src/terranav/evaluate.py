@@ -343,9 +343,13 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
         std.pop("vel", None)
         cov.pop("vel", None)
     if "rpy" not in std and ("att" in cov or "att" in std):
-        P_phi = cov["att"] if "att" in cov else std["att"][:, :, None] * std["att"][:, None, :] * np.eye(3)
         J = misalignment_to_euler_jacobian(sol_rpy)
-        std["rpy"] = np.sqrt(np.maximum(np.einsum("kij,kjl,kil->ki", J, P_phi, J), 0.0))
+        if "att" in cov:
+            var = np.einsum("kij,kjl,kil->ki", J, cov["att"], J)
+        else:                   # diagonal P_phi: diag(J P J^T)_i = sum_j J_ij^2 sigma_j^2
+            s2 = std["att"] ** 2
+            var = (J[:, :, 0] ** 2) * s2[:, 0:1] + (J[:, :, 1] ** 2) * s2[:, 1:2] + (J[:, :, 2] ** 2) * s2[:, 2:3]
+        std["rpy"] = np.sqrt(np.maximum(var, 0.0))
     return ErrorSeries(t=t, ned=ned, e_h=e_h, e_v=e_v, ref_ned=ref_ned, sol_ned=sol_ned, lla0=lla0, vel=vel,
                        att=att, att_n=att_n, q_ref=q_ref, q_sol=q_sol, std=std, cov=cov,
                        n_reference_dropped=n_ref_drop, n_reference_outside=n_outside,
