@@ -144,8 +144,15 @@ def test_block_formatting_rows_and_separator():
         format_rows([a], ["%.3f", "%.3f"])
 
 
-def test_csv_text_is_the_rowwise_format(tmp_path):
-    """write_csv formats whole blocks; the text is what the row-by-row ``%`` writer gave."""
+@pytest.mark.parametrize("py_below", [0, 10 ** 9])
+def test_csv_text_is_the_rowwise_format(tmp_path, monkeypatch, py_below):
+    """write_csv formats whole blocks (or, small, through ``%``); the text is what the
+    row-by-row ``%`` writer gave."""
+    from terranav.io import _numfmt
+
+    if py_below:
+        monkeypatch.setattr(_numfmt, "_kernel_ready", lambda: False)    # as in a first run
+    monkeypatch.setattr(_numfmt, "PY_BELOW_VALUES", py_below)
     rng = np.random.default_rng(3)
     n = 3000
     t = 456250.0 + 0.005 * np.arange(n)
@@ -170,8 +177,11 @@ def test_csv_text_is_the_rowwise_format(tmp_path):
     assert np.array_equal(back.t, np.array([float("%.9f" % x) for x in t]))
 
 
-def test_kfgins_writers_text(tmp_path):
+def test_kfgins_writers_text(tmp_path, monkeypatch):
+    from terranav.io import _numfmt
     from terranav.types import GnssData, ImuData
+
+    monkeypatch.setattr(_numfmt, "PY_BELOW_VALUES", 0)
 
     rng = np.random.default_rng(4)
     n = 500

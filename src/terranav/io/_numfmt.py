@@ -242,10 +242,26 @@ def format_rows(columns, specs, sep: str = ",") -> bytes:
     return out[:n].tobytes()
 
 
+def _kernel_ready() -> bool:
+    """Whether :func:`_format_block` is compiled in this process already."""
+    return bool(_format_block.signatures)
+
+
+#: below this many values :func:`write_rows` formats with Python's ``%`` (the same text, a
+#: fraction of a second) rather than compile :func:`_format_block` on a first run (~2 s)
+PY_BELOW_VALUES = 300_000
+
+
 def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int = 65536) -> None:
     """Write the lines of :func:`format_rows` to the binary file ``f``, ``chunk_rows`` at a
-    time (the working buffer stays a few MB whatever the length)."""
+    time (the working buffer stays a few MB whatever the length); small tables (fewer
+    than :data:`PY_BELOW_VALUES` values) through Python's ``%``, row by row."""
     cols = [np.asarray(c, dtype=np.float64) for c in columns]
     n = len(cols[0]) if cols else 0
+    if n * len(cols) < PY_BELOW_VALUES and not _kernel_ready():
+        line = sep.join(specs) + "\n"
+        mat = np.column_stack(cols) if cols else np.zeros((0, 0))
+        f.write("".join(line % row for row in map(tuple, mat.tolist())).encode("ascii"))
+        return
     for a in range(0, n, chunk_rows):
         f.write(format_rows([c[a:a + chunk_rows] for c in cols], specs, sep))
