@@ -22,8 +22,10 @@ import typer
 from . import __version__
 from .exceptions import TerranavError
 
+# rich_markup_mode=None: click's plain help; typer's rich help imports rich.markdown and
+# markdown_it (0.3-0.4 s), most of what `terranav --help` would cost
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
-                  help="terranav: GNSS/INS/odometry navigation for land vehicles.")
+                  rich_markup_mode=None, help="terranav: GNSS/INS/odometry navigation for land vehicles.")
 
 KITTI_MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
 
@@ -409,7 +411,8 @@ def demo(out: Path = typer.Option(Path("terranav-demo"), "--out", help="output f
                 cb("INS only", 0.05)
             ins_res = run_ins_demo(stage.path, seconds=seconds)
             if cb:
-                cb("GNSS/INS/odometry", 0.3)
+                from .compile_stage import STAGE, needs_compiling
+                cb(f"GNSS/INS/odometry, {STAGE}" if needs_compiling() else "GNSS/INS/odometry", 0.3)
             fus = run_fusion_demo(stage.path)
         for d in (ins_res, fus):
             for k in ("png", "solution_csv", "report"):

@@ -21,13 +21,17 @@ import math
 import sys
 import warnings
 from pathlib import Path
-from typing import List, Optional
+from typing import TYPE_CHECKING, List, Optional
 
-import numpy as np
 import typer
 
 from .exceptions import InputError
-from .types import ImuData
+
+if TYPE_CHECKING:   # numpy, terranav.allan (allantools, scipy) and terranav.calibration are
+    # imported by the functions that use them: ``terranav --help`` does not pay for them
+    from . import allan as _allan
+    from . import calibration as _cal
+    from .types import ImuData
 
 REQUIRED_COLUMNS = ("time_s", "ax", "ay", "az", "gx", "gy", "gz")
 
@@ -47,6 +51,10 @@ def read_imu_csv(path) -> ImuData:
         Naming the file, the 1-based line and the column: missing file or columns, a field that
         is not a finite number, a short row, time not increasing, or units that are not SI.
     """
+    import numpy as np
+
+    from .types import ImuData
+
     path = Path(path)
     src = str(path)
     if not path.is_file():
@@ -132,6 +140,8 @@ def _fmt(x, p=4):
 
 
 def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
+    import numpy as np
+
     from . import calibration as _cal
 
     s = cal.accel_scale
@@ -157,6 +167,7 @@ def _cal_sections(cal: _cal.Calibration) -> list[tuple[str, str]]:
 
 def _cal_plot(path: Path, imu_list: list[ImuData], cal: _cal.Calibration, intervals_s, title: str):
     import matplotlib
+    import numpy as np
 
     from . import calibration as _cal
 
