@@ -38,3 +38,23 @@ def tactical_streams(duration_s: float, seed: int):
     odo = simulate_odometer(traj, 10.0, speed_noise_std=0.05, seed=seed + 2).data
     nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
     return imu, gnss, odo, truth, nav0
+
+
+def tactical_config(**kw):
+    """The robustness tests' filter: tactical IMU noise (no scale factors), tight initial
+    sigmas (0.1/0.1/0.5 deg, 1 m, 0.1 m/s); ``kw`` overrides any FilterConfig field."""
+    from terranav.filter_config import FilterConfig
+    from terranav.imu import filter_noise
+
+    base = dict(noise=filter_noise("tactical", scale_factors=False), init_att_std=np.radians([0.1, 0.1, 0.5]),
+                init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1))
+    base.update(kw)
+    return FilterConfig(**base)
+
+
+def horizontal_error(nav, truth_lla):
+    """Horizontal distance [m] between the positions of ``nav`` (N, >=3) and the truth."""
+    from terranav import earth
+
+    ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
+    return np.hypot(ne[:, 0], ne[:, 1])

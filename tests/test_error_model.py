@@ -36,10 +36,7 @@ def _apply_error(nav_true, dx, lay):
     """INS state = truth + error ``dx`` in the layout's definitions (position in NED m,
     velocity in NED m/s, attitude phi with C_bn_ins = (I - [phi x]) C_bn_true)."""
     lat, lon, h = nav_true[0:3]
-    sl = np.sin(lat)
-    w = 1.0 - earth.E2 * sl * sl
-    rn = earth.A / np.sqrt(w)
-    rm = earth.A * (1.0 - earth.E2) / w ** 1.5
+    rm, rn = earth.radii(lat)
     out = nav_true.copy()
     dr = dx[lay.P_ID:lay.P_ID + 3]
     out[0] = lat + dr[0] / (rm + h)
@@ -55,10 +52,7 @@ def _apply_error(nav_true, dx, lay):
 def _error_of(nav_ins, nav_true, lay, dx_sensor):
     """Inverse of :func:`_apply_error` (the sensor-error blocks are carried unchanged)."""
     lat, lon, h = nav_true[0:3]
-    sl = np.sin(lat)
-    w = 1.0 - earth.E2 * sl * sl
-    rn = earth.A / np.sqrt(w)
-    rm = earth.A * (1.0 - earth.E2) / w ** 1.5
+    rm, rn = earth.radii(lat)
     dx = dx_sensor.copy()
     dx[lay.P_ID:lay.P_ID + 3] = [(nav_ins[0] - lat) * (rm + h), (nav_ins[1] - lon) * (rn + h) * np.cos(lat),
                                  -(nav_ins[2] - h)]

@@ -6,14 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _sim_drives import tactical_streams
+from _sim_drives import horizontal_error, tactical_streams
+from _sim_drives import tactical_config as config
 
 from terranav import earth
-from terranav.filter_config import FilterConfig
 from terranav.filter_kernel import (FL_COV_REPAIRED, FL_IMU_GAP, FL_REINIT, FL_RESTORED, FL_SATURATED,
                                     FL_STUCK, FL_UNTRUSTED, SM_P, SV_NAV)
 from terranav.health import HealthConfig
-from terranav.imu import filter_noise
 from terranav.navigator import Navigator
 from terranav.streaming import StreamNavigator
 from terranav.types import GnssData, ImuData
@@ -24,16 +23,6 @@ def drive():
     return tactical_streams(180.0, seed=11)
 
 
-def config(**kw):
-    base = dict(noise=filter_noise("tactical", scale_factors=False), init_att_std=np.radians([0.1, 0.1, 0.5]),
-                init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1))
-    base.update(kw)
-    return FilterConfig(**base)
-
-
-def horizontal_error(nav, truth_lla):
-    ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
-    return np.hypot(ne[:, 0], ne[:, 1])
 
 
 def test_fault_campaign_streaming(drive):

@@ -91,22 +91,30 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", validate_assignment=True, allow_inf_nan=False)
 
 
+def _range_text(lo, hi, lo_open: bool, hi_open: bool, unit: str) -> str:
+    left = "(" if lo_open else "["
+    right = ")" if hi_open else "]"
+    rng = f"{left}{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}{right}"
+    return f"expected a finite number in {rng}{' ' + unit if unit else ''}"
+
+
+def _in_range(x: float, lo, hi, lo_open: bool, hi_open: bool) -> bool:
+    ok = math.isfinite(x)
+    if ok and lo is not None:
+        ok = x > lo if lo_open else x >= lo
+    if ok and hi is not None:
+        ok = x < hi if hi_open else x <= hi
+    return ok
+
+
 def _ranged(lo: float | None, hi: float | None, *, lo_open: bool = False, hi_open: bool = False,
             unit: str = ""):
     """A float type that must be finite and inside [lo, hi] (``lo_open``/``hi_open``: the
     bound excluded); the message states the allowed range."""
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
-    rng = f"{left}{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}{right}"
-    text = f"expected a finite number in {rng}{' ' + unit if unit else ''}"
+    text = _range_text(lo, hi, lo_open, hi_open, unit)
 
     def check(v: float) -> float:
-        ok = math.isfinite(v)
-        if ok and lo is not None:
-            ok = v > lo if lo_open else v >= lo
-        if ok and hi is not None:
-            ok = v < hi if hi_open else v <= hi
-        if not ok:
+        if not _in_range(v, lo, hi, lo_open, hi_open):
             raise ValueError(f"{text}, got {v!r}")
         return v
 
@@ -118,20 +126,12 @@ def check_range(name: str, v, lo: float | None, hi: float | None, *, lo_open: bo
     """``v`` as a float if finite and inside [lo, hi] (``lo_open``/``hi_open``: the bound
     excluded); otherwise ConfigError ``"{name}: expected a finite number in (lo, hi] unit,
     got v"`` (for command-line options and API arguments outside the pydantic models)."""
-    left = "(" if lo_open else "["
-    right = ")" if hi_open else "]"
-    rng = f"{left}{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}{right}"
     try:
         x = float(v)
     except (TypeError, ValueError):
         x = math.nan
-    ok = math.isfinite(x)
-    if ok and lo is not None:
-        ok = x > lo if lo_open else x >= lo
-    if ok and hi is not None:
-        ok = x < hi if hi_open else x <= hi
-    if not ok:
-        raise ConfigError(f"{name}: expected a finite number in {rng}{' ' + unit if unit else ''}, got {v!r}")
+    if not _in_range(x, lo, hi, lo_open, hi_open):
+        raise ConfigError(f"{name}: {_range_text(lo, hi, lo_open, hi_open, unit)}, got {v!r}")
     return x
 
 

@@ -50,10 +50,28 @@ class Outcome:
                 f"{' (killed: timeout)' if self.timed_out else ''}\nstderr: {err}")
 
 
-def _limits():                       # runs in the child before exec
-    lim = AS_LIMIT_MB * 1024 * 1024
+#: A small launcher between the test process and the child. ``ru_maxrss`` of a process
+#: includes the resident size of the image it was forked from, and pytest's process is
+#: hundreds of MB late in a suite; so the launcher (a fresh, small interpreter) forks the real
+#: child, applies the address-space limit in it, reaps it with ``wait4`` and writes the
+#: child's own peak RSS [KiB] to the file named by its first argument.
+_LAUNCHER = """
+import os, resource, signal, sys
+out, lim, argv = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+pid = os.fork()
+if pid == 0:
     resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
-    os.setsid()
+    try:
+        os.execv(argv[0], argv)
+    finally:
+        os._exit(127)
+signal.signal(signal.SIGTERM, lambda *a: os.kill(pid, signal.SIGKILL))
+_, status, ru = os.wait4(pid, 0)
+with open(out, "w") as f:
+    f.write(str(ru.ru_maxrss))
+code = os.waitstatus_to_exitcode(status)
+os._exit(code if code >= 0 else 128 - code)
+"""
 
 
 def _env(extra=None) -> dict:
@@ -71,9 +89,14 @@ def _wait4_run(argv, cwd, env, stdin_data=None) -> Outcome:
     """Run ``argv`` and reap it with ``os.wait4`` to get this child's own ``ru_maxrss``."""
     import threading
 
+    import tempfile
+
+    fd, rss_file = tempfile.mkstemp(prefix="terranav-rss-")
+    os.close(fd)
     t0 = time.monotonic()
-    p = subprocess.Popen(argv, cwd=cwd, env=env, stdin=subprocess.PIPE if stdin_data else subprocess.DEVNULL,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, preexec_fn=_limits)
+    launcher = [sys.executable, "-S", "-c", _LAUNCHER, rss_file, str(AS_LIMIT_MB * 1024 * 1024), *map(str, argv)]
+    p = subprocess.Popen(launcher, cwd=cwd, env=env, stdin=subprocess.PIPE if stdin_data else subprocess.DEVNULL,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     chunks = {"out": [], "err": []}
 
     def pump(stream, key, cap=4 << 20):
@@ -111,14 +134,23 @@ def _wait4_run(argv, cwd, env, stdin_data=None) -> Outcome:
             break
         time.sleep(0.02)
     wall = time.monotonic() - t0
-    p.returncode = os.waitstatus_to_exitcode(status)
+    code = os.waitstatus_to_exitcode(status)
+    p.returncode = 128 - code if code > 128 and not timed_out else code   # the launcher: 128 + signal
+    try:
+        with open(rss_file) as f:
+            child_rss_kib = float(f.read() or "nan")
+    except OSError:
+        child_rss_kib = float("nan")
+    finally:
+        os.unlink(rss_file)
     for t in th:
         t.join(5)
     out = b"".join(chunks["out"]).decode("utf-8", "replace")
     err = b"".join(chunks["err"]).decode("utf-8", "replace")
     if chunks.get("err_bytes", 0) > len(err):
         err += f"\n[... {chunks['err_bytes']} bytes on stderr in all]"
-    return Outcome(p.returncode, out, err, rusage.ru_maxrss / 1024.0, wall, timed_out)
+    rss = child_rss_kib if child_rss_kib == child_rss_kib else rusage.ru_maxrss
+    return Outcome(p.returncode, out, err, rss / 1024.0, wall, timed_out)
 
 
 def run_cli(args, cwd, env=None, stdin_data: bytes | None = None) -> Outcome:

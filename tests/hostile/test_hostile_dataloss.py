@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _harness import REPO, _env, assert_refused, run_cli, tree_snapshot
+from _harness import REPO, _env, assert_refused, run_cli, run_python, tree_snapshot
 
 from terranav.exceptions import InputError
 from terranav.io import publish
@@ -66,6 +66,10 @@ def test_numba_cache_prunes_only_its_marked_folders(tmp_path):
         marked.append(d)
     os.utime(users[0], (1.0, 1.0))                        # the oldest of all
     o = run_cli(["version"], tmp_path, env={"NUMBA_CACHE_DIR": str(work)})
+    assert o.returncode == 0, o.describe()
+    assert all((d / "solution.csv").is_file() for d in users)
+    # the cache is configured (and pruned) when numba is first imported, as any run does
+    o = run_python("import terranav, numba", tmp_path, env={"NUMBA_CACHE_DIR": str(work)})
     assert o.returncode == 0, o.describe()
     assert all((d / "solution.csv").is_file() for d in users)
     kept = sorted(p.name for p in work.iterdir() if (p / ".terranav-numba-cache").is_file())

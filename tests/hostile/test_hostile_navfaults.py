@@ -14,12 +14,11 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from _sim_drives import tactical_streams  # noqa: E402
+from _sim_drives import horizontal_error, tactical_streams  # noqa: E402
+from _sim_drives import tactical_config as config  # noqa: E402
 
-from terranav import earth, ins  # noqa: E402
-from terranav.filter_config import FilterConfig  # noqa: E402
+from terranav import earth  # noqa: E402
 from terranav.filter_kernel import FL_IMU_GAP, FL_REINIT, FL_UNTRUSTED  # noqa: E402
-from terranav.imu import filter_noise  # noqa: E402
 from terranav.io import writers  # noqa: E402
 from terranav.navigator import Navigator  # noqa: E402
 from terranav.streaming import StreamNavigator  # noqa: E402
@@ -31,16 +30,6 @@ def drive():
     return tactical_streams(100.0, seed=21)
 
 
-def config(**kw):
-    base = dict(noise=filter_noise("tactical", scale_factors=False), init_att_std=np.radians([0.1, 0.1, 0.5]),
-                init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1))
-    base.update(kw)
-    return FilterConfig(**base)
-
-
-def horizontal_error(nav, truth_lla):
-    ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
-    return np.hypot(ne[:, 0], ne[:, 1])
 
 
 @pytest.fixture(scope="module")
