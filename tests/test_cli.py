@@ -113,3 +113,13 @@ def test_kitti_default_command_estimates_the_imu_latency_and_meets_the_targets(t
     assert 0.03 < to["offset_s"] < 0.08 and 0.0 < to["std_s"] < 0.03
     assert m["horizontal_rmse_m"] <= 1.2
     assert m["yaw_rmse_deg"] <= 0.3
+
+
+def test_version_option_and_command():
+    from terranav import __version__
+
+    for args in (["--version"], ["version"]):
+        res = runner.invoke(app, args)
+        assert res.exit_code == 0 and res.output.strip() == __version__, (args, res.output)
+    res = runner.invoke(app, ["--help"])
+    assert res.exit_code == 0 and "--version" in res.output and "run" in res.output

@@ -30,6 +30,18 @@ app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_
 KITTI_MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
 
 
+def _print_version(value: bool):
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_print_version, is_eager=True,
+                                       help="print the terranav version and exit")):
+    """terranav: GNSS/INS/odometry navigation for land vehicles."""
+
+
 def _mount_subcommands() -> None:
     from .cli_calibrate import allan_command, calibrate_app
 
