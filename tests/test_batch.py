@@ -408,3 +408,17 @@ def test_run_id_fingerprint_cache_gives_the_same_ids(tmp_path):
     with_cache = [run_id(s, cache=cache) for s in specs]
     assert with_cache == [run_id(s) for s in specs]
     assert len(set(with_cache)) == 3 and list(cache) == [str(d)]
+
+
+def test_batch_progress_bar_goes_to_stderr(capsys):
+    """The progress bar of batch/montecarlo/sweep is on stderr: redirected stdout holds only
+    the summary (before: the bar was written to stdout)."""
+    from terranav.batch.runner import _progress
+
+    with _progress(True, 3, "runs") as prog:
+        task = prog.add_task("runs", total=3, status="")
+        for _ in range(3):
+            prog.advance(task)
+    cap = capsys.readouterr()
+    assert cap.out == ""
+    assert "3/3" in cap.err

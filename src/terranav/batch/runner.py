@@ -228,12 +228,14 @@ def _prepare(specs, out_dir: Path):
 def _progress(enabled: bool, total: int, label: str):
     if not enabled or total == 0:
         return contextlib.nullcontext(None)
+    from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
         TimeRemainingColumn
 
+    # on stderr: the summary on stdout stays clean when redirected (issue #17)
     return Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
                     TextColumn("{task.fields[status]}"), TimeElapsedColumn(), TimeRemainingColumn(),
-                    transient=False)
+                    transient=False, console=Console(stderr=True))
 
 
 def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwargs):
