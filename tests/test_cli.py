@@ -123,3 +123,10 @@ def test_version_option_and_command():
         assert res.exit_code == 0 and res.output.strip() == __version__, (args, res.output)
     res = runner.invoke(app, ["--help"])
     assert res.exit_code == 0 and "--version" in res.output and "run" in res.output
+
+
+def test_help_texts_keep_their_units():
+    """Unit brackets in help texts render (before: rich markup swallowed "[m]" and "[s]")."""
+    res = runner.invoke(app, ["simulate", "--help"])
+    assert res.exit_code == 0
+    assert "length of the drive [s]" in res.output and "1 sigma [m]" in res.output
