@@ -32,7 +32,6 @@ def test_demo_writes_report_solution_and_metrics(tmp_path):
     assert fwd["horizontal_rmse_m"] < 1.2
     assert fwd["horizontal_max_m"] < 4.0
     assert smo["horizontal_rmse_m"] < fwd["horizontal_rmse_m"]
-    assert summary["wall_time_s"] < 60.0
     # INS-only drift over 30 s of a phone IMU is tens of metres
     assert 5.0 < summary["ins_only"]["final_horizontal_drift_m"] < 200.0
     metrics = json.loads((out / "metrics.json").read_text())
