@@ -130,7 +130,7 @@ def _fields(kind: str, df, columns, units, source, imu_kind="rate"):
         if kind == "imu" and imu_kind == "increment":
             default = "rad" if f.startswith("gyro") else "m/s"
         out[f] = _column(df, c, f, source) * _factor(f, str(c), units, source, default, imu_kind)
-    return out, units
+    return out
 
 
 def imu_from_dataframe(df, columns=None, units=None, *, time=None, kind="rate", source="DataFrame",
@@ -150,7 +150,7 @@ def imu_from_dataframe(df, columns=None, units=None, *, time=None, kind="rate", 
         Time column; default the DatetimeIndex, else a column named time/time_s/t/timestamp.
     """
     t, tb = _time_of(df, time, dict(units or {}), source)
-    v, _ = _fields("imu", df, columns, units, source, imu_kind=kind)
+    v = _fields("imu", df, columns, units, source, imu_kind=kind)
     gyro = np.column_stack([v["gyro_x"], v["gyro_y"], v["gyro_z"]])
     accel = np.column_stack([v["accel_x"], v["accel_y"], v["accel_z"]])
     return ImuData(t, gyro, accel, kind=kind, source=source, time_base=time_base or tb)
@@ -161,7 +161,7 @@ def gnss_from_dataframe(df, columns=None, units=None, *, time=None, source="Data
     ``lat_deg``/``lon_deg``), ``height`` [m], optional ``std_n/e/d`` [m], ``vn/ve/vd`` and
     ``std_vn/ve/vd`` [m/s]."""
     t, tb = _time_of(df, time, dict(units or {}), source)
-    v, _ = _fields("gnss", df, columns, units, source)
+    v = _fields("gnss", df, columns, units, source)
     lla = np.column_stack([v["lat"], v["lon"], v["height"]])
 
     def trio(names):
@@ -179,7 +179,7 @@ def odometer_from_dataframe(df, columns=None, units=None, *, time=None, source="
     """:class:`OdometerData` from a DataFrame: field ``speed`` (signed forward speed,
     default column ``speed_mps``), optional ``std``."""
     t, tb = _time_of(df, time, dict(units or {}), source)
-    v, _ = _fields("odometer", df, columns, units, source)
+    v = _fields("odometer", df, columns, units, source)
     return OdometerData(t, v["speed"], v.get("std"), source=source, time_base=time_base or tb)
 
 

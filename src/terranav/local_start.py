@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from . import earth
-from .align import level
+from .align import _rates, level
 from .exceptions import ConfigError, InputError
 from .ins import nav_from
 from .types import ImuData, OdometerData, Trajectory
@@ -50,14 +50,6 @@ from .types import ImuData, OdometerData, Trajectory
 DEFAULT_LOCAL_LAT_DEG = 45.0
 #: 1-sigma of an unknown heading: that of a heading uniform in [-180, 180) deg
 UNKNOWN_HEADING_STD_DEG = 360.0 / math.sqrt(12.0)
-
-
-def _rates(imu: ImuData):
-    if imu.kind == "rate":
-        return imu.gyro, imu.accel
-    dt = np.diff(imu.t, prepend=imu.t[0] - imu.dt_median)
-    dt = np.where(dt > 0, dt, imu.dt_median)[:, None]
-    return imu.gyro / dt, imu.accel / dt
 
 
 def level_at_start(imu: ImuData, odometer: OdometerData | None = None, *, level_s: float = 1.0,
