@@ -80,22 +80,23 @@ def config_digest(config: FilterConfig, health: HealthConfig | None = None) -> s
 def layout_table() -> tuple:
     """The kernel's state layout as ``((name, value), ...)``, sorted by name.
 
-    Every offset and size constant of :mod:`terranav.filter_kernel` that places data in
-    the saved arrays (``SV_*``, ``SM_*``, ``SI_*``: the blocks of ``sv``, ``sm`` and
-    ``si``; ``U_*``, ``HL_COLS``: update and health rows), read from the module itself,
-    plus the navigation-state size, the event-row width and the numbers of event types
-    and kernel health codes. A change to any of them changes :func:`layout_fingerprint`.
+    Every block of every flat array of the compiled loop (:func:`terranav.kernel_layout.tables`:
+    ``sv``, ``sm``, ``si``, options, update and health rows; offset and size of each, for
+    0 and 1 error states so that the per-state blocks are described too), plus the
+    navigation-state size, the event-row width, the sensor kinds (by name, in event-code
+    order) and the kernel health codes. A change to any of them changes
+    :func:`layout_fingerprint`.
     """
     from . import filter_kernel as fk
+    from . import kernel_layout as kl
     from .ins import NAV_SIZE
-    from .measurements import EVENT_DATA_COLS, EVENT_NAMES
+    from .sensors import EVENT_DATA_COLS, KINDS
 
-    rows = [(k, int(v)) for k, v in vars(fk).items()
-            if k.startswith(("SV_", "SM_", "SI_", "U_", "HL_")) and type(v) is int]
+    rows = []
+    for n in (0, 1):
+        rows += [(f"{arr}.{name}[n={n}]", [off, size]) for arr, name, off, size in kl.tables(n)]
     rows += [("NAV_SIZE", int(NAV_SIZE)), ("EVENT_DATA_COLS", int(EVENT_DATA_COLS)),
-             ("N_EVENT_TYPES", len(EVENT_NAMES)), ("N_KERNEL_HEALTH", len(fk.KERNEL_HEALTH_NAMES)),
-             ("SV_SIZE(n)", fk.sv_size(0)), ("SV_SIZE_PER_STATE", fk.sv_size(1) - fk.sv_size(0)),
-             ("U_COLS(n)", fk.upd_cols(0)), ("U_COLS_PER_STATE", fk.upd_cols(1) - fk.upd_cols(0))]
+             ("SENSOR_KINDS", list(KINDS)), ("KERNEL_HEALTH", list(fk.KERNEL_HEALTH_NAMES))]
     return tuple(sorted(rows))
 
 
@@ -313,7 +314,7 @@ _SI_MAX = 2**53                   #: counters and sample indices (exact in a flo
 def check_state_arrays(data: dict, n: int, src: str, prefix: str = "") -> tuple:
     """Check ``sv``, ``sm``, ``si`` of an ``n``-state filter (dtype, shape from the kernel
     layout, finite floats, counters in range); returns them."""
-    from .filter_kernel import SI_SIZE, SI_STARTED, SM_SIZE, sv_size
+    from .kernel_layout import SI_SIZE, SI_STARTED, SM_SIZE, sv_size
 
     c = _Checker(src)
     sv = c.array(data, prefix + "sv", _F8, (sv_size(n),))
@@ -327,7 +328,7 @@ def check_state_arrays(data: dict, n: int, src: str, prefix: str = "") -> tuple:
 
 
 def _check_events(c: _Checker, data: dict, prefix: str, seq_max: int) -> int:
-    from .measurements import EVENT_DATA_COLS, EVENT_NAMES
+    from .sensors import EVENT_DATA_COLS, EVENT_NAMES
 
     t = c.array(data, f"{prefix}_t", _F8, (None,))
     E = len(t)
@@ -350,7 +351,7 @@ def _check_events(c: _Checker, data: dict, prefix: str, seq_max: int) -> int:
 # None, "i": int >= 0, "b": bool, or a callable check)
 def _meta_checks(n: int, health: HealthConfig):
     from .ins import NAV_SIZE
-    from .measurements import EVENT_NAMES
+    from .sensors import EVENT_NAMES
 
     def flt(v):
         return type(v) in (int, float) and math.isfinite(v)
@@ -442,10 +443,10 @@ def check_stream(data: dict, meta: dict, config: FilterConfig, health: HealthCon
     ranges (event types, health codes, counters, sample indices) and the invariants
     between members (history length = samples processed, stored states inside the IMU
     ring, ring size = ``cap``, update blocks summing to the update rows)."""
-    from .filter_kernel import HL_COLS, KERNEL_HEALTH_NAMES, SI_K, SI_SIZE, SI_STARTED, SM_SIZE, SV_TNOW, U_K, \
-        U_TYPE, sv_size, upd_cols
+    from .filter_kernel import KERNEL_HEALTH_NAMES
     from .ins import NAV_SIZE
-    from .measurements import EVENT_NAMES
+    from .kernel_layout import HL_COLS, SI_K, SI_SIZE, SI_STARTED, SM_SIZE, SV_TNOW, U_K, U_TYPE, sv_size, upd_cols
+    from .sensors import EVENT_NAMES
 
     check_stream_meta(meta, config, health, src)
     c = _Checker(src)

@@ -1054,11 +1054,9 @@ _DEFAULT_LABELS = {"gnss_pos": ["N", "E", "D"], "gnss_vel": ["vN", "vE", "vD"]}
 
 
 def _event_names():
-    try:
-        from .filter_kernel import EVENT_NAMES
-        return tuple(EVENT_NAMES)
-    except ImportError:  # pragma: no cover - the filter is optional for evaluation
-        return ("gnss_pos", "gnss_vel", "odometer", "nhc", "zupt", "zaru")
+    from .sensors import EVENT_NAMES    # the registry alone: no numba
+
+    return tuple(EVENT_NAMES)
 
 
 def _from_update_log(cls, updates, name="", event_names=None, labels=None):

@@ -1,7 +1,8 @@
 """The event table: every aiding stream (GNSS position and velocity, odometer, vehicle
-constraints, standstill updates) turned into one time-ordered list of measurement
-events for the compiled filter loop (:mod:`terranav.filter_kernel`); the data
-columns of each event type are documented there and in :mod:`terranav.measurements`.
+constraints, standstill updates, and any other registered sensor) turned into one
+time-ordered list of measurement events for the compiled filter loop
+(:mod:`terranav.filter_kernel`). Each sensor module of :mod:`terranav.sensors` builds
+its own rows and documents their columns.
 
 Standstill (zero-velocity and zero-angular-rate updates, SEED-SPEC section 6) is
 detected from the odometer (speed below ``FilterConfig.standstill_speed``) and/or from
@@ -16,20 +17,10 @@ import numpy as np
 from .calibration import detect_static_intervals
 from .exceptions import ConfigError
 from .filter_config import FilterConfig
-from .measurements import (ED_FORM, ED_MOUNT_PITCH, ED_MOUNT_YAW, ED_SIG_LAT, ED_SIG_VERT, ED_SIGMA,
-                           ED_SPEED, EVENT_DATA_COLS, FORM_BODY, FORM_NAV, GNSS_POS, GNSS_VEL, NHC, ODO,
-                           ZARU, ZUPT)
+from .sensors import EVENT_DATA_COLS
+from .sensors._common import rows
+from .sensors.odometer import nhc_form_code  # noqa: F401  (re-exported)
 from .types import GnssData, ImuData, OdometerData
-
-_FORMS = {"body": FORM_BODY, "navigation": FORM_NAV}
-
-
-def nhc_form_code(cfg: FilterConfig) -> int:
-    """Event-row code of ``cfg.nhc_form`` ("body" or "navigation")."""
-    try:
-        return _FORMS[cfg.nhc_form]
-    except KeyError:
-        raise ConfigError(f"nhc_form must be 'body' or 'navigation', got {cfg.nhc_form!r}") from None
 
 
 def imu_standstill_mask(imu: ImuData, cfg: FilterConfig) -> np.ndarray:
@@ -93,7 +84,7 @@ def decimate_odometer(odometer: OdometerData, max_rate_hz: float) -> OdometerDat
                         time_base=odometer.time_base, simulated=odometer.simulated)
 
 
-def _gyro_quiet(imu: ImuData, ts, max_rate: float, window_s: float = 1.0) -> np.ndarray:
+def gyro_quiet(imu: ImuData, ts, max_rate: float, window_s: float = 1.0) -> np.ndarray:
     """Bool per time in ``ts``: the mean gyro magnitude over the centred ``window_s``
     is below ``max_rate`` [rad/s]."""
     from .ins import increments
@@ -110,121 +101,57 @@ def _gyro_quiet(imu: ImuData, ts, max_rate: float, window_s: float = 1.0) -> np.
     return (b - a) / span < max_rate
 
 
-def _rows(n):
-    return np.zeros((n, EVENT_DATA_COLS))
-
-
 def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
-                 odometer: OdometerData | None = None, gnss_mask=None, extra_events=None):
-    """Assemble the time-ordered event table (times, type codes, data rows).
+                 odometer: OdometerData | None = None, gnss_mask=None, extra_events=None, aiding=None):
+    """Assemble the time-ordered event table (times, type codes, data rows) from every
+    registered sensor (:mod:`terranav.sensors`): each builds its own rows from the run's
+    streams, in registry order.
 
     ``gnss_mask`` (bool per fix) removes fixes (outages) -- the removed count is
     reported by the caller. With ``cfg.zupt``, odometer speeds below
     ``standstill_speed`` (``zupt_source`` "odometer" or "both") and IMU-detected
     standstills ("imu" or "both") become ZUPT and ZARU events. Without an odometer,
-    ``cfg.use_nhc`` adds NHC pseudo-measurements at ``nhc_rate``. ``extra_events``
-    blocks with fewer than :data:`EVENT_DATA_COLS` columns are zero-padded.
+    ``cfg.use_nhc`` adds NHC pseudo-measurements at ``nhc_rate``. ``aiding`` maps the
+    name of any other stream a sensor reads (for example ``"magnetometer"``) to its data.
+    ``extra_events`` blocks with fewer than :data:`EVENT_DATA_COLS` columns are
+    zero-padded.
 
     Returns
     -------
     t : (E,) float, type : (E,) int64, data : (E, EVENT_DATA_COLS) float
     """
+    from .sensors import N_KINDS
+    from .sensors._common import EventContext
+    from .sensors.dispatch import SENSORS
+
     if cfg.zupt_source not in ("odometer", "imu", "both"):
         raise ConfigError(f"zupt_source must be 'odometer', 'imu' or 'both', got {cfg.zupt_source!r}")
-    form = nhc_form_code(cfg)
-    mount = np.asarray(cfg.mounting_pitch_yaw, float).reshape(2)
+    nhc_form_code(cfg)
+    streams = dict(aiding or {})
+    streams.update(gnss=gnss, odometer=odometer)
+    ctx = EventContext(imu, cfg, streams, gnss_mask)
     t_list, type_list, data_list = [], [], []
-    if gnss is not None and len(gnss):
-        keep = np.ones(len(gnss), bool) if gnss_mask is None else np.asarray(gnss_mask, bool)
-        std = gnss.std_ned if gnss.std_ned is not None else np.tile(cfg.gnss_sigma_ned, (len(gnss), 1))
-        tg = gnss.t - cfg.time_offset
-        d = _rows(int(keep.sum()))
-        d[:, 0:3] = gnss.lla[keep]
-        d[:, 3:6] = std[keep]
-        t_list.append(tg[keep])
-        type_list.append(np.full(len(d), GNSS_POS))
-        data_list.append(d)
-        if cfg.use_gnss_velocity and gnss.vel_n is not None:
-            vstd = gnss.vel_std if gnss.vel_std is not None else np.full((len(gnss), 3), cfg.gnss_vel_sigma)
-            dvel = _rows(int(keep.sum()))
-            dvel[:, 0:3] = gnss.vel_n[keep]
-            dvel[:, 3:6] = vstd[keep]
-            t_list.append(tg[keep])
-            type_list.append(np.full(len(dvel), GNSS_VEL))
-            data_list.append(dvel)
-
-    def vehicle_rows(n, speed=None, sigma=None):
-        d = _rows(n)
-        if speed is not None:
-            d[:, ED_SPEED] = speed
-            d[:, ED_SIGMA] = sigma
-        if cfg.use_nhc:
-            d[:, ED_SIG_LAT] = cfg.nhc_sigma_lateral
-            d[:, ED_SIG_VERT] = cfg.nhc_sigma_vertical
-        d[:, ED_MOUNT_PITCH] = mount[0]
-        d[:, ED_MOUNT_YAW] = mount[1]
-        d[:, ED_FORM] = form
-        return d
-
-    def standstill(ts):
-        z = _rows(len(ts))
-        z[:, 0] = cfg.zupt_sigma
-        t_list.append(ts)
-        type_list.append(np.full(len(ts), ZUPT))
-        data_list.append(z)
-        # no zero-rate update while turning on the spot (a skid-steered robot stands
-        # still with a yaw rate): the 1 s mean gyro magnitude must be small
-        quiet = _gyro_quiet(imu, ts, cfg.zaru_max_rate)
-        tz = ts[quiet]
-        za = _rows(len(tz))
-        za[:, 0] = cfg.zaru_sigma
-        t_list.append(tz)
-        type_list.append(np.full(len(tz), ZARU))
-        data_list.append(za)
-
-    imu_static = None
-    if cfg.zupt and cfg.zupt_source in ("imu", "both"):
-        imu_static = imu_standstill_mask(imu, cfg)
-    if odometer is not None and len(odometer) and cfg.odometer_max_rate:
-        odometer = decimate_odometer(odometer, cfg.odometer_max_rate)
-    if odometer is not None and len(odometer):
-        sig = odometer.std if odometer.std is not None else np.full(len(odometer), cfg.odometer_sigma)
-        sig = np.maximum(sig, cfg.odometer_sigma_min)
-        d = vehicle_rows(len(odometer), odometer.speed, sig)
-        still = np.zeros(len(odometer), bool)
-        if cfg.zupt and cfg.zupt_source in ("odometer", "both"):
-            still |= np.abs(odometer.speed) < cfg.standstill_speed
-        if imu_static is not None:
-            k = np.clip(np.searchsorted(imu.t, odometer.t - cfg.odometer_time_offset), 0, len(imu) - 1)
-            still |= imu_static[k] & (np.abs(odometer.speed) < cfg.standstill_speed_imu_max)
-        t_odo = odometer.t - cfg.odometer_time_offset
-        t_list.append(t_odo[~still])
-        type_list.append(np.full(int((~still).sum()), ODO))
-        data_list.append(d[~still])
-        if still.any():
-            standstill(t_odo[still])
-    else:
-        if cfg.use_nhc:
-            tn = np.arange(imu.t[0] + 1.0 / cfg.nhc_rate, imu.t[-1], 1.0 / cfg.nhc_rate)
-            t_list.append(tn)
-            type_list.append(np.full(len(tn), NHC))
-            data_list.append(vehicle_rows(len(tn)))
-        if imu_static is not None and imu_static.any():
-            tz = np.arange(imu.t[0] + 1.0 / cfg.zupt_rate, imu.t[-1], 1.0 / cfg.zupt_rate)
-            k = np.clip(np.searchsorted(imu.t, tz), 0, len(imu) - 1)
-            standstill(tz[imu_static[k]])
+    for sensor in SENSORS:
+        for te, de in sensor.events(ctx):
+            t_list.append(np.asarray(te, float))
+            type_list.append(np.full(len(te), sensor.KIND, np.int64))
+            data_list.append(de)
     if extra_events is not None:
         for te, ty, de in extra_events:
             de = np.atleast_2d(np.asarray(de, float))
             if de.shape[1] > EVENT_DATA_COLS:
                 raise ConfigError(f"extra event rows have {de.shape[1]} columns, at most {EVENT_DATA_COLS}")
-            full = _rows(len(de))
+            ty = np.asarray(ty, np.int64) * np.ones(len(de), np.int64)
+            if len(ty) and (ty.min() < 0 or ty.max() >= N_KINDS):
+                raise ConfigError(f"extra event kind {int(ty.max() if ty.max() >= N_KINDS else ty.min())} is "
+                                  f"not a registered sensor (0..{N_KINDS - 1})")
+            full = rows(len(de))
             full[:, :de.shape[1]] = de
             t_list.append(np.asarray(te, float))
-            type_list.append(np.asarray(ty, np.int64) * np.ones(len(de), np.int64))
+            type_list.append(ty)
             data_list.append(full)
     if not t_list:
-        return np.zeros(0), np.zeros(0, np.int64), _rows(0)
+        return np.zeros(0), np.zeros(0, np.int64), rows(0)
     t = np.concatenate(t_list)
     ty = np.concatenate(type_list).astype(np.int64)
     d = np.concatenate(data_list)

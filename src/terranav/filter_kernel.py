@@ -47,10 +47,21 @@ from .errors import (L_BA, L_BG, L_N, L_P, L_PHI, L_SA, L_SG, L_V,
                      add_process_noise_s, fill_F_s, propagate_cov_s, propagate_state_s)
 from .ins import compensate_s, ins_step_s
 from .kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_s
-from .measurements import (EVENT_NAMES, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR,  # noqa: F401
-                           FOPTS_SIZE, GNSS_POS, GNSS_VEL, IO_CLOSED_LOOP, IO_COV_EVERY,
-                           IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, NHC, ODO, ZARU, ZUPT,
-                           build_measurement_s)
+from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PREV, G_T_UNTIL, HL_COLS,  # noqa: F401
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, SI_CONFIRM, SI_DEGRADED,
+                            SI_FIRST, SI_GNSS_HAVE, SI_GNSS_JUMP, SI_HL_COUNT, SI_HL_DROPPED, SI_K, SI_N_EV_INVALID,
+                            SI_N_GAP, SI_N_INFLATE, SI_N_JUMP, SI_N_NIS_HIGH, SI_N_REFUSED, SI_N_REINIT,
+                            SI_N_REPAIR, SI_N_RESTORE, SI_N_SAT, SI_N_STUCK, SI_N_UPD_NONFINITE, SI_NEED_REINIT,
+                            SI_NISHIGH, SI_PENDCNT, SI_REJRUN, SI_SINCE_CHECK, SI_SIZE, SI_STARTED, SM_FSUM, SM_P,
+                            SM_PGOOD, SM_PHI, SM_SIZE, SV_AN, SV_AP, SV_EST, SV_FB, SV_GNSS, SV_GP, SV_MEM,
+                            SV_NAV, SV_NAVGOOD, SV_NIS, SV_PENDT, SV_PENDTQ, SV_TNOW, SV_WB, U_EST, U_K, U_NIS,
+                            U_OK, U_S, U_T, U_TYPE, U_Y, sv_size, upd_cols)
+from .sensors import EVENT_NAMES, N_KINDS  # noqa: F401
+from .sensors.dispatch import build_measurement_s
+from .sensors.registry import CODE
+
+GNSS_POS = CODE["gnss_pos"]
+GNSS_VEL = CODE["gnss_vel"]
 from .rotation import quat_mult_unit_t, quat_to_dcm_s, rotvec_to_quat_t
 
 
@@ -73,60 +84,6 @@ def apply_correction_s(nav, x, lay):
     pw, px, py, pz = rotvec_to_quat_t(x[A], x[A + 1], x[A + 2])
     nav[6], nav[7], nav[8], nav[9] = quat_mult_unit_t(pw, px, py, pz, nav[6], nav[7], nav[8], nav[9])
 
-
-# ---- resumable state: float vector ``sv``, matrices ``sm``, integers ``si`` ----------------
-SV_NAV = 0        # 10: navigation state (lat, lon, h, v_n, q_bn)
-SV_MEM = 10       # 6: mechanization memory (position and velocity rates)
-SV_GP = 16        # 3: previous compensated angle increment (coning)
-SV_AP = 19        # 3: previous compensated velocity increment (sculling)
-SV_WB = 22        # 3: latest angular rate w_ib^b [rad/s]
-SV_FB = 25        # 3: latest specific force f^b [m/s^2]
-SV_AN = 28        # 3: latest acceleration in n [m/s^2]
-SV_TNOW = 31      # time the state refers to [s]
-SV_PENDT = 32     # pending covariance-propagation time (cov_every > 1) [s]
-SV_PENDTQ = 33    # pending process-noise time, scaled by the saturation factor [s]
-SV_NIS = 34       # 6: moving average of NIS/m per event type
-SV_NAVGOOD = 40   # 10: last state that passed the health check
-SV_GNSS = SV_NAVGOOD + 10  # GNSS position supervision (offsets G_*), SV_GNSS_SIZE values
-G_T_ANCHOR = 0    #: time of the last GNSS position accepted inside the gate [s]
-G_T_PREV = 1      #: time of the previous GNSS position (accepted or not) [s]
-G_R_PREV = 2      #: 3: its residual INS minus GNSS after its update, NED [m]
-G_T_UNTIL = 5     #: the solution is untrusted before this time (end of a long IMU gap + its length) [s]
-SV_GNSS_SIZE = 6
-SV_EST = SV_GNSS + SV_GNSS_SIZE  # n: total estimates of the non-navigation states; then x (n), est_good (n)
-SV_FIXED = SV_EST
-
-SM_P, SM_PHI, SM_FSUM, SM_PGOOD = range(4)
-SM_SIZE = 4
-
-SI_STARTED = 0
-SI_PENDCNT = 1
-SI_FIRST = 2      # 6: accepted updates per type (forced-first logic)
-SI_REJRUN = 8     # 6: consecutive rejections per type
-SI_NISHIGH = 14   # 6: NIS moving average above bound (hysteresis state)
-SI_NEED_REINIT = 20
-SI_K = 21         # global index of the next IMU sample
-SI_N_REINIT = 22
-SI_N_GAP = 23
-SI_N_REPAIR = 24
-SI_N_RESTORE = 25
-SI_N_UPD_NONFINITE = 26
-SI_N_EV_INVALID = 27
-SI_N_SAT = 28
-SI_HL_DROPPED = 29
-SI_SINCE_CHECK = 30
-SI_DEGRADED = 31
-SI_N_NIS_HIGH = 32
-SI_N_STUCK = 33
-SI_GNSS_HAVE = SI_N_STUCK + 1      # bits: 1 a previous GNSS position, 2 an anchor exists; 4 the last
-                                   # accepted one was forced outside the gate
-SI_GNSS_JUMP = SI_GNSS_HAVE + 1    # the current run of rejected GNSS positions is a jump (GNSS fault suspect)
-SI_CONFIRM = SI_GNSS_JUMP + 1      # accepted GNSS positions still needed after a re-initialization
-SI_N_INFLATE = SI_CONFIRM + 1      # position covariance inflations (soft recovery)
-SI_N_REFUSED = SI_N_INFLATE + 1    # runs of rejected GNSS positions not justifying a re-initialization
-SI_N_JUMP = SI_N_REFUSED + 1       # GNSS position jumps detected
-SI_HL_COUNT = SI_N_JUMP + 1        # health rows written by the current call
-SI_SIZE = SI_HL_COUNT + 1
 
 # ---- robustness options (float vector ``ropts``) ------------------------------------------------
 RO_GAP_DEGRADED = 0     # IMU interval longer than this [s]: covariance inflated, flagged
@@ -184,22 +141,6 @@ KERNEL_HEALTH_NAMES = ("imu_gap", "cov_repaired", "state_restored", "reinit_gnss
                        "update_nonfinite", "event_invalid", "imu_saturated", "imu_stuck", "gnss_jump",
                        "cov_inflated", "reinit_refused")
 HL_COLS = 5               # t, code, value, k, event type (-1: none)
-
-# ---- update-log columns (``upd`` rows) -----------------------------------------------------------
-U_T, U_TYPE, U_NIS, U_OK, U_K = range(5)
-U_Y = 5                   # 3 innovations (NaN-padded)
-U_S = 8                   # 3 innovation variances
-U_EST = 11                # n estimates, then n std
-
-
-def sv_size(n: int) -> int:
-    """Length of the float state vector for an n-state layout."""
-    return SV_FIXED + 3 * n
-
-
-def upd_cols(n: int) -> int:
-    return U_EST + 2 * n
-
 
 @njit(cache=True)
 def _log_health(hl, si, t, code, value, k, etype):
@@ -857,7 +798,7 @@ class FilterState:
         sv[SV_NAVGOOD:SV_NAVGOOD + 10] = nav0
         sv[SV_EST:SV_EST + n] = est0
         sv[SV_EST + 2 * n:SV_EST + 3 * n] = est0
-        sv[SV_NIS:SV_NIS + 6] = 1.0
+        sv[SV_NIS:SV_NIS + N_KINDS] = 1.0
         sv[SV_GNSS + G_T_UNTIL] = -1.0e300        # "never": finite, so checkpoints stay all-finite
         sm = np.zeros((SM_SIZE, n, n))
         sm[SM_P] = P0

@@ -18,10 +18,11 @@ from numba import njit
 from . import rotation
 from .errors import StateLayout, sparsity_pattern
 from .exceptions import InputError
-from .filter_kernel import (EVENT_NAMES, FL_UNTRUSTED, FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS,
-                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST,
-                            U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y, FilterState, apply_correction_s, run_filter,
+from .filter_kernel import FL_UNTRUSTED, FilterState, apply_correction_s, run_filter
+from .kernel_layout import (FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS, IO_CLOSED_LOOP, IO_COV_EVERY,
+                            IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y,
                             upd_cols)
+from .sensors import EVENT_NAMES
 from .health import HealthConfig, HealthLog, flag_counts, hold_increments_over_gaps
 from .ins import NAV_SIZE, increments, validate_nav
 from .kalman import chi2_thresholds, rts_error_state

@@ -54,7 +54,8 @@ from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, 
                             FilterState, run_filter)
 from .health import (PACKET_NOT_CLEAN, PACKET_WRITTEN, HealthConfig, HealthLog, hold_increments_over_gaps,
                      screen_imu_packet)
-from .measurements import EVENT_DATA_COLS, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
+from .measurements import GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
+from .sensors import EVENT_DATA_COLS, N_KINDS
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
 from .types import GnssData, ImuData, OdometerData
 
@@ -526,7 +527,8 @@ class StreamNavigator:
         return self._last_out
 
     def push_event(self, t_s, kind, data) -> NavOutput | None:
-        """Push a raw event row (type code of :mod:`terranav.measurements`)."""
+        """Push a raw event row of a registered sensor kind (code of
+    :data:`terranav.sensors.registry.KINDS`; the row as its module documents it)."""
         d = np.zeros(EVENT_DATA_COLS)
         try:
             dd = np.asarray(data, float).ravel()
@@ -536,8 +538,7 @@ class StreamNavigator:
         except (TypeError, ValueError):
             self._reject("event_malformed", math.nan)
             return self._last_out
-        if not (math.isfinite(t_s) and np.isfinite(d).all()) or kind not in (GNSS_POS, GNSS_VEL, ODO, NHC,
-                                                                              ZUPT, ZARU):
+        if not (math.isfinite(t_s) and np.isfinite(d).all()) or not 0 <= kind < N_KINDS:
             self._reject("event_invalid", t_s)
             return self._last_out
         self._add_events(t_s + self._clock_offset, [(kind, d)], "event")
