@@ -45,7 +45,8 @@ from numba import njit
 from . import earth
 from .errors import (L_BA, L_BG, L_N, L_P, L_PHI, L_SA, L_SG, L_V,
                      add_process_noise_s, fill_F_s, propagate_cov_s, propagate_state_s)
-from .ins import compensate_s, ins_step_s
+from .ins import H as H_NAV
+from .ins import LAT, LON, NAV_SIZE, QW, QX, QY, QZ, VD, VE, VN, compensate_s, ins_step_s
 from .kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_s
 from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PREV, G_T_UNTIL, HL_COLS,  # noqa: F401
                             IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, SI_CONFIRM, SI_DEGRADED,
@@ -55,8 +56,8 @@ from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PRE
                             SI_NISHIGH, SI_PENDCNT, SI_REJRUN, SI_SINCE_CHECK, SI_SIZE, SI_STARTED, SM_FSUM, SM_P,
                             SM_PGOOD, SM_PHI, SM_SIZE, SV_AN, SV_AP, SV_EST, SV_FB, SV_GNSS, SV_GP, SV_MEM,
                             SV_NAV, SV_NAVGOOD, SV_NIS, SV_PENDT, SV_PENDTQ, SV_TNOW, SV_WB, U_EST, U_K, U_NIS,
-                            U_OK, U_S, U_T, U_TYPE, U_Y, sv_size, upd_cols)
-from .sensors import EVENT_NAMES, N_KINDS  # noqa: F401
+                            U_OK, U_S, U_T, U_TYPE, U_Y, sv_size, upd_cols)  # noqa: F401  (re-exported)
+from .sensors import EVENT_NAMES, N_KINDS  # noqa: F401  (EVENT_NAMES re-exported)
 from .sensors.dispatch import build_measurement_s
 from .sensors.registry import CODE
 
@@ -71,18 +72,18 @@ def apply_correction_s(nav, x, lay):
     P = lay[L_P]
     V = lay[L_V]
     A = lay[L_PHI]
-    lat = nav[0]
-    h = nav[2]
+    lat = nav[LAT]
+    h = nav[H_NAV]
     rm, rn = earth.radii_s(lat)
-    nav[0] = lat - x[P] / (rm + h)
-    nav[1] = nav[1] - x[P + 1] / ((rn + h) * np.cos(lat))
-    nav[2] = h + x[P + 2]
-    nav[3] -= x[V]
-    nav[4] -= x[V + 1]
-    nav[5] -= x[V + 2]
+    nav[LAT] = lat - x[P] / (rm + h)
+    nav[LON] = nav[LON] - x[P + 1] / ((rn + h) * np.cos(lat))
+    nav[H_NAV] = h + x[P + 2]
+    nav[VN] -= x[V]
+    nav[VE] -= x[V + 1]
+    nav[VD] -= x[V + 2]
     # C_true = (I + [phi x]) C_ins  <=>  q_true = q(phi) * q_ins
     pw, px, py, pz = rotvec_to_quat_t(x[A], x[A + 1], x[A + 2])
-    nav[6], nav[7], nav[8], nav[9] = quat_mult_unit_t(pw, px, py, pz, nav[6], nav[7], nav[8], nav[9])
+    nav[QW], nav[QX], nav[QY], nav[QZ] = quat_mult_unit_t(pw, px, py, pz, nav[QW], nav[QX], nav[QY], nav[QZ])
 
 
 # ---- robustness options (float vector ``ropts``) ------------------------------------------------
@@ -140,7 +141,7 @@ HE_REINIT_REFUSED = 12    #: run of rejected fixes that does not justify a re-in
 KERNEL_HEALTH_NAMES = ("imu_gap", "cov_repaired", "state_restored", "reinit_gnss", "nis_high", "nis_normal",
                        "update_nonfinite", "event_invalid", "imu_saturated", "imu_stuck", "gnss_jump",
                        "cov_inflated", "reinit_refused")
-HL_COLS = 5               # t, code, value, k, event type (-1: none)
+
 
 @njit(cache=True)
 def _log_health(hl, si, t, code, value, k, etype):
@@ -183,7 +184,7 @@ def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
                     finite = False
     if not finite:
         # restore the last good state; the position is re-initialized at the next GNSS fix
-        for j in range(10):
+        for j in range(NAV_SIZE):
             nav[j] = sv[SV_NAVGOOD + j]
         for j in range(n):
             est[j] = sv[SV_EST + 2 * n + j]
@@ -204,7 +205,7 @@ def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
         _log_health(hl, si, t_now, HE_COV_REPAIRED, wmin, kg, -1)
         flags |= FL_COV_REPAIRED
     # remember this state as the last good one
-    for j in range(10):
+    for j in range(NAV_SIZE):
         sv[SV_NAVGOOD + j] = nav[j]
     for j in range(n):
         sv[SV_EST + 2 * n + j] = est[j]
@@ -233,9 +234,9 @@ def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, es
     h = data[2] + cl[2]
     rm, rn = earth.radii_s(data[0])
     lat = data[0] - cl[0] / (rm + h)
-    nav[0] = lat
-    nav[1] = data[1] - cl[1] / ((rn + h) * np.cos(lat))
-    nav[2] = h
+    nav[LAT] = lat
+    nav[LON] = data[1] - cl[1] / ((rn + h) * np.cos(lat))
+    nav[H_NAV] = h
     P[:, :] = P0
     PI = lay[L_P]
     VI = lay[L_V]
@@ -365,10 +366,25 @@ def _after_reinit(sv, si, t_now, ropts):
 
 
 @njit(cache=True)
+def _reinit_at_fix(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, est, sv, si, t_now):
+    """Re-initialize the position from the GNSS fix ``data`` (:func:`_reinit_from_gnss`),
+    restart the GNSS acceptance counters and supervision, mark the solution degraded;
+    returns the output flag bits."""
+    _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, est)
+    quat_to_dcm_s(nav[QW:QZ + 1], C)
+    si[SI_N_REINIT] += 1
+    si[SI_FIRST + GNSS_POS] = 0
+    si[SI_FIRST + GNSS_VEL] = 0
+    si[SI_DEGRADED] = 1
+    _after_reinit(sv, si, t_now, ropts)
+    return FL_REINIT | FL_DEGRADED
+
+
+@njit(cache=True)
 def _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T, pending_Tq,
                  pending_cnt, t_now):
     """Store the loop's working variables into the state arrays."""
-    sv[SV_NAV:SV_NAV + 10] = nav
+    sv[SV_NAV:SV_NAV + NAV_SIZE] = nav
     sv[SV_EST:SV_EST + n] = est
     sv[SV_EST + n:SV_EST + 2 * n] = x
     sv[SV_MEM:SV_MEM + 6] = mem
@@ -398,9 +414,7 @@ def _write_cov_blocks(row, P, PI, VI, AI):
 
 
 @njit(cache=True)
-def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, rows, cols, ins_opts,
-               iopts, fopts, ropts, ev_t, ev_type, ev_data, out_nav, out_std, out_flag, upd, hl,
-               sm_Pm, sm_Pp, sm_dx, sm_Phi, snap_every, snap_sv, snap_sm, snap_si, snap_k):
+def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, snaps):
     """Run the integration filter over IMU samples ``[k0, k1)``, resuming from a state.
 
     Parameters
@@ -408,32 +422,44 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     t, dth, dv : IMU times [s] and increments [rad, m/s] (row k over (t[k-1], t[k]]).
     iflag : (N,) int64 input flags per sample (``IF_SATURATED``, ``IF_STUCK``).
     k0, k1 : the samples to process.
-    sv, sm, si : the :class:`FilterState` arrays, updated in place.
-    P0 : (n, n) initial covariance (used by re-initialization).
-    ev_t, ev_type, ev_data : time-ordered events; those with ``ev_t <= t[k1 - 1]`` are
-        processed (events earlier than the state's time are applied at once).
-    out_nav, out_std, out_flag : outputs of sample k at row ``k - k0``. ``out_std`` has 9
-        columns (the sigmas of position, velocity, attitude) or 36: then columns 9-35 also
-        hold the 3x3 covariance blocks of position, velocity and attitude, row-major
-        (``FilterConfig.output_cov_blocks``).
-    upd : (E, U_EST + 2n) update log rows; hl : (H, HL_COLS) health-log rows.
-    sm_* : smoother storage per update (length 0 when not smoothing).
-    snap_every, snap_* : when ``snap_every > 0``, a copy of the state is written to
-        ``snap_sv/sm/si[j]`` after every sample whose global index g has
-        ``(g + 1) % snap_every == 0`` (at most ``len(snap_k)`` of them); ``snap_k[j]``
-        holds (g, events consumed, update rows written) at that point.
+    state : ``(sv, sm, si)``, the :class:`FilterState` arrays, updated in place.
+    model : ``(P0, q_diag, inv_tau, lay, rows, cols, ins_opts, iopts, fopts, ropts)``:
+        initial covariance (used by re-initialization), process-noise densities, inverse
+        correlation times, state layout (:meth:`StateLayout.to_array`), sparsity pattern
+        of F, mechanization options, integer and float options
+        (:mod:`terranav.kernel_layout`), robustness options (``RO_*``);
+        :meth:`terranav.navigator.KernelInputs.model` builds it.
+    events : ``(ev_t, ev_type, ev_data)``, time-ordered events; those with
+        ``ev_t <= t[k1 - 1]`` are processed (events earlier than the state's time are
+        applied at once).
+    outs : ``(out_nav, out_std, out_flag, upd, hl)``: outputs of sample k at row
+        ``k - k0``. ``out_std`` has 9 columns (the sigmas of position, velocity, attitude)
+        or 36: then columns 9-35 also hold the 3x3 covariance blocks of position,
+        velocity and attitude, row-major (``FilterConfig.output_cov_blocks``). ``upd``:
+        (E, U_EST + 2n) update-log rows; ``hl``: (H, HL_COLS) health-log rows.
+    smoother : ``(Pm, Pp, dx, Phi)`` storage per update (length 0 when not smoothing).
+    snaps : ``(every, sv, sm, si, k)``: when ``every > 0``, a copy of the state is
+        written to ``sv/sm/si[j]`` after every sample whose global index g has
+        ``(g + 1) % every == 0`` (at most ``len(k)`` of them); ``k[j]`` holds (g, events
+        consumed, update rows written) at that point.
 
     Returns
     -------
     (n_upd, n_health, n_events_consumed, n_snapshots)
     """
+    sv, sm, si = state
+    P0, q_diag, inv_tau, lay, rows, cols, ins_opts, iopts, fopts, ropts = model
+    ev_t, ev_type, ev_data = events
+    out_nav, out_std, out_flag, upd, hl = outs
+    sm_Pm, sm_Pp, sm_dx, sm_Phi = smoother
+    snap_every, snap_sv, snap_sm, snap_si, snap_k = snaps
     n = lay[L_N]
     E = ev_t.shape[0]
     closed = iopts[IO_CLOSED_LOOP] != 0
     cov_every = iopts[IO_COV_EVERY]
     smooth = iopts[IO_SMOOTH] != 0
     # contiguous working copies of the state (written back at the end)
-    nav = sv[SV_NAV:SV_NAV + 10].copy()
+    nav = sv[SV_NAV:SV_NAV + NAV_SIZE].copy()
     est = sv[SV_EST:SV_EST + n].copy()
     x = sv[SV_EST + n:SV_EST + 2 * n].copy()
     mem = sv[SV_MEM:SV_MEM + 6].copy()
@@ -457,7 +483,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     rem_a = np.zeros(3)
     part_g = np.zeros(3)
     part_a = np.zeros(3)
-    out_tmp = np.zeros(10)
+    out_tmp = np.zeros(NAV_SIZE)
     y = np.zeros(3)
     H = np.zeros((3, n))
     R = np.zeros((3, 3))
@@ -490,7 +516,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
     ei = 0
     n_upd = 0
     n_snap = 0
-    quat_to_dcm_s(nav[6:10], C)
+    quat_to_dcm_s(nav[QW:QZ + 1], C)
 
     for k in range(k0, k1):
         kg = si[SI_K]
@@ -555,9 +581,9 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     rem_a[j] -= part_a[j]
                 dtp = t_target - t_now
                 compensate_s(part_g, part_a, dtp, bg, ba, sg, sa, g_c, a_c)
-                v_old0 = nav[3]
-                v_old1 = nav[4]
-                v_old2 = nav[5]
+                v_old0 = nav[VN]
+                v_old1 = nav[VE]
+                v_old2 = nav[VD]
                 ins_step_s(nav, mem, g_c, a_c, g_p, a_p, dtp, ins_opts, fn)
                 for j in range(3):
                     g_p[j] = g_c[j]
@@ -565,10 +591,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     w_b[j] = g_c[j] / dtp
                     f_b[j] = a_c[j] / dtp
                     f_n[j] = fn[j] / dtp
-                a_n[0] = (nav[3] - v_old0) / dtp
-                a_n[1] = (nav[4] - v_old1) / dtp
-                a_n[2] = (nav[5] - v_old2) / dtp
-                quat_to_dcm_s(nav[6:10], C)
+                a_n[0] = (nav[VN] - v_old0) / dtp
+                a_n[1] = (nav[VE] - v_old1) / dtp
+                a_n[2] = (nav[VD] - v_old2) / dtp
+                quat_to_dcm_s(nav[QW:QZ + 1], C)
                 fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau)
                 if cov_every <= 1:
                     propagate_cov_s(P, F, rows, cols, dtp, tmp)
@@ -619,15 +645,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
             # ---- measurement update at t_now
             et = ev_type[ei]
             if et == GNSS_POS and si[SI_NEED_REINIT] != 0:
-                _reinit_from_gnss(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est)
-                quat_to_dcm_s(nav[6:10], C)
+                # after a restore: the position is re-initialized at the first GNSS fix
+                flag |= _reinit_at_fix(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est, sv, si,
+                                       t_now)
                 si[SI_NEED_REINIT] = 0
-                si[SI_N_REINIT] += 1
-                si[SI_FIRST + GNSS_POS] = 0
-                si[SI_FIRST + GNSS_VEL] = 0
-                si[SI_DEGRADED] = 1
-                flag |= FL_REINIT | FL_DEGRADED
-                _after_reinit(sv, si, t_now, ropts)
                 _log_health(hl, si, t_now, HE_REINIT_GNSS, 0.0, kg, et)
             m = build_measurement_s(et, ev_data[ei], nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             if m > 0:
@@ -700,7 +721,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                         est[j] += x[j]
                     for j in range(n):
                         x[j] = 0.0
-                    quat_to_dcm_s(nav[6:10], C)
+                    quat_to_dcm_s(nav[QW:QZ + 1], C)
                 for j in range(n):
                     row[U_EST + j] = est[j] if closed else est[j] + x[j]
                     row[U_EST + n + j] = np.sqrt(max(P[j, j], 0.0))
@@ -711,15 +732,9 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
                     # a consistent run of rejected fixes far beyond their noise: the INS has
                     # really left the GNSS track
                     _log_health(hl, si, t_now, HE_REINIT_GNSS, si[SI_REJRUN + GNSS_POS], kg, et)
-                    _reinit_from_gnss(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est)
-                    quat_to_dcm_s(nav[6:10], C)
+                    flag |= _reinit_at_fix(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est, sv,
+                                           si, t_now)
                     si[SI_REJRUN + GNSS_POS] = 0
-                    si[SI_N_REINIT] += 1
-                    si[SI_FIRST + GNSS_POS] = 0
-                    si[SI_FIRST + GNSS_VEL] = 0
-                    si[SI_DEGRADED] = 1
-                    flag |= FL_REINIT | FL_DEGRADED
-                    _after_reinit(sv, si, t_now, ropts)
             ei += 1
         if not started:
             started = True
@@ -730,12 +745,12 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
         full = si[SI_SINCE_CHECK] >= check_every
         if full:
             si[SI_SINCE_CHECK] = 0
-        for j in range(10):
+        for j in range(NAV_SIZE):
             if not np.isfinite(nav[j]):
                 full = True
         if full:
             flag |= _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
-            quat_to_dcm_s(nav[6:10], C)
+            quat_to_dcm_s(nav[QW:QZ + 1], C)
         if si[SI_DEGRADED] != 0:
             flag |= FL_DEGRADED
         if (flag & (FL_REINIT | FL_IMU_GAP | FL_DEGRADED | FL_RESTORED)) != 0 or si[SI_REJRUN + GNSS_POS] > 0 \
@@ -743,13 +758,13 @@ def run_filter(t, dth, dv, iflag, k0, k1, sv, sm, si, P0, q_diag, inv_tau, lay, 
             flag |= FL_UNTRUSTED
         ko = k - k0
         if closed:
-            for j in range(10):
+            for j in range(NAV_SIZE):
                 out_nav[ko, j] = nav[j]
         else:
-            for j in range(10):
+            for j in range(NAV_SIZE):
                 out_tmp[j] = nav[j]
             apply_correction_s(out_tmp, x, lay)
-            for j in range(10):
+            for j in range(NAV_SIZE):
                 out_nav[ko, j] = out_tmp[j]
         for j in range(9):
             out_std[ko, j] = np.sqrt(max(P[j, j], 0.0))
@@ -794,8 +809,8 @@ class FilterState:
     def initial(cls, nav0: np.ndarray, est0: np.ndarray, P0: np.ndarray) -> "FilterState":
         n = P0.shape[0]
         sv = np.zeros(sv_size(n))
-        sv[SV_NAV:SV_NAV + 10] = nav0
-        sv[SV_NAVGOOD:SV_NAVGOOD + 10] = nav0
+        sv[SV_NAV:SV_NAV + NAV_SIZE] = nav0
+        sv[SV_NAVGOOD:SV_NAVGOOD + NAV_SIZE] = nav0
         sv[SV_EST:SV_EST + n] = est0
         sv[SV_EST + 2 * n:SV_EST + 3 * n] = est0
         sv[SV_NIS:SV_NIS + N_KINDS] = 1.0
@@ -843,7 +858,7 @@ class FilterState:
     @property
     def nav(self) -> np.ndarray:
         """(10,) navigation state (a view)."""
-        return self.sv[SV_NAV:SV_NAV + 10]
+        return self.sv[SV_NAV:SV_NAV + NAV_SIZE]
 
     @property
     def est(self) -> np.ndarray:

@@ -23,3 +23,9 @@ ODO = CODE["odometer"]
 NHC = CODE["nhc"]
 ZUPT = CODE["zupt"]
 ZARU = CODE["zaru"]
+
+__all__ = ["FO_LEVER_GNSS", "FO_LEVER_ODO", "FO_THR", "FOPTS_SIZE", "IO_CLOSED_LOOP", "IO_COV_EVERY", "IO_FORCE_FIRST",
+           "IO_SMOOTH", "IOPTS_SIZE", "EVENT_DATA_COLS", "EVENT_NAMES", "build_measurement_s", "ED_FORM",
+           "ED_MOUNT_PITCH", "ED_MOUNT_YAW", "ED_SIG_LAT", "ED_SIG_VERT", "ED_SIGMA", "ED_SPEED", "FORM_BODY",
+           "FORM_NAV", "NAV_FORM_FREE_SIGMA", "mount_angles_s", "mount_dcm_partials_s", "mount_dcm_s", "GNSS_POS",
+           "GNSS_VEL", "ODO", "NHC", "ZUPT", "ZARU"]

@@ -182,6 +182,14 @@ class KernelOutputs:
     sm_dx: np.ndarray
     sm_Phi: np.ndarray
 
+    def arrays(self) -> tuple:
+        """The ``outs`` argument of :func:`run_filter`."""
+        return (self.nav, self.std, self.flags, self.upd, self.hl)
+
+    def smoother(self) -> tuple:
+        """The ``smoother`` argument of :func:`run_filter`."""
+        return (self.sm_Pm, self.sm_Pp, self.sm_dx, self.sm_Phi)
+
 
 @dataclass
 class KernelInputs:
@@ -252,10 +260,13 @@ class KernelInputs:
         buffers (streaming). Returns (n_upd, n_health, n_events, n_snapshots)."""
         if snaps is None:
             snaps = _NO_SNAPS
-        return run_filter(t, dth, dv, iflag, k0, k1, state.sv, state.sm, state.si, self.P0, self.q, self.inv_tau,
-                          self.lay_arr, self.rows, self.cols, self.ins_opts, self.iopts, self.fopts, self.ropts,
-                          ev_t, ev_type, ev_data, out.nav, out.std, out.flags, out.upd, out.hl,
-                          out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi, *snaps)
+        return run_filter(t, dth, dv, iflag, k0, k1, (state.sv, state.sm, state.si), self.model(),
+                          (ev_t, ev_type, ev_data), out.arrays(), out.smoother(), snaps)
+
+    def model(self) -> tuple:
+        """The constant inputs of :func:`run_filter` (its ``model`` argument)."""
+        return (self.P0, self.q, self.inv_tau, self.lay_arr, self.rows, self.cols, self.ins_opts, self.iopts,
+                self.fopts, self.ropts)
 
     def solution(self, t, out: KernelOutputs, n_upd: int, n_hl: int, state: FilterState, time_base: str,
                  smooth_fn=None, extra_info: dict | None = None, health_log: HealthLog | None = None) -> Solution:

@@ -237,8 +237,7 @@ class StreamNavigator:
         kin = self.kin
         # the kernel arguments that never change (passed straight to run_filter: one
         # Python layer less per call than KernelInputs.run)
-        self._kconst = (kin.P0, kin.q, kin.inv_tau, kin.lay_arr, kin.rows, kin.cols, kin.ins_opts, kin.iopts,
-                        kin.fopts, kin.ropts)
+        self._kconst = kin.model()
         self._out1 = kin.outputs(1, 16, 64)
         self._outs1 = _out_arrays(self._out1)
         self._ev_cache: dict = {}      # E -> reusable (t, type, data) event arrays for small E
@@ -973,8 +972,8 @@ class StreamNavigator:
             out, outs = c
         snaps = self._snap1 if N < self._snap_every else self._snap_buffers(N)
         st = self.state
-        n_upd, n_hl, n_used, n_snap = run_filter(t, dth, dv, fl, k0, k1, st.sv, st.sm, st.si, *self._kconst,
-                                                 ev[0], ev[1], ev[2], *outs, *snaps)
+        n_upd, n_hl, n_used, n_snap = run_filter(t, dth, dv, fl, k0, k1, (st.sv, st.sm, st.si), self._kconst,
+                                                 ev, outs[0], outs[1], snaps)
         if due:
             if n_used < E:  # cannot happen (all due events are <= t_end); keep them pending
                 for e in due[n_used:]:
@@ -1146,8 +1145,8 @@ def _plain3(x) -> list | None:
 
 
 def _out_arrays(out: KernelOutputs) -> tuple:
-    """The output arrays of ``out`` in :func:`run_filter`'s argument order."""
-    return (out.nav, out.std, out.flags, out.upd, out.hl, out.sm_Pm, out.sm_Pp, out.sm_dx, out.sm_Phi)
+    """The ``outs`` and ``smoother`` arguments of :func:`run_filter` for ``out``."""
+    return out.arrays(), out.smoother()
 
 
 def _event_templates(cfg: FilterConfig) -> dict:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..errors import L_BG, L_MA, L_N, L_OS, L_PHI, L_SG, L_V
+from ..errors import L_BG, L_MA, L_OS, L_PHI, L_SG, L_V
 from ..kernel_layout import FO_LEVER_ODO
 from ._common import rows, skew_into_s
 from .registry import CODE
@@ -127,7 +127,6 @@ def vehicle_velocity_s(with_speed, data, nav, est, lay, C, w_b, fopts, y, H, R):
            MSc thesis, University of Calgary, 2001, ch. 4 (vehicle constraints).
     .. [2] SEED-SPEC section 6, equations 2.9-2.14 of the thesis.
     """
-    n = lay[L_N]
     V = lay[L_V]
     A = lay[L_PHI]
     G = lay[L_BG]

@@ -7,6 +7,7 @@ odometer (speed below ``standstill_speed``) and/or from the IMU's own stillness
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from ..errors import L_V
