@@ -14,8 +14,10 @@ import numpy as np
 from .errors import StateLayout
 from .exceptions import ConfigError, InputError
 from .ins import InsOptions
+from .units import D2R, DEG_PER_H, DEG_PER_SQRT_H, HOUR, MPS_PER_SQRT_H, to_si
+from .units import MGAL as _MGAL
 
-D2R = np.pi / 180.0
+__all__ = ["D2R", "ImuNoise", "FilterConfig"]
 
 
 def _vec3(v, name):
@@ -43,35 +45,77 @@ class ImuNoise:
         (dimensionless)
     """
 
-    gyro_arw: float | np.ndarray = 0.2 * D2R / 60.0
-    accel_vrw: float | np.ndarray = 0.2 / 60.0
-    gyro_bias_sigma: float | np.ndarray = 10.0 * D2R / 3600.0
-    accel_bias_sigma: float | np.ndarray = 200e-5
-    gyro_bias_tau: float = 3600.0
-    accel_bias_tau: float = 3600.0
+    gyro_arw: float | np.ndarray = 0.2 * DEG_PER_SQRT_H
+    accel_vrw: float | np.ndarray = 0.2 * MPS_PER_SQRT_H
+    gyro_bias_sigma: float | np.ndarray = 10.0 * DEG_PER_H
+    accel_bias_sigma: float | np.ndarray = 200.0 * _MGAL
+    gyro_bias_tau: float = HOUR
+    accel_bias_tau: float = HOUR
     gyro_scale_sigma: float | np.ndarray = 300e-6
     accel_scale_sigma: float | np.ndarray = 300e-6
-    gyro_scale_tau: float = 3600.0
-    accel_scale_tau: float = 3600.0
+    gyro_scale_tau: float = HOUR
+    accel_scale_tau: float = HOUR
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self, prefix: str = "noise") -> "ImuNoise":
+        """Check every field: the densities and sigmas finite, >= 0, a number or 3 numbers;
+        the correlation times in (0, 1e12] s or inf. ConfigError ``"<prefix>.<field>: ..."``
+        otherwise. Run at construction (also by :func:`dataclasses.replace`)."""
+        for name in _NOISE_SIGMAS:
+            v = getattr(self, name)
+            _check(f"{prefix}.{name}", v, 0.0, 1e6, False, 3 if np.ndim(v) else None)
+        for name in _NOISE_TAUS:
+            tau = getattr(self, name)
+            if not (isinstance(tau, (int, float, np.number)) and not isinstance(tau, bool)
+                    and (tau == np.inf or _check(f"{prefix}.{name}", tau, 0.0, 1e12, True, None))):
+                raise ConfigError(f"{prefix}.{name}: expected a number in (0, 1e+12] s or inf, got {tau!r}")
+        return self
 
     @classmethod
     def from_datasheet(cls, arw_deg_sqrth, vrw_mps_sqrth, gyro_bias_dph, accel_bias_mgal=None,
                        accel_bias_mg=None, gyro_scale_ppm=1000.0, accel_scale_ppm=1000.0,
-                       corr_time_h=1.0):
+                       corr_time_h=None, *, corr_time_s=None):
         """From datasheet units: ARW [deg/sqrt(h)], VRW [m/s/sqrt(h)], bias [deg/h],
-        [mGal] or [mg], scale [ppm], correlation time [h]."""
+        [mGal] or [mg], scale [ppm], bias and scale-factor correlation time
+        ``corr_time_s`` [s] (default 3600 s).
+
+        The keywords are the ``[imu]`` keys of the run configuration, converted with
+        :data:`terranav.units.SETTINGS`; the same names and units as
+        :meth:`terranav.imu.ImuErrorModel.from_datasheet`. ``corr_time_h`` [h] is the
+        deprecated spelling of ``corr_time_s`` (DeprecationWarning)."""
         if accel_bias_mgal is None and accel_bias_mg is None:
             raise InputError("give accel_bias_mgal or accel_bias_mg", field="accel_bias")
-        ab = (np.asarray(accel_bias_mgal, dtype=float) * 1e-5 if accel_bias_mgal is not None
-              else np.asarray(accel_bias_mg, dtype=float) * 9.80665e-3)
-        return cls(gyro_arw=np.asarray(arw_deg_sqrth, dtype=float) * D2R / 60.0,
-                   accel_vrw=np.asarray(vrw_mps_sqrth, dtype=float) / 60.0,
-                   gyro_bias_sigma=np.asarray(gyro_bias_dph, dtype=float) * D2R / 3600.0,
-                   accel_bias_sigma=ab,
-                   gyro_bias_tau=corr_time_h * 3600.0, accel_bias_tau=corr_time_h * 3600.0,
-                   gyro_scale_sigma=np.asarray(gyro_scale_ppm, dtype=float) * 1e-6,
-                   accel_scale_sigma=np.asarray(accel_scale_ppm, dtype=float) * 1e-6,
-                   gyro_scale_tau=corr_time_h * 3600.0, accel_scale_tau=corr_time_h * 3600.0)
+        if accel_bias_mgal is not None and accel_bias_mg is not None:
+            raise InputError("give accel_bias_mgal or accel_bias_mg, not both", field="accel_bias")
+        if corr_time_h is not None:
+            if corr_time_s is not None:
+                raise InputError("give corr_time_s or (deprecated) corr_time_h, not both", field="corr_time_s")
+            import warnings
+
+            warnings.warn("ImuNoise.from_datasheet(corr_time_h=...) is deprecated: use corr_time_s [s]",
+                          DeprecationWarning, stacklevel=2)
+            tau = float(to_si("imu.corr_time_h", corr_time_h))
+        else:
+            tau = float(to_si("imu.corr_time_s", HOUR if corr_time_s is None else corr_time_s))
+
+        def si(key, v):
+            return to_si(key, np.asarray(v, dtype=float))
+
+        ab = (np.asarray(accel_bias_mgal, dtype=float) * _MGAL if accel_bias_mgal is not None
+              else si("imu.accel_bias_mg", accel_bias_mg))
+        return cls(gyro_arw=si("imu.arw_deg_sqrth", arw_deg_sqrth), accel_vrw=si("imu.vrw_mps_sqrth", vrw_mps_sqrth),
+                   gyro_bias_sigma=si("imu.gyro_bias_dph", gyro_bias_dph), accel_bias_sigma=ab,
+                   gyro_bias_tau=tau, accel_bias_tau=tau,
+                   gyro_scale_sigma=si("imu.gyro_scale_ppm", gyro_scale_ppm),
+                   accel_scale_sigma=si("imu.accel_scale_ppm", accel_scale_ppm),
+                   gyro_scale_tau=tau, accel_scale_tau=tau)
+
+
+_NOISE_SIGMAS = ("gyro_arw", "accel_vrw", "gyro_bias_sigma", "accel_bias_sigma", "gyro_scale_sigma",
+                 "accel_scale_sigma")
+_NOISE_TAUS = ("gyro_bias_tau", "accel_bias_tau", "gyro_scale_tau", "accel_scale_tau")
 
 
 def _check(name: str, v, lo: float, hi: float, lo_open: bool, size: int | None) -> bool:
@@ -115,6 +159,10 @@ _LIMITS = {
     "zupt_imu_min_duration_s": (0.0, 86400.0, False, None), "zupt_imu_accel_std": (0.0, 1e3, False, None),
     "zupt_imu_gyro_std": (0.0, 1e3, False, None), "zaru_max_rate": (0.0, 1e3, False, None),
 }
+#: the on/off fields and the fields with a fixed set of values
+_FLAGS = ("scale_factors", "estimate_time_offset", "closed_loop", "smoother", "output_cov_blocks", "use_gnss_velocity",
+          "use_nhc", "estimate_odometer_scale", "estimate_mounting", "zupt")
+_CHOICES = {"nhc_form": ("body", "navigation"), "zupt_source": ("odometer", "imu", "both")}
 _OPTIONAL = {"init_gyro_bias_std", "init_accel_bias_std", "init_gyro_scale_std", "init_accel_scale_std",
              "odometer_max_rate"}
 
@@ -203,16 +251,18 @@ class FilterConfig:
             raise ConfigError(f"filter.cov_every: expected an integer in [1, 10000], got {self.cov_every!r}")
         if not isinstance(self.force_first, (int, np.integer)) or not 0 <= self.force_first <= 10**9:
             raise ConfigError(f"filter.force_first: expected an integer in [0, 1000000000], got {self.force_first!r}")
-        n = self.noise
-        if isinstance(n, ImuNoise):
-            for name in ("gyro_arw", "accel_vrw", "gyro_bias_sigma", "accel_bias_sigma", "gyro_scale_sigma",
-                         "accel_scale_sigma"):
-                _check(f"filter.noise.{name}", getattr(n, name), 0.0, 1e6, False, None)
-            for name in ("gyro_bias_tau", "accel_bias_tau", "gyro_scale_tau", "accel_scale_tau"):
-                tau = getattr(n, name)
-                if not (isinstance(tau, (int, float, np.number)) and (tau == np.inf or _check(
-                        f"filter.noise.{name}", tau, 0.0, 1e12, True, None))):
-                    raise ConfigError(f"filter.noise.{name}: expected a number in (0, 1e+12] s or inf, got {tau!r}")
+        for name in _FLAGS:
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ConfigError(f"filter.{name}: expected true or false, got {getattr(self, name)!r}")
+        for name, allowed in _CHOICES.items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"filter.{name}: expected one of {', '.join(map(repr, allowed))}, "
+                                  f"got {getattr(self, name)!r}")
+        if not isinstance(self.noise, ImuNoise):
+            raise ConfigError(f"filter.noise: expected an ImuNoise, got {type(self.noise).__name__}")
+        self.noise.validate("filter.noise")
+        if not isinstance(self.ins, InsOptions):
+            raise ConfigError(f"filter.ins: expected an InsOptions, got {type(self.ins).__name__}")
         return self
 
     def layout(self) -> StateLayout:

@@ -54,26 +54,9 @@ import math
 from dataclasses import dataclass
 
 from .exceptions import InputError
-
-#: degree in radians
-DEG = math.pi / 180.0
-#: 1 deg/h in rad/s (gyro bias)
-DEG_PER_H = DEG / 3600.0
-#: 1 deg/s in rad/s
-DEG_PER_S = DEG
-#: 1 deg/sqrt(h) in rad/sqrt(s) (= rad/s/sqrt(Hz), gyro angle random walk)
-DEG_PER_SQRT_H = DEG / 60.0
-#: 1 deg/h/sqrt(h) in rad/s/sqrt(s) (gyro rate random walk)
-DEG_PER_H_SQRT_H = DEG_PER_H / 60.0
-#: 1 m/s/sqrt(h) in m/s/sqrt(s) (= m/s^2/sqrt(Hz), velocity random walk)
-MPS_PER_SQRT_H = 1.0 / 60.0
-#: standard gravity [m/s^2] used for datasheet g units
-G0 = 9.80665
-#: 1 milli-g and 1 micro-g in m/s^2
-MG = 1e-3 * G0
-UG = 1e-6 * G0
-#: 1 part per million
-PPM = 1e-6
+# unit constants: defined in terranav.units, re-exported here (``from terranav.imu import DEG_PER_H``)
+from .units import (DEG, DEG_PER_H, DEG_PER_H_SQRT_H, DEG_PER_S, DEG_PER_SQRT_H, G0, MG,  # noqa: F401
+                    MPS_PER_H_SQRT_H, MPS_PER_SQRT_H, PPM, UG)
 
 
 @dataclass(frozen=True)
@@ -201,7 +184,11 @@ class ImuErrorModel:
                        gyro_quant_rad: float = 0.0, accel_quant_mps: float = 0.0,
                        gyro_lsb_dps: float = 0.0, accel_lsb_mg: float = 0.0,
                        notes: str = "") -> "ImuErrorModel":
-        """Build a model from datasheet units.
+        """Build a model from datasheet units (:mod:`terranav.units`).
+
+        The shared keywords have the names and units of the run configuration's ``[imu]``
+        keys and of :meth:`terranav.filter_config.ImuNoise.from_datasheet`; times are in
+        seconds (``corr_time_s``).
 
         Parameters
         ----------
@@ -257,7 +244,7 @@ class ImuErrorModel:
             accel_bias_sigma=accel_bias_mg * MG,
             accel_bias_instability=accel_bias_instability_mg * MG,
             accel_bias_corr_time=a_tau,
-            accel_rrw=accel_rrw_mps_h_sqrth / 3600.0 / 60.0,
+            accel_rrw=accel_rrw_mps_h_sqrth * MPS_PER_H_SQRT_H,
             accel_scale_sigma=a_sf * PPM,
             accel_misalignment_sigma=misalign_deg * DEG,
             accel_nonorthogonality_sigma=nonorth_deg * DEG,
