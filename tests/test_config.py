@@ -16,7 +16,7 @@ BASE = {
     "inputs": {"imu": {"format": "kfgins", "path": "imu.txt"}, "gnss": {"format": "kfgins", "path": "gnss.txt"},
                "reference": {"format": "kfgins", "path": "truth.nav"}},
     "imu": {"arw_deg_sqrth": 0.3, "vrw_mps_sqrth": 0.06, "gyro_bias_dph": 6.0, "accel_bias_mg": 0.5,
-            "corr_time_h": 2.0},
+            "corr_time_s": 7200.0},
 }
 
 

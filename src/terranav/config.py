@@ -8,7 +8,7 @@ complete, commented example, printed by ``terranav config --example``)::
     [inputs.gnss]      format, path, ...      (or format = "simulate": from the reference)
     [inputs.odometer]  format, path, ...      (or format = "simulate")
     [inputs.reference] format, path, ...      (optional: metrics and error figures)
-    [imu]              sensor model in datasheet units (deg/sqrt(h), m/s/sqrt(h), deg/h, mg, ppm, h)
+    [imu]              sensor model in datasheet units (deg/sqrt(h), m/s/sqrt(h), deg/h, mg, ppm, s)
     [gnss]             antenna lever arm, fix/velocity uncertainties
     [odometer]         lever arm, noise, non-holonomic constraints, scale factor, IMU mounting
     [filter]           loop, gating, initial uncertainties, standstill updates
@@ -16,8 +16,11 @@ complete, commented example, printed by ``terranav config --example``)::
     [output]           solution formats, report
 
 Units are those of datasheets and of the key names (``_deg``, ``_m``, ``_mps``, ``_dph``,
-``_mg``, ``_ppm``, ``_h``, ``_s``, ``_hz``); :meth:`RunConfig.filter_config` converts them
-to the SI :class:`terranav.filter_config.FilterConfig` once, at load time.
+``_mg``, ``_ppm``, ``_s``, ``_hz``); :meth:`RunConfig.filter_config` converts them to the
+SI :class:`terranav.filter_config.FilterConfig` once, at load time, through the one table
+:data:`terranav.units.SETTINGS` (which batch overrides and ``terranav tune`` use too).
+``imu.corr_time_h`` (hours) is the deprecated spelling of ``imu.corr_time_s``: accepted,
+with a FutureWarning.
 
 Frames: the body frame is x forward, y right, z down (FRD). Lever arms are body-frame
 vectors from the IMU to the antenna / odometer wheel / reference point [m].
@@ -47,6 +50,7 @@ from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationEr
                       model_validator)
 
 from .exceptions import ConfigError
+from .units import HOUR, SETTINGS, canonical_key, to_si
 
 __all__ = ["RunConfig", "load_config", "parse_config", "toml_loads", "check_toml_depth", "check_range", "EXAMPLE",
            "MODES",
@@ -278,7 +282,10 @@ class ImuSection(_Model):
     vrw_mps_sqrth: float | Vec3 | None = None
     gyro_bias_dph: float | Vec3 | None = None
     accel_bias_mg: float | Vec3 | None = None
-    corr_time_h: _pos(1e6, "h") = 1.0
+    #: bias (and scale-factor) correlation time; default 3600 s
+    corr_time_s: _pos(3.6e9, "s") | None = None
+    #: deprecated spelling of corr_time_s, in hours (still accepted)
+    corr_time_h: _pos(1e6, "h") | None = None
     scale_factors: bool = False
     gyro_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
     accel_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
@@ -295,6 +302,10 @@ class ImuSection(_Model):
                              f"accel_bias_mg (missing: {', '.join(missing)})")
         if self.preset is not None and any(v is not None for v in explicit):
             raise ValueError("give either imu.preset or explicit noise values, not both")
+        if self.corr_time_h is not None:
+            if self.corr_time_s is not None:
+                raise ValueError("give imu.corr_time_s or (deprecated) imu.corr_time_h, not both")
+            canonical_key("imu.corr_time_h", warn=True)
         if self.preset is not None:
             from .imu import IMU_PRESETS
             if self.preset.strip().lower() not in IMU_PRESETS:
@@ -305,6 +316,16 @@ class ImuSection(_Model):
                 if any(not (math.isfinite(x) and 0 <= x <= 1e6) for x in vals):
                     raise ValueError(f"imu.{name}: expected finite numbers in [0, 1e+06], got {v!r}")
         return self
+
+    @property
+    def corr_time(self) -> float:
+        """The correlation time in seconds (``corr_time_s``, the deprecated ``corr_time_h``
+        or the default 3600 s)."""
+        if self.corr_time_s is not None:
+            return float(self.corr_time_s)
+        if self.corr_time_h is not None:
+            return float(to_si("imu.corr_time_h", self.corr_time_h))
+        return HOUR
 
 
 class GnssSection(_Model):
@@ -486,11 +507,30 @@ class RunConfig(_Model):
         return ImuNoise.from_datasheet(arw_deg_sqrth=s.arw_deg_sqrth, vrw_mps_sqrth=s.vrw_mps_sqrth,
                                        gyro_bias_dph=s.gyro_bias_dph, accel_bias_mg=s.accel_bias_mg,
                                        gyro_scale_ppm=s.gyro_scale_ppm, accel_scale_ppm=s.accel_scale_ppm,
-                                       corr_time_h=s.corr_time_h)
+                                       corr_time_s=s.corr_time)
+
+    def value_of(self, key: str):
+        """The value of a dotted key of :data:`terranav.units.SETTINGS` in this
+        configuration, in the key's unit (a deprecated key: its current key's value in
+        the deprecated unit; ``None`` when the section or value is absent)."""
+        st = SETTINGS[key]
+        sec = getattr(self, st.section)
+        if sec is None:
+            return None
+        if st.key in ("imu.corr_time_s", "imu.corr_time_h"):
+            return sec.corr_time / st.factor
+        return getattr(sec, st.name)
+
+    def si_value(self, key: str):
+        """:meth:`value_of` in SI (the unit of the FilterConfig fields the key sets), a
+        float or an array."""
+        v = self.value_of(key)
+        return None if v is None else to_si(key, np.array(v, dtype=float) if isinstance(v, (list, tuple)) else float(v))
 
     def filter_config(self):
-        """The SI :class:`terranav.filter_config.FilterConfig` of this run."""
-        from .filter_config import D2R, FilterConfig
+        """The SI :class:`terranav.filter_config.FilterConfig` of this run (the keys with a
+        unit are converted through :data:`terranav.units.SETTINGS`)."""
+        from .filter_config import FilterConfig
 
         f, g, o, r = self.filter, self.gnss, self.odometer, self.run
         mode = r.mode
@@ -498,28 +538,27 @@ class RunConfig(_Model):
         sh = g.sigma_h_m if g.sigma_h_m is not None else 3.0
         sv = g.sigma_v_m if g.sigma_v_m is not None else 5.0
         s_imu = self.imu
+        # every key of the table outside [imu]'s noise model sets its FilterConfig field
+        si = {}
+        for key, st in SETTINGS.items():
+            if st.replaced_by is not None or st.fields[0].startswith("noise."):
+                continue
+            v = self.si_value(key)
+            if v is not None:
+                si[st.fields[0]] = v
+        if s_imu is None:
+            si["init_gyro_bias"] = si["init_accel_bias"] = np.zeros(3)
+        if not odo:
+            si["odometer_max_rate"] = None
         return FilterConfig(
             noise=self.imu_noise(),
             scale_factors=bool(s_imu.scale_factors) if s_imu else False,
-            estimate_time_offset=f.estimate_time_offset, time_offset_sigma=f.time_offset_sigma_s,
-            closed_loop=f.closed_loop, cov_every=f.cov_every, smoother=r.smoother,
-            gate_probability=f.gate_probability, force_first=f.force_first,
-            lever_arm_gnss_b=np.array(g.lever_arm_m, float), lever_arm_odo_b=np.array(o.lever_arm_m, float),
-            init_pos_std=np.array(f.init_pos_std_m, float), init_vel_std=np.array(f.init_vel_std_mps, float),
-            init_att_std=np.radians(np.array(f.init_att_std_deg, float)),
-            init_gyro_bias=np.array(s_imu.init_gyro_bias_dph if s_imu else (0, 0, 0), float) * D2R / 3600.0,
-            init_accel_bias=np.array(s_imu.init_accel_bias_mg if s_imu else (0, 0, 0), float) * 9.80665e-3,
-            gnss_sigma_ned=np.array([sh, sh, sv], float), gnss_vel_sigma=g.vel_sigma_mps,
-            use_gnss_velocity=g.use_velocity,
-            odometer_sigma=o.sigma_mps, nhc_sigma_lateral=o.nhc_sigma_lateral_mps,
-            nhc_sigma_vertical=o.nhc_sigma_vertical_mps, nhc_rate=o.nhc_rate_hz,
-            odometer_max_rate=o.max_rate_hz if odo else None,
-            use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))), estimate_odometer_scale=bool(odo and o.estimate_scale),
-            odometer_scale_sigma=o.scale_sigma, estimate_mounting=bool(odo and o.estimate_mounting),
-            mounting_sigma=o.mounting_sigma_deg * D2R,
-            mounting_pitch_yaw=np.radians(np.array(o.mounting_pitch_yaw_deg, float)),
-            zupt=f.zupt, zupt_sigma=f.zupt_sigma_mps, zaru_sigma=f.zaru_sigma_dps * D2R,
-            standstill_speed=f.standstill_speed_mps)
+            estimate_time_offset=f.estimate_time_offset,
+            closed_loop=f.closed_loop, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
+            gnss_sigma_ned=np.array([sh, sh, sv], float), use_gnss_velocity=g.use_velocity,
+            use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
+            estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),
+            zupt=f.zupt, **si)
 
 
 # ---------------------------------------------------------------------- loading
@@ -649,7 +688,7 @@ def load_config(path) -> RunConfig:
 EXAMPLE = '''\
 # terranav run configuration (TOML). Every key is optional unless marked "required".
 # Units are in the key names: _deg, _m, _mps, _s, _hz, _dph (deg/h), _mg (milli-g),
-# _ppm, _h (hours), arw_deg_sqrth (deg/sqrt(h)), vrw_mps_sqrth (m/s/sqrt(h)).
+# _ppm, arw_deg_sqrth (deg/sqrt(h)), vrw_mps_sqrth (m/s/sqrt(h)).
 # Body frame: x forward, y right, z down (FRD). Relative paths are relative to this file.
 # Check a file without running it:  terranav run --check this.toml
 
@@ -697,7 +736,7 @@ arw_deg_sqrth = 0.3                 # angle random walk
 vrw_mps_sqrth = 0.05                # velocity random walk
 gyro_bias_dph = 5.0                 # gyro bias (1 sigma, Gauss-Markov)
 accel_bias_mg = 2.0                 # accelerometer bias (1 sigma)
-corr_time_h = 1.0                   # bias correlation time
+corr_time_s = 3600.0                # bias correlation time (corr_time_h: the deprecated key in hours)
 # preset = "mems"                   # instead: navigation | tactical | mems | crossbow_imu440ca |
                                     # oxts_rt3003 | l3g4200d_lsm303dlm
 scale_factors = false               # 21-state filter with gyro/accel scale factors

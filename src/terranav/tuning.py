@@ -72,7 +72,8 @@ __all__ = ["TUNABLE", "CONFIG_PARAMS", "TuningData", "TuningResult", "fit_noise"
 #: tunable parameters: ``noise.<field>`` of :class:`~terranav.filter_config.ImuNoise` or a
 #: :class:`~terranav.filter_config.FilterConfig` field; each is scaled by a positive factor
 TUNABLE = ("noise.gyro_arw", "noise.accel_vrw", "noise.gyro_bias_sigma", "noise.accel_bias_sigma",
-           "noise.gyro_bias_tau", "noise.accel_bias_tau", "noise.gyro_scale_sigma", "noise.accel_scale_sigma",
+           "noise.gyro_bias_tau", "noise.accel_bias_tau", "noise.gyro_scale_tau", "noise.accel_scale_tau",
+           "noise.gyro_scale_sigma", "noise.accel_scale_sigma",
            "init_pos_std", "init_vel_std", "init_att_std", "gnss_sigma_ned", "gnss_vel_sigma",
            "odometer_sigma", "nhc_sigma_lateral", "nhc_sigma_vertical")
 
@@ -401,27 +402,33 @@ def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
 # --------------------------------------------------------------------------------------
 from ._tuning_params import CONFIG_PARAMS  # noqa: E402 (a light module: the CLI's help lists the keys)
 
-_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_h",
+from .units import SETTINGS, canonical_key, from_si, same_setting  # noqa: E402
+
+#: the [imu] keys of an explicit sensor model (replaced when a preset is expanded)
+_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_s", "corr_time_h",
              "gyro_scale_ppm", "accel_scale_ppm")
+#: the ones written by :func:`_explicit_imu` (current names)
+_EXPLICIT_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_s",
+                      "gyro_scale_ppm", "accel_scale_ppm")
 
 
 def _explicit_imu(noise) -> dict:
-    """``[imu]`` datasheet values that give ``noise`` through ImuNoise.from_datasheet."""
-    from .filter_config import D2R
-
+    """``[imu]`` datasheet values that give ``noise`` through ImuNoise.from_datasheet
+    (converted back through :data:`terranav.units.SETTINGS`)."""
     if not math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9):
         raise InputError("the gyro and accelerometer bias correlation times differ; [imu] has one "
-                         "corr_time_h, so give explicit values before tuning", field="imu.corr_time_h")
+                         "corr_time_s, so give explicit values before tuning", field="imu.corr_time_s")
 
-    def num(x, k):
-        a = np.asarray(x, dtype=float) * k
+    def num(key):
+        a = np.asarray(_get_noise(noise, SETTINGS[f"imu.{key}"].fields[0]), dtype=float)
+        a = from_si(f"imu.{key}", a)
         return float(a) if a.ndim == 0 else [float(v) for v in a]
 
-    return {"arw_deg_sqrth": num(noise.gyro_arw, 60.0 / D2R), "vrw_mps_sqrth": num(noise.accel_vrw, 60.0),
-            "gyro_bias_dph": num(noise.gyro_bias_sigma, 3600.0 / D2R),
-            "accel_bias_mg": num(noise.accel_bias_sigma, 1.0 / 9.80665e-3),
-            "corr_time_h": float(noise.gyro_bias_tau) / 3600.0,
-            "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6)}
+    return {k: num(k) for k in _EXPLICIT_IMU_KEYS}
+
+
+def _get_noise(noise, field_name: str):
+    return getattr(noise, field_name[len("noise."):])
 
 
 def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, progress_fit=None, **fit_kw):
@@ -459,8 +466,8 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, pro
     for k in keys:
         if k not in CONFIG_PARAMS:
             raise InputError(f"cannot tune {k!r}; tunable keys: {', '.join(CONFIG_PARAMS)}", field="params")
-    if len(set(keys)) != len(keys):
-        raise InputError("a key is listed twice", field="params")
+    if len({canonical_key(k) for k in keys}) != len(keys):
+        raise InputError("a key is listed twice (or under its deprecated name too)", field="params")
     _kinds(fit_kw.get("score", "gnss"))
     for c in cfgs:
         name = f"{c.run.name}: "
@@ -499,9 +506,12 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, pro
             imu.update(_explicit_imu(c.imu_noise()))
             src["imu"] = imu
         for k in keys:
-            sec, name = k.split(".", 1)
+            sec = k.split(".", 1)[0]
             table = src.setdefault(sec, {})
-            v = table.get(name, getattr(getattr(c, sec), name))
+            # the spelling the file uses for this setting (corr_time_s or the deprecated corr_time_h)
+            present = [s.split(".", 1)[1] for s in same_setting(k) if s.split(".", 1)[1] in table]
+            name = present[0] if present else k.split(".", 1)[1]
+            v = table[name] if present else c.value_of(k)
             f = res.factor[k]
             table[name] = [float(x) * f for x in v] if isinstance(v, (list, tuple)) else float(v) * f
         tuned.append(src)

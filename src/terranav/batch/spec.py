@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..exceptions import ConfigError
+from ..units import SETTINGS
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "to_plain",
            "BUILTIN_KINDS", "SMALL_FILE_BYTES", "allow_code", "is_code_kind"]
@@ -169,8 +170,16 @@ class RunSpec:
     def param_key(self, key: str) -> str:
         """Where a (dotted) parameter name goes in ``params``: for ``config`` runs every
         name except ``config`` is a run-configuration key under ``set``
-        (``filter.gate_probability`` -> ``set.filter.gate_probability``)."""
-        if self.kind == "config" and key != "config" and not key.startswith("set."):
+        (``filter.gate_probability`` -> ``set.filter.gate_probability``). ``kitti`` runs
+        take the same names for the settings of :data:`terranav.units.SETTINGS`
+        (``imu.arw_deg_sqrth`` -> ``set.imu.arw_deg_sqrth``, converted to the filter's SI
+        field by the task); a key that is also the SI field's own name
+        (``filter.gate_probability``) stays in the ``filter`` table."""
+        if key.startswith("set."):
+            return key
+        if self.kind == "config" and key != "config":
+            return "set." + key
+        if self.kind == "kitti" and key in SETTINGS and key != "filter." + SETTINGS[key].fields[0]:
             return "set." + key
         return key
 

@@ -25,7 +25,7 @@ from ..exceptions import ConfigError
 from .spec import RunSpec, set_dotted
 
 __all__ = ["execute", "warm_up", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
-           "numba_cache_dir"]
+           "settings_overrides", "numba_cache_dir"]
 
 
 def numba_cache_dir() -> str | None:
@@ -86,6 +86,29 @@ def resolve_callable(path: str, allow_code: bool = False):
     return fn
 
 
+def settings_overrides(sets: dict) -> dict:
+    """Configuration keys with a unit (:data:`terranav.units.SETTINGS`, the names of the
+    TOML run configuration, e.g. ``{"imu.arw_deg_sqrth": 0.3}`` or
+    ``{"odometer": {"nhc_sigma_lateral_mps": 0.3}}``) -> FilterConfig field overrides in SI
+    (``{"nhc_sigma_lateral": 0.3, "noise": {"gyro_arw": ...}}``), as
+    :func:`filter_config_with` takes them. Unknown keys raise :class:`ConfigError`."""
+    from ..units import SETTINGS, canonical_key, to_si
+
+    out: dict = {}
+    for key, value in _dotted_leaves(sets or {}).items():
+        if key not in SETTINGS:
+            known = ", ".join(k for k, st in SETTINGS.items() if st.replaced_by is None)
+            raise ConfigError(f"set.{key}: not a configuration key that sets the filter (known: {known})")
+        canonical_key(key, warn=True)
+        si = to_si(key, value)
+        for name in SETTINGS[key].fields:
+            if name.startswith("noise."):
+                out.setdefault("noise", {})[name[len("noise."):]] = si
+            else:
+                out[name] = si
+    return out
+
+
 def filter_config_with(cfg, overrides: dict):
     """A copy of a :class:`~terranav.filter_config.FilterConfig` with fields replaced.
 
@@ -123,7 +146,11 @@ def kitti_task(params: dict, out_dir: str | None) -> dict:
     A ``filter`` table in ``params`` overrides fields of the experiment's filter
     configuration (:func:`~terranav.kitti_experiment.kitti_filter_config` for the run's mode,
     GNSS sigma and smoother flag), e.g. ``{"filter": {"gate_probability": 0.999,
-    "nhc_sigma_lateral": 0.3, "cov_every": 2, "noise": {"gyro_arw": 1e-4}}}``.
+    "nhc_sigma_lateral": 0.3, "cov_every": 2, "noise": {"gyro_arw": 1e-4}}}`` (SI field
+    names); a ``set`` table sets the same fields by the run configuration's keys, in their
+    units (:data:`terranav.units.SETTINGS`), as for ``config`` runs, e.g.
+    ``{"set": {"imu.arw_deg_sqrth": 0.3, "odometer.nhc_sigma_lateral_mps": 0.3}}``. A field
+    set both ways is an error.
     ``write_report`` defaults to ``False`` in batches (each run still writes
     ``metrics.json`` and ``solution.csv`` into its folder).
     """
@@ -133,6 +160,7 @@ def kitti_task(params: dict, out_dir: str | None) -> dict:
     if "drive_dir" not in kw:
         raise ConfigError("kitti run: parameter 'drive_dir' (the KITTI drive folder) is required")
     filt = kw.pop("filter", None)
+    sets = kw.pop("set", None)
     kw.setdefault("write_report", False)
     sig = inspect.signature(run_kitti)
     bad = [k for k in kw if k not in sig.parameters or k in ("config", "prepared", "out_dir")]
@@ -145,14 +173,33 @@ def kitti_task(params: dict, out_dir: str | None) -> dict:
                            ("gnss_sigma", 1e6, "m"), ("odometer_noise", 100.0, "m/s")):
         if name in kw:
             check_range(f"kitti run: {name}", kw[name], 0.0, hi, lo_open=name != "odometer_noise", unit=unit)
+    if filt is not None and not isinstance(filt, dict):
+        raise ConfigError("kitti run: 'filter' must be a table of FilterConfig fields")
+    if sets is not None and not isinstance(sets, dict):
+        raise ConfigError("kitti run: 'set' must be a table of configuration keys")
+    if sets:
+        filt = _merge_overrides(dict(filt or {}), settings_overrides(sets))
     if filt:
-        if not isinstance(filt, dict):
-            raise ConfigError("kitti run: 'filter' must be a table of FilterConfig fields")
         mode = kw.get("mode", sig.parameters["mode"].default)
         sigma = kw.get("gnss_sigma", sig.parameters["gnss_sigma"].default)
         base = kitti_filter_config(mode, sigma, smoother=bool(kw.get("smoother", False)))
         kw["config"] = filter_config_with(base, filt)
     return run_kitti(out_dir=out_dir, **kw)
+
+
+def _merge_overrides(filt: dict, extra: dict) -> dict:
+    """``filt`` (FilterConfig field overrides) with ``extra`` added; a field in both is an error."""
+    for key, value in extra.items():
+        if key == "noise" and isinstance(filt.get("noise"), dict):
+            both = set(filt["noise"]) & set(value)
+            if both:
+                raise ConfigError(f"kitti run: filter.noise.{sorted(both)[0]} is set both by 'filter' and by 'set'")
+            filt["noise"] = {**filt["noise"], **value}
+        elif key in filt:
+            raise ConfigError(f"kitti run: filter.{key} is set both by 'filter' and by 'set'")
+        else:
+            filt[key] = value
+    return filt
 
 
 def _dotted_leaves(d: dict, prefix: str = "") -> dict:
