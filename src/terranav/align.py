@@ -69,11 +69,10 @@ from .imu import ImuErrorModel, filter_noise
 from .ins import increments, nav_from
 from .measurements import EVENT_DATA_COLS, ZARU, ZUPT
 from .types import GnssData, ImuData, OdometerData
+from .units import D2R  # degree in radians; kept as align.D2R
 
 __all__ = ["Alignment", "detect_standstill", "standstill_events", "level", "static_leveling", "gyrocompass",
            "heading_from_gnss", "fit_in_motion", "initialize", "gnss_speed"]
-
-D2R = np.pi / 180.0
 
 
 @dataclass

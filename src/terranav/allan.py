@@ -64,9 +64,9 @@ from scipy.optimize import nnls
 
 from .exceptions import InputError
 from .types import ImuData
+from .units import DEG, DEG_PER_H, DEG_PER_H_SQRT_H, DEG_PER_SQRT_H, G0, MG, MPS_PER_H_SQRT_H, MPS_PER_SQRT_H  # noqa: F401
 
-G0 = 9.80665
-DEG = math.pi / 180.0
+
 BI_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)   #: 0.664, flat ADEV of flicker noise / B
 GM_PEAK_TAU = 1.89                                       #: ADEV of a Gauss-Markov peaks at 1.89 T_c
 MIN_CLUSTERS = 9                                         #: longest usable tau = T / MIN_CLUSTERS
@@ -76,12 +76,12 @@ _BASIS = {"Q": lambda t: 3.0 / t**2, "N": lambda t: 1.0 / t, "B": lambda t: np.f
           "K": lambda t: t / 3.0, "R": lambda t: t**2 / 2.0}
 
 # conversions SI -> datasheet units
-_ARW_DS = (180.0 / math.pi) * 60.0            # rad/sqrt(s) -> deg/sqrt(h)
-_VRW_DS = 60.0                                # m/s/sqrt(s) -> m/s/sqrt(h)
-_BIG_DS = 180.0 / math.pi * 3600.0            # rad/s -> deg/h
-_BIA_DS = 1e3 / G0                            # m/s^2 -> mg
-_RRWG_DS = 180.0 / math.pi * 3600.0 * 60.0    # rad/s/sqrt(s) -> deg/h/sqrt(h)
-_RRWA_DS = 3600.0 * 60.0                      # m/s^2/sqrt(s) -> m/s/h/sqrt(h)
+_ARW_DS = 1.0 / DEG_PER_SQRT_H                # rad/sqrt(s) -> deg/sqrt(h)
+_VRW_DS = 1.0 / MPS_PER_SQRT_H                # m/s/sqrt(s) -> m/s/sqrt(h)
+_BIG_DS = 1.0 / DEG_PER_H                     # rad/s -> deg/h
+_BIA_DS = 1.0 / MG                            # m/s^2 -> mg
+_RRWG_DS = 1.0 / DEG_PER_H_SQRT_H             # rad/s/sqrt(s) -> deg/h/sqrt(h)
+_RRWA_DS = 1.0 / MPS_PER_H_SQRT_H             # m/s^2/sqrt(s) -> m/s/h/sqrt(h)
 
 
 @dataclass

@@ -71,11 +71,9 @@ from scipy.optimize import least_squares
 from . import earth
 from .exceptions import InputError
 from .types import ImuData
+from .units import DEG, G0, MG  # noqa: F401  (G0: standard gravity, only for mg conversions)
+from .units import DEG_PER_H as DPH  # 1 deg/h in rad/s
 
-G0 = 9.80665                       #: standard gravity, used only for mg / ppm conversions
-MG = 1e-3 * G0                     #: 1 mg in m/s^2
-DEG = math.pi / 180.0
-DPH = DEG / 3600.0                 #: 1 deg/h in rad/s
 
 #: lower-triangular index pairs of the multi-position M (parameter order)
 LT_INDEX = ((0, 0), (1, 0), (1, 1), (2, 0), (2, 1), (2, 2))

@@ -65,6 +65,7 @@ from .io._common import atomic_path
 from .rotation import (euler_to_dcm, euler_to_quat, quat_conj, quat_mult, quat_to_dcm, quat_to_euler, quat_to_rotvec, slerp,
                        wrap_angle)
 from .types import GnssData, Trajectory
+from .units import RAD2DEG  # kept as evaluate.RAD2DEG
 
 __all__ = [
     "ErrorSeries", "FilterLog", "FilterLogBuilder", "StateHistory", "STATE_GROUPS", "KITTI_LENGTHS_M",
@@ -75,7 +76,6 @@ __all__ = [
     "write_metrics_json", "atomic_write", "to_jsonable", "increasing_mask",
 ]
 
-RAD2DEG = 180.0 / math.pi
 #: KITTI odometry benchmark segment lengths [m]
 KITTI_LENGTHS_M = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
 
@@ -1088,7 +1088,6 @@ def _from_update_log(cls, updates, name="", event_names=None, labels=None):
     lab.update(labels or {})
     return cls(t=updates.t, kind=kind, innovation=updates.innovation, innovation_var=updates.innovation_var,
                nis=updates.nis, accepted=updates.accepted, labels=lab, states=states, name=name)
-
 
 
 class FilterLogBuilder:

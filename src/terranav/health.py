@@ -33,8 +33,7 @@ from .filter_kernel import (FLAG_NAMES, HL_COLS, KERNEL_HEALTH_NAMES, RO_CHECK_E
                             RO_SAT_Q_SCALE, ROPTS_SIZE, IF_SATURATED, IF_STUCK, RO_DRIFT_ACC, RO_DRIFT_VEL,
                             RO_JUMP_SIGMAS, RO_REINIT_CONFIRM, RO_REINIT_MIN_SIGMAS, RO_SOFT_RECOVERY)
 from .measurements import EVENT_NAMES
-
-D2R = np.pi / 180.0
+from .units import D2R  # noqa: F401  (kept as health.D2R)
 
 
 @dataclass

@@ -25,15 +25,15 @@ from .earth import lla_to_local_ne
 from .evaluate import ErrorSeries, FilterLog, atomic_write, nis
 from .rotation import quat_to_euler, wrap_angle
 from .types import GnssData, Trajectory
+from .units import DEG_PER_H, MG, RAD2DEG
 
 __all__ = ["figure_png", "save_figure", "plot_trajectory", "plot_position_error", "plot_velocity_error",
            "plot_attitude", "plot_states", "plot_innovations", "plot_error_cdf", "plot_uncertainty", "DISPLAY_UNITS"]
 
-RAD2DEG = 180.0 / math.pi
 #: SI unit -> (display unit, factor) used for state histories
 DISPLAY_UNITS = {
-    "rad/s": ("deg/h", RAD2DEG * 3600.0),
-    "m/s^2": ("mg", 1000.0 / 9.80665),
+    "rad/s": ("deg/h", 1.0 / DEG_PER_H),
+    "m/s^2": ("mg", 1.0 / MG),
     "rad": ("deg", RAD2DEG),
     "1": ("%", 100.0),
 }

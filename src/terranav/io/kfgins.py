@@ -27,11 +27,8 @@ import numpy as np
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, Trajectory
 from ._common import ReadReport, atomic_open, check_increasing, check_range, read_table, report_gaps
+from ..units import D2R, DEG_PER_H, MGAL, PPM  # noqa: F401  (unit constants, kept as kfgins.*)
 
-D2R = np.pi / 180.0
-DEG_PER_H = D2R / 3600.0     #: 1 deg/h in rad/s
-MGAL = 1e-5                  #: 1 mGal in m/s^2
-PPM = 1e-6
 
 TIME_BASE = "GPS seconds of week"
 

@@ -77,6 +77,7 @@ import numpy as np
 from .. import earth, rotation
 from ..exceptions import InputError
 from ..types import GnssData, ImuData, OdometerData, Trajectory
+from ..units import HOUR
 from ._common import (EXCERPT_CHARS, ReadReport, _kind_of, _os_reason, excerpt, open_regular, read_text,
                       report_gaps)
 
@@ -176,7 +177,7 @@ def _utc_offset_ns(tz, first_ns: int, last_ns: int, source: str) -> tuple[int, s
                          field="timestamp")
     off = offs.pop()
     return (int(off.total_seconds()) * 1_000_000_000,
-            f"UNIX seconds (UTC), KITTI wall clock assumed local time {tz} (UTC{off.total_seconds() / 3600:+g} h)")
+            f"UNIX seconds (UTC), KITTI wall clock assumed local time {tz} (UTC{off.total_seconds() / HOUR:+g} h)")
 
 
 # --- locating the files -----------------------------------------------------------------

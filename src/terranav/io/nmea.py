@@ -78,9 +78,8 @@ import pynmea2
 from ..exceptions import InputError
 from ..types import GnssData
 from ._common import ReadReport, excerpt, read_text, report_gaps
+from ..units import KMH, KNOT  # noqa: F401  (1 km/h and 1 knot in m/s)
 
-KNOT = 1852.0 / 3600.0          #: 1 knot in m/s
-KMH = 1000.0 / 3600.0           #: 1 km/h in m/s
 USED_TYPES = ("GGA", "GNS", "RMC", "VTG", "GST", "GSA", "ZDA")
 TIMED_TYPES = ("GGA", "GNS", "RMC", "GST", "ZDA")
 #: GNS mode letter -> GGA fix quality, best first (NMEA 0183 v4.10, GNS field 6)

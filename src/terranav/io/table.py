@@ -93,21 +93,20 @@ from ..types import GnssData, ImuData, OdometerData, Trajectory
 from ._common import (EXCERPT_CHARS, ReadReport, clip, enforce_increasing, excerpt, open_regular, read_text,
                       report_gaps)
 from .kitti import S_FLU_FRD, T_NED_ENU
+from ..units import D2R, G0, GAL, HOUR, KMH, KNOT, MG, MGAL, MINUTE, MPH, RPM, UG, DEG_PER_H
 
 KINDS = ("imu", "gnss", "odometer", "reference")
-G0 = 9.80665      #: standard gravity [m/s^2] (CGPM 1901), the unit "g"
-D2R = math.pi / 180.0
 
 # --- units ------------------------------------------------------------------------------
 #: dimension -> {unit: factor to SI}; "var" dimensions are variances (std = sqrt(v * f))
 UNITS = {
-    "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "min": 60.0, "h": 3600.0},
+    "time": {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "min": MINUTE, "h": HOUR},
     "angle": {"rad": 1.0, "deg": D2R, "mrad": 1e-3},
-    "rate": {"rad/s": 1.0, "deg/s": D2R, "deg/h": D2R / 3600.0, "mrad/s": 1e-3, "rpm": 2 * math.pi / 60.0},
-    "accel": {"m/s^2": 1.0, "g": G0, "mg": G0 * 1e-3, "ug": G0 * 1e-6, "cm/s^2": 1e-2, "gal": 1e-2, "mgal": 1e-5},
+    "rate": {"rad/s": 1.0, "deg/s": D2R, "deg/h": DEG_PER_H, "mrad/s": 1e-3, "rpm": RPM},
+    "accel": {"m/s^2": 1.0, "g": G0, "mg": MG, "ug": UG, "cm/s^2": 1e-2, "gal": GAL, "mgal": MGAL},
     "length": {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "km": 1e3, "ft": 0.3048},
     "length_var": {"m^2": 1.0, "cm^2": 1e-4, "mm^2": 1e-6},
-    "speed": {"m/s": 1.0, "km/h": 1.0 / 3.6, "kn": 1852.0 / 3600.0, "mph": 0.44704, "cm/s": 1e-2, "mm/s": 1e-3},
+    "speed": {"m/s": 1.0, "km/h": KMH, "kn": KNOT, "mph": MPH, "cm/s": 1e-2, "mm/s": 1e-3},
     "speed_var": {"m^2/s^2": 1.0},
     "one": {"1": 1.0},
 }

@@ -26,6 +26,7 @@ import numpy as np
 from .. import rotation
 from ..exceptions import InputError
 from ..types import Trajectory
+from ..units import RAD2DEG
 from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
 from ._numfmt import write_rows
 
@@ -42,8 +43,8 @@ BASE_COLUMNS = ("time_s", "lat_deg", "lon_deg", "height_m", "vn_mps", "ve_mps", 
 _STD_KNOWN = {
     "pos_ned": (("std_pos_n_m", "std_pos_e_m", "std_pos_d_m"), 1.0),
     "vel_ned": (("std_vn_mps", "std_ve_mps", "std_vd_mps"), 1.0),
-    "rpy": (("std_roll_deg", "std_pitch_deg", "std_yaw_deg"), 180.0 / np.pi),
-    "att": (("std_phi_n_deg", "std_phi_e_deg", "std_phi_d_deg"), 180.0 / np.pi),
+    "rpy": (("std_roll_deg", "std_pitch_deg", "std_yaw_deg"), RAD2DEG),
+    "att": (("std_phi_n_deg", "std_phi_e_deg", "std_phi_d_deg"), RAD2DEG),
     "pos_horizontal": (("std_pos_horizontal_m",), 1.0),
     "vel_horizontal": (("std_vel_horizontal_mps",), 1.0),
 }

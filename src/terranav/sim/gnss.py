@@ -36,6 +36,7 @@ import numpy as np
 from .. import earth
 from ..exceptions import InputError
 from ..types import GnssData
+from ..units import HOUR
 from .imu import gauss_markov, make_rng
 from .trajectory import SimTrajectory
 
@@ -159,7 +160,7 @@ def simulate_gnss(traj: SimTrajectory, rate_hz: float = 1.0, *, t_start: float |
     jumps = [(float(t0), float(t1), np.asarray(d, dtype=float).reshape(3)) for t0, t1, d in multipath]
     if multipath_rate_per_h > 0:
         span = t_all[-1] - t_all[0]
-        n_ev = rng.poisson(multipath_rate_per_h * span / 3600.0)
+        n_ev = rng.poisson(multipath_rate_per_h * span / HOUR)
         onsets = np.sort(rng.uniform(t_all[0], t_all[-1], n_ev))
         durs = rng.exponential(multipath_mean_duration, n_ev)
         offs = rng.standard_normal((n_ev, 3)) * multipath_sigma * np.array([1.0, 1.0, 2.0])
