@@ -73,7 +73,7 @@ def reference_run_config(**kw) -> FilterConfig:
     (0.05, 0.05, 0.2) deg, the antenna lever arm, GRS80 series gravity, position-only GNSS.
     ``kw`` overrides any field (e.g. ``scale_factors=True`` for the 21-state form)."""
     noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, gyro_scale_ppm=300.0,
-                                    accel_scale_ppm=300.0, corr_time_h=1.0)
+                                    accel_scale_ppm=300.0, corr_time_s=3600.0)
     base = dict(noise=noise, lever_arm_gnss_b=LEVER_ARM_B.copy(), init_pos_std=np.full(3, 0.1),
                 init_vel_std=np.full(3, 0.01), init_att_std=np.array([0.05, 0.05, 0.2]) * D2R,
                 ins=ins.InsOptions(gravity_model="grs80_series"), use_gnss_velocity=False)

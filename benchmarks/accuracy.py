@@ -187,7 +187,7 @@ def comma2k19_config(**kw) -> FilterConfig:
     0.3 m/s, (1, 1, 3) deg; GNSS position std from the reader default (1.5 m horizontal: the
     file has no accuracy column), velocity from speed and bearing (0.2 m/s)."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
-                                    accel_bias_mg=20.0, corr_time_h=0.5)
+                                    accel_bias_mg=20.0, corr_time_s=1800.0)
     base = dict(noise=noise, smoother=True, init_pos_std=np.full(3, 2.0), init_vel_std=np.full(3, 0.3),
                 init_att_std=np.radians([1.0, 1.0, 3.0]), gnss_vel_sigma=0.3, gate_probability=0.9999)
     base.update(kw)
@@ -280,7 +280,7 @@ def cpet_config(nhc: bool, **kw) -> FilterConfig:
     accuracy column), no GNSS velocity; ``nhc``: non-holonomic constraints 0.1 m/s lateral
     and vertical at 10 Hz (PROVENANCE: loose NHC is what helps on this slow skid-steer rover)."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=100.0,
-                                    accel_bias_mg=10.0, corr_time_h=0.5)
+                                    accel_bias_mg=10.0, corr_time_s=1800.0)
     base = dict(noise=noise, smoother=True, init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1),
                 init_att_std=np.radians([1.0, 1.0, 5.0]), use_gnss_velocity=False, use_nhc=nhc,
                 nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1, nhc_rate=10.0)

@@ -84,7 +84,7 @@ def kitti_config() -> FilterConfig:
     terranav.kitti_experiment); the odometer speed is the mean over the previous 0.1 s
     interval, so it is stamped 50 ms late (``odometer_time_offset``)."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0, accel_bias_mg=2.0,
-                                    corr_time_h=1.0)
+                                    corr_time_s=3600.0)
     return FilterConfig(noise=noise, init_pos_std=np.full(3, 0.1), init_vel_std=np.full(3, 0.05),
                         init_att_std=np.radians([0.1, 0.1, 0.3]), gnss_sigma_ned=np.array([3.0, 3.0, 5.0]),
                         use_gnss_velocity=False, odometer_time_offset=0.05,
@@ -200,7 +200,7 @@ def comma_config() -> FilterConfig:
     averaged into 10 Hz blocks (its 83 Hz samples are not independent), mounting sigma
     5 deg (the phone is pitched 3-4 deg)."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0, accel_bias_mg=20.0,
-                                    corr_time_h=0.5)
+                                    corr_time_s=1800.0)
     return FilterConfig(noise=noise, init_pos_std=np.full(3, 2.0), init_vel_std=np.full(3, 0.3),
                         init_att_std=np.radians([1.0, 1.0, 3.0]), gnss_vel_sigma=0.3,
                         estimate_time_offset=True, odometer_sigma=0.1, odometer_max_rate=10.0,

@@ -93,7 +93,7 @@ def run_case(index: int, runs: int) -> dict:
     gnss = add_gnss_velocity(gnss, truth)
     nav0 = ins.nav_from([truth[0, 2] * D2R, truth[0, 3] * D2R, truth[0, 4]], truth[0, 5:8], truth[0, 8:11] * D2R)
     noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, gyro_scale_ppm=300,
-                                    accel_scale_ppm=300, corr_time_h=1.0)
+                                    accel_scale_ppm=300, corr_time_s=3600.0)
     name, kw = CASES[index]
     cfg = FilterConfig(noise=noise, lever_arm_gnss_b=np.array([0.136, -0.301, -0.184]),
                        ins=ins.InsOptions(gravity_model="grs80_series"), **kw)

@@ -114,7 +114,7 @@ def main() -> int:
     imu = imu.slice_time(-np.inf, imu.t[0] + a.seconds)
     aid = aiding(truth, imu.t[0], imu.t[-1])
     nav0 = ins.nav_from([truth[0, 2] * D2R, truth[0, 3] * D2R, truth[0, 4]], truth[0, 5:8], truth[0, 8:11] * D2R)
-    noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, corr_time_h=1.0)
+    noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, corr_time_s=3600.0)
     cfg = FilterConfig(noise=noise, lever_arm_gnss_b=np.array([0.136, -0.301, -0.184]), gnss_vel_sigma=0.1,
                        ins=ins.InsOptions(gravity_model="grs80_series"))
     print(f"IMU: {len(imu.t)} samples at 100 Hz; GNSS {len(aid[0])} fixes (10 Hz, pos + vel); "

@@ -61,7 +61,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=7)
     a = ap.parse_args()
     rng = np.random.default_rng(a.seed)
-    noise = ImuNoise.from_datasheet(0.1, 0.1, 1.0, accel_bias_mg=0.5, corr_time_h=1.0)
+    noise = ImuNoise.from_datasheet(0.1, 0.1, 1.0, accel_bias_mg=0.5, corr_time_s=3600.0)
     cfg = FilterConfig(noise=noise, gnss_sigma_ned=np.array([1.5, 1.5, 3.0]), gnss_vel_sigma=0.1,
                        init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1),
                        init_att_std=np.array([0.1, 0.1, 0.5]) * D2R)

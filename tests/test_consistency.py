@@ -72,7 +72,7 @@ def test_filter_noise_maps_datasheet_units():
     assert n2.accel_bias_sigma == pytest.approx(0.5 * MG)
     # the same as the filter config's own datasheet constructor with the same numbers
     ds = ImuNoise.from_datasheet(0.2, 0.1, np.hypot(2.0, 1.0), accel_bias_mg=np.hypot(2.5, 0.5),
-                                 gyro_scale_ppm=1000.0, accel_scale_ppm=1000.0, corr_time_h=300.0 / 3600.0)
+                                 gyro_scale_ppm=1000.0, accel_scale_ppm=1000.0, corr_time_s=300.0)
     for f in ("gyro_arw", "accel_vrw", "gyro_bias_sigma", "accel_bias_sigma", "gyro_bias_tau", "accel_scale_sigma"):
         assert float(getattr(n, f)) == pytest.approx(float(getattr(ds, f)), rel=1e-12), f
     assert DEG_PER_SQRT_H * 60 == pytest.approx(np.pi / 180) and MPS_PER_SQRT_H == pytest.approx(1 / 60)

@@ -38,7 +38,7 @@ def bench10(bench_dir, tmp_path_factory):
 def kfgins_config(**kw):
     """The noise settings FORMAT.md gives for the reference run (twice the true noise)."""
     noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, gyro_scale_ppm=300.0,
-                                    accel_scale_ppm=300.0, corr_time_h=1.0)
+                                    accel_scale_ppm=300.0, corr_time_s=3600.0)
     base = dict(noise=noise, lever_arm_gnss_b=LEVER, init_pos_std=np.full(3, 0.1),
                 init_vel_std=np.full(3, 0.01), init_att_std=np.array([0.05, 0.05, 0.2]) * D2R,
                 ins=ins.InsOptions(gravity_model="grs80_series"), use_gnss_velocity=False)

@@ -237,7 +237,7 @@ def _sim_run(sim_drive, seed, form="body", **kw):
     odo = simulate_odometer(traj, 10.0, lever_arm_b=LEVER_V, scale_error=SCALE_ERR, speed_noise_std=0.02,
                             seed=seed + 20, meters_per_tick=0.02)
     gnss = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=seed + 30)
-    cfg = FilterConfig(noise=ImuNoise.from_datasheet(0.2, 0.1, 2.0, accel_bias_mg=2.5, corr_time_h=300 / 3600),
+    cfg = FilterConfig(noise=ImuNoise.from_datasheet(0.2, 0.1, 2.0, accel_bias_mg=2.5, corr_time_s=300.0),
                        use_nhc=True, estimate_odometer_scale=True, estimate_mounting=True,
                        lever_arm_odo_b=C_bv @ LEVER_V, gnss_sigma_ned=np.array([1.0, 1.0, 2.0]),
                        use_gnss_velocity=False, init_att_std=np.radians([0.1, 0.1, 0.5]),

@@ -57,7 +57,7 @@ def stop_and_go():
 
 
 def _cfg(**kw):
-    base = dict(noise=ImuNoise.from_datasheet(0.2, 0.1, 2.0, accel_bias_mg=2.5, corr_time_h=300 / 3600),
+    base = dict(noise=ImuNoise.from_datasheet(0.2, 0.1, 2.0, accel_bias_mg=2.5, corr_time_s=300.0),
                 gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False,
                 init_att_std=np.radians([0.1, 0.1, 0.5]), odometer_time_offset=0.05)
     base.update(kw)

@@ -84,7 +84,7 @@ def sim_drive():
     gnss = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=4).data
     nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
     # the filter tuned from the preset's datasheet values
-    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_h=1.0)
+    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_s=3600.0)
     cfg = FilterConfig(noise=noise, gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False,
                        init_att_std=np.array([0.1, 0.1, 0.3]) * D2R)
     return imu, gnss, nav0, cfg
@@ -113,7 +113,7 @@ def test_kitti_imu_latency_estimated_from_the_data(shared_data):
     ref = k.reference
     gnss = kitti_gnss(ref, 1.0, 3.0, 5.0, seed=0)
     nav0 = ins.nav_from(ref.lla[0], ref.v_n[0], ref.rpy[0])
-    noise = ImuNoise.from_datasheet(0.2, 0.05, 2.0, accel_bias_mg=0.1, corr_time_h=1.0)
+    noise = ImuNoise.from_datasheet(0.2, 0.05, 2.0, accel_bias_mg=0.1, corr_time_s=3600.0)
     cfg = FilterConfig(noise=noise, init_pos_std=np.full(3, 0.05), init_vel_std=np.full(3, 0.05),
                        init_att_std=np.array([0.03, 0.03, 0.1]) * D2R, use_gnss_velocity=False)
     res = timecal.estimate_time_offset(k.imu, gnss, nav0, cfg)
@@ -175,7 +175,7 @@ def test_reference_velocity_on_the_imu_clock_moves_with_the_candidate_offset():
     v_imu_clock = traj.evaluate(truth.t - lag, clamp=True).v_n
     ref = Trajectory(truth.t, truth.lla, v_imu_clock, truth.rpy, source="oxts-like")
     t0 = float(late.t[0])
-    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_h=1.0)
+    noise = ImuNoise.from_datasheet(0.005, 0.03, 0.01, accel_bias_mg=0.1, corr_time_s=3600.0)
     cfg = FilterConfig(noise=noise, gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False,
                        init_pos_std=np.full(3, 0.05), init_vel_std=np.full(3, 0.02),
                        init_att_std=np.array([0.05, 0.05, 0.1]) * D2R)

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import json
 import sys
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
 import typer
 
 from . import __version__
+from ._cli_common import fail, progress_bar, user_errors
 from .exceptions import TerranavError
 
 # rich_markup_mode=None: click's plain help; typer's rich help imports rich.markdown and
@@ -56,41 +56,11 @@ def _mount_subcommands() -> None:
     register_budget(app)
 
 
-def _fail(exc: Exception) -> None:
-    msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-    typer.echo(f"terranav: error: {msg}", err=True)
-    raise typer.Exit(code=2)
-
-
-@contextmanager
-def _user_errors():
-    """Turn input/configuration errors (and unreadable files) into one line + exit 2."""
-    try:
-        yield
-    except TerranavError as exc:
-        _fail(exc)
-    except (FileNotFoundError, IsADirectoryError, PermissionError, NotADirectoryError) as exc:
-        _fail(f"{getattr(exc, 'filename', '') or ''}: {exc.strerror or exc}".lstrip(": "))
-
-
-@contextmanager
-def _progress(enabled: bool, description: str):
-    """A rich progress bar on stderr driven by ``progress(stage, fraction)`` callbacks."""
-    if not enabled:
-        yield None
-        return
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
-    console = Console(stderr=True)
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
-                  TimeElapsedColumn(), console=console, transient=True) as prog:
-        task = prog.add_task(description, total=1.0)
-
-        def cb(stage: str, fraction: float):
-            prog.update(task, completed=float(fraction), description=f"{description}: {stage}")
-
-        yield cb
+# the error exit and the progress bar live in _cli_common (shared with the sub-command
+# modules, which would otherwise import this module back)
+_fail = fail
+_user_errors = user_errors
+_progress = progress_bar
 
 
 def _print_summary(summary: dict, as_json: bool, quiet: bool, lines=None):

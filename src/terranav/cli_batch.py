@@ -12,6 +12,7 @@ from pathlib import Path
 
 import typer
 
+from ._cli_common import fail
 from .exceptions import TerranavError
 
 __all__ = ["register", "batch_command", "montecarlo_command", "sweep_command"]
@@ -39,9 +40,7 @@ def _check_out_folder(out):
     return check(out)
 
 
-def _fail(exc: Exception):
-    typer.echo(f"terranav: error: {exc}", err=True)
-    raise typer.Exit(code=2)
+_fail = fail    # the shared one-line error exit (terranav._cli_common)
 
 
 def _assignments(items) -> dict:

@@ -9,6 +9,8 @@ from typing import List
 
 import typer
 
+from ._cli_common import user_errors as _user_errors
+
 __all__ = ["register", "budget_command"]
 
 
@@ -77,7 +79,6 @@ def budget_command(
     on data with one error source at a time (each IMU error, the GNSS noise, the initial
     state) and with all of them; the sources' shares of the horizontal error variance."""
     from .budget import error_budget
-    from .cli import _user_errors
     from .evaluate import atomic_write, to_jsonable, write_metrics_json
     from .exceptions import ConfigError
 

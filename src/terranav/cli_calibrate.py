@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, List, Optional
 
 import typer
 
+from ._cli_common import fail
 from .exceptions import InputError
 
 if TYPE_CHECKING:   # numpy, terranav.allan (allantools, scipy) and terranav.calibration are
@@ -204,9 +205,7 @@ def _cal_plot(path: Path, imu_list: list[ImuData], cal: _cal.Calibration, interv
         plt.close(fig)
 
 
-def _fail(e: Exception):
-    typer.echo(f"error: {e}", err=True)
-    raise typer.Exit(code=2)
+_fail = fail    # the shared one-line error exit (terranav._cli_common)
 
 
 def _gravity(lat_deg, height_m, gravity):

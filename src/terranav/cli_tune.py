@@ -9,6 +9,8 @@ from typing import List
 
 import typer
 
+from ._cli_common import progress_bar as _progress
+from ._cli_common import user_errors as _user_errors
 from ._tuning_params import CONFIG_PARAMS
 
 __all__ = ["register", "tune_command"]
@@ -42,7 +44,6 @@ def tune_command(
     OUT/tuned_<run.name>.toml is written for each."""
     from .batch.items import _read_toml
     from .batch.studies import _absolute_paths, toml_dumps
-    from .cli import _progress, _user_errors
     from .config import load_config
     from .evaluate import atomic_write, to_jsonable, write_metrics_json
     from .exceptions import ConfigError

@@ -168,7 +168,7 @@ def demo_filter_config(odometer: bool = True, smoother: bool = True) -> FilterCo
     their latency is a filter state (about 0.1 s here); the 83 Hz CAN speeds are not
     independent samples, so they enter as 10 Hz block means."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
-                                    accel_bias_mg=20.0, corr_time_h=0.5)
+                                    accel_bias_mg=20.0, corr_time_s=1800.0)
     return FilterConfig(noise=noise, smoother=smoother, init_pos_std=np.full(3, 2.0),
                         init_vel_std=np.full(3, 0.3), init_att_std=np.radians([1.0, 1.0, 3.0]),
                         gnss_vel_sigma=0.3, gate_probability=0.9999,

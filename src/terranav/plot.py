@@ -13,7 +13,6 @@ reference epoch so that every figure shares one time axis).
 from __future__ import annotations
 
 import io
-import math
 
 import numpy as np
 import matplotlib

@@ -13,7 +13,8 @@ from .runner import (BatchResult, flatten, load_results, local_cluster, read_run
                      run_batch, run_sequential, write_runs_parquet)
 from .spec import RunSpec, canonical_json, fingerprint_path, input_paths, run_id
 from .studies import (Distribution, distribution_summary, grid_specs, montecarlo_specs, parse_distribution,
-                      random_specs, rank, run_montecarlo, run_sweep, toml_dumps, write_best_config)
+                      random_specs, rank, toml_dumps, write_best_config)
+from .study_runs import run_montecarlo, run_sweep
 from .items import expand_items, parse_assignment, specs_from_batch_file
 from .tasks import execute, filter_config_with, warm_up
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from ..evaluate import atomic_write
-from .runner import flatten
+from .spec import flatten
 from .studies import MC_DEFAULT_METRICS, distribution_summary, rank
 
 __all__ = ["write_summary", "plot_metric_cdf", "varied_params"]

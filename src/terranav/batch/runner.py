@@ -28,7 +28,9 @@ import numpy as np
 
 from ..evaluate import atomic_write, to_jsonable
 from ..exceptions import ConfigError
-from .spec import RunSpec, run_id as compute_run_id
+from .report import write_summary
+from .spec import RunSpec, flatten  # noqa: F401  (flatten: also terranav.batch.runner.flatten)
+from .spec import run_id as compute_run_id
 from .tasks import execute, numba_cache_dir, warm_up
 
 __all__ = ["BatchResult", "run_batch", "run_sequential", "load_results", "flatten", "rows_to_table",
@@ -130,22 +132,6 @@ def load_results(out_dir) -> dict:
 # --------------------------------------------------------------------------------------
 # table
 # --------------------------------------------------------------------------------------
-def flatten(d, prefix: str = "") -> dict:
-    """Nested dicts -> ``{"a.b": v}``; lists of dicts -> ``"a.0.b"``; other lists stay lists."""
-    out = {}
-    if isinstance(d, dict):
-        for k, v in d.items():
-            key = f"{prefix}.{k}" if prefix else str(k)
-            if isinstance(v, dict):
-                out.update(flatten(v, key))
-            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
-                for i, x in enumerate(v):
-                    out.update(flatten(x, f"{key}.{i}"))
-            else:
-                out[key] = v
-    return out
-
-
 _FIXED = ("run_id", "name", "kind", "status", "error", "wall_time_s", "cpu_time_s", "worker", "started_unix_s",
           "skipped")
 
@@ -279,7 +265,6 @@ def _finish(specs, ids, first, rows_by_id, out_dir, t_start, *, report, workers,
     res.table_path = write_runs_parquet(out_dir / TABLE_NAME, rows)
     res.wall_time_s = time.perf_counter() - t_start
     if report:
-        from .report import write_summary
 
         res.summary_path = write_summary(res, **(report_options or {}))
     return res

@@ -39,7 +39,7 @@ from ..exceptions import ConfigError
 from ..units import SETTINGS
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "to_plain",
-           "BUILTIN_KINDS", "SMALL_FILE_BYTES", "allow_code", "is_code_kind"]
+           "BUILTIN_KINDS", "SMALL_FILE_BYTES", "allow_code", "is_code_kind", "flatten"]
 
 #: kinds implemented by terranav itself (any other kind is a "module:function" path)
 BUILTIN_KINDS = ("kitti", "config")
@@ -96,6 +96,22 @@ def to_plain(obj):
         return os.fspath(obj)
     raise ConfigError(f"run parameter of type {type(obj).__name__} is not representable: {obj!r} "
                       "(use numbers, strings, booleans, lists and tables)")
+
+
+def flatten(d, prefix: str = "") -> dict:
+    """Nested dicts -> ``{"a.b": v}``; lists of dicts -> ``"a.0.b"``; other lists stay lists."""
+    out = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            key = f"{prefix}.{k}" if prefix else str(k)
+            if isinstance(v, dict):
+                out.update(flatten(v, key))
+            elif isinstance(v, list) and v and all(isinstance(x, dict) for x in v):
+                for i, x in enumerate(v):
+                    out.update(flatten(x, f"{key}.{i}"))
+            else:
+                out[key] = v
+    return out
 
 
 def canonical_json(obj) -> str:
