@@ -440,8 +440,21 @@ class RunConfig(_Model):
     filter: FilterSection = Field(default_factory=FilterSection)
     outages: OutagesSection = Field(default_factory=OutagesSection)
     output: OutputSection = Field(default_factory=OutputSection)
+    #: ``[sensors.<name>]``: further aiding sensors of :mod:`terranav.sensors` that read a
+    #: stream of their own (a magnetometer, CAN yaw rate, ...): where the data come from and
+    #: the sensor's settings, validated by the sensor module (:mod:`terranav.sensors.inputs`)
+    sensors: dict = Field(default_factory=dict)
     #: folder against which relative input paths are resolved (the config file's folder)
     base_dir: str = "."
+
+    @field_validator("sensors", mode="before")
+    @classmethod
+    def _sensor_sections(cls, v):
+        if not v:
+            return {}
+        from .sensors.inputs import validate_sections
+
+        return validate_sections(v)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -562,8 +575,9 @@ class RunConfig(_Model):
 
 
 # ---------------------------------------------------------------------- loading
-def config_error_message(exc: ValidationError, source: str = "config") -> str:
-    """One line: the first validation error with its dotted key and what is expected."""
+def config_error_message(exc: ValidationError, source: str = "config", root=None) -> str:
+    """One line: the first validation error with its dotted key and what is expected
+    (``root``: the model validated, for the list of allowed keys; RunConfig by default)."""
     err = exc.errors()[0]
     typ = err.get("type", "")
     parts = [str(p) for p in err.get("loc", ())]
@@ -575,7 +589,7 @@ def config_error_message(exc: ValidationError, source: str = "config") -> str:
         msg = msg[len("Value error, "):]
     if typ == "extra_forbidden":
         parent = err["loc"][:-1]
-        allowed = _allowed_keys(parent)
+        allowed = _allowed_keys(parent, root)
         msg = "unknown key" + (f" (expected one of: {', '.join(allowed)})" if allowed else "")
     elif typ == "missing":
         msg = "required key missing"
@@ -592,8 +606,8 @@ def config_error_message(exc: ValidationError, source: str = "config") -> str:
 _UNION_TAG = re.compile(r"^(float|int|str|bool|none)$|[\[\](), ]")
 
 
-def _allowed_keys(parent) -> list[str]:
-    model = RunConfig
+def _allowed_keys(parent, root=None) -> list[str]:
+    model = RunConfig if root is None else root
     for p in parent:
         field = model.model_fields.get(str(p))
         if field is None:

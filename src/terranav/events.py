@@ -112,7 +112,8 @@ def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
     ``standstill_speed`` (``zupt_source`` "odometer" or "both") and IMU-detected
     standstills ("imu" or "both") become ZUPT and ZARU events. Without an odometer,
     ``cfg.use_nhc`` adds NHC pseudo-measurements at ``nhc_rate``. ``aiding`` maps the
-    name of any other stream a sensor reads (for example ``"magnetometer"``) to its data.
+    name of any other sensor that reads a stream of its own (for example
+    ``"magnetometer"``) to its :class:`terranav.sensors.inputs.SensorInput`.
     ``extra_events`` blocks with fewer than :data:`EVENT_DATA_COLS` columns are
     zero-padded.
 
@@ -127,9 +128,14 @@ def build_events(imu: ImuData, cfg: FilterConfig, gnss: GnssData | None = None,
     if cfg.zupt_source not in ("odometer", "imu", "both"):
         raise ConfigError(f"zupt_source must be 'odometer', 'imu' or 'both', got {cfg.zupt_source!r}")
     nhc_form_code(cfg)
-    streams = dict(aiding or {})
+    streams, settings = {}, {}
+    for name, a in (aiding or {}).items():
+        # a SensorInput (stream + its [sensors.<name>] settings) or a bare stream
+        streams[name] = getattr(a, "stream", a)
+        if hasattr(a, "settings"):
+            settings[name] = a.settings
     streams.update(gnss=gnss, odometer=odometer)
-    ctx = EventContext(imu, cfg, streams, gnss_mask)
+    ctx = EventContext(imu, cfg, streams, gnss_mask, settings)
     t_list, type_list, data_list = [], [], []
     for sensor in SENSORS:
         for te, de in sensor.events(ctx):

@@ -311,7 +311,7 @@ class Navigator:
         self.health = health or HealthConfig()
 
     def run(self, imu: ImuData, nav0, gnss: GnssData | None = None, odometer: OdometerData | None = None,
-            gnss_mask=None, extra_events=None, est0=None) -> Solution:
+            gnss_mask=None, extra_events=None, est0=None, aiding=None) -> Solution:
         """Run the filter over the whole IMU record, starting from ``nav0`` at ``imu.t[0]``.
 
         Parameters
@@ -322,6 +322,8 @@ class Navigator:
         gnss_mask : optional bool array: fixes to use (False = removed, e.g. outages).
         extra_events : optional list of (t, type, data) event blocks.
         est0 : optional (n,) initial estimates of the non-navigation states.
+        aiding : optional ``{name: SensorInput}`` of the sensors that read a stream of
+            their own (``[sensors.<name>]``, :mod:`terranav.sensors.inputs`).
 
         Returns
         -------
@@ -341,7 +343,7 @@ class Navigator:
             dth = dth.copy()
             dv = dv.copy()
             hold_increments_over_gaps(dt, dth[1:], dv[1:], float(np.median(dt)))
-        ev_t, ev_type, ev_data = build_events(imu, self.config, gnss, odometer, gnss_mask, extra_events)
+        ev_t, ev_type, ev_data = build_events(imu, self.config, gnss, odometer, gnss_mask, extra_events, aiding)
         # aiding outside the IMU record cannot be applied at its own epoch: dropped and counted
         inside = (ev_t >= imu.t[0]) & (ev_t <= imu.t[-1])
         outside = {}

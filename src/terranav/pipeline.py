@@ -49,6 +49,8 @@ class Inputs:
     reference: Trajectory | None = None
     reports: dict = field(default_factory=dict)   #: stream -> ReadReport (or list of notes)
     notes: list = field(default_factory=list)
+    #: ``[sensors.<name>]`` streams: name -> :class:`terranav.sensors.inputs.SensorInput`
+    aiding: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -224,6 +226,11 @@ def load_inputs(cfg: RunConfig) -> Inputs:
             raise ConfigError(f"inputs.odometer: the {spec.format} reader did not return odometer speeds")
         inp.odometer = od
         inp.reports["odometer"] = rep
+    if cfg.sensors:
+        from .sensors.inputs import load_streams
+
+        inp.aiding, reps = load_streams(cfg.sensors, cfg.base_dir)
+        inp.reports.update(reps)
     return inp
 
 
@@ -380,6 +387,8 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
     inp.imu = _crop_stream(inp.imu, t0, t1)
     inp.gnss = _crop_stream(inp.gnss, t0 - 1e-9, t1 + 1e-9)
     inp.odometer = _crop_stream(inp.odometer, t0 - 1e-9, t1 + 1e-9)
+    for a in inp.aiding.values():
+        a.stream = a.stream.crop(t0 - 1e-9, t1 + 1e-9)
     if inp.imu is not None and len(inp.imu) < 2:
         raise ConfigError("run.start_s/end_s leave fewer than 2 IMU samples")
     if inp.gnss is not None and len(inp.gnss) == 0:
@@ -510,6 +519,10 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     from .io.publish import output_folder
 
     inputs = [cfg.path_of(s) for s in ("imu", "gnss", "odometer", "reference")]
+    if cfg.sensors:
+        from .sensors.inputs import paths
+
+        inputs += paths(cfg.sensors, cfg.base_dir)
     with output_folder(out_dir, command=f"terranav run {cfg.run.name}", protect=inputs) as stage:
         res = _run_into(cfg, stage.path, progress)
     res.files = {k: stage.final(p) for k, p in res.files.items()}
@@ -557,7 +570,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         traj = odometry_dead_reckoning(imu, odo, nav0, source="odometry only")
         solutions = {"odometry only": traj}
     else:
-        sol = Navigator(fcfg).run(imu, nav0, gnss=gnss, odometer=odo, gnss_mask=gnss_mask if uses_gnss else None)
+        sol = Navigator(fcfg).run(imu, nav0, gnss=gnss, odometer=odo, gnss_mask=gnss_mask if uses_gnss else None,
+                                  aiding=inp.aiding)
         traj = sol.trajectory()
         label = {"ins": "INS only", "ins-odo": "INS/odometry", "gnss-ins": "GNSS/INS",
                  "gnss-ins-odo": "GNSS/INS/odometry"}[mode]

@@ -30,7 +30,8 @@ def rows(n: int) -> np.ndarray:
 @dataclass
 class EventContext:
     """What a sensor builds its event rows from: the IMU record, the filter
-    configuration and the run's aiding streams (``streams[name]``, None when absent).
+    configuration, the run's aiding streams (``streams[name]``, None when absent) and the
+    settings of the sensors configured in ``[sensors.<name>]`` (``settings[name]``).
 
     The odometer stream is decimated once here (``FilterConfig.odometer_max_rate``);
     standstill detection, which several sensors share (the odometer skips its standstill
@@ -41,6 +42,8 @@ class EventContext:
     cfg: object
     streams: dict = field(default_factory=dict)
     gnss_mask: np.ndarray | None = None
+    #: validated ``[sensors.<name>]`` settings of the sensors that bring their own stream
+    settings: dict = field(default_factory=dict)
     _standstill: tuple | None = None
 
     def __post_init__(self):
