@@ -73,7 +73,7 @@ MAX_OUTAGE_INTERVALS = 10_000
 #: longest duration-like value [s] (outage starts and lengths: about 115 days)
 MAX_SPAN_S = 1e7
 
-MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
+from ._modes import MODES  # noqa: E402  (the one definition; a light module for the CLI's help)
 #: input formats per stream
 FORMATS = {
     "imu": ("kitti", "comma2k19", "cpet", "kfgins", "table", "rosbag"),
@@ -170,7 +170,7 @@ class RunSection(_Model):
 
     name: str = "run"
     title: str | None = None
-    mode: Literal["ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo"] = "gnss-ins"
+    mode: Literal[MODES] = "gnss-ins"
     init: Literal["reference", "gnss", "self", "given", "local"] = "reference"
     #: init = "given": the initial position (the IMU's); init = "local": optional, the
     #: latitude/height then only set gravity and the Earth rate (terranav.local_start)
@@ -184,6 +184,11 @@ class RunSection(_Model):
     #: IMU latency [s] applied before the run, or "estimate" (terranav.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
+    #: time_offset = "estimate": fit the profile's parabola through every node whose
+    #: -2 log L is within this rise of the minimum (terranav.timecal.estimate_time_offset
+    #: fit_rise; robust for sparse fixes, whose profile is flat and bumpy near its minimum);
+    #: unset: the local parabola through the fine nodes around the best one
+    time_offset_fit_rise: _pos(1e6) | None = None
     smoother: bool = False
     seed: int = Field(0, ge=0, le=2**63 - 1)
     #: crop: seconds after the first IMU sample
@@ -279,6 +284,8 @@ class ImuSection(_Model):
     gyro_bias_dph: float | Vec3 | None = None
     accel_bias_mg: float | Vec3 | None = None
     corr_time_h: _pos(1e6, "h") = 1.0
+    #: correlation time of the accelerometer bias alone [s] (unset: corr_time_h)
+    accel_corr_time_s: _pos(1e10, "s") | None = None
     scale_factors: bool = False
     gyro_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
     accel_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
@@ -482,11 +489,17 @@ class RunConfig(_Model):
         if s is None:
             return ImuNoise()
         if s.preset is not None:
-            return filter_noise(get_preset(s.preset), scale_factors=s.scale_factors)
-        return ImuNoise.from_datasheet(arw_deg_sqrth=s.arw_deg_sqrth, vrw_mps_sqrth=s.vrw_mps_sqrth,
-                                       gyro_bias_dph=s.gyro_bias_dph, accel_bias_mg=s.accel_bias_mg,
-                                       gyro_scale_ppm=s.gyro_scale_ppm, accel_scale_ppm=s.accel_scale_ppm,
-                                       corr_time_h=s.corr_time_h)
+            noise = filter_noise(get_preset(s.preset), scale_factors=s.scale_factors)
+        else:
+            noise = ImuNoise.from_datasheet(arw_deg_sqrth=s.arw_deg_sqrth, vrw_mps_sqrth=s.vrw_mps_sqrth,
+                                            gyro_bias_dph=s.gyro_bias_dph, accel_bias_mg=s.accel_bias_mg,
+                                            gyro_scale_ppm=s.gyro_scale_ppm, accel_scale_ppm=s.accel_scale_ppm,
+                                            corr_time_h=s.corr_time_h)
+        if s.accel_corr_time_s is not None:
+            from dataclasses import replace
+
+            noise = replace(noise, accel_bias_tau=float(s.accel_corr_time_s))
+        return noise
 
     def filter_config(self):
         """The SI :class:`terranav.filter_config.FilterConfig` of this run."""

@@ -402,16 +402,12 @@ def _fit_once(data: Sequence[TuningData] | TuningData, config: FilterConfig | Se
 from ._tuning_params import CONFIG_PARAMS  # noqa: E402 (a light module: the CLI's help lists the keys)
 
 _IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_h",
-             "gyro_scale_ppm", "accel_scale_ppm")
+             "accel_corr_time_s", "gyro_scale_ppm", "accel_scale_ppm")
 
 
 def _explicit_imu(noise) -> dict:
     """``[imu]`` datasheet values that give ``noise`` through ImuNoise.from_datasheet."""
     from .filter_config import D2R
-
-    if not math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9):
-        raise InputError("the gyro and accelerometer bias correlation times differ; [imu] has one "
-                         "corr_time_h, so give explicit values before tuning", field="imu.corr_time_h")
 
     def num(x, k):
         a = np.asarray(x, dtype=float) * k
@@ -421,7 +417,10 @@ def _explicit_imu(noise) -> dict:
             "gyro_bias_dph": num(noise.gyro_bias_sigma, 3600.0 / D2R),
             "accel_bias_mg": num(noise.accel_bias_sigma, 1.0 / 9.80665e-3),
             "corr_time_h": float(noise.gyro_bias_tau) / 3600.0,
-            "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6)}
+            "gyro_scale_ppm": num(noise.gyro_scale_sigma, 1e6), "accel_scale_ppm": num(noise.accel_scale_sigma, 1e6),
+            # the accelerometer's own correlation time when it differs from the gyro's ([imu] accel_corr_time_s)
+            **({} if math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9)
+               else {"accel_corr_time_s": float(noise.accel_bias_tau)})}
 
 
 def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, progress_fit=None, **fit_kw):
