@@ -71,7 +71,7 @@ from .measurements import EVENT_DATA_COLS, ZARU, ZUPT
 from .types import GnssData, ImuData, OdometerData
 
 __all__ = ["Alignment", "detect_standstill", "standstill_events", "level", "static_leveling", "gyrocompass",
-           "heading_from_gnss", "fit_in_motion", "initialize", "gnss_speed"]
+           "heading_from_gnss", "fit_in_motion", "initialize", "gnss_speed", "initial_state_from_gnss"]
 
 D2R = np.pi / 180.0
 
@@ -302,6 +302,47 @@ def level(f_b) -> tuple[float, float]:
     """Roll and pitch [rad] from a static specific force ``f_b`` (3,) in FRD axes."""
     f = np.asarray(f_b, dtype=float).reshape(3)
     return float(np.arctan2(-f[1], -f[2])), float(np.arctan2(f[0], np.hypot(f[1], f[2])))
+
+
+def initial_state_from_gnss(imu: ImuData, gnss: GnssData, *, min_speed: float = 1.0, level_s: float = 1.0):
+    """Initial state from GNSS and the IMU itself (SEED-SPEC section 7; ``run.init = "gnss"``).
+
+    The start is the first GNSS epoch at which the GNSS speed exceeds ``min_speed``
+    (speed from the fix velocity, or from the displacement over the neighbouring fixes);
+    position = that fix (the antenna; the lever arm is left to the filter's position
+    uncertainty), velocity = the GNSS velocity, yaw = its course, roll and pitch by
+    levelling the specific force averaged over the ``level_s`` seconds before the start
+    (the vehicle's own acceleration is neglected: the initial attitude sigmas must allow
+    for it). Returns ``(t_start, nav0, info)``.
+    """
+    from .earth import lla_to_local_ne
+
+    if len(gnss) < 3:
+        raise InputError("init = 'gnss' needs at least 3 GNSS fixes", gnss.source)
+    if gnss.vel_n is not None and np.isfinite(gnss.vel_n).all():
+        v = gnss.vel_n.copy()
+    else:
+        ne = lla_to_local_ne(gnss.lla, gnss.lla[0])
+        v = np.column_stack([np.gradient(ne[:, j], gnss.t) for j in range(3)])
+    speed = np.hypot(v[:, 0], v[:, 1])
+    ok = np.flatnonzero((speed > min_speed) & (gnss.t >= imu.t[0] + level_s) & (gnss.t < imu.t[-1]))
+    if not len(ok):
+        raise InputError(f"init = 'gnss': the GNSS speed never exceeds {min_speed} m/s inside the IMU record "
+                         "(heading unobservable)", gnss.source, field="speed")
+    k = int(ok[0])
+    t_start = float(gnss.t[k])
+    m = (imu.t >= t_start - level_s) & (imu.t <= t_start)
+    if imu.kind == "rate":
+        f = imu.accel[m].mean(axis=0)
+    else:
+        f = imu.accel[m].sum(axis=0) / max(imu.t[m][-1] - imu.t[m][0], 1e-9)
+    roll, pitch = level(f)
+    yaw = float(np.arctan2(v[k, 1], v[k, 0]))
+    nav0 = nav_from(gnss.lla[k], v[k], rpy=[roll, pitch, yaw])
+    info = {"init": "gnss", "init_time_s": t_start, "init_roll_deg": np.degrees(roll),
+            "init_pitch_deg": np.degrees(pitch), "init_yaw_deg": np.degrees(yaw),
+            "init_speed_mps": float(speed[k])}
+    return t_start, nav0, info
 
 
 def _interval_index(imu: ImuData, interval):

@@ -48,11 +48,11 @@ def _interp(t, tk, x):
 
 def level_from_specific_force(f_b_mean, a_b=np.zeros(3)):
     """Roll and pitch [rad] (NED/FRD, z-y-x) from a mean specific force and the known
-    kinematic acceleration in body axes: ``f_b - a_b = C_nb [0, 0, -g]``."""
-    g_b = np.asarray(f_b_mean, float) - np.asarray(a_b, float)
-    roll = np.arctan2(-g_b[1], -g_b[2])
-    pitch = np.arctan2(g_b[0], np.hypot(g_b[1], g_b[2]))
-    return float(roll), float(pitch)
+    kinematic acceleration in body axes: ``f_b - a_b = C_nb [0, 0, -g]``
+    (:func:`terranav.align.level` of ``f_b - a_b``)."""
+    from .align import level
+
+    return level(np.asarray(f_b_mean, float) - np.asarray(a_b, float))
 
 
 def initial_state(imu, ref, level_window: float = 1.0):
