@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import rotation
+from . import __version__, rotation
 from .config import RunConfig
 from .filter_config import FilterConfig
 from .exceptions import ConfigError, InputError
@@ -134,7 +134,8 @@ def load_inputs(cfg: RunConfig) -> Inputs:
     inp = Inputs()
 
     spec = cfg.inputs.imu
-    if spec is not None and cfg.run.mode != "gnss":
+    # mode "gnss" reads the IMU too when one is given: its epochs carry the GNSS-only solution
+    if spec is not None:
         p = cfg.path_of("imu")
         if spec.format == "kitti":
             ox = kitti(p)
@@ -227,14 +228,19 @@ def load_inputs(cfg: RunConfig) -> Inputs:
     return inp
 
 
-def _simulate(cfg: RunConfig, inp: Inputs, t0: float, t1: float) -> None:
+def _simulate(cfg: RunConfig, inp: Inputs, t0: float, t1: float) -> dict:
+    """Draw the simulated streams of ``cfg`` from the reference over [t0, t1]; returns the
+    simulation settings (for metrics.json: ``gnss_rate_hz``, ``gnss_sigma_h_m``, ...)."""
     from .io.kitti import simulate_gnss, simulate_odometer
 
     ref = inp.reference
+    info = {}
     spec = cfg.inputs.gnss
     if spec is not None and spec.format == "simulate":
         sh = spec.sigma_h_m or 3.0
         sv = spec.sigma_v_m or sh * 5.0 / 3.0
+        info.update(gnss_rate_hz=float(spec.rate_hz or 1.0), gnss_sigma_h_m=float(sh), gnss_sigma_v_m=float(sv),
+                    gnss_seed=int(cfg.run.seed))
         inp.gnss = simulate_gnss(ref, spec.rate_hz or 1.0, sh, sv, cfg.run.seed, vel_sigma=spec.vel_sigma_mps,
                                  lever_arm_b=np.array(cfg.gnss.lever_arm_m) if any(cfg.gnss.lever_arm_m) else None,
                                  t_start=t0, t_end=t1)
@@ -245,9 +251,15 @@ def _simulate(cfg: RunConfig, inp: Inputs, t0: float, t1: float) -> None:
         inp.odometer = simulate_odometer(ref, spec.rate_hz or 10.0, spec.scale_error or 0.0,
                                          0.05 if spec.noise_mps is None else spec.noise_mps, cfg.run.seed + 1,
                                          t_start=t0, t_end=t1)
+        info.update(odometer_rate_hz=float(spec.rate_hz or 10.0), odometer_scale_error=float(spec.scale_error or 0.0),
+                    odometer_noise_mps=float(0.05 if spec.noise_mps is None else spec.noise_mps),
+                    odometer_seed=int(cfg.run.seed) + 1)
         inp.notes.append(f"odometer simulated from the reference: {spec.rate_hz or 10.0:g} Hz, scale error "
                          f"{spec.scale_error or 0.0:+g}, noise {0.05 if spec.noise_mps is None else spec.noise_mps:g} "
                          f"m/s, seed {cfg.run.seed + 1}")
+    if info:
+        info["simulated"] = True
+    return info
 
 
 def _crop_stream(x, t0, t1):
@@ -268,46 +280,11 @@ def _crop_stream(x, t0, t1):
 
 # ----------------------------------------------------------------------------- init
 def initial_state_from_gnss(imu: ImuData, gnss: GnssData, *, min_speed: float = 1.0, level_s: float = 1.0):
-    """Initial state from GNSS and the IMU itself (SEED-SPEC section 7).
+    """:func:`terranav.align.initial_state_from_gnss` (``run.init = "gnss"``; kept here
+    for callers of the former location)."""
+    from .align import initial_state_from_gnss as _init
 
-    The start is the first GNSS epoch at which the GNSS speed exceeds ``min_speed``
-    (speed from the fix velocity, or from the displacement over the neighbouring fixes);
-    position = that fix (the antenna; the lever arm is left to the filter's position
-    uncertainty), velocity = the GNSS velocity, yaw = its course, roll and pitch by
-    levelling the specific force averaged over the ``level_s`` seconds before the start
-    (the vehicle's own acceleration is neglected: the initial attitude sigmas must allow
-    for it). Returns ``(t_start, nav0, info)``.
-    """
-    from .earth import lla_to_local_ne
-    from .ins import nav_from
-
-    if len(gnss) < 3:
-        raise InputError("init = 'gnss' needs at least 3 GNSS fixes", gnss.source)
-    if gnss.vel_n is not None and np.isfinite(gnss.vel_n).all():
-        v = gnss.vel_n.copy()
-    else:
-        ne = lla_to_local_ne(gnss.lla, gnss.lla[0])
-        v = np.column_stack([np.gradient(ne[:, j], gnss.t) for j in range(3)])
-    speed = np.hypot(v[:, 0], v[:, 1])
-    ok = np.flatnonzero((speed > min_speed) & (gnss.t >= imu.t[0] + level_s) & (gnss.t < imu.t[-1]))
-    if not len(ok):
-        raise InputError(f"init = 'gnss': the GNSS speed never exceeds {min_speed} m/s inside the IMU record "
-                         "(heading unobservable)", gnss.source, field="speed")
-    k = int(ok[0])
-    t_start = float(gnss.t[k])
-    m = (imu.t >= t_start - level_s) & (imu.t <= t_start)
-    if imu.kind == "rate":
-        f = imu.accel[m].mean(axis=0)
-    else:
-        f = imu.accel[m].sum(axis=0) / max(imu.t[m][-1] - imu.t[m][0], 1e-9)
-    roll = float(np.arctan2(-f[1], -f[2]))
-    pitch = float(np.arctan2(f[0], np.hypot(f[1], f[2])))
-    yaw = float(np.arctan2(v[k, 1], v[k, 0]))
-    nav0 = nav_from(gnss.lla[k], v[k], rpy=[roll, pitch, yaw])
-    info = {"init": "gnss", "init_time_s": t_start, "init_roll_deg": np.degrees(roll),
-            "init_pitch_deg": np.degrees(pitch), "init_yaw_deg": np.degrees(yaw),
-            "init_speed_mps": float(speed[k])}
-    return t_start, nav0, info
+    return _init(imu, gnss, min_speed=min_speed, level_s=level_s)
 
 
 def _init_from_reference(imu, ref, velocity_offset_s=0.0):
@@ -347,10 +324,14 @@ class PreparedRun:
     t1: float
 
 
-def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
+def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | None = None) -> PreparedRun:
     """Read, simulate, crop, initialize and time-align the inputs of ``cfg`` (steps 1-4 of
     the module docstring), without running the filter. :func:`run_config` continues from
-    here; ``terranav tune`` runs the filter on it many times."""
+    here; ``terranav tune`` runs the filter on it many times.
+
+    ``filter_config`` replaces ``cfg.filter_config()`` (the programmatic override of
+    :func:`terranav.kitti_experiment.run_kitti` and of batch runs' ``filter`` tables); the
+    initialization and the time-offset estimation then use it, as the run does."""
     from .kitti_experiment import resolve_outages
 
     def step(name, frac):
@@ -376,7 +357,7 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
     if t1 <= t0:
         raise ConfigError(f"run.start_s/end_s leave no data (record is {span1 - span0:.3f} s long)")
     step("simulating / cropping", 0.1)
-    _simulate(cfg, inp, t0, t1)
+    sim_info = _simulate(cfg, inp, t0, t1)
     inp.imu = _crop_stream(inp.imu, t0, t1)
     inp.gnss = _crop_stream(inp.gnss, t0 - 1e-9, t1 + 1e-9)
     inp.odometer = _crop_stream(inp.odometer, t0 - 1e-9, t1 + 1e-9)
@@ -397,21 +378,25 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
             raise ConfigError("outages: every GNSS fix falls inside an outage")
         gnss_used = _subset_gnss(inp.gnss, gnss_mask)
 
-    fcfg = cfg.filter_config()
+    fcfg = cfg.filter_config() if filter_config is None else filter_config
+    if mode in ("ins", "odo", "gnss") and r.time_offset == "estimate":
+        raise ConfigError(f"run.time_offset = 'estimate' needs a filter mode with aiding, not {mode!r}")
     uses_gnss = mode.startswith("gnss")
     uses_odo = mode in ("odo", "ins-odo", "gnss-ins-odo")
     gnss = inp.gnss if uses_gnss else None
     odo = inp.odometer if uses_odo else None
-    info = {}
+    info = dict(sim_info)
     nav0 = None
     imu = inp.imu
     if mode != "gnss":
         step("initializing", 0.2)
         if r.init == "reference":
-            nav0, info = _init_from_reference(imu, inp.reference)
+            nav0, info0 = _init_from_reference(imu, inp.reference)
+            info.update(info0)
         elif r.init == "gnss":
-            ts, nav0, info = initial_state_from_gnss(imu, inp.gnss, min_speed=r.init_min_speed_mps,
-                                                     level_s=r.init_level_s)
+            ts, nav0, info0 = initial_state_from_gnss(imu, inp.gnss, min_speed=r.init_min_speed_mps,
+                                                      level_s=r.init_level_s)
+            info.update(info0)
             imu = imu.slice_time(ts, np.inf)
         elif r.init in ("given", "local"):
             from . import local_start
@@ -424,10 +409,11 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
             if r.init == "local" and r.init_heading_deg is None and hstd is None:
                 hstd = np.radians(1e-3)        # the local frame is defined by the start heading
             bias = float(np.max(np.atleast_1d(fcfg.noise.accel_bias_sigma)))
-            nav0, att_std, info = local_start.initial_state(
+            nav0, att_std, info0 = local_start.initial_state(
                 imu, inp.odometer, lla0, heading_rad=heading, heading_std_rad=hstd, level_s=r.init_level_s,
                 accel_bias_sigma=bias, standstill_speed=fcfg.standstill_speed)
             fcfg = replace(fcfg, init_att_std=np.maximum(att_std, np.radians(0.05)))
+            info.update(info0)
             info.update({"init": r.init, "origin": note, "origin_lla_deg": [float(np.degrees(lla0[0])),
                          float(np.degrees(lla0[1])), float(lla0[2])],
                          "local_heading0_deg": float(np.degrees(heading)) if heading is not None else None})
@@ -436,9 +422,10 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
 
             if inp.gnss is None:
                 raise ConfigError("run.init = 'self' needs [inputs.gnss]")
-            res = align.initialize(imu, gnss=inp.gnss, odometer=inp.odometer, config=fcfg)
+            # the fixes the run uses (none from inside an outage) and the mode's odometer
+            res = align.initialize(imu, gnss=gnss_used, odometer=inp.odometer if uses_odo else None, config=fcfg)
             nav0 = res.nav0
-            info = {"init": "self", "alignment": res.to_dict()}
+            info.update({"init": "self", "alignment": res.to_dict()})
             imu = imu.slice_time(float(res.t0_s), np.inf)
             fcfg = res.apply(fcfg)
             m = res.gnss_mask(inp.gnss)
@@ -455,7 +442,8 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
                 nav0_of = ((lambda tau: _init_from_reference(imu_at_start, inp.reference, tau)[0])
                            if vel_on_imu_clock else nav0)
                 est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0_of, fcfg,
-                                                   odometer=odo, search_s=r.time_offset_search_s)
+                                                   odometer=odo, search_s=r.time_offset_search_s,
+                                                   fit_rise=r.time_offset_fit_rise)
                 offset = float(est.offset_s)
                 info["time_offset"] = est.to_dict()
             else:
@@ -479,7 +467,7 @@ def prepare_run(cfg: RunConfig, progress=None) -> PreparedRun:
                        t0, t1)
 
 
-def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
+def run_config(cfg: RunConfig, out_dir, progress=None, *, filter_config: FilterConfig | None = None) -> RunResult:
     """Run the configured experiment and write its outputs into ``out_dir``.
 
     The outputs are written into a staging folder beside ``out_dir`` and published as a
@@ -491,10 +479,14 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     ----------
     cfg : RunConfig
         From :func:`terranav.config.load_config`.
-    out_dir : str or Path
+    out_dir : str or Path or None
         Output folder (created; a previous terranav output there is replaced as a whole).
+        ``None``: nothing is written (no report either); the metrics are still computed
+        (Monte Carlo and sweep runs in process).
     progress : callable, optional
         ``progress(stage: str, fraction: float)``, called at the start of every step.
+    filter_config : FilterConfig, optional
+        Replaces ``cfg.filter_config()`` (:func:`prepare_run`).
 
     Returns
     -------
@@ -509,16 +501,19 @@ def run_config(cfg: RunConfig, out_dir, progress=None) -> RunResult:
     """
     from .io.publish import output_folder
 
+    if out_dir is None:
+        return _run_into(cfg, None, progress, filter_config)
     inputs = [cfg.path_of(s) for s in ("imu", "gnss", "odometer", "reference")]
     with output_folder(out_dir, command=f"terranav run {cfg.run.name}", protect=inputs) as stage:
-        res = _run_into(cfg, stage.path, progress)
+        res = _run_into(cfg, stage.path, progress, filter_config)
     res.files = {k: stage.final(p) for k, p in res.files.items()}
     res.summary["output"] = str(out_dir)
     return res
 
 
-def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
-    """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder)."""
+def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> RunResult:
+    """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder; None:
+    nothing is written)."""
     from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
     from .io import writers
     from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning
@@ -529,10 +524,10 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
             progress(name, frac)
 
     wall0 = time.perf_counter()
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else None
     r = cfg.run
     mode = r.mode
-    prep = prepare_run(cfg, progress=progress)
+    prep = prepare_run(cfg, progress=progress, filter_config=filter_config)
     inp, imu, nav0, fcfg, info = prep.inputs, prep.imu, prep.nav0, prep.filter_config, prep.info
     gnss, odo, gnss_mask, gnss_used = prep.gnss, prep.odometer, prep.gnss_mask, prep.gnss_used
     outages, uses_gnss = prep.outages, prep.uses_gnss
@@ -589,7 +584,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
             tr.extra.update(local_frame_columns(tr, origin, head0))
 
     step("evaluating", 0.7)
-    out.mkdir(parents=True, exist_ok=True)
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
     files = {}
     ref = inp.reference
     lever_ref = None
@@ -607,7 +603,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         details["IMU time offset [s]"] = info["time_offset"].get("offset_s")
     health = _health(inp, sol)
     fhealth = _filter_health(sol) if sol is not None else None
-    if cfg.output.report:
+    if cfg.output.report and out is not None:
         from .report import RunInfo, write_report
 
         rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
@@ -625,7 +621,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
             mets[name] = _metrics(e, outages=outages or None, gnss=gnss_for_metrics, reference=ref)
 
     step("writing outputs", 0.9)
-    for fmt in cfg.output.formats:
+    for fmt in (cfg.output.formats if out is not None else ()):
         ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson"}[fmt]
         p = out / f"solution{ext}"
         writers.write_solution(p, traj)
@@ -647,7 +643,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
                 "wall_time_s": float(wall), "filter_wall_time_s": float(run_time),
                 "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
                 "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
-                "events": health}
+                "events": health, "seed": int(r.seed), "terranav_version": __version__}
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
         run_info["updates"] = sol.updates.counts()
@@ -662,8 +658,9 @@ def _run_into(cfg: RunConfig, out_dir, progress=None) -> RunResult:
         metrics_out.update(run_info)
         metrics_out["consistency"] = assess(metrics_out)
         metrics_out = to_jsonable(metrics_out)
-        files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
-    summary = {"run": r.name, "mode": mode, "output": str(out), "imu_samples": run_info["imu_samples"],
+        if out is not None:
+            files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
+    summary = {"run": r.name, "mode": mode, "output": str(out) if out is not None else None, "imu_samples": run_info["imu_samples"],
                "wall_time_s": round(wall, 3)}
     if metrics_out is not None:
         for k in ("horizontal_rmse_m", "horizontal_max_m", "vertical_rmse_m", "cep95_m", "yaw_rmse_deg",
