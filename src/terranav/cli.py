@@ -27,7 +27,7 @@ from .exceptions import TerranavError
 app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
                   rich_markup_mode=None, help="terranav: GNSS/INS/odometry navigation for land vehicles.")
 
-KITTI_MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
+from ._modes import MODES as KITTI_MODES  # noqa: E402  (= terranav.config.MODES, without importing pydantic)
 
 
 def _print_version(value: bool):
@@ -194,7 +194,9 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
           quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors"),
           as_json: bool = typer.Option(False, "--json", help="print the metrics as JSON")):
     """The thesis' KITTI experiment in one command: GNSS and odometer simulated from the
-    OXTS reference, fused with the real OXTS IMU, scored against the reference."""
+    OXTS reference, fused with the real OXTS IMU, scored against the reference. The run is
+    `terranav run` on the shipped KITTI configuration (examples/kitti_0042_highway.toml)
+    with DRIVE_DIR as IMU and reference and these options in place of its fields."""
     from .config import MAX_SIM_GNSS_RATE_HZ, check_range
     from .exceptions import ConfigError
 
@@ -202,7 +204,8 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
         check_range("--gnss-rate", gnss_rate, 0.0, MAX_SIM_GNSS_RATE_HZ, lo_open=True, unit="Hz")
         check_range("--gnss-sigma", gnss_sigma, 0.0, 1e6, lo_open=True, unit="m")
         check_range("--odometer-scale-error", odometer_scale_error, -0.5, 0.5, lo_open=True, hi_open=True)
-        from .kitti_experiment import run_kitti
+        from .kitti_experiment import kitti_run_config
+        from .pipeline import run_config
         if mode not in KITTI_MODES:
             raise ConfigError(f"--mode: expected one of {', '.join(KITTI_MODES)}, got {mode!r}")
         if init not in ("reference", "self"):
@@ -217,28 +220,18 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
                 except ValueError:
                     raise ConfigError(f"--time-offset: expected seconds or 'estimate', got {time_offset!r}") from None
                 check_range("--time-offset", to, -10.0, 10.0, unit="s")
+        cfg = kitti_run_config(drive_dir, mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma,
+                               odometer_scale_error=odometer_scale_error, outages=outages or None, init=init,
+                               seed=seed, smoother=smoother, time_offset=to, write_report=not no_report)
         with _progress(not (quiet or as_json), f"KITTI {mode}") as cb:
-            if cb:
-                cb("running", 0.1)
-            res = run_kitti(drive_dir, out, mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma,
-                            odometer_scale_error=odometer_scale_error, outages=outages or None, init=init,
-                            seed=seed, write_report=not no_report, smoother=smoother, time_offset=to)
+            res = run_config(cfg, out, progress=cb)
     if as_json:
-        typer.echo(json.dumps(res, indent=2))
+        m = dict(res.metrics)
+        m["dataset"] = str(drive_dir)
+        typer.echo(json.dumps(m, indent=2))
         return
-    summary = {k: res.get(k) for k in ("mode", "imu_samples", "wall_time_s", "horizontal_rmse_m", "horizontal_max_m",
-                                        "cep95_m", "vertical_rmse_m", "yaw_rmse_deg", "gnss_horizontal_rmse_m",
-                                        "outage_horizontal_error_max_rms_m")}
+    summary = dict(res.summary)
     summary["run"] = f"KITTI {Path(drive_dir).name}"
-    summary["time_offset"] = res.get("time_offset")
-    if isinstance(res.get("consistency"), dict):
-        from .consistency import summary_line
-
-        summary["consistency"] = summary_line(res["consistency"])
-    if isinstance(res.get("smoothed"), dict):
-        summary["smoothed_horizontal_rmse_m"] = res["smoothed"].get("horizontal_rmse_m")
-    summary["output"] = str(out)
-    summary["files"] = sorted(p.name for p in Path(out).iterdir())
     _print_summary(summary, False, quiet)
 
 

@@ -57,36 +57,29 @@ Determinism: for a given ``seed`` (and arguments) the result is the same on ever
 
 from __future__ import annotations
 
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__, rotation
-from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, parse_outages, outage_intervals, write_metrics_json
+from . import rotation
+from .config import MODES as _MODES
+from .evaluate import parse_outages, outage_intervals
 from .exceptions import ConfigError, InputError
-from .filter_config import FilterConfig, ImuNoise
-from .ins import nav_from_reference
+from .filter_config import FilterConfig
 from .io.kitti import read_oxts, simulate_gnss, simulate_odometer
-from .io.writers import write_csv
-from .navigator import Navigator
 from .types import GnssData, ImuData, OdometerData, Trajectory
 
-__all__ = ["MODES", "run_kitti", "kitti_filter_config", "resolve_outages", "gnss_only_solution",
-           "odometry_dead_reckoning", "KittiRun", "prepare_kitti"]
+__all__ = ["MODES", "run_kitti", "kitti_filter_config", "kitti_run_config", "kitti_template_path",
+           "resolve_outages", "gnss_only_solution", "odometry_dead_reckoning", "KittiRun", "prepare_kitti"]
 
-MODES = ("ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo")
+#: the modes (one definition: :data:`terranav.config.MODES`)
+MODES = _MODES
 
-#: correlation time of the accelerometer error in the ``gnss-ins`` configuration [s]
-#: (:func:`kitti_filter_config`: innovation likelihood over seeds 0-9)
-KITTI_GNSS_INS_ACCEL_TAU_S = 10.0
-
-#: rise of -2 log L above its minimum that the time-offset parabola is fitted over
-#: (:func:`terranav.timecal.estimate_time_offset`): with 1 Hz fixes the profile is flat and
-#: bumpy within +-10 ms of its minimum, so the vertex comes from every node within 9 (about
-#: +-3 sigma)
-KITTI_TIMECAL_FIT_RISE = 9.0
+#: the KITTI experiment's run configuration: ``examples/kitti_0042_highway.toml``, shipped
+#: in the package as ``terranav/data/kitti_template.toml`` (a link to the example); every
+#: filter and simulation setting of ``terranav kitti`` and :func:`run_kitti` comes from it
+TEMPLATE_NAME = "kitti_template.toml"
 
 #: what the report says about the reference
 REFERENCE_TEXT = ("OXTS RT3003 real-time RTK-aided GNSS/INS solution of the same unit whose IMU is used "
@@ -94,51 +87,154 @@ REFERENCE_TEXT = ("OXTS RT3003 real-time RTK-aided GNSS/INS solution of the same
                   "datasheet; not independent of the IMU; its pos_accuracy field is in the reference's std).")
 
 
-def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = False) -> FilterConfig:
-    """The filter configuration of the KITTI experiment for ``mode`` (SI).
+def kitti_template_path() -> Path:
+    """The KITTI run-configuration template: the package's ``data/kitti_template.toml``
+    (installed) or, in a source tree whose link was not kept, ``examples/kitti_0042_highway.toml``."""
+    p = Path(__file__).resolve().parent / "data" / TEMPLATE_NAME
+    if p.is_file():
+        return p
+    q = Path(__file__).resolve().parents[2] / "examples" / "kitti_0042_highway.toml"
+    if q.is_file():
+        return q
+    raise ConfigError(f"the KITTI run-configuration template is missing ({p})")
 
-    IMU noise, ``"gnss-ins"``: chosen by the innovation likelihood of the data (IMU + the
-    simulated fixes, never the reference error), summed over GNSS seeds 0-9 with the IMU
-    re-timed by 45 ms (the mean :mod:`terranav.timecal` estimate): ARW 0.2 deg/sqrt(h) (the
-    datasheet value; -2 log L 13286.9 against 13291.3 at 0.3 and 13285.5 at 0.15), VRW
-    0.05 m/s/sqrt(h), gyro bias 2 deg/h (the RT3003 datasheet's bias stability), 1 h; the
-    accelerometer error as a Gauss-Markov process of 0.25 mg with a 10 s correlation time
-    (at ARW 0.3: -2 log L 13291 against 13401 for the former 2 mg / 1 h; 0.5 mg / 3 s gives
-    13293, 1 mg / 3 s 13315, 0.5 mg / 30 s 13316): the OXTS accelerometers are bias-compensated,
-    but their errors against the attitude change with the manoeuvre (PROVENANCE: about
-    1.6 % cross-axis coupling, 0.1-0.16 m/s^2 along-track in turns). Initial velocity
-    1-sigma 0.02 m/s: the likelihood over 0.005-0.2 m/s, with the velocity re-timed with
-    the IMU (module docstring) and the IMU re-timed by 49 ms (the mean timecal estimate),
-    is flat below 0.02 m/s (-2 log L 13219.0-13219.5) and rises to 13225.8 at 0.05 and
-    13244.4 at 0.1. The OXTS reports 0.012 m/s. With the velocity taken at ``t0`` instead,
-    the likelihood had chosen 0.1 m/s: inside the opening 23 deg/s turn that velocity is
-    off by about 0.2 m/s. Other modes keep the former, not re-profiled,
-    values (ARW 0.3 deg/sqrt(h), VRW 0.05 m/s/sqrt(h), gyro bias 5 deg/h, accelerometer
-    bias 2 mg, 1 h correlation; initial velocity 0.05 m/s). GNSS: ``gnss_sigma`` per
-    horizontal axis, ``5/3`` of it vertically (the simulated values). Odometer modes: the
-    odometer scale factor and the IMU mounting (pitch, yaw) are estimated, with loose
-    non-holonomic constraints (0.5 m/s lateral, 0.2 m/s vertical; PROVENANCE analysis notes).
-    """
+
+_TEMPLATE_CACHE: dict = {}
+
+
+def _template() -> dict:
+    """The template's TOML tables (a fresh deep copy; parsed once per process and file version)."""
+    import copy
+
+    from .config import toml_loads
+
+    p = kitti_template_path()
+    st = p.stat()
+    key = (str(p), st.st_size, st.st_mtime_ns)
+    data = _TEMPLATE_CACHE.get(key)
+    if data is None:
+        data = toml_loads(p.read_text(encoding="utf-8"), str(p))
+        _TEMPLATE_CACHE.clear()
+        _TEMPLATE_CACHE[key] = data
+    return copy.deepcopy(data)
+
+
+def __getattr__(name):
+    # former module constants, now read from the template (one place for the settings)
+    if name == "KITTI_TIMECAL_FIT_RISE":
+        return _template()["run"].get("time_offset_fit_rise")
+    if name == "KITTI_GNSS_INS_ACCEL_TAU_S":
+        return kitti_filter_config("gnss-ins").noise.accel_bias_tau
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _outages_table(outages) -> dict:
+    """``outages`` as :func:`resolve_outages` takes them, as the ``[outages]`` table."""
+    from .evaluate import outage_schedule
+    import inspect
+
+    if outages is None:
+        return {}
+    if isinstance(outages, str):
+        spec = outages.strip()
+        if not spec or spec.lower() == "none":
+            return {}
+        try:
+            if "=" in spec:
+                kw = {}
+                for part in spec.split(","):
+                    key, _, val = part.partition("=")
+                    key = key.strip()
+                    if key not in ("every", "length", "first"):
+                        raise ValueError(f"unknown outage key '{key}' (expected every, length, first)")
+                    try:
+                        kw[key] = float(val)
+                    except ValueError:
+                        raise ValueError(f"outage {key}: '{val}' is not a number") from None
+                outages = kw
+            else:
+                pairs = []
+                for part in spec.split(","):
+                    a, sep, b = part.partition(":")
+                    if not sep:
+                        raise ValueError(f"outage '{part}': expected start:length")
+                    try:
+                        pairs.append([float(a), float(b)])
+                    except ValueError:
+                        raise ValueError(f"outage '{part}': start and length must be numbers") from None
+                return {"intervals": pairs}
+        except ValueError as exc:
+            raise ConfigError(f"outages: {exc}") from None
+    if isinstance(outages, dict):
+        unknown = set(outages) - {"every", "length", "first"}
+        if unknown:
+            raise ConfigError(f"outages: unknown outage key(s) {sorted(unknown)} (expected every, length, first)")
+        if not outages:
+            return {}
+        d = {f"{k}_s": float(v) for k, v in outages.items()}
+        d.setdefault("length_s", float(inspect.signature(outage_schedule).parameters["length"].default))
+        return d
+    try:
+        pairs = [[float(a), float(b)] for a, b in outages]
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"outages: expected (start, length) pairs, got {outages!r} ({exc})") from None
+    return {"intervals": pairs} if pairs else {}
+
+
+def kitti_run_config(drive_dir, *, mode: str = "gnss-ins-odo", gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
+                     odometer_scale_error: float = 0.005, odometer_rate: float = 10.0,
+                     odometer_noise: float = 0.05, outages=None, init: str = "reference", seed: int = 0,
+                     smoother: bool = False, time_offset=None, write_report: bool = True):
+    """The :class:`terranav.config.RunConfig` of the KITTI experiment on ``drive_dir``: the
+    template (:func:`kitti_template_path`, the shipped example) with the drive as IMU and
+    reference and these arguments in place of its fields (``terranav kitti``'s options):
+
+    ``mode`` -> ``run.mode``; ``init`` -> ``run.init``; ``seed`` -> ``run.seed``;
+    ``smoother`` -> ``run.smoother``; ``time_offset`` (None: 0, a number of seconds, or
+    ``"estimate"``) -> ``run.time_offset``; ``gnss_rate`` -> ``inputs.gnss.rate_hz``;
+    ``gnss_sigma`` -> ``inputs.gnss.sigma_h_m`` and ``gnss.sigma_h_m`` (vertical: 5/3 of it,
+    simulated and in the filter); ``odometer_scale_error``, ``odometer_rate``,
+    ``odometer_noise`` -> ``inputs.odometer``; ``outages`` (:func:`resolve_outages`'s forms)
+    -> ``[outages]`` (None: no outage); ``write_report`` -> ``output.report``. Every other
+    setting (IMU noise, initial uncertainties, odometer model, time-offset fit, output
+    formats) is the template's. Raises ConfigError (one line) on an invalid value."""
+    from .config import parse_config
+
     if mode not in MODES:
         raise ConfigError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    odo = mode in ("ins-odo", "gnss-ins-odo")
-    if mode == "gnss-ins":
-        noise = replace(ImuNoise.from_datasheet(arw_deg_sqrth=0.2, vrw_mps_sqrth=0.05, gyro_bias_dph=2.0,
-                                                accel_bias_mg=0.25, corr_time_h=1.0),
-                        accel_bias_tau=KITTI_GNSS_INS_ACCEL_TAU_S)
-        vel_std = 0.02
-    else:
-        noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0,
-                                        accel_bias_mg=2.0, corr_time_h=1.0)
-        vel_std = 0.05
-    return FilterConfig(noise=noise, smoother=smoother,
-                        init_pos_std=np.full(3, 0.1), init_vel_std=np.full(3, vel_std),
-                        init_att_std=np.radians([0.1, 0.1, 0.3]),
-                        gnss_sigma_ned=np.array([gnss_sigma, gnss_sigma, gnss_sigma * 5.0 / 3.0]),
-                        use_gnss_velocity=False,
-                        use_nhc=odo, estimate_odometer_scale=odo, estimate_mounting=odo,
-                        odometer_sigma=0.1, nhc_sigma_lateral=0.5, nhc_sigma_vertical=0.2,
-                        zupt=True)
+    if init not in ("reference", "self"):
+        raise ConfigError(f"init: expected 'reference' or 'self', got {init!r}")
+    if time_offset is None:
+        time_offset = 0.0
+    elif time_offset != "estimate":
+        try:
+            time_offset = float(time_offset)
+        except (TypeError, ValueError):
+            raise ConfigError(f"time_offset: expected seconds or 'estimate', got {time_offset!r}") from None
+    d = _template()
+    drive = str(Path(drive_dir).expanduser().resolve())
+    run = d.setdefault("run", {})
+    run.update(name=f"kitti_{Path(drive).name}", title=f"KITTI {Path(drive).name}: {mode_title(mode)}", mode=mode,
+               init=init, seed=int(seed), smoother=bool(smoother), time_offset=time_offset)
+    inp = d.setdefault("inputs", {})
+    inp.setdefault("imu", {}).update(format="kitti", path=drive)
+    inp.setdefault("reference", {}).update(format="kitti", path=drive)
+    sig_v = float(gnss_sigma) * 5.0 / 3.0
+    inp.setdefault("gnss", {}).update(format="simulate", rate_hz=gnss_rate, sigma_h_m=gnss_sigma, sigma_v_m=sig_v)
+    inp.setdefault("odometer", {}).update(format="simulate", rate_hz=odometer_rate, scale_error=odometer_scale_error,
+                                          noise_mps=odometer_noise)
+    d.setdefault("gnss", {}).update(sigma_h_m=gnss_sigma, sigma_v_m=sig_v)
+    d["outages"] = _outages_table(outages)
+    d.setdefault("output", {})["report"] = bool(write_report)
+    return parse_config(d, base_dir=Path(drive).parent, source=f"terranav kitti {drive_dir}")
+
+
+def kitti_filter_config(mode: str, gnss_sigma: float = 3.0, *, smoother: bool = False) -> FilterConfig:
+    """The filter configuration of the KITTI experiment for ``mode`` (SI): the template's
+    (:func:`kitti_run_config`; the settings and how they were chosen are documented there,
+    in ``examples/kitti_0042_highway.toml``), with GNSS ``gnss_sigma`` per horizontal axis
+    and ``5/3`` of it vertically."""
+    return kitti_run_config(".", mode=mode, gnss_sigma=gnss_sigma, smoother=smoother).filter_config()
 
 
 def resolve_outages(outages, t_start: float, t_end: float) -> list[tuple[float, float]]:
@@ -229,23 +325,6 @@ class KittiRun:
         self.__dict__.update(kw)
 
 
-def _initial_state(imu, ref, init, cfg, gnss, odometer):
-    if init == "reference":
-        i0 = int(np.searchsorted(ref.t, imu.t[0]))
-        if i0 >= len(ref.t) or abs(ref.t[i0] - imu.t[0]) > 1e-6:
-            raise InputError("the reference has no epoch at the first IMU sample", ref.source, field="time")
-        nav0 = nav_from_reference(ref, float(imu.t[0]))
-        return nav0, {"init": "reference", "init_time_s": float(imu.t[0]), "init_velocity_offset_s": 0.0}, None
-    if init == "self":
-        from . import align
-        if gnss is None:
-            raise ConfigError("init = 'self' needs GNSS (position and heading); use a mode with GNSS or "
-                              "init = 'reference'")
-        res = align.initialize(imu, gnss=gnss, odometer=odometer, config=cfg)
-        return res.nav0, {"init": "self", "alignment": res.to_dict()}, res
-    raise ConfigError(f"init: expected 'reference' or 'self', got {init!r}")
-
-
 _OXTS_CACHE: dict = {}
 _OXTS_CACHE_SIZE = 2
 
@@ -313,9 +392,13 @@ def prepare_kitti(drive_dir, *, gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
                     odometer_noise=float(odometer_noise))
 
 
-def _mode_title(mode):
+def mode_title(mode: str) -> str:
+    """A mode's name in reports."""
     return {"ins": "INS only (free inertial)", "odo": "odometry only (dead reckoning)", "gnss": "GNSS only",
             "ins-odo": "INS/odometry + NHC", "gnss-ins": "GNSS/INS", "gnss-ins-odo": "GNSS/INS/odometry + NHC"}[mode]
+
+
+_mode_title = mode_title
 
 
 def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: float = 1.0, gnss_sigma: float = 3.0,
@@ -325,19 +408,23 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
               time_offset=None) -> dict:
     """Run the KITTI experiment on one drive and return its metrics (the ``metrics.json`` content).
 
+    The run goes through the one pipeline of ``terranav run``: :func:`kitti_run_config`
+    builds the run configuration from the shipped template and these arguments, and
+    :func:`terranav.pipeline.run_config` runs it. So ``terranav kitti DRIVE [options]`` and
+    ``terranav run`` on the equivalent TOML give the same solution.
+
     Parameters
     ----------
     drive_dir : str or Path
         KITTI raw drive folder (with ``oxts/``), its ``oxts`` folder or a drive zip.
     out_dir : str or Path, optional
-        Output folder: ``solution.csv``, ``metrics.json`` and (``write_report``) ``report.html``
-        plus the figures as PNG. ``None``: nothing is written.
+        Output folder: ``solution.csv`` (and the template's other formats), ``metrics.json``
+        and (``write_report``) ``report.html`` plus the figures as PNG. ``None``: nothing
+        is written.
     mode : str
         One of :data:`MODES` (module docstring).
-    gnss_rate : float
-        Simulated GNSS rate [Hz].
-    gnss_sigma : float
-        Simulated GNSS noise, 1 sigma per horizontal axis [m]; vertical 5/3 of it.
+    gnss_rate, gnss_sigma : float
+        Simulated GNSS rate [Hz] and noise, 1 sigma per horizontal axis [m]; vertical 5/3 of it.
     odometer_scale_error : float
         Scale error of the simulated odometer (0.005 = +0.5 %).
     outages : None, str, dict or sequence
@@ -353,199 +440,47 @@ def run_kitti(drive_dir, out_dir=None, mode: str = "gnss-ins-odo", gnss_rate: fl
     smoother : bool
         Also run the RTS smoother (filter modes); its metrics go under ``"smoothed"``.
     config : FilterConfig, optional
-        Override :func:`kitti_filter_config`.
+        Replaces the template's filter configuration (``smoother`` still switches the
+        smoother on).
     prepared : KittiRun, optional
-        Inputs from :func:`prepare_kitti` (skips reading and simulating; its seed and
-        simulation settings then apply).
+        Inputs from :func:`prepare_kitti`: its seed and simulation settings apply (the
+        simulation is deterministic, and the drive read is cached per process, so the run
+        draws the very same measurements).
     time_offset : None, float or "estimate"
-        IMU latency removed before the run with :func:`terranav.timecal.apply_offset`
-        (the recorded OXTS rates lag the attitude by about 55 ms); ``"estimate"``: estimated
-        from the aiding first (:func:`terranav.timecal.estimate_time_offset`; filter modes
-        with GNSS or odometer only). ``None``: none.
+        IMU latency removed before the run (:func:`terranav.timecal.apply_offset`);
+        ``"estimate"``: estimated from the aiding first (filter modes with GNSS or
+        odometer only). ``None``: none.
 
     Returns
     -------
     dict
-        JSON-ready: the :func:`terranav.evaluate.metrics` keys of the solution
-        (``horizontal_rmse_m``, ``vertical_rmse_m``, ``horizontal_max_m``, ``cep50_m``,
-        ``cep95_m``, ``yaw_rmse_deg``, ``relative_translation_error_percent``, ``outages``...),
-        ``gnss_horizontal_rmse_m`` (of the used GNSS input; ``None`` in modes without GNSS),
-        ``imu_samples``, ``wall_time_s``, and the run settings (``mode``, ``seed``, ...).
+        JSON-ready metrics (:func:`terranav.pipeline.run_config`'s ``metrics``): the
+        METRICS.md figures of the forward solution (``horizontal_rmse_m``, ...,
+        ``outages``), ``smoothed``, ``gnss_horizontal_rmse_m``, ``imu_samples``,
+        ``wall_time_s``, ``time_offset``, ``consistency``, and the run settings (``mode``,
+        ``seed``, ``init``, ``gnss_rate_hz``, ``gnss_sigma_h_m``, ...).
 
     Raises
     ------
     InputError
         ``out_dir`` is a file, holds the drive or files terranav did not write, or another
-        process is writing it. The outputs are published as a whole
-        (:func:`terranav.io.publish.output_folder`): ``out_dir`` keeps its previous content
-        until the new one is complete.
+        process is writing it (:func:`terranav.io.publish.output_folder`).
     """
-    kw = dict(mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma, odometer_scale_error=odometer_scale_error,
-              outages=outages, init=init, seed=seed, write_report=write_report, odometer_rate=odometer_rate,
-              odometer_noise=odometer_noise, smoother=smoother, config=config, prepared=prepared,
-              time_offset=time_offset)
-    if out_dir is None:
-        return _run_kitti(drive_dir, None, **kw)
-    from .io.publish import output_folder
+    from .pipeline import run_config
 
-    with output_folder(out_dir, command=f"terranav kitti {drive_dir}", protect=[drive_dir]) as stage:
-        return _run_kitti(drive_dir, stage.path, **kw)
-
-
-def _run_kitti(drive_dir, out_dir, *, mode, gnss_rate, gnss_sigma, odometer_scale_error, outages, init, seed,
-               write_report, odometer_rate, odometer_noise, smoother, config, prepared, time_offset) -> dict:
-    """:func:`run_kitti`'s work, writing into ``out_dir`` (the staging folder, or None)."""
-    if mode not in MODES:
-        raise ConfigError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
-    if init not in ("reference", "self"):
-        raise ConfigError(f"init: expected 'reference' or 'self', got {init!r}")
-    wall0 = time.perf_counter()
-    run = prepared if prepared is not None else prepare_kitti(
-        drive_dir, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma, odometer_scale_error=odometer_scale_error,
-        odometer_rate=odometer_rate, odometer_noise=odometer_noise, outages=outages, seed=seed)
-    imu, ref = run.imu, run.reference
-    cfg = config if config is not None else kitti_filter_config(mode, run.gnss_sigma, smoother=smoother)
-    if config is not None and smoother and not cfg.smoother:
-        cfg = replace(cfg, smoother=True)
-    uses_gnss = mode in ("gnss", "gnss-ins", "gnss-ins-odo")
-    uses_odo = mode in ("odo", "ins-odo", "gnss-ins-odo")
-    gnss = run.gnss if uses_gnss else None
-    odo = run.odometer if uses_odo else None
-    nav0, init_info, al = _initial_state(imu, ref, init, cfg, gnss if gnss is not None else run.gnss, odo)
-    if al is not None:                      # self-initialized: start at the alignment epoch
-        imu = imu.slice_time(al.t0_s)
-        cfg = al.apply(cfg)
-        if odo is not None:
-            k = odo.t > al.t0_s
-            odo = OdometerData(odo.t[k], odo.speed[k], None if odo.std is None else odo.std[k], odo.source,
-                               odo.time_base, odo.simulated)
-        if gnss is not None:
-            m = al.gnss_mask(gnss)
-            gnss = GnssData(gnss.t[m], gnss.lla[m], gnss.std_ned[m], source=gnss.source, time_base=gnss.time_base,
-                            simulated=True)
-    offset_info = None
-    settings_init_velocity_offset = 0.0
-    if time_offset is not None and time_offset != 0.0:
-        from . import timecal
-        # the OXTS velocity shares the IMU's clock (module docstring): with init = "reference"
-        # it is re-timed together with the IMU, also for every candidate offset of the profile
-        imu_t0 = float(imu.t[0])
-        ref_init = init == "reference"
-        if time_offset == "estimate":
-            if mode in ("ins", "odo", "gnss"):
-                raise ConfigError(f"time_offset = 'estimate' needs a filter mode with aiding, not {mode!r}")
-            nav0_of = (lambda tau: nav_from_reference(ref, imu_t0, tau)) if ref_init else nav0
-            est = timecal.estimate_time_offset(imu, gnss, nav0_of, cfg, odometer=odo,
-                                               fit_rise=KITTI_TIMECAL_FIT_RISE)
-            offset_info = est.to_dict()
-            off = float(est.offset_s)
-        else:
-            try:
-                off = float(time_offset)
-            except (TypeError, ValueError):
-                raise ConfigError(f"time_offset: expected seconds or 'estimate', got {time_offset!r}") from None
-            offset_info = {"offset_s": off, "method": "given"}
-        imu = timecal.apply_offset(imu, off)
-        if ref_init:
-            nav0 = nav_from_reference(ref, imu_t0, off)
-            settings_init_velocity_offset = off
-
-    sol = None
-    t_filter = time.perf_counter()
-    if mode == "gnss":
-        traj = gnss_only_solution(run.gnss, imu.t, imu.time_base, source="GNSS only (simulated fixes)")
-        solutions = {_mode_title(mode): traj}
-    elif mode == "odo":
-        traj = odometry_dead_reckoning(imu, run.odometer, nav0, source="odometry only (simulated odometer)")
-        solutions = {_mode_title(mode): traj}
-    else:
-        sol = Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo)
-        traj = sol.trajectory()
-        solutions = {_mode_title(mode) + " forward": traj}
-        if cfg.smoother and sol.smoothed_nav is not None:
-            solutions[_mode_title(mode) + " smoothed"] = sol.trajectory(smoothed=True)
-    filter_time = time.perf_counter() - t_filter
-    primary = next(iter(solutions))
-    out_dir = Path(out_dir) if out_dir is not None else None
-
-    settings = {"dataset": str(drive_dir), "mode": mode, "seed": run.seed, "init": init,
-                "gnss_rate_hz": run.gnss_rate, "gnss_sigma_h_m": run.gnss_sigma,
-                "gnss_sigma_v_m": run.gnss_sigma * 5.0 / 3.0, "odometer_rate_hz": run.odometer_rate,
-                "odometer_scale_error": run.odometer_scale_error, "odometer_noise_mps": run.odometer_noise,
-                "outage_intervals_s": [[a, b] for a, b in run.outages], "gnss_fixes_used": int(run.gnss_mask.sum()),
-                "gnss_fixes_simulated": int(len(run.gnss_mask)), "time_base": imu.time_base,
-                "reference": REFERENCE_TEXT, "simulated": True, "terranav_version": __version__,
-                "reader_issues": list(run.oxts.report.issues)}
-    settings.update(init_info)
-    if init == "reference":
-        settings["init_velocity_offset_s"] = settings_init_velocity_offset
-    settings["time_offset"] = offset_info
-    logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
-    if sol is not None:
-        settings["updates"] = sol.updates.counts()
-        settings["filter_states"] = sol.layout.n
-        settings["innovations"] = innovation_summary(logs[primary])
-    gnss_for_metrics = run.gnss if uses_gnss else None
-    mets = {}
-    report_res = None
-    if out_dir is not None and write_report:
-        from .report import RunInfo, write_report as _write_report
-
-        info = RunInfo(
-            title=f"KITTI {Path(str(drive_dir)).name}: {_mode_title(mode)}",
-            reference=REFERENCE_TEXT,
-            simulated=_simulated_text(run, uses_gnss, uses_odo),
-            description=(f"{len(imu)} IMU samples (OXTS RT3003, {1.0 / imu.dt_median:.0f} Hz) on the time base: "
-                         f"{imu.time_base}. Mode {mode}; initial state: {init}. "
-                         + (f"{len(run.outages)} GNSS outage(s). " if run.outages else "No GNSS outage. ")
-                         + ("Reader: " + "; ".join(run.oxts.report.issues) if run.oxts.report.issues else "")),
-            details={"IMU samples": len(imu), "filter wall time [s]": round(filter_time, 3),
-                     "seed": run.seed, "mode": mode,
-                     **({"updates": sol.updates.counts()} if sol is not None else {})})
-        report_res = _write_report(out_dir / "report.html", info, ref, solutions, gnss=gnss_for_metrics,
-                                   logs=logs, outages=run.outages)
-        mets = report_res.metrics
-    else:
-        for name, tr in solutions.items():
-            e = compare(tr, ref, name=name)
-            mets[name] = _metrics(e, outages=run.outages or None, gnss=gnss_for_metrics, reference=ref)
-    wall = time.perf_counter() - wall0
-    result = dict(mets[primary])
-    result.setdefault("gnss_horizontal_rmse_m", None)
-    result.setdefault("outages", [])
-    result["imu_samples"] = int(len(imu))
-    result["wall_time_s"] = float(wall)
-    result["filter_wall_time_s"] = float(filter_time)
-    result.update(settings)
-    for name, m in mets.items():
-        if name != primary:
-            result["smoothed" if name.endswith("smoothed") else name] = m
-    from .consistency import assess
-
-    result["consistency"] = assess(result)
-    if out_dir is not None:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        write_csv(out_dir / "solution.csv", traj)
-        result = _json_ready(result)
-        write_metrics_json(out_dir / "metrics.json", result)
-    return _json_ready(result)
-
-
-def _json_ready(d):
-    from .evaluate import to_jsonable
-    return to_jsonable(d)
-
-
-def _simulated_text(run, uses_gnss, uses_odo):
-    parts = []
-    if uses_gnss:
-        parts.append(f"GNSS fixes simulated from the reference: {run.gnss_rate:g} Hz, white noise "
-                     f"{run.gnss_sigma:g} m (1 sigma) per horizontal axis and {run.gnss_sigma * 5 / 3:.3g} m "
-                     f"vertically, seed {run.seed}; {int(run.gnss_mask.sum())} of {len(run.gnss_mask)} fixes "
-                     "used (the rest fall in outages).")
-    if uses_odo:
-        parts.append(f"Odometer simulated from the reference forward speed: {run.odometer_rate:g} Hz, scale error "
-                     f"{run.odometer_scale_error:+.3%}, white noise {run.odometer_noise:g} m/s, seed {run.seed + 1}.")
-    if not parts:
-        parts.append("No aiding measurement is used (the IMU is the real OXTS IMU).")
-    return " ".join(parts) + " KITTI has no raw GNSS and no wheel odometry."
+    if prepared is not None:
+        gnss_rate, gnss_sigma, seed = prepared.gnss_rate, prepared.gnss_sigma, prepared.seed
+        odometer_scale_error, odometer_rate = prepared.odometer_scale_error, prepared.odometer_rate
+        odometer_noise = prepared.odometer_noise
+        outages = [(a - float(prepared.imu.t[0]), b - a) for a, b in prepared.outages]
+    cfg = kitti_run_config(drive_dir, mode=mode, gnss_rate=gnss_rate, gnss_sigma=gnss_sigma,
+                           odometer_scale_error=odometer_scale_error, odometer_rate=odometer_rate,
+                           odometer_noise=odometer_noise, outages=outages, init=init, seed=seed, smoother=smoother,
+                           time_offset=time_offset, write_report=write_report)
+    fcfg = None
+    if config is not None:
+        fcfg = replace(config, smoother=True) if smoother and not config.smoother else config
+    res = run_config(cfg, out_dir, filter_config=fcfg)
+    m = dict(res.metrics)
+    m["dataset"] = str(drive_dir)
+    return m
