@@ -356,87 +356,78 @@ def cpet_rows(quick: bool = False, folder=None) -> list[Row]:
 # --------------------------------------------------------------------------------------
 
 
-def kitti_setup(folder=None, seed: int = 0):
-    """OXTS IMU and reference; GNSS simulated from the reference at 1 Hz, 3 m / 5 m (seed)."""
-    from terranav.io import kitti
-
-    ox = kitti.read_oxts(folder or DATA / KITTI)
-    gnss = kitti.simulate_gnss(ox.reference, 1.0, 3.0, 5.0, seed)
-    return ox.imu, gnss, ox.reference
+EXAMPLES = _benchdata.REPO / "examples"
+KITTI_TARGET = "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg"
 
 
-def kitti_config(**kw) -> FilterConfig:
-    """The KITTI experiment's GNSS/INS settings (:func:`terranav.kitti_experiment.kitti_filter_config`)."""
-    from terranav.kitti_experiment import kitti_filter_config
+def _kitti_met(s) -> bool:
+    f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
+    return bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7 and f["yaw_rmse_deg"] <= 0.3)
 
-    return replace(kitti_filter_config("gnss-ins", 3.0, smoother=True), **kw)
+
+def kitti_run(folder=None, table_sets=None, **options):
+    """One KITTI run through the pipeline of ``terranav run``: the run configuration
+    ``terranav kitti DRIVE`` builds from examples/kitti_0042_highway.toml with ``options``
+    (:func:`terranav.kitti_experiment.kitti_run_config`; ``table_sets``: further
+    ``{table: {key: value}}`` configuration keys), run without an output folder. Returns
+    the :class:`terranav.pipeline.RunResult`."""
+    from terranav.config import parse_config
+    from terranav.kitti_experiment import kitti_run_config
+    from terranav.pipeline import run_config
+
+    cfg = kitti_run_config(folder or DATA / KITTI, **options)
+    if table_sets:
+        d = cfg.model_dump(exclude_none=True)
+        base = d.pop("base_dir")
+        for table, kv in table_sets.items():
+            d.setdefault(table, {}).update(kv)
+        cfg = parse_config(d, base_dir=base)
+    return run_config(cfg, None)
+
+
+def _offset_text(to) -> str:
+    return f"{1e3 * to['offset_s']:+.1f} +- {1e3 * to['std_s']:.1f} ms"
 
 
 def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
-    from terranav import timecal
+    """KITTI 0042 through the pipeline (``quick`` changes nothing here: one run is ~10 s).
 
-    from terranav.kitti_experiment import KITTI_TIMECAL_FIT_RISE
+    Rows: ``terranav kitti DRIVE --mode gnss-ins --smoother`` (reference init, IMU time
+    offset estimated, the OXTS velocity re-timed with the IMU); the same self-initialized
+    (``--init self``: :mod:`terranav.align`, the offset estimated after the alignment),
+    without and with non-holonomic constraints (``odometer.nhc_without_odometer``), scored
+    from 10 s; and ``terranav run examples/kitti_0042_highway.toml`` as shipped."""
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
 
-    imu, gnss, ref = kitti_setup(folder)
-    cfg = kitti_config()
-    t0 = float(imu.t[0])
-    step = (0.02, 0.005) if quick else (0.01, 0.002)
-    # the OXTS velocity shares the IMU's clock: it is re-timed with the IMU for every candidate
-    # offset (terranav.kitti_experiment docstring); the profile is flat and bumpy within +-10 ms
-    # of its minimum (1 Hz fixes), so vertex and sigma come from every node within 9 of it
-    res = timecal.estimate_time_offset(imu, gnss, lambda tau: ins.nav_from_reference(ref, t0, tau), cfg,
-                                       search_s=(-0.2, 0.2), coarse_step_s=step[0], fine_step_s=step[1],
-                                       fit_rise=KITTI_TIMECAL_FIT_RISE)
-    imu_c = timecal.apply_offset(imu, res.offset_s)
-    nav0 = ins.nav_from_reference(ref, t0, res.offset_s)
     rows = []
-    sol = Navigator(cfg).run(imu_c, nav0, gnss=gnss)
-    s = score(sol, ref, gnss)
-    f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
-    met = bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7 and f["yaw_rmse_deg"] <= 0.3)
-    rows.append(_row("KITTI 0042 (GNSS simulated)", f"GNSS/INS, reference init (velocity re-timed with the IMU), IMU offset by timecal "
-                     f"({1e3 * res.offset_s:+.1f} +- {1e3 * res.std_s:.1f} ms)", s,
-                     "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg", met,
-                     {"timecal": res.to_dict()}))
-    try:
-        from terranav import align
-    except ImportError:
-        return rows
-    # self-initialized: nothing from the reference, not even the time offset above (that
-    # profile started from the reference state). The in-motion fit consumes the opening turn,
-    # which carries the timing information, so the offset estimated after it is weak.
-    nhc = dict(use_nhc=True, estimate_mounting=True, nhc_sigma_lateral=0.5, nhc_sigma_vertical=0.2)
-    for label, c in (("GNSS/INS", cfg),
-                     ("GNSS/INS + NHC (0.5 / 0.2 m/s, mounting estimated: the odometer modes' settings)",
-                      replace(cfg, **nhc))):
-        al = align.initialize(imu, gnss, config=c)
-        res_s = timecal.estimate_time_offset(imu.slice_time(al.t0_s), gnss, al.nav0, al.apply(c),
-                                             gnss_mask=al.gnss_mask(gnss), search_s=(-0.2, 0.2),
-                                             coarse_step_s=step[0], fine_step_s=step[1],
-                                             fit_rise=KITTI_TIMECAL_FIT_RISE)
-        imu_s = timecal.apply_offset(imu, res_s.offset_s)
-        al = align.initialize(imu_s, gnss, config=c)
-        sol = Navigator(al.apply(c)).run(imu_s.slice_time(al.t0_s), al.nav0, gnss=gnss,
-                                         gnss_mask=al.gnss_mask(gnss))
-        s = score(sol, ref, gnss, t_from=imu.t[0] + 10.0)
-        f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
+    gnss_ins = dict(mode="gnss-ins", smoother=True, time_offset="estimate")
+    res = kitti_run(folder, **gnss_ins)
+    inp, to = res.inputs, res.metrics["time_offset"]
+    s = score(res.filter_solution, inp.reference, inp.gnss)
+    rows.append(_row("KITTI 0042 (GNSS simulated)", "GNSS/INS, reference init (velocity re-timed with the IMU), IMU "
+                     f"offset by timecal ({_offset_text(to)}) [terranav kitti --mode gnss-ins --smoother]", s,
+                     KITTI_TARGET, _kitti_met(s), {"timecal": to}))
+    # self-initialized: nothing from the reference, not even the time offset (estimated after
+    # the in-motion alignment, which consumes the opening turn that carries the timing
+    # information, so it is weak)
+    for label, sets in (("GNSS/INS", None),
+                        ("GNSS/INS + NHC (0.5 / 0.2 m/s)", {"odometer": {"nhc_without_odometer": True}})):
+        res = kitti_run(folder, table_sets=sets, init="self", **gnss_ins)
+        inp, to, al = res.inputs, res.metrics["time_offset"], res.metrics["alignment"]
+        s = score(res.filter_solution, inp.reference, inp.gnss, t_from=float(inp.imu.t[0]) + 10.0)
         rows.append(_row("KITTI 0042 (GNSS simulated)",
-                         f"{label}, self-initialized (align: {al.method}), IMU offset by timecal after the "
-                         f"alignment ({1e3 * res_s.offset_s:+.1f} +- {1e3 * res_s.std_s:.1f} ms), scored from 10 s",
-                         s, "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg",
-                         bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7
-                              and f["yaw_rmse_deg"] <= 0.3),
-                         {"align": al.to_dict(), "timecal": res_s.to_dict()}))
-    return rows
-    al = align.initialize(imu_c, gnss, config=cfg)
-    sol = Navigator(al.apply(cfg)).run(imu_c.slice_time(al.t0_s), al.nav0, gnss=gnss, gnss_mask=al.gnss_mask(gnss))
-    s = score(sol, ref, gnss, t_from=imu.t[0] + 10.0)
-    f, sm, g = s["fwd"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
-    rows.append(_row("KITTI 0042 (GNSS simulated)", f"GNSS/INS, self-initialized (align: {al.method}), "
-                     "IMU offset by timecal, scored from 10 s", s,
-                     "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg",
-                     bool(f["horizontal_rmse_m"] <= min(1.2, 0.35 * g) and sm <= 0.7 and f["yaw_rmse_deg"] <= 0.3),
-                     {"align": al.to_dict(), "timecal": res.to_dict()}))
+                         f"{label}, self-initialized (align: {al['method']}), IMU offset by timecal after the "
+                         f"alignment ({_offset_text(to)}), scored from 10 s [terranav kitti --mode gnss-ins "
+                         f"--init self --smoother{', odometer.nhc_without_odometer' if sets else ''}]",
+                         s, KITTI_TARGET, _kitti_met(s), {"align": al, "timecal": to}))
+    res = run_config(load_config(EXAMPLES / "kitti_0042_highway.toml"), None)
+    inp, to = res.inputs, res.metrics["time_offset"]
+    s = score(res.filter_solution, inp.reference, inp.gnss)
+    rows.append(_row("KITTI 0042 (GNSS + odometer simulated)", "GNSS/INS/odometry + NHC, one 60 s outage, IMU "
+                     f"offset by timecal ({_offset_text(to)}) [terranav run examples/kitti_0042_highway.toml]", s,
+                     "(informative: the example as shipped)", None,
+                     {"timecal": to, "outages": res.metrics["outages"]}))
     return rows
 
 
