@@ -1,4 +1,12 @@
-"""The thesis' KITTI experiment in one call: :func:`run_kitti`.
+"""The thesis' KITTI experiment in one call: :func:`run_kitti` (``terranav kitti``).
+
+One orchestration path: :func:`kitti_run_config` builds a :class:`terranav.config.RunConfig`
+from the shipped template (``examples/kitti_0042_highway.toml``, in the package as
+``data/kitti_template.toml``) with the drive and the arguments in place of its fields, and
+:func:`terranav.pipeline.run_config` runs it, as ``terranav run`` does. Every KITTI setting
+(IMU noise, initial uncertainties, odometer model, time-offset fit) is in that TOML and
+nowhere else; reference/self initialization, the time-offset estimate and the re-timing of
+the OXTS velocity (``velocity_clock = "imu"``) are pipeline features of the configuration.
 
 KITTI raw drives have an OXTS RT3003 GNSS/INS (IMU at ~100 Hz and its own RTK-aided
 solution) but **no raw GNSS receiver and no wheel odometer**. As in the thesis (SEED-SPEC
