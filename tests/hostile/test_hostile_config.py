@@ -12,7 +12,7 @@ import pytest
 from _harness import assert_refused, run_cli
 
 from terranav.config import (MAX_NHC_RATE_HZ, MAX_OUTAGE_INTERVALS, MAX_SIM_GNSS_RATE_HZ, MAX_SIM_ODOMETER_RATE_HZ,
-                             MAX_TOML_DEPTH, load_config, parse_config)
+                             MAX_TOML_DEPTH, MIN_OUTAGE_EVERY_S, load_config, parse_config)
 from terranav.exceptions import ConfigError
 
 KITTI_0001 = "kitti_raw_2011_09_26_drive_0001_extract"
@@ -142,12 +142,19 @@ def test_cli_million_outage_intervals_bounded(tmp_path):
 
 def test_kitti_gnss_rate_and_outage_schedule_bounded(tmp_path, shared_data):
     """``kitti --gnss-rate 1e9`` (was an allocation error) and ``--outages every=1e-6``
-    (was 7.2 GB after 132 s) on a real 11 s drive: one line each."""
+    (was 7.2 GB after 132 s) on a real 11 s drive: one line each. The outages become the
+    run configuration's ``[outages]`` table (``terranav kitti`` builds a RunConfig), so its
+    bound on the period (MIN_OUTAGE_EVERY_S) refuses the schedule before any interval is made."""
     drive = shared_data(KITTI_0001)
     o = run_cli(["kitti", drive, "--out", tmp_path / "o", "--gnss-rate", "1e9", "--quiet"], tmp_path)
     assert_refused(o, contains=f"--gnss-rate: expected a finite number in (0, {MAX_SIM_GNSS_RATE_HZ:g}] Hz")
     o = run_cli(["kitti", drive, "--out", tmp_path / "o2", "--mode", "gnss-ins", "--outages",
                  "every=1e-6,length=1e-7,first=0", "--no-report", "--quiet"], tmp_path)
+    assert_refused(o, contains=f"outages.every_s': expected a finite number in [{MIN_OUTAGE_EVERY_S:g}, ")
+    # explicit intervals: the configuration's count bound
+    many = ",".join(f"{k}:0.5" for k in range(MAX_OUTAGE_INTERVALS + 1))
+    o = run_cli(["kitti", drive, "--out", tmp_path / "o3", "--mode", "gnss-ins", "--outages", many,
+                 "--no-report", "--quiet"], tmp_path)
     assert_refused(o, contains=f"at most {MAX_OUTAGE_INTERVALS}")
 
 
