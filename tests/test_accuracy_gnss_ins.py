@@ -155,7 +155,7 @@ def test_kitti_shipped_example_row(kitti_rows):
 
 
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit, time offset "
-                   "estimated after it): fwd 1.904 m (target 1.2), smoother 0.603 m (0.7, met), yaw 1.558 deg "
+                   "estimated after it): fwd 1.900 m (target 1.2), smoother 0.604 m (0.7, met), yaw 1.464 deg "
                    "(0.3), scored from 10 s; the issue asks only to report this run")
 def test_kitti_self_initialized_meets_the_reference_init_targets(kitti_rows):
     ok = _kitti_check(kitti_rows[1])
