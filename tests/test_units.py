@@ -109,7 +109,7 @@ BASE = {
 #: a value for each key, different from its default (vectors as their TOML arrays)
 VALUES = {
     "imu.arw_deg_sqrth": 0.37, "imu.vrw_mps_sqrth": 0.071, "imu.gyro_bias_dph": 7.3, "imu.accel_bias_mg": 1.9,
-    "imu.corr_time_s": 1234.5, "imu.corr_time_h": 0.75, "imu.gyro_scale_ppm": 321.0, "imu.accel_scale_ppm": 123.0,
+    "imu.corr_time_s": 1234.5, "imu.corr_time_h": 0.75, "imu.accel_corr_time_s": 17.5, "imu.gyro_scale_ppm": 321.0, "imu.accel_scale_ppm": 123.0,
     "imu.init_gyro_bias_dph": [3.6, -7.2, 1.0], "imu.init_accel_bias_mg": [0.5, -0.25, 2.0],
     "gnss.lever_arm_m": [0.1, -0.2, -0.3], "gnss.vel_sigma_mps": 0.23,
     "odometer.lever_arm_m": [-1.0, 0.5, 0.3], "odometer.sigma_mps": 0.07,

@@ -406,7 +406,7 @@ from .units import SETTINGS, canonical_key, from_si, same_setting  # noqa: E402
 
 #: the [imu] keys of an explicit sensor model (replaced when a preset is expanded)
 _IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_s", "corr_time_h",
-             "gyro_scale_ppm", "accel_scale_ppm")
+             "accel_corr_time_s", "gyro_scale_ppm", "accel_scale_ppm")
 #: the ones written by :func:`_explicit_imu` (current names)
 _EXPLICIT_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg", "corr_time_s",
                       "gyro_scale_ppm", "accel_scale_ppm")
@@ -415,16 +415,16 @@ _EXPLICIT_IMU_KEYS = ("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_
 def _explicit_imu(noise) -> dict:
     """``[imu]`` datasheet values that give ``noise`` through ImuNoise.from_datasheet
     (converted back through :data:`terranav.units.SETTINGS`)."""
-    if not math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9):
-        raise InputError("the gyro and accelerometer bias correlation times differ; [imu] has one "
-                         "corr_time_s, so give explicit values before tuning", field="imu.corr_time_s")
-
     def num(key):
         a = np.asarray(_get_noise(noise, SETTINGS[f"imu.{key}"].fields[0]), dtype=float)
         a = from_si(f"imu.{key}", a)
         return float(a) if a.ndim == 0 else [float(v) for v in a]
 
-    return {k: num(k) for k in _EXPLICIT_IMU_KEYS}
+    out = {k: num(k) for k in _EXPLICIT_IMU_KEYS}
+    # corr_time_s is the gyro's (it sets every tau); the accelerometer's own when it differs
+    if not math.isclose(noise.gyro_bias_tau, noise.accel_bias_tau, rel_tol=1e-9):
+        out["accel_corr_time_s"] = float(noise.accel_bias_tau)
+    return out
 
 
 def _get_noise(noise, field_name: str):

@@ -137,6 +137,7 @@ _TABLE = (
     Setting("imu.accel_bias_mg", ("noise.accel_bias_sigma",), MG, "mg", "m/s^2", True),
     Setting("imu.corr_time_s", _TAUS, 1.0, "s", "s", True),
     Setting("imu.corr_time_h", _TAUS, HOUR, "h", "s", True, replaced_by="imu.corr_time_s"),
+    Setting("imu.accel_corr_time_s", ("noise.accel_bias_tau",), 1.0, "s", "s"),
     Setting("imu.gyro_scale_ppm", ("noise.gyro_scale_sigma",), PPM, "ppm", "-"),
     Setting("imu.accel_scale_ppm", ("noise.accel_scale_sigma",), PPM, "ppm", "-"),
     Setting("imu.init_gyro_bias_dph", ("init_gyro_bias",), DEG_PER_H, "deg/h", "rad/s"),
