@@ -242,6 +242,7 @@ def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_p
     assert res2.n_skipped == 4 and res2.warm_up == []
     # an existing cluster named by its scheduler address (as --scheduler does)
     addr = client.scheduler.address
+    client.wait_for_workers(2, timeout=120)   # the killed worker's nanny restarts it: wait, under load
     assert addr.startswith("tcp://127.0.0.1:")
     extra = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 50}, allow_code=True), 2, seed0=500)
     res3 = run_batch(extra, tmp_path / "addr", scheduler=addr, progress=False, report=False)

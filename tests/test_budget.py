@@ -111,7 +111,7 @@ def test_budget_from_a_run_configuration(tmp_path):
     text = (tmp_path / "sim" / "config.toml").read_text().replace(
         '[imu]\npreset = "mems"',
         "[imu]\narw_deg_sqrth = 0.3\nvrw_mps_sqrth = 0.1\ngyro_bias_dph = 5.0\naccel_bias_mg = 1.0\n"
-        "corr_time_h = 0.1\n\n[gnss]\nsigma_h_m = 2.0\nsigma_v_m = 4.0\nuse_velocity = true\nvel_sigma_mps = 0.2\n\n"
+        "corr_time_s = 360.0\n\n[gnss]\nsigma_h_m = 2.0\nsigma_v_m = 4.0\nuse_velocity = true\nvel_sigma_mps = 0.2\n\n"
         "[outages]\nintervals = [[50.0, 20.0]]")
     assert "arw_deg_sqrth" in text
     (tmp_path / "run.toml").write_text(text)
