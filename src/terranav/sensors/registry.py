@@ -18,6 +18,7 @@ KINDS = (
     "nhc",           # non-holonomic constraints alone (no odometer)
     "zupt",          # zero-velocity update at standstill
     "zaru",          # zero angular-rate update at standstill
+    "magnetometer",  # magnetic heading ([sensors.magnetometer])
 )
 
 #: event code of each kind
