@@ -91,6 +91,17 @@ def test_comma2k19(shared_data, tmp_path):
     assert m["consistency"]["verdict"] in ("consistent", "inconsistent")
 
 
+@pytest.mark.slow
+def test_comma2k19_gnss_ins(shared_data, tmp_path):
+    _, m, _ = _run("comma2k19_gnss_ins", shared_data, "comma2k19_example_segment", tmp_path)
+    _required_keys(m)
+    # GNSS/INS with the u-blox latency state, no outage (benchmarks/accuracy.py's comma2k19 row):
+    # measured 0.897 m forward, 0.662 m smoothed against 1.474 m of the fixes, latency 53 ms
+    assert m["horizontal_rmse_m"] <= m["gnss_horizontal_rmse_m"]
+    assert m["smoothed"]["horizontal_rmse_m"] < m["gnss_horizontal_rmse_m"]
+    assert m["outages"] == [] and "odometer" not in m["updates"]
+
+
 @pytest.mark.xfail(strict=True, reason="measured: GNSS position NIS mean 0.049 against [1, 6] (issue #15): the "
                    "u-blox errors are correlated over seconds, which white-noise 10 Hz updates cannot represent; "
                    "needs a Gauss-Markov GNSS error state")
