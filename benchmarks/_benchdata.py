@@ -1,7 +1,7 @@
 """Shared helpers for the benchmark scripts: generate and load the synthetic KF-GINS-format
 data of ../shared/bench (cached under benchmarks/.cache), read through the C++ reference
-tool's text formats (:mod:`terranav.io.kfgins`), and the filter configuration FORMAT.md
-gives for the reference run."""
+tool's text formats (:mod:`terranav.io.kfgins`). The filter settings FORMAT.md gives for
+the C++ reference run live in examples/bench_kfgins_hour.toml."""
 
 from __future__ import annotations
 
@@ -12,17 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
-from terranav import ins
-from terranav.filter_config import FilterConfig, ImuNoise
 from terranav.io import kfgins
 from terranav.types import GnssData
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 BENCH = Path(os.environ.get("TERRANAV_SHARED", REPO.parent / "shared")) / "bench"
-D2R = np.pi / 180.0
-#: IMU -> GNSS antenna lever arm of the bench data, body FRD [m] (FORMAT.md)
-LEVER_ARM_B = np.array([0.136, -0.301, -0.184])
 
 
 def generate(duration: float, rate: int = 200, noiseless: bool = False, outdir: Path | None = None) -> Path:
@@ -59,26 +54,6 @@ def load(folder: Path):
                              np.degrees(tr.rpy)])
     truth[:, 10] = np.mod(truth[:, 10], 360.0)
     return imu, gnss, truth
-
-
-def nav0_of(truth_traj) -> np.ndarray:
-    """Initial navigation state = the truth's first row (as the reference run's yaml)."""
-    return ins.nav_from(truth_traj.lla[0], truth_traj.v_n[0], truth_traj.rpy[0])
-
-
-def reference_run_config(**kw) -> FilterConfig:
-    """The settings FORMAT.md gives for the C++ reference run: IMU noise twice the true
-    values (ARW 0.2 deg/sqrt(h), VRW 0.2 m/s/sqrt(h), gyro bias 10 deg/h, accel bias
-    200 mGal, scale factors 300 ppm, correlation time 1 h), initial std 0.1 m / 0.01 m/s /
-    (0.05, 0.05, 0.2) deg, the antenna lever arm, GRS80 series gravity, position-only GNSS.
-    ``kw`` overrides any field (e.g. ``scale_factors=True`` for the 21-state form)."""
-    noise = ImuNoise.from_datasheet(0.2, 0.2, 10.0, accel_bias_mgal=200.0, gyro_scale_ppm=300.0,
-                                    accel_scale_ppm=300.0, corr_time_s=3600.0)
-    base = dict(noise=noise, lever_arm_gnss_b=LEVER_ARM_B.copy(), init_pos_std=np.full(3, 0.1),
-                init_vel_std=np.full(3, 0.01), init_att_std=np.array([0.05, 0.05, 0.2]) * D2R,
-                ins=ins.InsOptions(gravity_model="grs80_series"), use_gnss_velocity=False)
-    base.update(kw)
-    return FilterConfig(**base)
 
 
 def add_gnss_velocity(gnss: GnssData, truth: np.ndarray, sigma: float = 0.1, seed: int = 0) -> GnssData:

@@ -1,38 +1,43 @@
 """Real-data GNSS/INS accuracy of terranav (issue #3): one table, one row per dataset and
 configuration, every figure computed with :mod:`terranav.evaluate` (METRICS.md).
 
+Every row is a configuration shipped in examples/ run through
+:func:`terranav.pipeline.run_config` -- exactly what ``terranav run examples/X.toml`` does
+(no output folder) -- or, for the KITTI rows, the run configuration ``terranav kitti`` builds
+from examples/kitti_0042_highway.toml. A row that changes a key of its example names it in
+its label (``with table.key = value``); no filter setting is written here.
+
 Rows
 ----
-* **bench** -- the shared synthetic hour (../shared/bench, KF-GINS text formats read with
-  :mod:`terranav.io.kfgins`): 21 states with the noise settings FORMAT.md gives for the
-  C++ reference run; targets within 2 % of its 0.59 m / 1.72 m / 0.19 deg.
+* **bench** -- examples/bench_kfgins_hour.toml: the shared synthetic hour
+  (../shared/bench, KF-GINS text formats, generated into benchmarks/.cache), 21 states
+  with the noise settings FORMAT.md gives for the C++ reference run; targets within 2 % of
+  its 0.59 m / 1.72 m / 0.19 deg.
 * **comma2k19** -- real phone IMU (104 Hz), real u-blox fixes (10 Hz, position and
   speed/bearing velocity), reference = comma's post-processed *camera* pose. The u-blox
-  fixes are stamped ``t_boot_s`` on arrival, about 60-85 ms after the instant they
-  describe, while the IMU and the reference share the same boot clock: at 17 m/s that
-  latency alone is 1-1.4 m along the track, i.e. most of the fixes' "constant offset" of
-  1.47 m. The rows show the filter without and with the GNSS latency estimated from the
-  data (no reference used): online as a filter state, and as a two-pass likelihood
-  profile (:mod:`terranav.timecal`), the fixes re-timed onto the IMU clock. Figures are
-  also given after removing the constant north/east offset estimated over the first 20 s
-  (:func:`terranav.evaluate.remove_constant_offset`), because the reference is of the
+  fixes are stamped ``t_boot_s`` on arrival, 50-150 ms after the instant they describe,
+  while the IMU and the reference share the same boot clock: at 17 m/s that latency is
+  about a metre along the track. Rows: examples/comma2k19_gnss_ins.toml with
+  ``filter.estimate_time_offset = false`` (the fixes as stamped: negative control) and as
+  shipped (the latency a filter state, estimated from the data), and
+  examples/comma2k19_highway.toml as shipped (CAN speed + NHC, one 30 s outage). Figures
+  are also given after removing the constant north/east offset estimated over the first
+  20 s (:func:`terranav.evaluate.remove_constant_offset`), because the reference is of the
   camera, not the antenna.
-* **cpet** -- real rover IMU (200 Hz) whose time stamps NaveGo rebuilt (absolute start
-  lost), real rover GPS (20 Hz), reference pose ~2.2 Hz. The IMU start is recovered from
-  IMU + GPS only: coarse by matching the integrated yaw rate to the GPS course
-  (:func:`terranav.io.cpet.estimate_imu_start`), fine by the innovation likelihood
-  profile (:func:`terranav.timecal.estimate_time_offset`). The solution is of the antenna
-  (no lever arm; NaveGo's IMU-to-antenna lever arm does not match this reference, see
-  docs/accuracy.md), compared with the raw GPS the same way.
+* **cpet** -- examples/cpet_rover.toml: real rover IMU (200 Hz) whose time stamps NaveGo
+  rebuilt (start from the PROVENANCE's cross-correlation estimate), real rover GPS
+  (20 Hz), reference pose ~2.2 Hz, solution of the antenna (no lever arm: see
+  docs/accuracy.md). As shipped (loose NHC) and with ``odometer.nhc_without_odometer =
+  false`` (GNSS/INS alone: negative control).
 * **kitti** -- 2011_10_03_0042 extract, OXTS IMU at 100 Hz, GNSS *simulated* from the
   OXTS solution at 1 Hz with 3 m / 5 m white noise (seed 0); IMU-to-reference time
   offset by :mod:`terranav.timecal`. Reference-initialized, and self-initialized
-  (:mod:`terranav.align`) scored from 10 s on.
+  (:mod:`terranav.align`) scored from 10 s on; examples/kitti_0042_highway.toml as shipped.
 
 Usage::
 
     python benchmarks/accuracy.py            # every row (about a minute or two)
-    python benchmarks/accuracy.py --quick    # subset: 10-minute bench, coarser profiles
+    python benchmarks/accuracy.py --quick    # subset: 10-minute bench
     python benchmarks/accuracy.py --only comma2k19,cpet --json out.json
 
 Exit status 0 when every row with a target meets it, 1 otherwise (the table says which).
@@ -47,7 +52,7 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -56,10 +61,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _benchdata  # noqa: E402
 
 from terranav import evaluate as ev  # noqa: E402
-from terranav import ins  # noqa: E402
-from terranav.filter_config import FilterConfig, ImuNoise  # noqa: E402
-from terranav.navigator import Navigator  # noqa: E402
-from terranav.types import GnssData, ImuData  # noqa: E402
+from terranav.types import GnssData  # noqa: E402
 
 DATA = Path(os.environ.get("TERRANAV_SHARED", _benchdata.REPO.parent / "shared")) / "data"
 RAD2DEG = 180.0 / np.pi
@@ -153,18 +155,65 @@ def _row(dataset, configuration, s, target, met, info=None, control=False) -> Ro
 
 
 # --------------------------------------------------------------------------------------
+# the one path: examples/X.toml through terranav.pipeline.run_config
+# --------------------------------------------------------------------------------------
+EXAMPLES = _benchdata.REPO / "examples"
+
+
+def with_keys(cfg, table_sets):
+    """``cfg`` with further configuration keys ``{table: {key: value}}`` (validated as a
+    file would be: :func:`terranav.config.parse_config`)."""
+    from terranav.config import parse_config
+
+    if not table_sets:
+        return cfg
+    d = cfg.model_dump(exclude_none=True)
+    base = d.pop("base_dir")
+    for table, kv in table_sets.items():
+        d.setdefault(table, {}).update(kv)
+    return parse_config(d, base_dir=base)
+
+
+def example_run(name: str, table_sets=None):
+    """``terranav run examples/NAME.toml`` (with ``table_sets``: the keys changed, see
+    :func:`with_keys`), run without an output folder. Returns ``(RunResult, RunConfig)``."""
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    cfg = with_keys(load_config(EXAMPLES / f"{name}.toml"), table_sets)
+    return run_config(cfg, None), cfg
+
+
+def score_run(res, cfg, *, t_from=None, offset_window=None) -> dict:
+    """:func:`score` of a pipeline run against its own reference and GNSS input (all
+    fixes inside the solution's span, outages included; the configured antenna lever arm
+    removed from them)."""
+    arm = np.asarray(cfg.gnss.lever_arm_m, float)
+    inp = res.inputs
+    return score(res.filter_solution, inp.reference, inp.gnss, gnss_lever_arm_b=arm if arm.any() else None,
+                 t_from=t_from, offset_window=offset_window)
+
+
+def _keys_text(table_sets) -> str:
+    return ", ".join(f"{t}.{k} = {json.dumps(v)}" for t, kv in (table_sets or {}).items() for k, v in kv.items())
+
+
+def _cmd(name, table_sets=None) -> str:
+    keys = _keys_text(table_sets)
+    return f"[terranav run examples/{name}.toml{' with ' + keys if keys else ''}]"
+
+
+# --------------------------------------------------------------------------------------
 # shared bench (synthetic hour)
 # --------------------------------------------------------------------------------------
 def bench_rows(quick: bool = False) -> list[Row]:
-    """The 21-state filter on the shared bench with FORMAT.md's reference-run settings
-    (:func:`_benchdata.reference_run_config`). ``quick``: the 10-minute prefix, no target."""
-    duration = 600 if quick else 3600
-    imu, gnss, truth = _benchdata.load_kfgins(_benchdata.generate(duration))
-    wall = time.perf_counter()
-    sol = Navigator(_benchdata.reference_run_config(scale_factors=True)).run(imu, _benchdata.nav0_of(truth),
-                                                                              gnss=gnss)
-    wall = time.perf_counter() - wall
-    s = score(sol, truth, gnss, gnss_lever_arm_b=_benchdata.LEVER_ARM_B)
+    """``terranav run examples/bench_kfgins_hour.toml``: 21 states with FORMAT.md's settings
+    for the C++ reference run, on the generated hour (benchmarks/.cache/d3600_r200, made
+    here when missing). ``quick``: the first 10 minutes (``run.end_s = 600``), no target."""
+    _benchdata.generate(3600)
+    sets = {"run": {"end_s": 600.0}} if quick else None
+    res, cfg = example_run("bench_kfgins_hour", sets)
+    s = score_run(res, cfg)
     f = s["fwd"]
     if quick:
         target, met = "(10-min subset: no target)", None
@@ -174,189 +223,75 @@ def bench_rows(quick: bool = False) -> list[Row]:
                   "(C++ ref 0.59/1.72/0.19 + 2 %)")
         met = bool(f["horizontal_rmse_m"] <= lim["rmse_m"] and f["horizontal_max_m"] <= lim["max_m"]
                    and f["yaw_rmse_deg"] <= lim["yaw_rmse_deg"])
-    return [_row("bench (synthetic, GNSS simulated)", f"21 states, FORMAT.md reference-run noise, {duration} s",
-                 s, target, met, {"wall_s": wall, "imu_samples": len(imu)})]
+    duration = res.solution.t[-1] - res.solution.t[0]
+    return [_row("bench (synthetic, GNSS simulated)", f"21 states, FORMAT.md reference-run noise, {duration:.0f} s "
+                 + _cmd("bench_kfgins_hour", sets), s, target, met,
+                 {"wall_s": res.summary["wall_time_s"], "imu_samples": res.summary["imu_samples"]})]
 
 
 # --------------------------------------------------------------------------------------
 # comma2k19
 # --------------------------------------------------------------------------------------
-def comma2k19_config(**kw) -> FilterConfig:
-    """Filter settings for the comma2k19 phone IMU: loose MEMS noise (ARW 0.5 deg/sqrt(h),
-    VRW 0.2 m/s/sqrt(h), gyro bias 200 deg/h, accel bias 20 mg, 0.5 h), initial std 2 m,
-    0.3 m/s, (1, 1, 3) deg; GNSS position std from the reader default (1.5 m horizontal: the
-    file has no accuracy column), velocity from speed and bearing (0.2 m/s)."""
-    noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=200.0,
-                                    accel_bias_mg=20.0, corr_time_s=1800.0)
-    base = dict(noise=noise, smoother=True, init_pos_std=np.full(3, 2.0), init_vel_std=np.full(3, 0.3),
-                init_att_std=np.radians([1.0, 1.0, 3.0]), gnss_vel_sigma=0.3, gate_probability=0.9999)
-    base.update(kw)
-    return FilterConfig(**base)
-
-
 def _comma_target(s):
     f, sm, g = s["fwd"]["horizontal_rmse_m"], s["smooth"]["horizontal_rmse_m"], s["gnss"]["gnss_horizontal_rmse_m"]
     return "fwd <= GNSS, smoother < GNSS", bool(f <= g and sm < g)
 
 
-def comma2k19_setup(folder=None):
-    """``(imu, gnss, reference, nav0, t0)``: the IMU from the first reference epoch on;
-    initial position/velocity from the reference, roll/pitch by levelling the IMU, yaw
-    from the reference course (:func:`terranav.demo.initial_state`)."""
-    from terranav.demo import initial_state
-    from terranav.io import comma2k19 as c2k
-
-    seg = c2k.load_segment(folder or DATA / COMMA)
-    t0 = max(seg.imu.t[0], seg.reference.t[0])
-    imu = seg.imu.slice_time(t0, seg.reference.t[-1])
-    nav0, _ = initial_state(imu, seg.reference, 1.0)
-    return imu, seg.gnss, seg.reference, nav0, float(t0)
+def _latency_state(sol) -> tuple[float, float]:
+    """Final estimate and 1-sigma of the filter's GNSS time-offset state [s]."""
+    i = sol.layout.TD_ID
+    return float(sol.updates.estimates[-1][i]), float(sol.updates.std[-1][i])
 
 
-def retime_gnss(gnss: GnssData, latency_s: float) -> GnssData:
-    """Fixes re-stamped at the instant they describe: ``t - latency_s``."""
-    return replace(gnss, t=gnss.t - latency_s)
-
-
-def comma2k19_rows(quick: bool = False, folder=None) -> list[Row]:
-    imu, gnss, ref, nav0, t0 = comma2k19_setup(folder)
-    win = (t0, t0 + 20.0)
+def comma2k19_rows(quick: bool = False) -> list[Row]:
+    """examples/comma2k19_gnss_ins.toml with its GNSS latency state off (negative control:
+    the fixes as stamped on arrival) and as shipped, and examples/comma2k19_highway.toml as
+    shipped (odometer + NHC, 30 s outage). Offset-removed figures over the first 20 s of
+    each solution. ``quick`` changes nothing (each run takes about a second warm)."""
     rows = []
-    cfg = comma2k19_config()
-    sol = Navigator(cfg).run(imu, nav0, gnss=gnss)
-    s = score(sol, ref, gnss, offset_window=win)
-    rows.append(_row("comma2k19 (real)", "GNSS/INS, fixes as stamped (t_boot on arrival)", s, *_comma_target(s),
-                     control=True))
-
-    sol = Navigator(comma2k19_config(estimate_time_offset=True)).run(imu, nav0, gnss=gnss)
-    lay = sol.layout
-    tau, tau_std = float(sol.updates.estimates[-1][lay.TD_ID]), float(sol.updates.std[-1][lay.TD_ID])
-    s = score(sol, ref, gnss, offset_window=win)
-    rows.append(_row("comma2k19 (real)", f"GNSS/INS + GNSS time-offset state (final {1e3 * tau:.0f} "
-                     f"+- {1e3 * tau_std:.0f} ms latency)", s, *_comma_target(s),
-                     {"gnss_latency_state_s": tau, "gnss_latency_state_std_s": tau_std}))
-    try:
-        from terranav import timecal
-    except ImportError:
-        return rows
-    from terranav.measurements import GNSS_POS, GNSS_VEL
-
-    step = dict(coarse_step_s=0.02, fine_step_s=0.005) if quick else {}
-    # The u-blox position and speed/bearing velocity have different latencies, so each is
-    # estimated from its own innovations: positions from a position-only run, velocities
-    # from the velocity innovations of the full run. ``offset_s`` is the IMU's latency
-    # w.r.t. that stream; the reference shares the IMU's clock, so the stream is moved onto
-    # the IMU clock instead (a fix stamped t describes t + offset_s).
-    rp = timecal.estimate_time_offset(imu, gnss, nav0, comma2k19_config(use_gnss_velocity=False),
-                                      search_s=(-0.3, 0.3), kinds=[GNSS_POS], **step)
-    rv = timecal.estimate_time_offset(imu, gnss, nav0, cfg, search_s=(-0.3, 0.3), kinds=[GNSS_VEL], **step)
-    g_pos, vel_events = split_gnss_latencies(gnss, -rp.offset_s, -rv.offset_s, GNSS_VEL)
-    sol = Navigator(cfg).run(imu, nav0, gnss=g_pos, extra_events=vel_events)
-    s = score(sol, ref, gnss, offset_window=win)
-    rows.append(_row("comma2k19 (real)", f"GNSS/INS, fixes re-timed by timecal profiles (position "
-                     f"{-1e3 * rp.offset_s:.0f} +- {1e3 * rp.std_s:.0f} ms, velocity {-1e3 * rv.offset_s:.0f} "
-                     f"+- {1e3 * rv.std_s:.0f} ms latency)", s, *_comma_target(s),
-                     {"timecal_position": rp.to_dict(), "timecal_velocity": rv.to_dict()}))
+    runs = (("comma2k19_gnss_ins", {"filter": {"estimate_time_offset": False}}, True,
+             "GNSS/INS, fixes as stamped (t_boot on arrival)"),
+            ("comma2k19_gnss_ins", None, False, "GNSS/INS + GNSS time-offset state"),
+            ("comma2k19_highway", None, False, "GNSS/INS/odometry (CAN speed) + NHC + GNSS time-offset state, "
+             "one 30 s outage"))
+    for name, sets, control, label in runs:
+        res, cfg = example_run(name, sets)
+        sol = res.filter_solution
+        t0 = float(sol.t[0])
+        s = score_run(res, cfg, offset_window=(t0, t0 + 20.0))
+        info = {"outages": res.metrics["outages"]}
+        if cfg.filter.estimate_time_offset:
+            tau, tau_std = _latency_state(sol)
+            info.update(gnss_latency_state_s=tau, gnss_latency_state_std_s=tau_std)
+            label += f" (final {1e3 * tau:.0f} +- {1e3 * tau_std:.0f} ms latency)"
+        rows.append(_row("comma2k19 (real)", f"{label} {_cmd(name, sets)}", s, *_comma_target(s), info,
+                         control=control))
     return rows
-
-
-def split_gnss_latencies(gnss: GnssData, pos_latency_s: float, vel_latency_s: float, vel_code: int):
-    """Position fixes re-stamped ``t - pos_latency_s`` (velocity removed) and the velocity
-    fixes as an extra event block re-stamped ``t - vel_latency_s`` (data columns as
-    :func:`terranav.events.build_events` writes them: v_n, then its 1-sigma)."""
-    g_pos = replace(retime_gnss(gnss, pos_latency_s), vel_n=None, vel_std=None)
-    d = np.zeros((len(gnss), 6))
-    d[:, 0:3] = gnss.vel_n
-    d[:, 3:6] = gnss.vel_std
-    return g_pos, [(gnss.t - vel_latency_s, np.full(len(gnss), vel_code, dtype=np.int64), d)]
 
 
 # --------------------------------------------------------------------------------------
 # CPET rover
 # --------------------------------------------------------------------------------------
-def cpet_config(nhc: bool, **kw) -> FilterConfig:
-    """Rover settings: MEMS noise (ARW 0.5 deg/sqrt(h), VRW 0.2 m/s/sqrt(h), gyro bias
-    100 deg/h, accel bias 10 mg, 0.5 h), GPS std from the reader default (1 m / 2 m: no
-    accuracy column), no GNSS velocity; ``nhc``: non-holonomic constraints 0.1 m/s lateral
-    and vertical at 10 Hz (PROVENANCE: loose NHC is what helps on this slow skid-steer rover)."""
-    noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.5, vrw_mps_sqrth=0.2, gyro_bias_dph=100.0,
-                                    accel_bias_mg=10.0, corr_time_s=1800.0)
-    base = dict(noise=noise, smoother=True, init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1),
-                init_att_std=np.radians([1.0, 1.0, 5.0]), use_gnss_velocity=False, use_nhc=nhc,
-                nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1, nhc_rate=10.0)
-    base.update(kw)
-    return FilterConfig(**base)
-
-
-def cpet_initial_state(imu_unix: ImuData, ref, level_window_s: float = 2.0):
-    """Initial state at the first reference epoch: position from the reference, zero
-    velocity (the rover stands at the start), roll/pitch by levelling the IMU over its
-    first ``level_window_s`` (standstill), yaw from the reference (heading is not
-    observable from GPS at standstill; the IMU has no magnetometer)."""
-    from terranav.demo import level_from_specific_force
-
-    m = imu_unix.t <= imu_unix.t[0] + level_window_s
-    roll, pitch = level_from_specific_force(imu_unix.accel[m].mean(axis=0))
-    i0 = int(np.searchsorted(ref.t, imu_unix.t[0]))
-    yaw = float(ref.rpy[min(i0, len(ref.t) - 1), 2])
-    lla0 = np.array([np.interp(imu_unix.t[0], ref.t, ref.lla[:, j]) for j in range(3)])
-    return ins.nav_from(lla0, np.zeros(3), [roll, pitch, yaw])
-
-
-def cpet_setup(folder=None, quick: bool = False):
-    """Read run 3, recover the IMU's UNIX start from IMU + GPS (coarse, then fine by the
-    likelihood profile), return ``(imu, gps, reference, nav0, info)`` with the IMU from
-    the first reference epoch on."""
-    from terranav.io import cpet
-
-    folder = Path(folder or DATA / CPET)
-    imu_rel, _ = cpet.read_imu(folder / "imu.csv")
-    gps, _ = cpet.read_gps(folder / "gps.csv")
-    ref, _ = cpet.read_ground_truth(folder / "ground_truth_pose.csv")
-    coarse = cpet.estimate_imu_start(imu_rel, gps)
-    info = {"imu_start_coarse_unix": coarse.t0_unix, "coarse_score": coarse.score}
-    t0 = coarse.t0_unix
-    try:
-        from terranav import timecal
-    except ImportError:
-        timecal = None
-    if timecal is not None:
-        imu_c = ImuData(imu_rel.t + t0, imu_rel.gyro, imu_rel.accel, kind="rate")
-        imu_c = imu_c.slice_time(ref.t[0], ref.t[-1])
-        nav0 = cpet_initial_state(imu_c, ref)
-        steps = (0.25, 0.05) if quick else (0.1, 0.02)
-        res = timecal.estimate_time_offset(imu_c, gps, nav0, cpet_config(True, cov_every=4),
-                                           search_s=(-1.5, 1.5), coarse_step_s=steps[0], fine_step_s=steps[1])
-        # a sample stamped t was measured at t - offset on the GPS clock
-        t0 = t0 - res.offset_s
-        info["timecal"] = res.to_dict()
-    info["imu_start_unix"] = t0
-    info["imu_start_minus_provenance_s"] = t0 - cpet.IMU_T0_UNIX_ESTIMATE
-    imu = ImuData(imu_rel.t + t0, imu_rel.gyro, imu_rel.accel, kind="rate",
-                  time_base=f"UNIX s = t_rel_s + {t0:.3f} (estimated from IMU + GPS)")
-    imu = imu.slice_time(ref.t[0], ref.t[-1])
-    return imu, gps, ref, cpet_initial_state(imu, ref), info
-
-
-def cpet_rows(quick: bool = False, folder=None) -> list[Row]:
-    imu, gps, ref, nav0, info = cpet_setup(folder, quick)
+def cpet_rows(quick: bool = False) -> list[Row]:
+    """examples/cpet_rover.toml without its non-holonomic constraints (negative control:
+    heading is unobservable on the slow rover) and as shipped (NHC 0.1 m/s). The IMU start
+    is the PROVENANCE's estimate (``t0_unix = "estimate"``); offset-removed figures over the
+    whole run. ``quick`` changes nothing."""
     rows = []
-    for nhc, label in ((False, "GNSS/INS"), (True, "GNSS/INS + NHC 0.1 m/s")):
-        sol = Navigator(cpet_config(nhc)).run(imu, nav0, gnss=gps)
-        s = score(sol, ref, gps, offset_window=(ref.t[0], ref.t[-1]))
+    for sets, label in (({"odometer": {"nhc_without_odometer": False}}, "GNSS/INS (no NHC)"),
+                        (None, "GNSS/INS + NHC 0.1 m/s")):
+        res, cfg = example_run("cpet_rover", sets)
+        ref = res.inputs.reference
+        s = score_run(res, cfg, offset_window=(ref.t[0], ref.t[-1]))
         met = bool(s["fwd"]["horizontal_rmse_m"] < s["gnss"]["gnss_horizontal_rmse_m"])
-        rows.append(_row("CPET run3 (real)", f"{label}, IMU start from IMU+GPS "
-                         f"({info['imu_start_minus_provenance_s']:+.2f} s vs PROVENANCE xcorr)", s,
-                         "fwd < GPS", met, info, control=not nhc))
+        rows.append(_row("CPET run3 (real)", f"{label}, IMU start from PROVENANCE {_cmd('cpet_rover', sets)}", s,
+                         "fwd < GPS", met, {"imu_time_base": res.inputs.imu.time_base}, control=sets is not None))
     return rows
 
 
 # --------------------------------------------------------------------------------------
 # KITTI
 # --------------------------------------------------------------------------------------
-
-
-EXAMPLES = _benchdata.REPO / "examples"
 KITTI_TARGET = "fwd <= 1.2 m and <= 0.35 GNSS, smoother <= 0.7 m, yaw <= 0.3 deg"
 
 
@@ -371,18 +306,10 @@ def kitti_run(folder=None, table_sets=None, **options):
     (:func:`terranav.kitti_experiment.kitti_run_config`; ``table_sets``: further
     ``{table: {key: value}}`` configuration keys), run without an output folder. Returns
     the :class:`terranav.pipeline.RunResult`."""
-    from terranav.config import parse_config
     from terranav.kitti_experiment import kitti_run_config
     from terranav.pipeline import run_config
 
-    cfg = kitti_run_config(folder or DATA / KITTI, **options)
-    if table_sets:
-        d = cfg.model_dump(exclude_none=True)
-        base = d.pop("base_dir")
-        for table, kv in table_sets.items():
-            d.setdefault(table, {}).update(kv)
-        cfg = parse_config(d, base_dir=base)
-    return run_config(cfg, None)
+    return run_config(with_keys(kitti_run_config(folder or DATA / KITTI, **options), table_sets), None)
 
 
 def _offset_text(to) -> str:
@@ -397,9 +324,6 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
     (``--init self``: :mod:`terranav.align`, the offset estimated after the alignment),
     without and with non-holonomic constraints (``odometer.nhc_without_odometer``), scored
     from 10 s; and ``terranav run examples/kitti_0042_highway.toml`` as shipped."""
-    from terranav.config import load_config
-    from terranav.pipeline import run_config
-
     rows = []
     gnss_ins = dict(mode="gnss-ins", smoother=True, time_offset="estimate")
     res = kitti_run(folder, **gnss_ins)
@@ -421,9 +345,9 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
                          f"alignment ({_offset_text(to)}), scored from 10 s [terranav kitti --mode gnss-ins "
                          f"--init self --smoother{', odometer.nhc_without_odometer' if sets else ''}]",
                          s, KITTI_TARGET, _kitti_met(s), {"align": al, "timecal": to}))
-    res = run_config(load_config(EXAMPLES / "kitti_0042_highway.toml"), None)
+    res, cfg = example_run("kitti_0042_highway")
     inp, to = res.inputs, res.metrics["time_offset"]
-    s = score(res.filter_solution, inp.reference, inp.gnss)
+    s = score_run(res, cfg)
     rows.append(_row("KITTI 0042 (GNSS + odometer simulated)", "GNSS/INS/odometry + NHC, one 60 s outage, IMU "
                      f"offset by timecal ({_offset_text(to)}) [terranav run examples/kitti_0042_highway.toml]", s,
                      "(informative: the example as shipped)", None,
@@ -463,7 +387,7 @@ def format_table(rows: list[Row]) -> str:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="subset: 10-minute bench, coarser time-offset grids")
+    p.add_argument("--quick", action="store_true", help="subset: the 10-minute bench")
     p.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated sections of {list(SECTIONS)}")
     p.add_argument("--json", type=Path, help="also write every row (with all metrics) as JSON here")
     a = p.parse_args(argv)

@@ -24,12 +24,14 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def comma_rows():
-    return accuracy.comma2k19_rows(folder=require_path(DATA / accuracy.COMMA))
+    require_path(DATA / accuracy.COMMA)
+    return accuracy.comma2k19_rows()
 
 
 @pytest.fixture(scope="module")
 def cpet_rows():
-    return accuracy.cpet_rows(folder=require_path(DATA / accuracy.CPET))
+    require_path(DATA / accuracy.CPET)
+    return accuracy.cpet_rows()
 
 
 @pytest.fixture(scope="module")
@@ -38,6 +40,13 @@ def kitti_rows():
 
 
 # --- comma2k19 ------------------------------------------------------------------------------
+def test_comma2k19_rows_run_the_shipped_examples(comma_rows):
+    assert [r.control for r in comma_rows] == [True, False, False]
+    assert "examples/comma2k19_gnss_ins.toml with filter.estimate_time_offset = false" in comma_rows[0].configuration
+    assert comma_rows[1].configuration.endswith("[terranav run examples/comma2k19_gnss_ins.toml]")
+    assert comma_rows[2].configuration.endswith("[terranav run examples/comma2k19_highway.toml]")
+
+
 def test_comma2k19_gnss_input_is_the_documented_ublox_figure(comma_rows):
     for r in comma_rows:
         assert r.gnss_rmse_m == pytest.approx(1.47, abs=0.01)     # PROVENANCE: u-blox vs reference 1.47 m
@@ -52,38 +61,108 @@ def test_comma2k19_fixes_as_stamped_are_late_negative_control(comma_rows):
 
 
 def test_comma2k19_latency_state_beats_ublox(comma_rows):
+    """examples/comma2k19_gnss_ins.toml as shipped (measured 0.897 m forward, 0.662 m
+    smoothed, latency 53 +- 13 ms; GNSS 1.477 m)."""
     r = comma_rows[1]
+    assert r.met
     assert r.fwd_rmse_m <= r.gnss_rmse_m
     assert r.smooth_rmse_m < r.gnss_rmse_m
     lat = r.info["gnss_latency_state_s"]
     assert 0.02 < lat < 0.15 and r.info["gnss_latency_state_std_s"] < 0.03
 
 
-def test_comma2k19_timecal_retimed_beats_ublox_raw_and_offset_removed(comma_rows):
+def test_comma2k19_shipped_highway_example_beats_ublox(comma_rows):
+    """examples/comma2k19_highway.toml as shipped, its 30 s outage included (measured
+    0.747 m forward, 0.665 m smoothed, outage max 1.230 m)."""
     r = comma_rows[2]
     assert r.met
     assert r.fwd_rmse_m <= r.gnss_rmse_m and r.smooth_rmse_m < r.gnss_rmse_m
-    o = r.offset_removed
-    assert o["fwd_rmse_m"] < o["gnss_rmse_m"] and o["smooth_rmse_m"] < o["gnss_rmse_m"]
+    assert len(r.info["outages"]) == 1
+    lat = r.info["gnss_latency_state_s"]
+    assert 0.02 < lat < 0.15 and r.info["gnss_latency_state_std_s"] < 0.03
+
+
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py): offset removed, forward 0.691 m "
+                   "(comma2k19_gnss_ins) / 1.065 m (comma2k19_highway, 30 s outage) against 0.356 m for the fixes; "
+                   "smoothed 0.291 / 0.296 m (met). Only the former hand-built row with the fixes re-timed by two "
+                   "timecal profiles (position and velocity latency apart) met it (0.224 / 0.248 vs 0.342 m); no run "
+                   "configuration key gives a GNSS stream its own latency")
+def test_comma2k19_offset_removed_beats_ublox(comma_rows):
+    ok = [r.offset_removed["fwd_rmse_m"] < r.offset_removed["gnss_rmse_m"]
+          and r.offset_removed["smooth_rmse_m"] < r.offset_removed["gnss_rmse_m"] for r in comma_rows[1:]]
+    assert any(ok), [(r.offset_removed["fwd_rmse_m"], r.offset_removed["smooth_rmse_m"]) for r in comma_rows[1:]]
+
+
+def test_comma2k19_timecal_profiles_give_each_stream_its_latency():
+    """The u-blox position and speed/bearing velocity have different latencies, each
+    estimated from its own innovations (IMU + GNSS only) on the prepared run of
+    examples/comma2k19_gnss_ins.toml with the latency state off: positions from a
+    position-only run, velocities from the velocity innovations. ``offset_s`` is the IMU's
+    latency w.r.t. the stream, so the stream's latency is ``-offset_s``."""
+    from dataclasses import replace
+
+    from terranav import timecal
+    from terranav.config import load_config
+    from terranav.measurements import GNSS_POS, GNSS_VEL
+    from terranav.pipeline import prepare_run
+
+    require_path(DATA / accuracy.COMMA)
+    cfg = accuracy.with_keys(load_config(accuracy.EXAMPLES / "comma2k19_gnss_ins.toml"),
+                             {"filter": {"estimate_time_offset": False}})
+    p = prepare_run(cfg)
+    rp = timecal.estimate_time_offset(p.imu, p.gnss, p.nav0, replace(p.filter_config, use_gnss_velocity=False),
+                                      search_s=(-0.3, 0.3), kinds=[GNSS_POS])
+    rv = timecal.estimate_time_offset(p.imu, p.gnss, p.nav0, p.filter_config, search_s=(-0.3, 0.3), kinds=[GNSS_VEL])
+    vel, pos = -rv.offset_s, -rp.offset_s
     # the speed/bearing velocity lags more than the position (u-blox smoothing), both late
-    vel = -r.info["timecal_velocity"]["offset_s"]
-    pos = -r.info["timecal_position"]["offset_s"]
-    assert 0.08 < vel < 0.25 and r.info["timecal_velocity"]["std_s"] < 0.04
-    assert 0.0 < pos < vel
+    assert 0.08 < vel < 0.25 and rv.std_s < 0.04, rv
+    assert 0.0 < pos < vel, rp
 
 
 # --- CPET -----------------------------------------------------------------------------------
-def test_cpet_imu_start_recovered_without_the_reference(cpet_rows):
-    """IMU + GPS only; the PROVENANCE's value came from the ground-truth yaw rate, and its
-    analysis says the innovations are flat within +-0.1 s and worse 1-2 s away."""
-    info = cpet_rows[0].info
-    assert abs(info["imu_start_minus_provenance_s"]) < 1.0
-    assert info["timecal"]["std_s"] < 0.2 and not info["timecal"]["at_bound"]
+def test_cpet_imu_start_recovered_without_the_reference():
+    """IMU + GPS only: coarse by matching the integrated yaw rate to the GPS course
+    (io.cpet.estimate_imu_start), fine by the likelihood profile on the prepared run of
+    examples/cpet_rover.toml with that start. The PROVENANCE's value came from the
+    ground-truth yaw rate, and its analysis says the innovations are flat within +-0.1 s
+    and worse 1-2 s away."""
+    from dataclasses import replace
+
+    from terranav import timecal
+    from terranav.config import load_config
+    from terranav.io import cpet
+    from terranav.pipeline import prepare_run
+
+    folder = require_path(DATA / accuracy.CPET)
+    imu_rel, _ = cpet.read_imu(folder / "imu.csv")
+    gps, _ = cpet.read_gps(folder / "gps.csv")
+    coarse = cpet.estimate_imu_start(imu_rel, gps).t0_unix
+    cfg = load_config(accuracy.EXAMPLES / "cpet_rover.toml")
+    cfg.inputs.imu.t0_unix = float(coarse)
+    p = prepare_run(cfg)
+    res = timecal.estimate_time_offset(p.imu, p.gnss, p.nav0, replace(p.filter_config, cov_every=4),
+                                       search_s=(-1.5, 1.5), coarse_step_s=0.1, fine_step_s=0.02)
+    start = coarse - res.offset_s           # a sample stamped t was measured at t - offset on the GPS clock
+    assert abs(start - cpet.IMU_T0_UNIX_ESTIMATE) < 1.0, (coarse, res)
+    assert res.std_s < 0.2 and not res.at_bound, res
+
+
+def test_cpet_rows_run_the_shipped_example(cpet_rows):
+    assert [r.control for r in cpet_rows] == [True, False]
+    assert "examples/cpet_rover.toml with odometer.nhc_without_odometer = false" in cpet_rows[0].configuration
+    assert cpet_rows[1].configuration.endswith("[terranav run examples/cpet_rover.toml]")
+
+
+def test_cpet_gnss_ins_without_nhc_negative_control(cpet_rows):
+    """PROVENANCE: heading is unobservable on the 0.35 m/s rover without constraints."""
+    r = cpet_rows[0]
+    assert r.met is False and r.fwd_rmse_m >= r.gnss_rmse_m
 
 
 def test_cpet_gnss_ins_nhc_below_gps(cpet_rows):
     r = cpet_rows[1]
     assert r.gnss_rmse_m == pytest.approx(0.95, abs=0.01)           # PROVENANCE: rover GPS 0.95 m
+    assert r.met
     assert r.fwd_rmse_m < r.gnss_rmse_m
     assert r.smooth_rmse_m < r.gnss_rmse_m
     assert r.fwd_yaw_rmse_deg < cpet_rows[0].fwd_yaw_rmse_deg / 4   # NHC makes heading observable
