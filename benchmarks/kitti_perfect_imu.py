@@ -1,5 +1,5 @@
 """How much of KITTI 0042's GNSS/INS error is the real IMU's? The same filter
-(benchmarks/accuracy.py's KITTI row: reference init, timecal, likelihood-chosen noise) on
+(terranav kitti --mode gnss-ins: reference init, timecal, the settings of examples/kitti_0042_highway.toml) on
 
 * the real OXTS IMU, with GNSS simulated from the OXTS solution (1 Hz, 3 m / 5 m);
 * a perfect IMU: the ideal IMU of a spline through the OXTS solution
@@ -25,7 +25,7 @@ import accuracy as A  # noqa: E402
 from terranav import ins, timecal  # noqa: E402
 from terranav.evaluate import compare  # noqa: E402
 from terranav.io import kitti  # noqa: E402
-from terranav.kitti_experiment import KITTI_TIMECAL_FIT_RISE  # noqa: E402
+from terranav.kitti_experiment import KITTI_TIMECAL_FIT_RISE, kitti_filter_config  # noqa: E402
 from terranav.navigator import Navigator  # noqa: E402
 from terranav.sim.from_trajectory import SplineTrajectory  # noqa: E402
 from terranav.sim.imu import ideal_imu  # noqa: E402
@@ -43,7 +43,7 @@ def main() -> int:
     a = ap.parse_args()
     ox = kitti.read_oxts(A.DATA / A.KITTI)
     ref = ox.reference
-    cfg = A.kitti_config()
+    cfg = kitti_filter_config("gnss-ins", smoother=True)   # what terranav kitti --mode gnss-ins --smoother runs
     t0 = float(ox.imu.t[0])
     sp = SplineTrajectory(ref, knot_spacing_s=0.5)
     imu_p, truth = ideal_imu(sp, 100.0, kind="rate")
