@@ -9,11 +9,11 @@ from __future__ import annotations
 
 from numba import njit
 
-from . import gnss_pos, gnss_vel, nhc, odometer, zaru, zupt
+from . import gnss_pos, gnss_vel, nhc, odometer, yaw_rate, zaru, zupt
 from .registry import CODE, KINDS
 
 #: the sensor modules, in registry (event-code) order
-SENSORS = (gnss_pos, gnss_vel, odometer, nhc, zupt, zaru)
+SENSORS = (gnss_pos, gnss_vel, odometer, nhc, zupt, zaru, yaw_rate)
 
 if tuple(s.NAME for s in SENSORS) != KINDS or any(s.KIND != i for i, s in enumerate(SENSORS)):
     raise ImportError("terranav.sensors.dispatch.SENSORS does not list the modules of registry.KINDS in "
@@ -49,4 +49,6 @@ def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
         return zupt.measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
     if etype == zaru.KIND:
         return zaru.measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
+    if etype == yaw_rate.KIND:
+        return yaw_rate.measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R)
     return 0

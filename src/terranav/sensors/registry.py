@@ -18,6 +18,7 @@ KINDS = (
     "nhc",           # non-holonomic constraints alone (no odometer)
     "zupt",          # zero-velocity update at standstill
     "zaru",          # zero angular-rate update at standstill
+    "yaw_rate",      # vehicle yaw rate from CAN (steering angle or rear-wheel speeds)
 )
 
 #: event code of each kind
