@@ -59,6 +59,45 @@ def test_measurement_by_hand():
                                np.zeros(FOPTS_SIZE), y, H, R) == 0
 
 
+def test_attitude_term_matches_finite_differences_at_earth_rate_scale():
+    """The attitude part of H is of the size of the Earth rate (7e-5 rad/s), below the
+    registry-wide finite-difference tolerance (2e-3): checked here to a thousandth of it
+    (a wrong sign or a transposed C_bn there passes tests/test_sensors.py)."""
+    from terranav.filter_kernel import apply_correction_s
+
+    lay = StateLayout(scale_factors=True, mounting=True)
+    la = lay.to_array()
+    nav = ins.nav_from([0.8, 0.15, 120.0], [12.0, -7.0, 0.4], np.radians([3.0, -2.0, -30.0]))
+    est = np.zeros(lay.n)
+    est[lay.MA_ID:lay.MA_ID + 2] = [0.06, -0.02]
+    w_b = np.array([0.05, -0.08, 0.3])
+    data = yr.example_row()
+
+    def measure(x):
+        n = nav.copy()
+        apply_correction_s(n, -x, la)
+        y = np.zeros(3)
+        H = np.zeros((3, lay.n))
+        R = np.zeros((3, 3))
+        C = rotation.quat_to_dcm(n[6:10])
+        assert build_measurement_s(yr.KIND, data, n, est, la, C, w_b, np.zeros(3), np.zeros(FOPTS_SIZE),
+                                   y, H, R) == 1
+        return y[0], H[0]
+
+    _, H = measure(np.zeros(lay.n))
+    Hp = H[lay.PHI_ID:lay.PHI_ID + 3]
+    om = earth.OMEGA_IE
+    # not trivially zero: a real, Earth-rate-sized entry is being checked
+    assert 0.1 * om < np.max(np.abs(Hp)) < 2 * om
+    J = np.zeros(3)
+    h = 1e-4
+    for j in range(3):
+        dx = np.zeros(lay.n)
+        dx[lay.PHI_ID + j] = h
+        J[j] = (measure(dx)[0] - measure(-dx)[0]) / (2 * h)
+    assert np.allclose(J, Hp, rtol=0, atol=1e-3 * om), (J, Hp)
+
+
 def _simulated_drive(source, gain, offset, lag, seed=0, T=120.0, bias=6e-4):
     """IMU (level, vehicle = body axes), CAN at 83 Hz and GNSS course at 10 Hz for a car
     weaving at 8-20 m/s. CAN: steering quantised to 0.1 deg or wheel speeds to
