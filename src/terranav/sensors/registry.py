@@ -8,7 +8,7 @@ the sensor modules and the kernel layout (:mod:`terranav.kernel_layout`) can bot
 it.
 
 To add a sensor: write ``terranav/sensors/<name>.py``, append ``"<name>"`` here and add
-its dispatch line in ``terranav/sensors/__init__.py``.
+its dispatch line in ``terranav/sensors/dispatch.py``.
 """
 
 KINDS = (
@@ -18,6 +18,7 @@ KINDS = (
     "nhc",           # non-holonomic constraints alone (no odometer)
     "zupt",          # zero-velocity update at standstill
     "zaru",          # zero angular-rate update at standstill
+    "yaw_rate",      # vehicle yaw rate from CAN (steering angle or rear-wheel speeds)
     "magnetometer",  # magnetic heading ([sensors.magnetometer])
 )
 
