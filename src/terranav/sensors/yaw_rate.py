@@ -82,8 +82,12 @@ class Settings(SensorSettings):
     max_rate_hz: _pos(1000.0, "Hz") = 10.0
     #: no yaw-rate rows below this CAN speed [m/s]
     min_speed_mps: _nonneg(100.0, "m/s") = 3.0
-    #: noise sigma [rad/s]; 0: the RMS of the calibration residuals
+    #: noise sigma [rad/s]; 0: the RMS of the calibration residuals (inflated, below)
     sigma_radps: _nonneg(1.0, "rad/s") = 0.0
+    #: inflate the residual RMS by sqrt((1 + rho) / (1 - rho)), rho the lag-1
+    #: autocorrelation of the residuals from one update to the next (correlated errors
+    #: carry less information than white ones at the same rate)
+    inflate_for_correlation: bool = True
     #: largest CAN-to-IMU lag searched by the calibration [s] (0: no lag)
     max_lag_s: _nonneg(1.0, "s") = 0.3
     #: gain g [rad/s per unit of x] instead of calibrating it (0: calibrate)
@@ -301,7 +305,9 @@ def calibrate(stream: SensorStream, imu, settings, gnss=None, gnss_mask=None, mo
        (``X``, ``V`` the integrals of ``x`` and ``v``), least squares over the used fixes
        with one ``course_0`` per run of fixes; else ``settings.offset`` (or 0).
     4. Sigma: RMS (about the mean) of ``r_imu - r_can`` at the event epochs, with
-       ``r_imu`` the IMU sample rate the filter compares with.
+       ``r_imu`` the IMU sample rate the filter compares with, times
+       ``sqrt((1 + rho) / (1 - rho))`` for the lag-1 autocorrelation ``rho`` of those
+       residuals (``inflate_for_correlation``).
 
     Returns a dict with ``t`` (event epochs, lag applied), ``rate``, ``speed``, ``gain``,
     ``offset``, ``offset_std``, ``offset_source``, ``lag_s``, ``sigma``, ``residual_std_block``,
@@ -371,9 +377,17 @@ def calibrate(stream: SensorStream, imu, settings, gnss=None, gnss_mask=None, mo
     # sigma: what the filter sees -- CAN block rate against the IMU sample rate at the epoch
     ok = (t_ev >= imu.t[0]) & (t_ev <= imu.t[-1])
     d = _rate_at(imu.t, r_imu, t_ev[ok]) - rate[ok]
-    sigma = float(settings.sigma_radps) if settings.sigma_radps else float(d.std())
+    # the residuals are correlated from one update to the next (model error of the bicycle
+    # model, CAN quantisation): n updates then carry the information of only
+    # n (1 - rho) / (1 + rho) independent ones, so the white-noise sigma is inflated by
+    # sqrt((1 + rho) / (1 - rho)) (AR(1) effective sample size; rho clipped to [0, 0.9])
+    rho = float(np.corrcoef(d[:-1], d[1:])[0, 1]) if len(d) > 2 else 0.0
+    rho = min(max(rho if np.isfinite(rho) else 0.0, 0.0), 0.9)
+    inflation = float(np.sqrt((1.0 + rho) / (1.0 - rho))) if settings.inflate_for_correlation else 1.0
+    sigma = float(settings.sigma_radps) if settings.sigma_radps else float(d.std()) * inflation
     out.update(t=t_ev, rate=rate, speed=v, offset=offset, offset_std=offset_std, offset_source=how,
-               sigma=sigma, residual_std_sample=float(d.std()), imu_minus_can_mean=float(d.mean()))
+               sigma=sigma, residual_std_sample=float(d.std()), residual_sample_lag1_autocorr=rho,
+               sigma_inflation=inflation, imu_minus_can_mean=float(d.mean()))
     if src == "steering" and getattr(settings, "wheelbase_m", None):
         out["steering_ratio"] = float(1.0 / (abs(gain) * settings.wheelbase_m))
     if src == "wheels" and gain:
@@ -385,7 +399,9 @@ def summary(cal: dict) -> str:
     """One line describing a calibration."""
     s = (f"yaw_rate ({cal['source']}): gain {cal['gain']:.5g}, lag {cal['lag_s']:+.2f} s, offset "
          f"{cal['offset']:.4g}" + (f" +- {cal['offset_std']:.2g}" if cal.get("offset_std") else "")
-         + f" from {cal['offset_source']}, sigma {cal['sigma']:.4f} rad/s, {cal['n']} blocks")
+         + f" from {cal['offset_source']}, sigma {cal['sigma']:.4f} rad/s (residual RMS x "
+         f"{cal.get('sigma_inflation', 1.0):.2f} for their lag-1 autocorrelation "
+         f"{cal.get('residual_sample_lag1_autocorr', 0.0):.2f}), {cal['n']} blocks")
     if "steering_ratio" in cal:
         s += f", effective steering ratio {cal['steering_ratio']:.1f}"
     if "track_m" in cal:
