@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from terranav.io import kfgins
-from terranav.types import GnssData
+from terranav.core.types import GnssData
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent

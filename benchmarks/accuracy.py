@@ -1,5 +1,5 @@
 """Real-data GNSS/INS accuracy of terranav (issue #3): one table, one row per dataset and
-configuration, every figure computed with :mod:`terranav.evaluate` (METRICS.md).
+configuration, every figure computed with :mod:`terranav.analysis.evaluate` (METRICS.md).
 
 Every row is a configuration shipped in examples/ run through
 :func:`terranav.pipeline.run_config` -- exactly what ``terranav run examples/X.toml`` does
@@ -22,7 +22,7 @@ Rows
   shipped (the latency a filter state, estimated from the data), and
   examples/comma2k19_highway.toml as shipped (CAN speed + NHC, one 30 s outage). Figures
   are also given after removing the constant north/east offset estimated over the first
-  20 s (:func:`terranav.evaluate.remove_constant_offset`), because the reference is of the
+  20 s (:func:`terranav.analysis.evaluate.remove_constant_offset`), because the reference is of the
   camera, not the antenna.
 * **cpet** -- examples/cpet_rover.toml: real rover IMU (200 Hz) whose time stamps NaveGo
   rebuilt (start from the PROVENANCE's cross-correlation estimate), real rover GPS
@@ -31,8 +31,8 @@ Rows
   false`` (GNSS/INS alone: negative control).
 * **kitti** -- 2011_10_03_0042 extract, OXTS IMU at 100 Hz, GNSS *simulated* from the
   OXTS solution at 1 Hz with 3 m / 5 m white noise (seed 0); IMU-to-reference time
-  offset by :mod:`terranav.timecal`. Reference-initialized, and self-initialized
-  (:mod:`terranav.align`) scored from 10 s on; examples/kitti_0042_highway.toml as shipped.
+  offset by :mod:`terranav.estimation.timecal`. Reference-initialized, and self-initialized
+  (:mod:`terranav.estimation.align`) scored from 10 s on; examples/kitti_0042_highway.toml as shipped.
 
 Usage::
 
@@ -60,8 +60,8 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _benchdata  # noqa: E402
 
-from terranav import evaluate as ev  # noqa: E402
-from terranav.types import GnssData  # noqa: E402
+from terranav.analysis import evaluate as ev  # noqa: E402
+from terranav.core.types import GnssData  # noqa: E402
 
 DATA = Path(os.environ.get("TERRANAV_SHARED", _benchdata.REPO.parent / "shared")) / "data"
 RAD2DEG = 180.0 / np.pi
@@ -303,10 +303,10 @@ def _kitti_met(s) -> bool:
 def kitti_run(folder=None, table_sets=None, **options):
     """One KITTI run through the pipeline of ``terranav run``: the run configuration
     ``terranav kitti DRIVE`` builds from examples/kitti_0042_highway.toml with ``options``
-    (:func:`terranav.kitti_experiment.kitti_run_config`; ``table_sets``: further
+    (:func:`terranav.experiments.kitti.kitti_run_config`; ``table_sets``: further
     ``{table: {key: value}}`` configuration keys), run without an output folder. Returns
     the :class:`terranav.pipeline.RunResult`."""
-    from terranav.kitti_experiment import kitti_run_config
+    from terranav.experiments.kitti import kitti_run_config
     from terranav.pipeline import run_config
 
     return run_config(with_keys(kitti_run_config(folder or DATA / KITTI, **options), table_sets), None)
@@ -321,7 +321,7 @@ def kitti_rows(quick: bool = False, folder=None) -> list[Row]:
 
     Rows: ``terranav kitti DRIVE --mode gnss-ins --smoother`` (reference init, IMU time
     offset estimated, the OXTS velocity re-timed with the IMU); the same self-initialized
-    (``--init self``: :mod:`terranav.align`, the offset estimated after the alignment),
+    (``--init self``: :mod:`terranav.estimation.align`, the offset estimated after the alignment),
     without and with non-holonomic constraints (``odometer.nhc_without_odometer``), scored
     from 10 s; and ``terranav run examples/kitti_0042_highway.toml`` as shipped."""
     rows = []

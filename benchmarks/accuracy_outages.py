@@ -8,7 +8,7 @@ Datasets (../shared/data, see each PROVENANCE.md):
   seed 0); the odometer is SIMULATED from the reference forward speed (0.5 % scale
   error, 0.05 m/s noise, 10 Hz quantized encoder ticks of 2.1 cm). Outages: 60 s from
   t0 + 30 s and 90 s from t0 + 20 s (separate runs). The IMU-to-aiding latency is
-  estimated from the data with terranav.timecal (the run's own filter and aiding, the
+  estimated from the data with terranav.estimation.timecal (the run's own filter and aiding, the
   outage's fixes excluded); the unretimed result is printed beside it.
 * comma2k19 example segment (phone IMU, real CAN speed, real u-blox fixes). The u-blox
   fixes are removed for 30 s in the middle. The reference is comma's post-processed
@@ -30,11 +30,11 @@ from pathlib import Path
 
 import numpy as np
 
-from terranav import ins
-from terranav.baselines import calibrate_latency, odometry_config, outage_table, run_baselines
-from terranav.evaluate import compare, outage_metrics, remove_constant_offset
-from terranav.filter_config import FilterConfig, ImuNoise
-from terranav.navigator import Navigator
+from terranav.core import ins
+from terranav.experiments.baselines import calibrate_latency, odometry_config, outage_table, run_baselines
+from terranav.analysis.evaluate import compare, outage_metrics, remove_constant_offset
+from terranav.core.filter_config import FilterConfig, ImuNoise
+from terranav.engine.navigator import Navigator
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 KITTI = "kitti_raw_2011_10_03_drive_0042_extract"
@@ -81,7 +81,7 @@ def kitti_inputs(data_dir=DATA / KITTI):
 
 def kitti_config() -> FilterConfig:
     """GNSS/INS configuration for the OXTS IMU (looser than its datasheet, see
-    terranav.kitti_experiment); the odometer speed is the mean over the previous 0.1 s
+    terranav.experiments.kitti); the odometer speed is the mean over the previous 0.1 s
     interval, so it is stamped 50 ms late (``odometer_time_offset``)."""
     noise = ImuNoise.from_datasheet(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.05, gyro_bias_dph=5.0, accel_bias_mg=2.0,
                                     corr_time_s=3600.0)
@@ -168,7 +168,7 @@ def kitti_main():
     inputs = kitti_inputs()
     w = time.perf_counter()
     rows = kitti_outage_runs(inputs)
-    _print_outage_rows(rows, "Outage runs, IMU latency estimated by terranav.timecal (per configuration)")
+    _print_outage_rows(rows, "Outage runs, IMU latency estimated by terranav.estimation.timecal (per configuration)")
     raw = kitti_outage_runs(inputs, latency=False)
     _print_outage_rows(raw, "The same without latency correction (sensitivity)")
     true_scale = 1.0 / 1.005 - 1.0
@@ -184,7 +184,7 @@ def kitti_main():
 # comma2k19
 # ---------------------------------------------------------------------------------------
 def comma_inputs(data_dir=DATA / COMMA):
-    from terranav.demo import initial_state
+    from terranav.experiments.demo import initial_state
     from terranav.io.comma2k19 import load_segment
 
     seg = load_segment(data_dir)
@@ -270,10 +270,10 @@ def husky_inputs(data_dir=DATA / HUSKY, gps_seconds: float = HUSKY_GPS_S):
     package's test launch file, odometer speed from the odometry pose increments, GPS,
     the initial state, and the odom-frame alignment (rotation fitted on the GPS of the
     first ``gps_seconds`` only)."""
-    from terranav import earth
-    from terranav.demo import level_from_specific_force
-    from terranav.odometry import speed_from_poses
-    from terranav.types import GnssData, ImuData, OdometerData
+    from terranav.core import earth
+    from terranav.experiments.demo import level_from_specific_force
+    from terranav.estimation.odometry import speed_from_poses
+    from terranav.core.types import GnssData, ImuData, OdometerData
 
     ic = _read_csv(data_dir / "imu.csv")
     oc = _read_csv(data_dir / "wheel_odom.csv")
@@ -338,7 +338,7 @@ def husky_config(imu, lever_odo_b) -> FilterConfig:
 def _end_vs_gps(traj, gnss, window_s=10.0):
     """Horizontal error at the last GPS fix and over the fixes of the last ``window_s``;
     the solution's horizontal 1-sigma at the end."""
-    from terranav import earth
+    from terranav.core import earth
 
     ne_s = earth.lla_to_local_ne(traj.lla, gnss.lla[0])
     ne_g = earth.lla_to_local_ne(gnss.lla, gnss.lla[0])
@@ -351,7 +351,7 @@ def _end_vs_gps(traj, gnss, window_s=10.0):
 
 
 def husky_runs(inputs=None):
-    from terranav import earth
+    from terranav.core import earth
 
     imu, gnss, use, odo, nav0, lever, align = inputs or husky_inputs()
     cfg = husky_config(imu, lever)

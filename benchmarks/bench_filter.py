@@ -33,8 +33,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(__file__))
 from _benchdata import add_gnss_velocity, generate, load  # noqa: E402
 
-from terranav import ins  # noqa: E402
-from terranav.navigator import FilterConfig, ImuNoise, Navigator  # noqa: E402
+from terranav.core import ins  # noqa: E402
+from terranav.engine.navigator import FilterConfig, ImuNoise, Navigator  # noqa: E402
 
 D2R = np.pi / 180.0
 TARGET_15 = 300_000

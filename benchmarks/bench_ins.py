@@ -1,7 +1,7 @@
 """Mechanization throughput and memory benchmark (issue 2).
 
 One hour of 100 Hz IMU data (360,000 samples) of a land vehicle driving S-curves at
-15 m/s with MEMS-grade noise is mechanized by ``terranav.ins.mechanize`` on one core
+15 m/s with MEMS-grade noise is mechanized by ``terranav.core.ins.mechanize`` on one core
 (NUMBA_NUM_THREADS=1 and the process pinned to one CPU), once for each input kind
 ("rate": angular rate and specific force, converted to increments inside mechanize;
 "increment": angle and velocity increments). After a warm-up (JIT/cache load and one
@@ -73,7 +73,7 @@ def synthesize(n: int, dt: float = 0.01, seed: int = 1):
     specific force f^b = C_nb (a^n + 2 w_ie^n x v^n - g^n) (transport rate neglected, so
     consistent to ~1e-5 m/s^2), plus MEMS-grade white noise (2e-3 rad/s, 2e-2 m/s^2 per
     sample) and small biases. Returns t, rates [rad/s], specific force [m/s^2]."""
-    from terranav import earth
+    from terranav.core import earth
 
     rng = np.random.default_rng(seed)
     t = 456250.0 + np.arange(n) * dt
@@ -111,8 +111,8 @@ def nrt_allocations(fn) -> int | None:
 
 
 def bench_kind(kind: str, t, gyro, acc, runs: int):
-    from terranav import ins
-    from terranav.types import ImuData
+    from terranav.core import ins
+    from terranav.core.types import ImuData
 
     dt = float(t[1] - t[0])
     imu = ImuData(t, gyro, acc, kind="rate") if kind == "rate" else \
@@ -146,7 +146,7 @@ def bench_kind(kind: str, t, gyro, acc, runs: int):
     nrt_small = nrt_allocations(lambda: ins.mechanize(small, nav0, opts))
 
     # sanity of the solution: finite, unit quaternions, the vehicle moved ~ speed * T
-    from terranav import earth
+    from terranav.core import earth
     sane = bool(np.all(np.isfinite(out))) and \
         float(np.abs(np.linalg.norm(out[:, 6:10], axis=1) - 1.0).max()) < 1e-12
     # along-track distance of the first 60 s: 900 m at 15 m/s (MEMS noise drifts it by cm)

@@ -1,4 +1,4 @@
-"""Streaming throughput: IMU samples per second through terranav.streaming.StreamNavigator
+"""Streaming throughput: IMU samples per second through terranav.engine.streaming.StreamNavigator
 with 10 Hz GNSS (position + velocity) and 10 Hz odometer, 15 states, on one core.
 
 The data are the shared synthetic bench hour at 100 Hz (first ``--seconds`` of it), with
@@ -34,9 +34,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(__file__))
 from _benchdata import generate, load  # noqa: E402
 
-from terranav import earth, ins  # noqa: E402
-from terranav.navigator import FilterConfig, ImuNoise  # noqa: E402
-from terranav.streaming import StreamNavigator  # noqa: E402
+from terranav.core import earth, ins  # noqa: E402
+from terranav.engine.navigator import FilterConfig, ImuNoise  # noqa: E402
+from terranav.engine.streaming import StreamNavigator  # noqa: E402
 
 D2R = np.pi / 180.0
 TARGET = 100_000

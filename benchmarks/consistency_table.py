@@ -5,7 +5,7 @@ default ``terranav kitti <0042> --mode gnss-ins|gnss-ins-odo --seed 0``, each as
 would (a subprocess, its own output folder), and prints one markdown table from the
 ``metrics.json`` they write: forward horizontal RMSE, NEES of position/velocity/attitude
 (forward and smoothed, when there is a reference), the mean NIS of every measurement type,
-and the verdict of :mod:`terranav.consistency` with its first reading.
+and the verdict of :mod:`terranav.analysis.consistency` with its first reading.
 
 Usage::
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from terranav import earth, ins, rotation
+from terranav.core import earth, ins, rotation
 from terranav.io.kitti import read_oxts
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared" / "data" / "kitti_raw_2011_10_03_drive_0042_extract"

@@ -22,11 +22,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import accuracy as A  # noqa: E402
 
-from terranav import ins, timecal  # noqa: E402
-from terranav.evaluate import compare  # noqa: E402
+from terranav.core import ins  # noqa: E402
+from terranav.estimation import timecal
+from terranav.analysis.evaluate import compare  # noqa: E402
 from terranav.io import kitti  # noqa: E402
-from terranav.kitti_experiment import KITTI_TIMECAL_FIT_RISE, kitti_filter_config  # noqa: E402
-from terranav.navigator import Navigator  # noqa: E402
+from terranav.experiments.kitti import KITTI_TIMECAL_FIT_RISE, kitti_filter_config  # noqa: E402
+from terranav.engine.navigator import Navigator  # noqa: E402
 from terranav.sim.from_trajectory import SplineTrajectory  # noqa: E402
 from terranav.sim.imu import ideal_imu  # noqa: E402
 

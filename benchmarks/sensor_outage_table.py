@@ -71,7 +71,7 @@ def _placed(path: Path, workdir: Path, shared: Path | None) -> Path:
 
 def evaluate(path: Path, workdir: Path, shared: Path | None = None) -> list[dict]:
     from terranav.config import load_config
-    from terranav.evaluate import compare
+    from terranav.analysis.evaluate import compare
     from terranav.pipeline import run_config
 
     cfg = load_config(_placed(path, workdir, shared))

@@ -1,5 +1,5 @@
 """Soak run: 24 simulated hours at 100 Hz through the streaming navigator
-(terranav.streaming.StreamNavigator, 15 states, keep_history=False) with 10 Hz GNSS
+(terranav.engine.streaming.StreamNavigator, 15 states, keep_history=False) with 10 Hz GNSS
 (position + velocity) and a 10 Hz odometer, with faults injected every hour.
 
 The IMU is generated on the fly, one minute at a time, from a chain of one-hour
@@ -34,12 +34,12 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from terranav import earth, ins  # noqa: E402
-from terranav.filter_config import FilterConfig, ImuNoise  # noqa: E402
-from terranav.health import HealthConfig  # noqa: E402
+from terranav.core import earth, ins  # noqa: E402
+from terranav.core.filter_config import FilterConfig, ImuNoise  # noqa: E402
+from terranav.engine.health import HealthConfig  # noqa: E402
 from terranav.sim.imu import ideal_imu  # noqa: E402
 from terranav.sim.trajectory import demo_drive  # noqa: E402
-from terranav.streaming import StreamNavigator  # noqa: E402
+from terranav.engine.streaming import StreamNavigator  # noqa: E402
 
 D2R = np.pi / 180.0
 RATE = 100.0

@@ -24,8 +24,8 @@ def tactical_streams(duration_s: float, seed: int):
     """The demo drive over ``duration_s`` with a tactical IMU at 100 Hz (errors: ``seed``),
     5 Hz GNSS position and velocity (``seed + 1``) and a 10 Hz odometer with 0.05 m/s noise
     (``seed + 2``): ``(imu, gnss, odometer, truth, nav0)``, nav0 the truth at the start."""
-    from terranav import ins
-    from terranav.imu import IMU_PRESETS
+    from terranav.core import ins
+    from terranav.core.imu import IMU_PRESETS
     from terranav.sim.gnss import simulate_gnss
     from terranav.sim.imu import corrupt_imu, ideal_imu
     from terranav.sim.odometer import simulate_odometer
@@ -43,8 +43,8 @@ def tactical_streams(duration_s: float, seed: int):
 def tactical_config(**kw):
     """The robustness tests' filter: tactical IMU noise (no scale factors), tight initial
     sigmas (0.1/0.1/0.5 deg, 1 m, 0.1 m/s); ``kw`` overrides any FilterConfig field."""
-    from terranav.filter_config import FilterConfig
-    from terranav.imu import filter_noise
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
 
     base = dict(noise=filter_noise("tactical", scale_factors=False), init_att_std=np.radians([0.1, 0.1, 0.5]),
                 init_pos_std=np.full(3, 1.0), init_vel_std=np.full(3, 0.1))
@@ -54,7 +54,7 @@ def tactical_config(**kw):
 
 def horizontal_error(nav, truth_lla):
     """Horizontal distance [m] between the positions of ``nav`` (N, >=3) and the truth."""
-    from terranav import earth
+    from terranav.core import earth
 
     ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
     return np.hypot(ne[:, 0], ne[:, 1])

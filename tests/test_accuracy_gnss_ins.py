@@ -1,6 +1,6 @@
 """Real-data GNSS/INS accuracy targets of issue #3, asserted on the very rows that
 benchmarks/accuracy.py prints (docs/accuracy.md). Every figure is computed with
-terranav.evaluate (METRICS.md). The shared-bench hour against the C++ reference is asserted
+terranav.analysis.evaluate (METRICS.md). The shared-bench hour against the C++ reference is asserted
 by tests/test_filter.py::test_one_hour_matches_cpp_reference_within_two_percent (not
 repeated here); benchmarks/accuracy.py puts it in the table.
 
@@ -101,7 +101,7 @@ def test_comma2k19_timecal_profiles_give_each_stream_its_latency():
     latency w.r.t. the stream, so the stream's latency is ``-offset_s``."""
     from dataclasses import replace
 
-    from terranav import timecal
+    from terranav.estimation import timecal
     from terranav.config import load_config
     from terranav.measurements import GNSS_POS, GNSS_VEL
     from terranav.pipeline import prepare_run
@@ -128,7 +128,7 @@ def test_cpet_imu_start_recovered_without_the_reference():
     and worse 1-2 s away."""
     from dataclasses import replace
 
-    from terranav import timecal
+    from terranav.estimation import timecal
     from terranav.config import load_config
     from terranav.io import cpet
     from terranav.pipeline import prepare_run
@@ -194,7 +194,7 @@ def test_kitti_reference_init_targets(kitti_rows):
 def test_run_kitti_reproduces_the_benchmark_row(kitti_rows):
     """`terranav kitti --mode gnss-ins --time-offset estimate --smoother` runs the same
     experiment: same offset, same figures, the initial velocity re-timed with the IMU."""
-    from terranav.kitti_experiment import run_kitti
+    from terranav.experiments.kitti import run_kitti
 
     m = run_kitti(require_path(DATA / accuracy.KITTI), mode="gnss-ins", time_offset="estimate", smoother=True,
                   write_report=False)

@@ -1,4 +1,4 @@
-"""Initial alignment and standstill detection (terranav.align): analytic leveling,
+"""Initial alignment and standstill detection (terranav.estimation.align): analytic leveling,
 gyrocompassing against its error theory, GNSS-course and in-motion alignment on
 simulated drives with known truth (errors vs reported sigmas over seeds), ZUPT/ZARU
 events in the navigator, and the real datasets (KITTI 0042 self-initialized run,
@@ -9,15 +9,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import align, earth, ins, rotation
-from terranav.evaluate import compare
-from terranav.exceptions import InputError
-from terranav.filter_config import FilterConfig
-from terranav.imu import filter_noise, get_preset
+from terranav.estimation import align
+from terranav.core import earth, ins, rotation
+from terranav.analysis.evaluate import compare
+from terranav.core.exceptions import InputError
+from terranav.core.filter_config import FilterConfig
+from terranav.core.imu import filter_noise, get_preset
 from terranav.measurements import GNSS_POS, ZARU, ZUPT
-from terranav.navigator import Navigator
+from terranav.engine.navigator import Navigator
 from terranav.sim import TrajectoryBuilder, corrupt_imu, ideal_imu, simulate_gnss
-from terranav.types import ImuData
+from terranav.core.types import ImuData
 
 D2R = np.pi / 180.0
 LAT = 45.0 * D2R
@@ -241,7 +242,7 @@ def test_kitti_0042_self_initialized(shared_data):
     Measured: self 1.94 m / 1.45 deg forward, 0.80 m / 0.50 deg smoothed; reference
     init 1.71 m / 0.75 deg, 0.76 m / 0.53 deg (scored from 10 s)."""
     from terranav.io import kitti
-    from terranav.kitti_experiment import kitti_filter_config
+    from terranav.experiments.kitti import kitti_filter_config
 
     k = kitti.read_oxts(shared_data("kitti_raw_2011_10_03_drive_0042_extract"))
     imu, ref = k.imu, k.reference

@@ -20,10 +20,10 @@ import pandas as pd
 import pytest
 from typer.testing import CliRunner
 
-from terranav import allan as A
-from terranav.cli_calibrate import allan_command
-from terranav.exceptions import InputError
-from terranav.types import ImuData
+from terranav.estimation import allan as A
+from terranav.cli.calibrate import allan_command
+from terranav.core.exceptions import InputError
+from terranav.core.types import ImuData
 
 DEG = math.pi / 180.0
 ARW = DEG / 60.0            # 1 deg/sqrt(h) in rad/s/sqrt(Hz)

@@ -21,7 +21,7 @@ from terranav.batch import (RunSpec, distribution_summary, execute, expand_items
                             read_runs_parquet, run_batch, run_id, run_montecarlo, run_sequential, run_sweep,
                             specs_from_batch_file, toml_dumps, write_best_config)
 from terranav.batch import spec as spec_mod
-from terranav.exceptions import ConfigError
+from terranav.core.exceptions import ConfigError
 
 KITTI = "kitti_raw_2011_10_03_drive_0042_extract"
 #: metrics that measure time, not navigation (differ between any two executions)
@@ -247,7 +247,7 @@ def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_p
     extra = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 50}, allow_code=True), 2, seed0=500)
     res3 = run_batch(extra, tmp_path / "addr", scheduler=addr, progress=False, report=False)
     assert res3.scheduler == addr and res3.workers == 2 and res3.n_ok == 2
-    from terranav.evaluate import to_jsonable
+    from terranav.analysis.evaluate import to_jsonable
     assert res3.rows[1]["metrics"] == to_jsonable(noisy_estimate(501, 50))
 
 

@@ -1,4 +1,4 @@
-"""Error budget by superposition (terranav.budget): the sources' variances add up to the
+"""Error budget by superposition (terranav.estimation.budget): the sources' variances add up to the
 all-sources run, the shares are consistent, the budget tells IMU grades apart, and the
 command writes its files and rejects bad input in one line."""
 
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from terranav.budget import ALL, GNSS_SOURCE, INIT_SOURCE, error_budget
+from terranav.estimation.budget import ALL, GNSS_SOURCE, INIT_SOURCE, error_budget
 from terranav.cli import app
-from terranav.imu import ImuErrorModel, get_preset
+from terranav.core.imu import ImuErrorModel, get_preset
 
 
 @pytest.fixture(scope="module")
@@ -56,8 +56,8 @@ def test_budget_tells_imu_grades_apart():
 
 
 def test_only_the_sources_a_model_has_are_listed():
-    from terranav.filter_config import FilterConfig
-    from terranav.imu import filter_noise
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
 
     mems = get_preset("mems")
     m = ImuErrorModel(name="arw only", gyro_arw=mems.gyro_arw)

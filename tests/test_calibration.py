@@ -19,11 +19,11 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from terranav import calibration as C
-from terranav import earth
-from terranav.cli_calibrate import calibrate_app, read_imu_csv
-from terranav.exceptions import InputError
-from terranav.types import ImuData
+from terranav.estimation import calibration as C
+from terranav.core import earth
+from terranav.cli.calibrate import calibrate_app, read_imu_csv
+from terranav.core.exceptions import InputError
+from terranav.core.types import ImuData
 
 LAT = math.radians(48.78)          # Stuttgart-like site
 H = 300.0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from terranav.config import EXAMPLE, load_config, parse_config
-from terranav.exceptions import ConfigError
+from terranav.core.exceptions import ConfigError
 
 BASE = {
     "run": {"mode": "gnss-ins"},
@@ -61,7 +61,7 @@ def test_datasheet_units_converted_to_si():
 
 
 def test_preset_gives_the_preset_noise():
-    from terranav.imu import IMU_PRESETS, filter_noise
+    from terranav.core.imu import IMU_PRESETS, filter_noise
     d = _with()
     d["imu"] = {"preset": "tactical"}
     fc = parse_config(d).filter_config()

@@ -2,7 +2,7 @@
 
 Monte Carlo on simulated drives with known truth: 50 seeded runs of a two-minute drive
 (turns, hills, speed changes), IMU errors drawn from the same model the filter is tuned
-with (:func:`terranav.imu.filter_noise` of a grade preset), GNSS position and velocity
+with (:func:`terranav.core.imu.filter_noise` of a grade preset), GNSS position and velocity
 with a lever arm, initial navigation errors drawn from the filter's initial covariance.
 At every IMU epoch (from 5 s on) the NEES of the position, velocity and attitude blocks
 is averaged over the runs; at every GNSS epoch the NIS of the position and of the
@@ -11,7 +11,7 @@ run-average inside ``chi2.ppf([0.025, 0.975], R d) / R`` at 95 % of the epochs.
 
 The NEES is the full form ``e^T P^-1 e`` of METRICS.md with the 3x3 position, velocity
 and attitude blocks of the covariance (``FilterConfig.output_cov_blocks``; forward and
-smoothed), :func:`terranav.evaluate.nees`. The diagonal approximation ``sum_i (e_i /
+smoothed), :func:`terranav.analysis.evaluate.nees`. The diagonal approximation ``sum_i (e_i /
 sigma_i)^2`` (what the tests used before the blocks were output) is printed beside it for
 comparison but not asserted. The tests require (a) the average over epochs of the
 run-averaged NEES/NIS inside the 95 % bounds of one epoch's run-average, (b) at least 60 %
@@ -34,13 +34,13 @@ import numpy as np
 import pytest
 from scipy.stats import chi2
 
-from terranav import earth, ins, rotation
-from terranav.evaluate import chi2_bounds, compare, nees
-from terranav.exceptions import InputError
-from terranav.filter_config import FilterConfig, ImuNoise
-from terranav.imu import DEG_PER_H, DEG_PER_SQRT_H, IMU_PRESETS, MG, MPS_PER_SQRT_H, filter_noise, get_preset
+from terranav.core import earth, ins, rotation
+from terranav.analysis.evaluate import chi2_bounds, compare, nees
+from terranav.core.exceptions import InputError
+from terranav.core.filter_config import FilterConfig, ImuNoise
+from terranav.core.imu import DEG_PER_H, DEG_PER_SQRT_H, IMU_PRESETS, MG, MPS_PER_SQRT_H, filter_noise, get_preset
 from terranav.measurements import GNSS_POS, GNSS_VEL
-from terranav.navigator import Navigator
+from terranav.engine.navigator import Navigator
 from terranav.sim import TrajectoryBuilder, corrupt_imu, ideal_imu, simulate_gnss
 
 RUNS = 50

@@ -1,10 +1,10 @@
-"""The consistency verdict (terranav.consistency) on known metrics and on real runs' metrics."""
+"""The consistency verdict (terranav.analysis.consistency) on known metrics and on real runs' metrics."""
 
 from __future__ import annotations
 
 import math
 
-from terranav.consistency import RATIO_BAND, assess, summary_line
+from terranav.analysis.consistency import RATIO_BAND, assess, summary_line
 
 
 def _metrics(pos=3.0, vel=3.0, att=3.0, nis_pos=3.0, smoothed_pos=None):

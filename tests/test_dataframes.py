@@ -1,4 +1,4 @@
-"""pandas in and out, and the time bases at the edges (terranav.timebase, terranav.dataframes)."""
+"""pandas in and out, and the time bases at the edges (terranav.core.timebase, terranav.io.dataframes)."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from terranav import timebase
-from terranav.exceptions import InputError
-from terranav.types import GnssData, ImuData, OdometerData, Trajectory
+from terranav.core import timebase
+from terranav.core.exceptions import InputError
+from terranav.core.types import GnssData, ImuData, OdometerData, Trajectory
 
 T0 = 1317652458.154412         # a KITTI 0042 time stamp, UNIX seconds
 

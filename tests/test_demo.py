@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav.demo import level_from_specific_force, run_ins_demo
+from terranav.experiments.demo import level_from_specific_force, run_ins_demo
 
 
 def test_levelling_formula():
-    from terranav import rotation
+    from terranav.core import rotation
     rpy = np.radians([3.0, -5.0, 40.0])
     f_b = rotation.euler_to_dcm(rpy).T @ np.array([0.0, 0.0, -9.8])
     r, p = level_from_specific_force(f_b)

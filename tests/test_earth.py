@@ -1,4 +1,4 @@
-"""Tests of terranav.earth against pymap3d, textbook formulas and published values.
+"""Tests of terranav.core.earth against pymap3d, textbook formulas and published values.
 
 Tolerances (issue 2): positions to 1 mm, angles to 1e-9 rad; what is actually measured
 is far tighter (see the comments at each assertion).
@@ -11,7 +11,7 @@ import pymap3d
 import pytest
 from pymap3d import rcurve
 
-from terranav import earth
+from terranav.core import earth
 
 WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
 POS_TOL = 1e-3      # m   (issue 2)

@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from terranav import earth, errors, ins, rotation
-from terranav.errors import StateLayout
+from terranav.core import earth, errors, ins, rotation
+from terranav.core.errors import StateLayout
 
 LAY_FULL = StateLayout(scale_factors=True, time_offset=True, odometer_scale=True, mounting=True)
 

@@ -1,4 +1,4 @@
-"""Analytic checks of the METRICS.md definitions in terranav.evaluate."""
+"""Analytic checks of the METRICS.md definitions in terranav.analysis.evaluate."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from terranav import evaluate as ev
-from terranav.earth import local_ne_to_lla
-from terranav.rotation import dcm_to_euler, euler_to_dcm, euler_to_quat, quat_to_dcm, rotvec_to_dcm, slerp, wrap_angle
-from terranav.types import GnssData, Trajectory
+from terranav.analysis import evaluate as ev
+from terranav.core.earth import local_ne_to_lla
+from terranav.core.rotation import dcm_to_euler, euler_to_dcm, euler_to_quat, quat_to_dcm, rotvec_to_dcm, slerp, wrap_angle
+from terranav.core.types import GnssData, Trajectory
 
 LLA0 = np.array([math.radians(49.01), math.radians(8.43), 115.0])
 D2R = math.pi / 180.0
@@ -408,7 +408,7 @@ def test_solution_without_attitude_or_velocity_gives_position_metrics_only():
 def _relative_error_by_the_definition(err, lengths=ev.KITTI_LENGTHS_M, step=10):
     """relative_translation_error's docstring (METRICS.md) segment by segment: 4x4 poses
     T = [C_bn r_n], relative pose T_i^-1 T_j, error pose (T_i^-1 T_j)_sol^-1 (T_i^-1 T_j)_ref."""
-    from terranav.rotation import quat_to_dcm
+    from terranav.core.rotation import quat_to_dcm
 
     def pose(q, r):
         T = np.eye(4)

@@ -1,15 +1,15 @@
-"""Decentralized fusion (terranav.federated) and the baselines (terranav.baselines)."""
+"""Decentralized fusion (terranav.engine.federated) and the baselines (terranav.experiments.baselines)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from terranav import earth
-from terranav.baselines import exponential_smoothing, gnss_only
-from terranav.exceptions import InputError
-from terranav.federated import federate, inverse_covariance_fusion
-from terranav.types import GnssData, Trajectory
+from terranav.core import earth
+from terranav.experiments.baselines import exponential_smoothing, gnss_only
+from terranav.core.exceptions import InputError
+from terranav.engine.federated import federate, inverse_covariance_fusion
+from terranav.core.types import GnssData, Trajectory
 
 
 def test_inverse_covariance_fusion_analytic():

@@ -10,10 +10,10 @@ import sys
 import numpy as np
 import pytest
 
-from terranav import earth, ins, rotation
-from terranav.filter_kernel import GNSS_POS
-from terranav.navigator import FilterConfig, ImuNoise, Navigator
-from terranav.types import GnssData, ImuData
+from terranav.core import earth, ins, rotation
+from terranav.engine.filter_kernel import GNSS_POS
+from terranav.engine.navigator import FilterConfig, ImuNoise, Navigator
+from terranav.core.types import GnssData, ImuData
 
 D2R = np.pi / 180.0
 LEVER = np.array([0.136, -0.301, -0.184])
@@ -152,7 +152,7 @@ def test_one_hour_matches_cpp_reference_within_two_percent(bench_dir, tmp_path):
 @pytest.fixture(scope="module")
 def turn_drive():
     """A 30 s simulated drive with a turn, MEMS IMU errors, 1 Hz GNSS position + velocity."""
-    from terranav.imu import filter_noise, get_preset
+    from terranav.core.imu import filter_noise, get_preset
     from terranav.sim import TrajectoryBuilder, corrupt_imu, ideal_imu, simulate_gnss
 
     b = TrajectoryBuilder(np.array([np.radians(45.0), np.radians(7.0), 250.0]), yaw0=0.5)
@@ -197,7 +197,7 @@ def test_cov_blocks_off_by_default_and_identical_solution_when_on(turn_drive):
 def test_nees_uses_the_full_blocks(turn_drive):
     from dataclasses import replace
 
-    from terranav.evaluate import compare, nees
+    from terranav.analysis.evaluate import compare, nees
 
     imu, gnss, truth, nav0, cfg = turn_drive
     sol = Navigator(replace(cfg, output_cov_blocks=True)).run(imu, nav0, gnss=gnss)

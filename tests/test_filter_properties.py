@@ -9,13 +9,13 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from terranav import ins
-from terranav.errors import StateLayout, add_process_noise_s, fill_F_s, propagate_cov_s, sparsity_pattern
-from terranav.filter_config import FilterConfig
-from terranav.kalman import cholesky_ok_s, repair_covariance_s, update_s
-from terranav.navigator import Navigator, _initial_covariance
-from terranav.rotation import quat_to_dcm_s
-from terranav.types import ImuData
+from terranav.core import ins
+from terranav.core.errors import StateLayout, add_process_noise_s, fill_F_s, propagate_cov_s, sparsity_pattern
+from terranav.core.filter_config import FilterConfig
+from terranav.core.kalman import cholesky_ok_s, repair_covariance_s, update_s
+from terranav.engine.navigator import Navigator, _initial_covariance
+from terranav.core.rotation import quat_to_dcm_s
+from terranav.core.types import ImuData
 
 SETTINGS = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 

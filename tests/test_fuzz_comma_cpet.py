@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 
 from _fuzz_mutate import mutated_lines
 from conftest import DATA
-from terranav.exceptions import ConfigError, InputError
+from terranav.core.exceptions import ConfigError, InputError
 from terranav.io import comma2k19, cpet
 
 FUZZ = settings(max_examples=100, deadline=None, derandomize=True,

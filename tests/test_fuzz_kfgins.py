@@ -18,10 +18,10 @@ from hypothesis import HealthCheck, assume, event, given, settings
 from hypothesis import strategies as st
 
 from _fuzz_mutate import mutated_lines
-from terranav import rotation
-from terranav.exceptions import ConfigError, InputError
+from terranav.core import rotation
+from terranav.core.exceptions import ConfigError, InputError
 from terranav.io import kfgins, writers
-from terranav.types import GnssData, ImuData, Trajectory
+from terranav.core.types import GnssData, ImuData, Trajectory
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

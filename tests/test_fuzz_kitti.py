@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 from conftest import DATA
-from terranav.exceptions import ConfigError, InputError
+from terranav.core.exceptions import ConfigError, InputError
 from terranav.io import kitti
 
 FUZZ = settings(max_examples=150, deadline=None, derandomize=True,

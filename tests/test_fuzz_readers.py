@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 
 import _nmea_writer as w
 from _fuzz_mutate import line_op, mutated_lines
-from terranav.exceptions import InputError
+from terranav.core.exceptions import InputError
 from terranav.io import nmea
 from terranav.io.table import TableSpec, read_mapped
 

@@ -17,7 +17,7 @@ import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from terranav.exceptions import ConfigError, InputError
+from terranav.core.exceptions import ConfigError, InputError
 from terranav.io.rosbag import read_bag
 from test_io_rosbag import T0, _fix_msg, _imu_msg, _odom_msg
 

@@ -1,4 +1,4 @@
-"""Tests of the strapdown mechanization terranav.ins.
+"""Tests of the strapdown mechanization terranav.core.ins.
 
 * the numba kernel ``ins_step_s`` against the plain-numpy ``ins_step_numpy`` for every
   option combination;
@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terranav import earth, ins, rotation
-from terranav.exceptions import InputError
-from terranav.types import ImuData
+from terranav.core import earth, ins, rotation
+from terranav.core.exceptions import InputError
+from terranav.core.types import ImuData
 
 FLAG_NAMES = ("earth_rate", "transport_rate", "coriolis", "gravity", "coning_sculling")
 ALL_OPTIONS = [dict(zip(FLAG_NAMES, flags), gravity_model=gm)
@@ -210,7 +210,7 @@ def test_hot_loop_is_allocation_free():
     code = textwrap.dedent("""
         import numpy as np
         from numba.core.runtime import rtsys
-        from terranav import ins
+        from terranav.core import ins
         res = []
         for n in (100, 20000):
             t = np.arange(n) * 0.01

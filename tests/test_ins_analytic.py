@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import earth, ins, rotation
+from terranav.core import earth, ins, rotation
 from terranav.sim import TrajectoryBuilder, demo_drive, ideal_imu
 
 LLA45 = np.array([np.radians(45.0), np.radians(7.0), 300.0])

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import rotation
-from terranav.exceptions import InputError
+from terranav.core import rotation
+from terranav.core.exceptions import InputError
 from terranav.io import comma2k19 as c2k
 
 SEG = "comma2k19_example_segment"

@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from terranav.exceptions import InputError
+from terranav.core.exceptions import InputError
 from terranav.io import kfgins
 
 

@@ -8,8 +8,8 @@ import zipfile
 import numpy as np
 import pytest
 
-from terranav import rotation
-from terranav.exceptions import InputError
+from terranav.core import rotation
+from terranav.core.exceptions import InputError
 from terranav.io import kitti
 
 EXTRACT = "kitti_raw_2011_10_03_drive_0042_extract"
@@ -275,7 +275,7 @@ def test_simulate_gnss(drive42):
     g = kitti.simulate_gnss(ref, rate_hz=10.0, sigma_h=3.0, sigma_v=5.0, seed=7)
     assert g.simulated and np.allclose(g.std_ned, [3.0, 3.0, 5.0])
     assert np.allclose(np.diff(g.t), 0.1, atol=1e-6)
-    from terranav import earth
+    from terranav.core import earth
     truth = np.column_stack([np.interp(g.t, ref.t, ref.lla[:, j]) for j in range(3)])
     e = earth.lla_to_local_ne(g.lla, truth[0]) - earth.lla_to_local_ne(truth, truth[0])
     assert np.std(e[:, 0]) == pytest.approx(3.0, rel=0.1) and np.std(e[:, 1]) == pytest.approx(3.0, rel=0.1)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import _nmea_writer as w
-from terranav.exceptions import InputError
+from terranav.core.exceptions import InputError
 from terranav.io import nmea
 
 COMMA = "comma2k19_example_segment"

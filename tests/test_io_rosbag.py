@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import rotation
-from terranav.exceptions import InputError
+from terranav.core import rotation
+from terranav.core.exceptions import InputError
 from terranav.io.rosbag import read_bag
 
 HUSKY = "robot_localization_husky_test1"

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terranav import earth, rotation
-from terranav.exceptions import ConfigError, InputError
+from terranav.core import earth, rotation
+from terranav.core.exceptions import ConfigError, InputError
 from terranav.io import comma2k19, cpet, kfgins, kitti
 from terranav.io.table import TableSpec, read_mapped
-from terranav.types import GnssData, ImuData, OdometerData, Trajectory
+from terranav.core.types import GnssData, ImuData, OdometerData, Trajectory
 
 DOCS = Path(__file__).resolve().parents[1] / "docs" / "formats.md"
 TYPES = {"imu": ImuData, "gnss": GnssData, "odometer": OdometerData, "reference": Trajectory}
@@ -112,7 +112,7 @@ def test_comma2k19_ecef_quaternion_equals_derived_columns(shared_data):
     eul = next(m[3] for m in MAPPINGS if m[2].endswith("ground_truth_pose.csv") and "roll" in m[3]["columns"])
     a, _ = read_mapped(d / "ground_truth_pose.csv", TableSpec.from_dict(ecef))
     b, _ = read_mapped(d / "ground_truth_pose.csv", TableSpec.from_dict(eul))
-    from terranav import earth
+    from terranav.core import earth
     ne = earth.lla_to_local_ne(a.lla, b.lla[0]) - earth.lla_to_local_ne(b.lla, b.lla[0])
     assert np.max(np.abs(ne[:, :2])) < 2e-4 and np.max(np.abs(ne[:, 2])) < 3e-4   # CSV rounding (ECEF to 0.1 mm)
     assert np.max(np.abs(a.v_n - b.v_n)) < 1e-5

@@ -8,9 +8,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from terranav.exceptions import InputError
+from terranav.core.exceptions import InputError
 from terranav.io import atomic_open, writers
-from terranav.types import Trajectory
+from terranav.core.types import Trajectory
 
 
 @pytest.fixture
@@ -179,7 +179,7 @@ def test_csv_text_is_the_rowwise_format(tmp_path, monkeypatch, py_below):
 
 def test_kfgins_writers_text(tmp_path, monkeypatch):
     from terranav.io import _numfmt
-    from terranav.types import GnssData, ImuData
+    from terranav.core.types import GnssData, ImuData
 
     monkeypatch.setattr(_numfmt, "PY_BELOW_VALUES", 0)
 

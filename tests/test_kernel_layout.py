@@ -1,4 +1,4 @@
-"""The compiled loop's storage layout (terranav.kernel_layout): blocks allocated from one
+"""The compiled loop's storage layout (terranav.engine.kernel_layout): blocks allocated from one
 table never overlap, every array's size covers its blocks, the per-kind blocks follow
 the sensor registry, and the layout is part of the checkpoint fingerprint."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import checkpoint, kernel_layout as kl
-from terranav.errors import StateLayout
-from terranav.filter_kernel import FilterState
+from terranav.engine import checkpoint, kernel_layout as kl
+from terranav.core.errors import StateLayout
+from terranav.engine.filter_kernel import FilterState
 from terranav.sensors import KINDS, N_KINDS
 
 

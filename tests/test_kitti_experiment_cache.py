@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 
-from terranav import kitti_experiment as ke
+from terranav.experiments import kitti as ke
 
 
 def test_read_drive_memoizes_and_notices_edits(tmp_path, monkeypatch):

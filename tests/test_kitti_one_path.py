@@ -85,7 +85,7 @@ def test_kitti_examples_share_the_template_settings():
 
 
 def test_kitti_filter_config_is_the_template_and_run_kitti_is_the_pipeline(shared_data):
-    from terranav import kitti_experiment as ke
+    from terranav.experiments import kitti as ke
     from terranav.config import load_config, parse_config
     from terranav.pipeline import run_config
 
@@ -110,7 +110,10 @@ def test_kitti_filter_config_is_the_template_and_run_kitti_is_the_pipeline(share
 
 
 def test_one_definition_of_the_modes_and_of_levelling():
-    from terranav import align, cli, config, demo, kitti_experiment
+    from terranav.estimation import align
+    from terranav.cli import main as cli
+    from terranav import config
+    from terranav.experiments import demo, kitti as kitti_experiment
 
     assert cli.KITTI_MODES is config.MODES and kitti_experiment.MODES is config.MODES
     assert set(config.RunSection.model_fields["mode"].annotation.__args__) == set(config.MODES)

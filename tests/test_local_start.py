@@ -1,4 +1,4 @@
-"""Starting without GNSS (terranav.local_start): levelling at rest and in motion against
+"""Starting without GNSS (terranav.estimation.local_start): levelling at rest and in motion against
 simulated truth, the given/local initial state, and the local/odom frame columns."""
 
 from __future__ import annotations
@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from terranav import ins
-from terranav.imu import IMU_PRESETS
-from terranav.local_start import UNKNOWN_HEADING_STD_DEG, initial_state, level_at_start, local_frame_columns
+from terranav.core import ins
+from terranav.core.imu import IMU_PRESETS
+from terranav.estimation.local_start import UNKNOWN_HEADING_STD_DEG, initial_state, level_at_start, local_frame_columns
 from terranav.sim.imu import corrupt_imu, ideal_imu
 from terranav.sim.odometer import simulate_odometer
 from terranav.sim.trajectory import TrajectoryBuilder
-from terranav.types import Trajectory
+from terranav.core.types import Trajectory
 
 D2R = math.pi / 180.0
 LLA0 = np.array([43.25 * D2R, 76.95 * D2R, 800.0])
@@ -81,7 +81,7 @@ def test_local_and_odom_frames():
     to the vehicle's left (north-west) has y_odom > 0; yaw counter-clockwise in odom."""
     h0 = 45 * D2R
     d = np.array([[0.0, 0.0, 0.0], [10 * math.cos(h0), 10 * math.sin(h0), 0.0], [5.0, -5.0, -2.0]])
-    from terranav import earth
+    from terranav.core import earth
 
     lla = earth.ned_to_lla(d, LLA0)
     rpy = np.array([[0, 0, h0], [0, 0, h0 + 0.1], [0, 0, h0 - 0.2]])

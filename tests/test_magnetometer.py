@@ -9,9 +9,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import ins, rotation
-from terranav.errors import StateLayout
-from terranav.kernel_layout import FOPTS_SIZE
+from terranav.core import ins, rotation
+from terranav.core.errors import StateLayout
+from terranav.engine.kernel_layout import FOPTS_SIZE
 from terranav.sensors import EVENT_DATA_COLS, magnetometer as mag
 from terranav.sensors.dispatch import build_measurement_s
 from terranav.sensors.inputs import validate_sections
@@ -164,7 +164,7 @@ def test_read_table_with_named_columns_and_units(tmp_path):
                                              "field_columns": ["bx", "by", "bz"], "field_unit": "T"}})["magnetometer"]
     s, rep = mag.read(st, p)
     assert np.allclose(s.values["field_uT"][0], [20.0, 1.0, 40.0]) and rep["samples"] == 2
-    from terranav.exceptions import InputError
+    from terranav.core.exceptions import InputError
 
     st2 = validate_sections({"magnetometer": {"format": "table", "path": str(p)}})["magnetometer"]
     with pytest.raises(InputError, match="mag_f"):
@@ -184,7 +184,7 @@ def test_config_errors_name_section_and_key(section, msg):
 
 def test_misspelt_key_in_a_run_configuration(tmp_path):
     from terranav.config import load_config
-    from terranav.exceptions import ConfigError
+    from terranav.core.exceptions import ConfigError
 
     p = tmp_path / "run.toml"
     p.write_text('[run]\nname = "x"\nmode = "gnss-ins"\n[inputs.imu]\nformat = "comma2k19"\npath = "imu.csv"\n'
@@ -207,8 +207,8 @@ def test_comma2k19_calibration_from_allowed_fixes(comma):
     against the IGRF field the hard iron takes the whole offset (heading offset = the
     13.5 deg declination). During the outage the calibrated heading is about 4.8 deg off the
     GNSS course: the calibration does not carry over 30 s on this segment."""
-    from terranav.filter_config import FilterConfig
-    from terranav.ins import increments
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.ins import increments
     from terranav.io import comma2k19
     from terranav.sensors._common import EventContext
 

@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import ins, rotation
-from terranav.errors import StateLayout
-from terranav.filter_kernel import apply_correction_s
+from terranav.core import ins, rotation
+from terranav.core.errors import StateLayout
+from terranav.engine.filter_kernel import apply_correction_s
 from terranav.measurements import (ED_FORM, ED_MOUNT_PITCH, ED_MOUNT_YAW, EVENT_DATA_COLS, FO_LEVER_GNSS,
                                    FO_LEVER_ODO, FOPTS_SIZE, FORM_NAV, GNSS_POS, GNSS_VEL, NHC, ODO, ZARU,
                                    ZUPT, build_measurement_s, mount_dcm_partials_s, mount_dcm_s)
@@ -201,7 +201,7 @@ LEVER_V = np.array([-1.0, 0.0, 0.5])                      # rear-axle centre fro
 def sim_drive():
     from terranav.sim.imu import ideal_imu
     from terranav.sim.trajectory import TrajectoryBuilder
-    from terranav.types import ImuData
+    from terranav.core.types import ImuData
 
     b = TrajectoryBuilder(np.array([np.radians(45.0), np.radians(7.0), 200.0]), yaw0=0.3)
     b.stand(20).accelerate(15, accel=1.5)
@@ -221,8 +221,8 @@ def sim_drive():
 def _sim_run(sim_drive, seed, form="body", **kw):
     import dataclasses
 
-    from terranav.imu import IMU_PRESETS
-    from terranav.navigator import FilterConfig, ImuNoise, Navigator
+    from terranav.core.imu import IMU_PRESETS
+    from terranav.engine.navigator import FilterConfig, ImuNoise, Navigator
     from terranav.sim.gnss import simulate_gnss
     from terranav.sim.imu import corrupt_imu
     from terranav.sim.odometer import simulate_odometer

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 
 from test_timecal import sim_drive  # noqa: F401  (fixture: 4-minute simulated drive)
-from terranav.types import ImuData
+from terranav.core.types import ImuData
 
 
 def test_aiding_outside_the_imu_record_is_dropped_and_counted(sim_drive):
-    from terranav.navigator import Navigator
-    from terranav.types import GnssData
+    from terranav.engine.navigator import Navigator
+    from terranav.core.types import GnssData
 
     imu, gnss, nav0, cfg = sim_drive
     k0 = int(np.searchsorted(imu.t, 20.0))

@@ -1,13 +1,13 @@
-"""Odometry models (terranav.odometry) against analytic cases and a simulated drive."""
+"""Odometry models (terranav.estimation.odometry) against analytic cases and a simulated drive."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from terranav import ins, rotation
-from terranav.exceptions import InputError
-from terranav.odometry import (axle_speed, bicycle, dead_reckon, differential_drive, gyro_yaw_rate,
+from terranav.core import ins, rotation
+from terranav.core.exceptions import InputError
+from terranav.estimation.odometry import (axle_speed, bicycle, dead_reckon, differential_drive, gyro_yaw_rate,
                                meters_per_tick, min_turn_radius, odometry_navigator, speed_from_poses,
                                ticks_to_speed, wheel_yaw_rate)
 
@@ -95,7 +95,7 @@ def test_speed_from_poses():
 def test_odometry_navigator_on_simulated_drive():
     """Exact wheel speed + exact gyro: the odometry navigator follows the truth to
     within the 2-D model error (no slope, no bank here: decimetres over 1.2 km)."""
-    from terranav import earth
+    from terranav.core import earth
     from terranav.sim.imu import ideal_imu
     from terranav.sim.odometer import simulate_odometer
     from terranav.sim.trajectory import TrajectoryBuilder
@@ -106,7 +106,7 @@ def test_odometry_navigator_on_simulated_drive():
     imu, truth = ideal_imu(traj, 100.0, kind="rate")
     odo = simulate_odometer(traj, 50.0, meters_per_tick=0.002, seed=1)
     # the simulated speed is the previous interval's mean: stamp it at the middle
-    from terranav.types import OdometerData
+    from terranav.core.types import OdometerData
     o = OdometerData(odo.data.t[1:] - 0.01, odo.data.speed[1:])
     nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
     # the ideal gyro senses the Earth rate too (down component -w_ie sin(lat)): remove it

@@ -10,11 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from terranav import ins
-from terranav.evaluate import compare, outage_metrics, outage_schedule
-from terranav.filter_config import FilterConfig, ImuNoise
+from terranav.core import ins
+from terranav.analysis.evaluate import compare, outage_metrics, outage_schedule
+from terranav.core.filter_config import FilterConfig, ImuNoise
 from terranav.measurements import ZARU, ZUPT
-from terranav.navigator import Navigator
+from terranav.engine.navigator import Navigator
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "accuracy_outages.py"
 
@@ -28,7 +28,7 @@ def _bench():
 
 @pytest.fixture(scope="module")
 def stop_and_go():
-    from terranav.imu import IMU_PRESETS
+    from terranav.core.imu import IMU_PRESETS
     from terranav.sim.gnss import simulate_gnss
     from terranav.sim.imu import corrupt_imu, ideal_imu
     from terranav.sim.odometer import simulate_odometer
@@ -113,7 +113,7 @@ def test_periodic_outages_with_odometer(stop_and_go):
 # ----------------------------------------------------------------------------------------
 @pytest.mark.slow
 def test_kitti_outage_targets(shared_data):
-    """KITTI 0042, simulated 1 Hz GNSS and odometer, IMU latency from terranav.timecal:
+    """KITTI 0042, simulated 1 Hz GNSS and odometer, IMU latency from terranav.estimation.timecal:
     INS + odometer + NHC <= 1 % of the distance in the 60 s and the 90 s outage;
     INS + NHC <= 3 % (60 s) and <= 2 % (90 s); the odometer scale and the mounting are
     estimated (not configured)."""

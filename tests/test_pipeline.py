@@ -144,7 +144,7 @@ def test_husky_without_reference(shared_data, tmp_path):
     fh = m["filter_health"]
     assert res.summary["reinit_gnss"] == 0 and fh["reinit_gnss"] == 0 and fh["cov_inflated"] >= 1
     assert res.summary["untrusted_epochs"] == fh["untrusted_epochs"] > 0
-    from terranav import earth
+    from terranav.core import earth
     ne = earth.lla_to_local_ne(res.solution.lla, res.solution.lla[0])
     assert np.hypot(*np.diff(ne[:, :2], axis=0).T).max() < 3.0
     with open(out / "solution.csv") as f:
@@ -246,9 +246,9 @@ def test_kitti_baselines_side_by_side_in_one_report(shared_data, tmp_path):
 
 
 def test_reference_init_errors_say_what_to_do():
-    from terranav.exceptions import InputError
+    from terranav.core.exceptions import InputError
     from terranav.pipeline import _init_from_reference
-    from terranav.types import ImuData, Trajectory
+    from terranav.core.types import ImuData, Trajectory
 
     t = np.arange(100.0, 110.0, 0.1)
     ref = Trajectory(t, np.c_[np.full_like(t, 0.8), np.full_like(t, 0.1), np.zeros_like(t)],
@@ -266,7 +266,7 @@ def test_reference_init_errors_say_what_to_do():
 def test_first_run_compile_is_a_stage_of_its_own(shared_data, tmp_path, monkeypatch):
     """With an empty kernel cache the progress shows the compile stage, then the filter
     stage with the compile time; the warm-up on the first samples changes no result."""
-    from terranav import compile_stage
+    from terranav.engine import compile_stage
 
     shared_data("kitti_raw_2011_09_26_drive_0013_sync")
     cfg = load_config(EXAMPLES / "kitti_0013_sync.toml")

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import rotation
-from terranav.evaluate import compare, position_metrics
+from terranav.core import rotation
+from terranav.analysis.evaluate import compare, position_metrics
 from terranav.io.posefiles import enu_poses, read_kitti_poses, read_tum, write_kitti_poses, write_tum
-from terranav.types import Trajectory
+from terranav.core.types import Trajectory
 
 
 def _traj(n=200):
@@ -44,7 +44,7 @@ def test_enu_flu_conventions():
 
 
 def test_bad_pose_files_name_the_line(tmp_path):
-    from terranav.exceptions import InputError
+    from terranav.core.exceptions import InputError
 
     p = tmp_path / "x.tum"
     p.write_text("# origin lat_deg 49 lon_deg 8 height_m 0\n0 0 0 0 0 0 0 1\n1 0 0 0 0 0 0\n")
@@ -65,10 +65,10 @@ def test_ape_agrees_with_evo_on_a_real_kitti_run(tmp_path, shared_data):
     from evo.core import sync as evo_sync
     from evo.tools import file_interface
 
-    from terranav import ins
-    from terranav.filter_config import FilterConfig, ImuNoise
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig, ImuNoise
     from terranav.io.kitti import read_oxts, simulate_gnss
-    from terranav.navigator import Navigator
+    from terranav.engine.navigator import Navigator
 
     k = read_oxts(shared_data("kitti_raw_2011_09_26_drive_0001_extract"))
     gnss = simulate_gnss(k.reference, rate_hz=1.0, sigma_h=3.0, sigma_v=5.0, seed=0)

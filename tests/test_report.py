@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from terranav import evaluate as ev
-from terranav import plot
-from terranav.earth import local_ne_to_lla
-from terranav.report import RunInfo, write_report
-from terranav.types import GnssData, Trajectory
+from terranav.analysis import evaluate as ev
+from terranav.analysis import plot
+from terranav.core.earth import local_ne_to_lla
+from terranav.analysis.report import RunInfo, write_report
+from terranav.core.types import GnssData, Trajectory
 
 LLA0 = np.array([math.radians(48.98), math.radians(8.39), 112.0])
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"

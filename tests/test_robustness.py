@@ -9,13 +9,13 @@ import pytest
 from _sim_drives import horizontal_error, tactical_streams
 from _sim_drives import tactical_config as config
 
-from terranav import earth
-from terranav.filter_kernel import (FL_COV_REPAIRED, FL_IMU_GAP, FL_REINIT, FL_RESTORED, FL_SATURATED,
+from terranav.core import earth
+from terranav.engine.filter_kernel import (FL_COV_REPAIRED, FL_IMU_GAP, FL_REINIT, FL_RESTORED, FL_SATURATED,
                                     FL_STUCK, FL_UNTRUSTED, SM_P, SV_NAV)
-from terranav.health import HealthConfig
-from terranav.navigator import Navigator
-from terranav.streaming import StreamNavigator
-from terranav.types import GnssData, ImuData
+from terranav.engine.health import HealthConfig
+from terranav.engine.navigator import Navigator
+from terranav.engine.streaming import StreamNavigator
+from terranav.core.types import GnssData, ImuData
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Tests of terranav.rotation against scipy.spatial.transform.Rotation.
+"""Tests of terranav.core.rotation against scipy.spatial.transform.Rotation.
 
 Conventions mapped to scipy:
 * our Euler z-y-x ``C_bn = Rz(yaw) Ry(pitch) Rx(roll)`` is scipy's intrinsic ``'ZYX'`` with
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation, Slerp
 
-from terranav import rotation as rot
+from terranav.core import rotation as rot
 
 N = 2000
 TOL = 1e-12  # measured agreement with scipy is ~1e-15 .. 1e-14 for every conversion below

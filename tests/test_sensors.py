@@ -8,16 +8,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import ins, rotation
-from terranav.errors import StateLayout
-from terranav.events import build_events
-from terranav.exceptions import ConfigError
-from terranav.filter_config import FilterConfig
-from terranav.filter_kernel import apply_correction_s
-from terranav.kernel_layout import FO_LEVER_GNSS, FO_LEVER_ODO, FOPTS_SIZE
+from terranav.core import ins, rotation
+from terranav.core.errors import StateLayout
+from terranav.engine.events import build_events
+from terranav.core.exceptions import ConfigError
+from terranav.core.filter_config import FilterConfig
+from terranav.engine.filter_kernel import apply_correction_s
+from terranav.engine.kernel_layout import FO_LEVER_GNSS, FO_LEVER_ODO, FOPTS_SIZE
 from terranav.sensors import EVENT_DATA_COLS, KINDS, N_KINDS
 from terranav.sensors.dispatch import SENSORS, build_measurement_s
-from terranav.types import ImuData
+from terranav.core.types import ImuData
 
 LAY = StateLayout(scale_factors=True, time_offset=True, odometer_scale=True, mounting=True)
 BLOCKS = {"P": (LAY.P_ID, 3), "V": (LAY.V_ID, 3), "PHI": (LAY.PHI_ID, 3), "BG": (LAY.BG_ID, 3),

@@ -7,12 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import earth, imu as imu_mod, ins, rotation
-from terranav.exceptions import InputError
-from terranav.imu import IMU_PRESETS, ImuErrorModel
+from terranav.core import earth, imu as imu_mod, ins, rotation
+from terranav.core.exceptions import InputError
+from terranav.core.imu import IMU_PRESETS, ImuErrorModel
 from terranav.sim import (TrajectoryBuilder, antenna_state, corrupt_imu, demo_drive, draw_imu_errors, gauss_markov, ideal_imu,
                           quantize, simulate_gnss, simulate_odometer)
-from terranav.types import ImuData
+from terranav.core.types import ImuData
 
 LLA0 = np.array([np.radians(43.25), np.radians(76.95), 800.0])
 

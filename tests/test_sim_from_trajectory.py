@@ -8,12 +8,13 @@ import numpy as np
 import pytest
 from _sim_drives import turning_drive
 
-from terranav import earth, ins, timecal
-from terranav.exceptions import InputError
+from terranav.core import earth, ins
+from terranav.estimation import timecal
+from terranav.core.exceptions import InputError
 from terranav.sim.from_trajectory import SplineTrajectory
 from terranav.sim.gnss import simulate_gnss
 from terranav.sim.imu import ideal_imu
-from terranav.types import Trajectory
+from terranav.core.types import Trajectory
 
 D2R = np.pi / 180.0
 

@@ -1,6 +1,6 @@
-"""Streaming navigation (terranav.streaming) against the batch run on the same simulated
+"""Streaming navigation (terranav.engine.streaming) against the batch run on the same simulated
 drive: in-order pushes, packets, late and out-of-order measurements, every state layout,
-and checkpoint / resume (terranav.checkpoint)."""
+and checkpoint / resume (terranav.engine.checkpoint)."""
 
 from __future__ import annotations
 
@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from _sim_drives import tactical_streams
 
-from terranav import ins
-from terranav.checkpoint import load_state, save_state
-from terranav.exceptions import ConfigError, InputError
-from terranav.filter_config import FilterConfig
-from terranav.imu import filter_noise
-from terranav.navigator import Navigator
-from terranav.streaming import GnssFix, ImuSample, OdometerSample, StreamNavigator
+from terranav.core import ins
+from terranav.engine.checkpoint import load_state, save_state
+from terranav.core.exceptions import ConfigError, InputError
+from terranav.core.filter_config import FilterConfig
+from terranav.core.imu import filter_noise
+from terranav.engine.navigator import Navigator
+from terranav.engine.streaming import GnssFix, ImuSample, OdometerSample, StreamNavigator
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +105,7 @@ def test_late_and_out_of_order_measurements_equal_batch(drive):
 
 def test_too_late_measurements_rejected_and_counted(drive):
     imu, gnss, odo, _, nav0 = drive
-    from terranav.health import HealthConfig
+    from terranav.engine.health import HealthConfig
     cfg = config()
     sn = stream(cfg, nav0, messages(imu, gnss, None, gnss_delay=1.5), health=HealthConfig(latency_s=1.0))
     # newest IMU sample when a fix arrives: 10 ms before its arrival (or the last one)
@@ -137,7 +137,7 @@ def test_packets_equal_single_samples(drive):
 def test_rate_kind_stream_equals_batch(drive):
     imu, gnss, odo, _, nav0 = drive
     dt = np.diff(imu.t, prepend=imu.t[0] - 0.01)[:, None]
-    from terranav.types import ImuData
+    from terranav.core.types import ImuData
     imu_r = ImuData(imu.t, imu.gyro / dt, imu.accel / dt, kind="rate")
     cfg = config()
     sol_b = Navigator(cfg).run(imu_r, nav0, gnss=gnss)

@@ -1,4 +1,4 @@
-"""Temporal calibration (terranav.timecal): re-timing is exact on analytic signals, the
+"""Temporal calibration (terranav.estimation.timecal): re-timing is exact on analytic signals, the
 likelihood profile recovers a known IMU latency on a simulated drive, and it finds the
 latency of the real KITTI 2011_10_03_0042 IMU (PROVENANCE: gyro lags the OXTS attitude
 by about 55 ms by cross-correlation)."""
@@ -9,14 +9,15 @@ import numpy as np
 import pytest
 from _sim_drives import turning_drive
 
-from terranav import ins, timecal
-from terranav.exceptions import InputError
-from terranav.filter_config import FilterConfig, ImuNoise
-from terranav.imu import get_preset
+from terranav.core import ins
+from terranav.estimation import timecal
+from terranav.core.exceptions import InputError
+from terranav.core.filter_config import FilterConfig, ImuNoise
+from terranav.core.imu import get_preset
 from terranav.sim.gnss import simulate_gnss
 from terranav.sim.imu import corrupt_imu, ideal_imu
 from terranav.sim.trajectory import TrajectoryBuilder
-from terranav.types import ImuData
+from terranav.core.types import ImuData
 
 D2R = np.pi / 180.0
 
@@ -131,8 +132,8 @@ def test_time_offset_state_and_configured_offset_share_one_sign(sim_drive):
     (its estimate beyond the configured value) both mean latency = stamp - true time."""
     from dataclasses import replace
 
-    from terranav.navigator import Navigator
-    from terranav.types import GnssData
+    from terranav.engine.navigator import Navigator
+    from terranav.core.types import GnssData
 
     imu, gnss, nav0, cfg = sim_drive
     late = GnssData(gnss.t + 0.08, gnss.lla, std_ned=gnss.std_ned, simulated=True)
@@ -159,7 +160,7 @@ def test_reference_velocity_on_the_imu_clock_moves_with_the_candidate_offset():
     candidate ``tau`` (``nav0`` as a callable) recovers the latency, and at the estimate the
     data prefer that initial state to the velocity read at ``t0``, which is ``|a| * 50 ms``
     = 0.24 m/s stale."""
-    from terranav.types import Trajectory
+    from terranav.core.types import Trajectory
 
     lla0 = np.array([49.0 * D2R, 8.5 * D2R, 120.0])
     traj = (TrajectoryBuilder(lla0, yaw0=1.0, speed0=12.0)
@@ -191,7 +192,7 @@ def test_reference_velocity_on_the_imu_clock_moves_with_the_candidate_offset():
     res = timecal.estimate_time_offset(late, gnss, nav0_of, cfg, search_s=(-0.1, 0.15))
     assert abs(res.offset_s - lag) < max(3.0 * res.std_s, 0.003), res.summary()
     assert np.isfinite(res.std_s) and res.std_s < 0.01 and not res.at_bound, res.summary()
-    from terranav.navigator import Navigator
+    from terranav.engine.navigator import Navigator
 
     retimed = timecal.apply_offset(late, res.offset_s)
     ll_moving = timecal.innovation_neg2ll(Navigator(cfg).run(retimed, nav0_of(res.offset_s), gnss=gnss).updates)[0]
@@ -200,7 +201,7 @@ def test_reference_velocity_on_the_imu_clock_moves_with_the_candidate_offset():
 
 
 def test_nav_from_reference_interpolates_and_clamps():
-    from terranav.types import Trajectory
+    from terranav.core.types import Trajectory
 
     t = np.arange(0.0, 10.01, 0.1)
     lla = np.c_[np.full_like(t, 0.8), 0.15 + 1e-6 * t, 100.0 + t]
@@ -210,7 +211,7 @@ def test_nav_from_reference_interpolates_and_clamps():
     nav = ins.nav_from_reference(ref, 2.05, 0.05)
     np.testing.assert_allclose(nav[2], 102.05, atol=1e-9)               # position at t0
     np.testing.assert_allclose(nav[3:6], [1.0 + 0.5 * 2.1, -4.2, 0.0], atol=1e-9)   # velocity at t0 + 0.05
-    from terranav import rotation
+    from terranav.core import rotation
     np.testing.assert_allclose(rotation.quat_to_euler(nav[6:10])[2], 0.205, atol=1e-9)
     # a velocity epoch before the reference's start takes the first value
     np.testing.assert_allclose(ins.nav_from_reference(ref, 0.0, -0.2)[3:6], v[0], atol=1e-12)

@@ -1,4 +1,4 @@
-"""Maximum-likelihood tuning (terranav.tuning) recovers the parameters of simulated IMU
+"""Maximum-likelihood tuning (terranav.estimation.tuning) recovers the parameters of simulated IMU
 errors that follow the filter's model exactly, flags what the data cannot identify, and
 rejects bad requests."""
 
@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 from _sim_drives import turning_drive
 
-from terranav import ins, tuning
-from terranav.exceptions import InputError
-from terranav.filter_config import FilterConfig
-from terranav.imu import filter_noise, get_preset
+from terranav.core import ins
+from terranav.estimation import tuning
+from terranav.core.exceptions import InputError
+from terranav.core.filter_config import FilterConfig
+from terranav.core.imu import filter_noise, get_preset
 from terranav.sim.gnss import simulate_gnss
 from terranav.sim.imu import corrupt_imu, ideal_imu
 

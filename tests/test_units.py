@@ -1,4 +1,4 @@
-"""terranav.units: every constant against an independent value (scipy.constants or the
+"""terranav.core.units: every constant against an independent value (scipy.constants or the
 published definition), and every datasheet key of the one table round-tripping
 run configuration -> FilterConfig -> tuning names -> configuration value."""
 
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from scipy import constants as sc
 
-from terranav import units
+from terranav.core import units
 from terranav.config import parse_config
-from terranav.exceptions import ConfigError
-from terranav.filter_config import FilterConfig, ImuNoise
+from terranav.core.exceptions import ConfigError
+from terranav.core.filter_config import FilterConfig, ImuNoise
 
 
 @pytest.mark.parametrize("name, expected", [
@@ -61,10 +61,13 @@ def test_published_literals():
 
 
 def test_old_module_names_still_importable():
-    from terranav import align, calibration, evaluate, health, imu
-    from terranav.filter_config import D2R
+    from terranav.estimation import align, calibration
+    from terranav.analysis import evaluate
+    from terranav.engine import health
+    from terranav.core import imu
+    from terranav.core.filter_config import D2R
     from terranav.io import kfgins, nmea, table
-    from terranav.navigator import D2R as nav_d2r
+    from terranav.engine.navigator import D2R as nav_d2r
 
     assert D2R == nav_d2r == align.D2R == health.D2R == kfgins.D2R == table.D2R == units.DEG
     assert calibration.DPH == imu.DEG_PER_H == kfgins.DEG_PER_H == units.DEG_PER_H
@@ -154,7 +157,7 @@ def _field(cfg, name):
 
 @pytest.mark.parametrize("key", sorted(units.SETTINGS))
 def test_key_round_trips_config_filterconfig_tuning(key):
-    from terranav.tuning import CONFIG_PARAMS, TUNABLE, _explicit_imu
+    from terranav.estimation.tuning import CONFIG_PARAMS, TUNABLE, _explicit_imu
 
     st = units.SETTINGS[key]
     value = VALUES[key]
@@ -215,7 +218,7 @@ def test_corr_time_h_is_accepted_with_a_deprecation():
 
 
 def test_one_from_datasheet_time_convention():
-    from terranav.imu import ImuErrorModel
+    from terranav.core.imu import ImuErrorModel
 
     n = ImuNoise.from_datasheet(0.2, 0.1, 2.0, accel_bias_mg=2.5, corr_time_s=300.0)
     m = ImuErrorModel.from_datasheet(arw_deg_sqrth=0.2, vrw_mps_sqrth=0.1, gyro_bias_dph=2.0, accel_bias_mg=2.5,

@@ -1,4 +1,4 @@
-"""UTM (terranav.utm) against independent facts: the CPET rover's own lat/lon <-> UTM 18T
+"""UTM (terranav.core.utm) against independent facts: the CPET rover's own lat/lon <-> UTM 18T
 pairs (7344 real fixes), the meridian arc of pymap3d on the central meridian,
 conformality (equal scale north and east, right angles kept), and forward/inverse round
 trips in both hemispheres."""
@@ -10,8 +10,8 @@ import pandas as pd
 import pytest
 import pymap3d.lox
 
-from terranav import earth, utm
-from terranav.exceptions import InputError
+from terranav.core import earth, utm
+from terranav.core.exceptions import InputError
 
 D2R = np.pi / 180.0
 

@@ -9,16 +9,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from terranav import earth, ins, rotation
-from terranav.errors import StateLayout
-from terranav.exceptions import ConfigError, InputError
-from terranav.filter_config import FilterConfig
-from terranav.kernel_layout import FOPTS_SIZE
+from terranav.core import earth, ins, rotation
+from terranav.core.errors import StateLayout
+from terranav.core.exceptions import ConfigError, InputError
+from terranav.core.filter_config import FilterConfig
+from terranav.engine.kernel_layout import FOPTS_SIZE
 from terranav.sensors import yaw_rate as yr
 from terranav.sensors._common import EventContext
 from terranav.sensors.dispatch import build_measurement_s
 from terranav.sensors.inputs import SensorStream, validate_sections
-from terranav.types import GnssData, ImuData
+from terranav.core.types import GnssData, ImuData
 
 
 def _settings(**kw):
@@ -63,7 +63,7 @@ def test_attitude_term_matches_finite_differences_at_earth_rate_scale():
     """The attitude part of H is of the size of the Earth rate (7e-5 rad/s), below the
     registry-wide finite-difference tolerance (2e-3): checked here to a thousandth of it
     (a wrong sign or a transposed C_bn there passes tests/test_sensors.py)."""
-    from terranav.filter_kernel import apply_correction_s
+    from terranav.engine.filter_kernel import apply_correction_s
 
     lay = StateLayout(scale_factors=True, mounting=True)
     la = lay.to_array()

@@ -110,3 +110,8 @@ def _configure_numba_cache_on_import() -> None:
 
 
 _configure_numba_cache_on_import()
+
+# the module names of 0.1 (terranav.navigator, terranav.evaluate, ...) stay importable for one release
+from . import _moved  # noqa: E402
+
+_moved.install()

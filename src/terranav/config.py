@@ -17,8 +17,8 @@ complete, commented example, printed by ``terranav config --example``)::
 
 Units are those of datasheets and of the key names (``_deg``, ``_m``, ``_mps``, ``_dph``,
 ``_mg``, ``_ppm``, ``_s``, ``_hz``); :meth:`RunConfig.filter_config` converts them to the
-SI :class:`terranav.filter_config.FilterConfig` once, at load time, through the one table
-:data:`terranav.units.SETTINGS` (which batch overrides and ``terranav tune`` use too).
+SI :class:`terranav.core.filter_config.FilterConfig` once, at load time, through the one table
+:data:`terranav.core.units.SETTINGS` (which batch overrides and ``terranav tune`` use too).
 ``imu.corr_time_h`` (hours) is the deprecated spelling of ``imu.corr_time_s``: accepted,
 with a FutureWarning.
 
@@ -27,7 +27,7 @@ vectors from the IMU to the antenna / odometer wheel / reference point [m].
 ``inputs.imu.rotation_deg`` rotates the sensor's axes into the body frame (roll, pitch,
 yaw of the sensor frame relative to the body, z-y-x), e.g. for an IMU mounted on its side.
 
-Errors: :func:`load_config` raises :class:`terranav.exceptions.ConfigError` with one line
+Errors: :func:`load_config` raises :class:`terranav.core.exceptions.ConfigError` with one line
 naming the file, the key (``filter.gate_probability``) and what is expected. Every number
 must be finite (NaN and inf are refused) and within the range given in the message; the
 values that size allocations are bounded (simulated rates :data:`MAX_SIM_GNSS_RATE_HZ`,
@@ -50,8 +50,8 @@ import numpy as np
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator,
                       model_validator)
 
-from .exceptions import ConfigError
-from .units import HOUR, SETTINGS, canonical_key, to_si
+from .core.exceptions import ConfigError
+from .core.units import HOUR, SETTINGS, canonical_key, to_si
 
 __all__ = ["RunConfig", "load_config", "parse_config", "toml_loads", "check_toml_depth", "check_range", "EXAMPLE",
            "MODES",
@@ -178,7 +178,7 @@ class RunSection(_Model):
     mode: Literal[MODES] = "gnss-ins"
     init: Literal["reference", "gnss", "self", "given", "local"] = "reference"
     #: init = "given": the initial position (the IMU's); init = "local": optional, the
-    #: latitude/height then only set gravity and the Earth rate (terranav.local_start)
+    #: latitude/height then only set gravity and the Earth rate (terranav.estimation.local_start)
     init_lat_deg: float | None = Field(None, ge=-90.0, le=90.0)
     init_lon_deg: float | None = Field(None, ge=-180.0, le=360.0)
     init_height_m: float | None = Field(None, ge=-1000.0, le=10000.0)
@@ -186,11 +186,11 @@ class RunSection(_Model):
     #: unset: unknown (sigma of a uniform heading, 104 deg; "local": the frame's x axis)
     init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
     init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
-    #: IMU latency [s] applied before the run, or "estimate" (terranav.timecal)
+    #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
     #: time_offset = "estimate": fit the profile's parabola through every node whose
-    #: -2 log L is within this rise of the minimum (terranav.timecal.estimate_time_offset
+    #: -2 log L is within this rise of the minimum (terranav.estimation.timecal.estimate_time_offset
     #: fit_rise; robust for sparse fixes, whose profile is flat and bumpy near its minimum);
     #: unset: the local parabola through the fine nodes around the best one
     time_offset_fit_rise: _pos(1e6) | None = None
@@ -241,7 +241,7 @@ class InputSpec(_Model):
     # --- reference: the clock of its velocity. "imu": the velocity shares the IMU's clock
     # (OXTS: it agrees with the accelerations at zero lag while position and attitude lead
     # them), so with run.init = "reference" the initial velocity is re-timed by the same
-    # run.time_offset as the IMU (terranav.ins.nav_from_reference)
+    # run.time_offset as the IMU (terranav.core.ins.nav_from_reference)
     velocity_clock: Literal["reference", "imu"] | None = None
     # --- gnss / odometer simulation from the reference
     #: simulated rate (at most MAX_SIM_GNSS_RATE_HZ for GNSS, MAX_SIM_ODOMETER_RATE_HZ for the odometer)
@@ -315,7 +315,7 @@ class ImuSection(_Model):
                 raise ValueError("give imu.corr_time_s or (deprecated) imu.corr_time_h, not both")
             canonical_key("imu.corr_time_h", warn=True)
         if self.preset is not None:
-            from .imu import IMU_PRESETS
+            from .core.imu import IMU_PRESETS
             if self.preset.strip().lower() not in IMU_PRESETS:
                 raise ValueError(f"unknown preset {self.preset!r}; expected one of {', '.join(sorted(IMU_PRESETS))}")
         for name, v in zip(("arw_deg_sqrth", "vrw_mps_sqrth", "gyro_bias_dph", "accel_bias_mg"), explicit):
@@ -416,7 +416,7 @@ class OutagesSection(_Model):
         return self
 
     def spec(self):
-        """As accepted by :func:`terranav.kitti_experiment.resolve_outages`."""
+        """As accepted by :func:`terranav.experiments.kitti.resolve_outages`."""
         if self.intervals is not None:
             return [tuple(p) for p in self.intervals]
         if self.length_s is None:
@@ -516,9 +516,9 @@ class RunConfig(_Model):
         return p if p.is_absolute() else (Path(self.base_dir) / p)
 
     def imu_noise(self):
-        """:class:`terranav.filter_config.ImuNoise` in SI from the [imu] section."""
-        from .filter_config import ImuNoise
-        from .imu import filter_noise, get_preset
+        """:class:`terranav.core.filter_config.ImuNoise` in SI from the [imu] section."""
+        from .core.filter_config import ImuNoise
+        from .core.imu import filter_noise, get_preset
 
         s = self.imu
         if s is None:
@@ -535,7 +535,7 @@ class RunConfig(_Model):
         return noise
 
     def value_of(self, key: str):
-        """The value of a dotted key of :data:`terranav.units.SETTINGS` in this
+        """The value of a dotted key of :data:`terranav.core.units.SETTINGS` in this
         configuration, in the key's unit (a deprecated key: its current key's value in
         the deprecated unit; ``None`` when the section or value is absent)."""
         st = SETTINGS[key]
@@ -553,9 +553,9 @@ class RunConfig(_Model):
         return None if v is None else to_si(key, np.array(v, dtype=float) if isinstance(v, (list, tuple)) else float(v))
 
     def filter_config(self):
-        """The SI :class:`terranav.filter_config.FilterConfig` of this run (the keys with a
-        unit are converted through :data:`terranav.units.SETTINGS`)."""
-        from .filter_config import FilterConfig
+        """The SI :class:`terranav.core.filter_config.FilterConfig` of this run (the keys with a
+        unit are converted through :data:`terranav.core.units.SETTINGS`)."""
+        from .core.filter_config import FilterConfig
 
         f, g, o, r = self.filter, self.gnss, self.odometer, self.run
         mode = r.mode

@@ -2,13 +2,13 @@
 
 The models now live one per sensor in :mod:`terranav.sensors` (each declaring the
 error states it observes, its event row, its Jacobian and its event builder), and the
-kernel's option slots in :mod:`terranav.kernel_layout`. This module keeps the names it
+kernel's option slots in :mod:`terranav.engine.kernel_layout`. This module keeps the names it
 used to define importable for one release.
 """
 
 from __future__ import annotations
 
-from .kernel_layout import (FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE,  # noqa: F401
+from .engine.kernel_layout import (FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE,  # noqa: F401
                             IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE)
 from .sensors import EVENT_DATA_COLS, EVENT_NAMES  # noqa: F401
 from .sensors.dispatch import build_measurement_s  # noqa: F401

@@ -8,15 +8,15 @@ Steps, in order (each reported to ``progress(stage, fraction)`` when given):
    ``run.seed + 1``);
 2. **crop** to ``run.start_s``/``run.end_s`` (seconds after the first IMU sample);
 3. **time-align**: ``run.time_offset`` seconds of IMU latency are removed with
-   :func:`terranav.timecal.apply_offset` (``"estimate"``: estimated first with
-   :func:`terranav.timecal.estimate_time_offset`); the IMU stamps, and so the solution's
+   :func:`terranav.estimation.timecal.apply_offset` (``"estimate"``: estimated first with
+   :func:`terranav.estimation.timecal.estimate_time_offset`); the IMU stamps, and so the solution's
    epochs, stay on the input's own time base;
 4. **initialize** (``run.init``): from the reference at the first IMU epoch, from GNSS
    (position and course once moving; roll/pitch by levelling), or by
-   :mod:`terranav.align`;
-5. **run** the mode: the :class:`terranav.navigator.Navigator` for the INS modes, the
-   GNSS-only or odometry-only baselines (:mod:`terranav.kitti_experiment`) otherwise;
-6. **evaluate** against the reference when there is one (:mod:`terranav.evaluate`, the
+   :mod:`terranav.estimation.align`;
+5. **run** the mode: the :class:`terranav.engine.navigator.Navigator` for the INS modes, the
+   GNSS-only or odometry-only baselines (:mod:`terranav.experiments.kitti`) otherwise;
+6. **evaluate** against the reference when there is one (:mod:`terranav.analysis.evaluate`, the
    METRICS.md definitions: the solution interpolated to the reference epochs);
 7. **write** ``solution.csv`` (and the other formats asked for), ``metrics.json`` (with a
    reference), ``report.html`` and the figures as PNG into the output folder.
@@ -30,11 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__, rotation
+from . import __version__
+from .core import rotation
 from .config import RunConfig
-from .filter_config import FilterConfig
-from .exceptions import ConfigError, InputError
-from .types import GnssData, ImuData, OdometerData, Trajectory
+from .core.filter_config import FilterConfig
+from .core.exceptions import ConfigError, InputError
+from .core.types import GnssData, ImuData, OdometerData, Trajectory
 
 __all__ = ["RunResult", "Inputs", "run_config", "load_inputs", "initial_state_from_gnss", "rotate_imu"]
 
@@ -68,7 +69,7 @@ class RunResult:
         Everything written.
     summary : dict
         Short JSON-ready summary (what the CLI prints with ``--json``).
-    filter_solution : terranav.navigator.Solution or None
+    filter_solution : terranav.engine.navigator.Solution or None
     inputs : Inputs
     """
 
@@ -131,7 +132,7 @@ def _rosbag(path, topic, stream):
 def load_inputs(cfg: RunConfig) -> Inputs:
     """Read every configured input (simulated streams are drawn later, after cropping)."""
     from .io import comma2k19, cpet, kfgins
-    from .kitti_experiment import read_drive as kitti   # one read per drive and process (IMU + reference)
+    from .experiments.kitti import read_drive as kitti   # one read per drive and process (IMU + reference)
 
     inp = Inputs()
 
@@ -287,15 +288,15 @@ def _crop_stream(x, t0, t1):
 
 # ----------------------------------------------------------------------------- init
 def initial_state_from_gnss(imu: ImuData, gnss: GnssData, *, min_speed: float = 1.0, level_s: float = 1.0):
-    """:func:`terranav.align.initial_state_from_gnss` (``run.init = "gnss"``; kept here
+    """:func:`terranav.estimation.align.initial_state_from_gnss` (``run.init = "gnss"``; kept here
     for callers of the former location)."""
-    from .align import initial_state_from_gnss as _init
+    from .estimation.align import initial_state_from_gnss as _init
 
     return _init(imu, gnss, min_speed=min_speed, level_s=level_s)
 
 
 def _init_from_reference(imu, ref, velocity_offset_s=0.0):
-    from .ins import nav_from_reference
+    from .core.ins import nav_from_reference
 
     t0 = float(imu.t[0])
     try:
@@ -337,9 +338,9 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
     here; ``terranav tune`` runs the filter on it many times.
 
     ``filter_config`` replaces ``cfg.filter_config()`` (the programmatic override of
-    :func:`terranav.kitti_experiment.run_kitti` and of batch runs' ``filter`` tables); the
+    :func:`terranav.experiments.kitti.run_kitti` and of batch runs' ``filter`` tables); the
     initialization and the time-offset estimation then use it, as the run does."""
-    from .kitti_experiment import resolve_outages
+    from .experiments.kitti import resolve_outages
 
     def step(name, frac):
         if progress is not None:
@@ -408,7 +409,7 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             info.update(info0)
             imu = imu.slice_time(ts, np.inf)
         elif r.init in ("given", "local"):
-            from . import local_start
+            from .estimation import local_start
 
             lla0, note = local_start.origin_from_config(r.init_lat_deg, r.init_lon_deg, r.init_height_m,
                                                         local=r.init == "local")
@@ -427,7 +428,7 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
                          float(np.degrees(lla0[1])), float(lla0[2])],
                          "local_heading0_deg": float(np.degrees(heading)) if heading is not None else None})
         else:
-            from . import align
+            from .estimation import align
 
             if inp.gnss is None:
                 raise ConfigError("run.init = 'self' needs [inputs.gnss]")
@@ -441,7 +442,7 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             gnss_mask = m if gnss_mask is None else (gnss_mask & m)
         # time offset
         if r.time_offset == "estimate" or (isinstance(r.time_offset, float) and r.time_offset != 0.0):
-            from . import timecal
+            from .estimation import timecal
             # a reference velocity on the IMU's clock moves with the candidate offset
             spec = cfg.inputs.reference
             vel_on_imu_clock = r.init == "reference" and spec is not None and spec.velocity_clock == "imu"
@@ -527,10 +528,10 @@ def run_config(cfg: RunConfig, out_dir, progress=None, *, filter_config: FilterC
 def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> RunResult:
     """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder; None:
     nothing is written)."""
-    from .evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
+    from .analysis.evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
     from .io import writers
-    from .kitti_experiment import gnss_only_solution, odometry_dead_reckoning
-    from .navigator import Navigator
+    from .experiments.kitti import gnss_only_solution, odometry_dead_reckoning
+    from .engine.navigator import Navigator
 
     def step(name, frac):
         if progress is not None:
@@ -547,7 +548,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
     compiled = ""
     if mode not in ("gnss", "odo") and progress is not None:
-        from .compile_stage import STAGE, compile_kernels, needs_compiling
+        from .engine.compile_stage import STAGE, compile_kernels, needs_compiling
 
         if needs_compiling():
             step(STAGE, 0.35)
@@ -577,7 +578,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     baseline_logs = {}
     if r.baselines and imu is not None and mode != "gnss" and mode != "odo":
         step("running the baselines", 0.55)
-        from .baselines import run_baselines
+        from .experiments.baselines import run_baselines
 
         bl = run_baselines(imu, nav0, fcfg, gnss=gnss if uses_gnss else None, odometer=odo,
                            gnss_mask=gnss_mask if uses_gnss else None)
@@ -588,8 +589,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     primary = next(iter(solutions))
     smoothed = next((v for k, v in solutions.items() if k.endswith("smoothed")), None)
     if info.get("init") in ("given", "local"):
-        # the local ENU and REP-103 odom frames of the start (terranav.local_start)
-        from .local_start import local_frame_columns
+        # the local ENU and REP-103 odom frames of the start (terranav.estimation.local_start)
+        from .estimation.local_start import local_frame_columns
 
         lat0, lon0, h0 = info["origin_lla_deg"]
         origin = np.array([np.radians(lat0), np.radians(lon0), h0])
@@ -618,7 +619,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     health = _health(inp, sol)
     fhealth = _filter_health(sol) if sol is not None else None
     if cfg.output.report and out is not None:
-        from .report import RunInfo, write_report
+        from .analysis.report import RunInfo, write_report
 
         rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
                         description=_description(cfg, inp), details=details, events=health,
@@ -667,7 +668,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         if metrics_out is None:
             metrics_out = {"name": primary}
     if metrics_out is not None:
-        from .consistency import assess
+        from .analysis.consistency import assess
 
         metrics_out.update(run_info)
         metrics_out["consistency"] = assess(metrics_out)
@@ -687,7 +688,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
             summary["innovation_neg2ll"] = metrics_out["innovations"]["neg2ll"]
             summary["innovation_neg2ll_gnss"] = metrics_out["innovations"]["neg2ll_gnss"]
         if isinstance(metrics_out.get("consistency"), dict):
-            from .consistency import summary_line
+            from .analysis.consistency import summary_line
 
             summary["consistency"] = summary_line(metrics_out["consistency"])
     if isinstance(info.get("time_offset"), dict):
@@ -704,7 +705,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 def _filter_health(sol) -> dict:
     """Re-initializations and the other GNSS supervision counts, and the epochs whose
     solution is not trusted (count, fraction and time spans) for the summary and metrics."""
-    from .filter_kernel import FL_UNTRUSTED
+    from .engine.filter_kernel import FL_UNTRUSTED
 
     c = (sol.info or {}).get("health", {}).get("counters", {})
     out = {k: int(c.get(k, 0)) for k in ("reinit_gnss", "gnss_jump", "reinit_refused", "cov_inflated",

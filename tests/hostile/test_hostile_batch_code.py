@@ -11,7 +11,7 @@ from _harness import assert_refused, run_cli, tree_snapshot
 from terranav.batch import RunSpec, execute
 from terranav.batch.spec import allow_code
 from terranav.batch.tasks import resolve_callable
-from terranav.exceptions import ConfigError
+from terranav.core.exceptions import ConfigError
 
 
 def _batch_file(tmp_path, kind="os:system"):

@@ -23,12 +23,12 @@ import numpy as np
 import pytest
 from _harness import REPO, assert_refused, run_python
 
-from terranav.checkpoint import content_digest
+from terranav.engine.checkpoint import content_digest
 
 #: the configuration of the saved stream (the same text builds it in the children)
 CFG_CODE = ("import numpy as np\n"
-            "from terranav.filter_config import FilterConfig\n"
-            "from terranav.imu import filter_noise\n"
+            "from terranav.core.filter_config import FilterConfig\n"
+            "from terranav.core.imu import filter_noise\n"
             "cfg = FilterConfig(noise=filter_noise('tactical'), smoother=True,\n"
             "                   init_att_std=np.radians([0.1, 0.1, 0.5]), init_pos_std=np.full(3, 1.0),\n"
             "                   init_vel_std=np.full(3, 0.1))\n")
@@ -36,8 +36,8 @@ CFG_CODE = ("import numpy as np\n"
 #: a child that resumes the checkpoint like a user program would: one line, exit 2
 RESUME_CODE = CFG_CODE + (
     "import sys\n"
-    "from terranav.exceptions import TerranavError\n"
-    "from terranav.streaming import StreamNavigator\n"
+    "from terranav.core.exceptions import TerranavError\n"
+    "from terranav.engine.streaming import StreamNavigator\n"
     "try:\n"
     "    sn = StreamNavigator.resume(sys.argv[1], cfg)\n"
     "except TerranavError as e:\n"
@@ -51,7 +51,7 @@ def good(tmp_path_factory) -> Path:
     sys.path.insert(0, str(REPO / "tests"))
     from _sim_drives import tactical_streams
 
-    from terranav.streaming import GnssFix, ImuSample, OdometerSample, StreamNavigator
+    from terranav.engine.streaming import GnssFix, ImuSample, OdometerSample, StreamNavigator
 
     ns: dict = {}
     exec(CFG_CODE, ns)
@@ -112,7 +112,7 @@ def test_kernel_crash_and_huge_allocation_cases_refused(good, tmp_path):
     """The issue's headline cases through a resuming program: a wrong ``sm`` shape (was
     heap corruption, exit 134) and ``si[SI_K] = 2**40`` (was an 8 TiB allocation), both
     with a recomputed integrity hash (a crafted file, not a corrupted one)."""
-    from terranav.filter_kernel import SI_K
+    from terranav.engine.filter_kernel import SI_K
 
     m = members(good)
     n = m["sm"].shape[1]
@@ -139,7 +139,7 @@ def _resume(path: Path, cwd: Path):
 
 # every other case of the issue (and a few more), as (file, expected words in the message)
 def _cases(good: Path, d: Path) -> dict:
-    from terranav.filter_kernel import SI_N_GAP, SI_SIZE
+    from terranav.engine.filter_kernel import SI_N_GAP, SI_SIZE
 
     m = members(good)
     n = m["sm"].shape[1]
@@ -195,8 +195,8 @@ def _cases(good: Path, d: Path) -> dict:
 
 GROUP_CODE = CFG_CODE + r"""
 import json, sys
-from terranav.exceptions import InputError
-from terranav.streaming import StreamNavigator
+from terranav.core.exceptions import InputError
+from terranav.engine.streaming import StreamNavigator
 good, cases = sys.argv[1], json.loads(sys.argv[2])
 bad = []
 print("reference resumed at sample", StreamNavigator.resume(good, cfg).state.samples)
@@ -237,9 +237,9 @@ FUZZ_CODE = CFG_CODE + r"""
 import json, sys, time, zipfile
 import numpy as np
 from hypothesis import HealthCheck, given, settings, strategies as st
-from terranav.checkpoint import content_digest
-from terranav.exceptions import TerranavError
-from terranav.streaming import ImuSample, StreamNavigator
+from terranav.engine.checkpoint import content_digest
+from terranav.core.exceptions import TerranavError
+from terranav.engine.streaming import ImuSample, StreamNavigator
 
 good, out = sys.argv[1], sys.argv[2]
 raw = open(good, "rb").read()
@@ -338,7 +338,7 @@ def test_schema_accepts_every_awkward_split_point(tmp_path, kw, sk):
     import test_streaming as ts
     from _sim_drives import tactical_streams
 
-    from terranav.streaming import StreamNavigator
+    from terranav.engine.streaming import StreamNavigator
 
     imu, gnss, odo, _, nav0 = tactical_streams(21.0, seed=3)
     cfg = ts.config(**kw)

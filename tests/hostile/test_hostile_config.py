@@ -13,7 +13,7 @@ from _harness import assert_refused, run_cli
 
 from terranav.config import (MAX_NHC_RATE_HZ, MAX_OUTAGE_INTERVALS, MAX_SIM_GNSS_RATE_HZ, MAX_SIM_ODOMETER_RATE_HZ,
                              MAX_TOML_DEPTH, MIN_OUTAGE_EVERY_S, load_config, parse_config)
-from terranav.exceptions import ConfigError
+from terranav.core.exceptions import ConfigError
 
 KITTI_0001 = "kitti_raw_2011_09_26_drive_0001_extract"
 NAN, INF = float("nan"), float("inf")
@@ -185,7 +185,7 @@ def test_filter_config_validated_at_construction(field, value, words):
     import dataclasses
 
     from terranav.batch.tasks import filter_config_with
-    from terranav.filter_config import FilterConfig
+    from terranav.core.filter_config import FilterConfig
 
     with pytest.raises(ConfigError) as ei:
         dataclasses.replace(FilterConfig(), **{field: value})
@@ -195,7 +195,7 @@ def test_filter_config_validated_at_construction(field, value, words):
 
 
 def test_health_config_bounds_the_ring_and_snapshots():
-    from terranav.health import HealthConfig
+    from terranav.engine.health import HealthConfig
 
     for kw, words in ((dict(latency_s=1e9), "health.latency_s: expected a finite number in (0, 600]"),
                       (dict(snapshot_every=10**8), "health.snapshot_every: expected an integer in [1, 10000]"),

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from _harness import REPO, _env, assert_refused, run_cli, run_python, tree_snapshot
 
-from terranav.exceptions import InputError
+from terranav.core.exceptions import InputError
 from terranav.io import publish
 from terranav.io.publish import MANIFEST, output_folder, safe_name, verify_folder
 
@@ -378,7 +378,7 @@ def test_allan_and_calibrate_outputs_are_never_truncated(tmp_path):
     kill -9) left imu_noise.toml / calibration.toml truncated; now the previous file stays."""
     import resource
 
-    from terranav.cli_calibrate import _run_calibration, run_allan
+    from terranav.cli.calibrate import _run_calibration, run_allan
 
     rng = np.random.default_rng(13)
     csv = _static_csv(tmp_path / "static.csv", 2, 1.0, 6000, rng)

@@ -17,12 +17,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from _sim_drives import horizontal_error, tactical_streams  # noqa: E402
 from _sim_drives import tactical_config as config  # noqa: E402
 
-from terranav import earth  # noqa: E402
-from terranav.filter_kernel import FL_IMU_GAP, FL_REINIT, FL_UNTRUSTED  # noqa: E402
+from terranav.core import earth  # noqa: E402
+from terranav.engine.filter_kernel import FL_IMU_GAP, FL_REINIT, FL_UNTRUSTED  # noqa: E402
 from terranav.io import writers  # noqa: E402
-from terranav.navigator import Navigator  # noqa: E402
-from terranav.streaming import StreamNavigator  # noqa: E402
-from terranav.types import GnssData  # noqa: E402
+from terranav.engine.navigator import Navigator  # noqa: E402
+from terranav.engine.streaming import StreamNavigator  # noqa: E402
+from terranav.core.types import GnssData  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -39,7 +39,7 @@ pytestmark = pytest.mark.skipif(not SYNC.is_dir() or not COMMA.is_dir(), reason=
 
 _DRIVER = r'''
 import json, sys, time
-from terranav.exceptions import TerranavError
+from terranav.core.exceptions import TerranavError
 cases = json.loads(sys.argv[1])
 out = []
 for name, code in cases:
@@ -134,7 +134,7 @@ def test_sparse_files_and_nul_tokens(tmp_path):
 def test_long_tokens_quoted_at_most_80_characters(tmp_path):
     """A 100 000-character bad token in a KITTI, NMEA, CSV and mapped-table field is quoted
     with at most 80 of its characters (before: repr() of the whole token)."""
-    from terranav.exceptions import InputError
+    from terranav.core.exceptions import InputError
     from terranav.io import comma2k19, kitti, nmea, table
 
     tok = "x" * 100_000
@@ -165,7 +165,7 @@ def test_long_tokens_quoted_at_most_80_characters(tmp_path):
 def test_line_longer_than_the_limit_names_its_line(tmp_path):
     """The bounded line reader: a 300 KiB line in the middle of a table is refused at its
     line number with an excerpt; lines up to the limit still read."""
-    from terranav.exceptions import InputError
+    from terranav.core.exceptions import InputError
     from terranav.io import _common, comma2k19
 
     imu = (COMMA / "imu.csv").read_bytes().splitlines(keepends=True)

@@ -28,7 +28,7 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-from ..exceptions import ConfigError
+from ..core.exceptions import ConfigError
 from .spec import BUILTIN_KINDS, RunSpec
 
 __all__ = ["expand_items", "specs_from_batch_file", "parse_assignment"]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluate import atomic_write
+from ..analysis.evaluate import atomic_write
 from .spec import flatten
 from .studies import MC_DEFAULT_METRICS, distribution_summary, rank
 
@@ -35,7 +35,7 @@ def plot_metric_cdf(values, name: str, path=None, title: str | None = None):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from ..plot import save_figure
+    from ..analysis.plot import save_figure
 
     x = np.sort(np.asarray(values, float))
     x = x[np.isfinite(x)]

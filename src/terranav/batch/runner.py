@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..evaluate import atomic_write, to_jsonable
-from ..exceptions import ConfigError
+from ..analysis.evaluate import atomic_write, to_jsonable
+from ..core.exceptions import ConfigError
 from .report import write_summary
 from .spec import RunSpec, flatten  # noqa: F401  (flatten: also terranav.batch.runner.flatten)
 from .spec import run_id as compute_run_id

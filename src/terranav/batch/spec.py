@@ -3,7 +3,7 @@
 A :class:`RunSpec` names a kind of run and its parameters:
 
 ``"kitti"``
-    :func:`terranav.kitti_experiment.run_kitti` with ``params`` as keyword arguments
+    :func:`terranav.experiments.kitti.run_kitti` with ``params`` as keyword arguments
     (``drive_dir``, ``mode``, ``gnss_rate``, ``gnss_sigma``, ``odometer_scale_error``,
     ``outages``, ``init``, ``seed``, ...).
 ``"config"``
@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..exceptions import ConfigError
-from ..units import SETTINGS
+from ..core.exceptions import ConfigError
+from ..core.units import SETTINGS
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "to_plain",
            "BUILTIN_KINDS", "SMALL_FILE_BYTES", "allow_code", "is_code_kind", "flatten"]
@@ -187,7 +187,7 @@ class RunSpec:
         """Where a (dotted) parameter name goes in ``params``: for ``config`` runs every
         name except ``config`` is a run-configuration key under ``set``
         (``filter.gate_probability`` -> ``set.filter.gate_probability``). ``kitti`` runs
-        take the same names for the settings of :data:`terranav.units.SETTINGS`
+        take the same names for the settings of :data:`terranav.core.units.SETTINGS`
         (``imu.arw_deg_sqrth`` -> ``set.imu.arw_deg_sqrth``, converted to the filter's SI
         field by the task); a key that is also the SI field's own name
         (``filter.gate_probability``) stays in the ``filter`` table."""

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..exceptions import ConfigError
+from ..core.exceptions import ConfigError
 from .spec import RunSpec, flatten, to_plain
 from .tasks import _apply_sets
 
@@ -347,7 +347,7 @@ def write_best_config(path, best: dict, metric: str, *, minimize: bool = True) -
     """
     import tomllib
 
-    from ..evaluate import atomic_write
+    from ..analysis.evaluate import atomic_write
 
     value = _flat_metric(best, metric)
     header = (f"best of a terranav sweep: {metric} = {value!r} ({'minimized' if minimize else 'maximized'})\n"

@@ -9,8 +9,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from ..evaluate import write_metrics_json
-from ..exceptions import ConfigError
+from ..analysis.evaluate import write_metrics_json
+from ..core.exceptions import ConfigError
 from .report import write_summary
 from .runner import run_batch, run_sequential
 from .spec import RunSpec

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..exceptions import ConfigError
+from ..core.exceptions import ConfigError
 from .spec import RunSpec, set_dotted
 
 __all__ = ["execute", "warm_up", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
@@ -50,10 +50,10 @@ def warm_up(cache_dir: str | None = None) -> dict:
             from numba.core import config as _nb_config
 
             _nb_config.reload_config()
-    from ..filter_config import FilterConfig
-    from ..ins import nav_from
-    from ..navigator import Navigator
-    from ..types import GnssData, ImuData, OdometerData
+    from ..core.filter_config import FilterConfig
+    from ..core.ins import nav_from
+    from ..engine.navigator import Navigator
+    from ..core.types import GnssData, ImuData, OdometerData
 
     n = 101
     t = np.arange(n) * 0.01
@@ -87,12 +87,12 @@ def resolve_callable(path: str, allow_code: bool = False):
 
 
 def settings_overrides(sets: dict) -> dict:
-    """Configuration keys with a unit (:data:`terranav.units.SETTINGS`, the names of the
+    """Configuration keys with a unit (:data:`terranav.core.units.SETTINGS`, the names of the
     TOML run configuration, e.g. ``{"imu.arw_deg_sqrth": 0.3}`` or
     ``{"odometer": {"nhc_sigma_lateral_mps": 0.3}}``) -> FilterConfig field overrides in SI
     (``{"nhc_sigma_lateral": 0.3, "noise": {"gyro_arw": ...}}``), as
     :func:`filter_config_with` takes them. Unknown keys raise :class:`ConfigError`."""
-    from ..units import SETTINGS, canonical_key, to_si
+    from ..core.units import SETTINGS, canonical_key, to_si
 
     out: dict = {}
     for key, value in _dotted_leaves(sets or {}).items():
@@ -110,10 +110,10 @@ def settings_overrides(sets: dict) -> dict:
 
 
 def filter_config_with(cfg, overrides: dict):
-    """A copy of a :class:`~terranav.filter_config.FilterConfig` with fields replaced.
+    """A copy of a :class:`~terranav.core.filter_config.FilterConfig` with fields replaced.
 
     ``overrides`` maps field names to values; ``"noise"`` may be a table of
-    :class:`~terranav.filter_config.ImuNoise` fields (SI units). Lists become arrays.
+    :class:`~terranav.core.filter_config.ImuNoise` fields (SI units). Lists become arrays.
     Unknown names raise :class:`ConfigError`.
     """
     fields = {f.name for f in dataclasses.fields(cfg)}
@@ -141,20 +141,20 @@ def filter_config_with(cfg, overrides: dict):
 
 
 def kitti_task(params: dict, out_dir: str | None) -> dict:
-    """``kind="kitti"``: :func:`terranav.kitti_experiment.run_kitti` with ``params``.
+    """``kind="kitti"``: :func:`terranav.experiments.kitti.run_kitti` with ``params``.
 
     A ``filter`` table in ``params`` overrides fields of the experiment's filter
-    configuration (:func:`~terranav.kitti_experiment.kitti_filter_config` for the run's mode,
+    configuration (:func:`~terranav.experiments.kitti.kitti_filter_config` for the run's mode,
     GNSS sigma and smoother flag), e.g. ``{"filter": {"gate_probability": 0.999,
     "nhc_sigma_lateral": 0.3, "cov_every": 2, "noise": {"gyro_arw": 1e-4}}}`` (SI field
     names); a ``set`` table sets the same fields by the run configuration's keys, in their
-    units (:data:`terranav.units.SETTINGS`), as for ``config`` runs, e.g.
+    units (:data:`terranav.core.units.SETTINGS`), as for ``config`` runs, e.g.
     ``{"set": {"imu.arw_deg_sqrth": 0.3, "odometer.nhc_sigma_lateral_mps": 0.3}}``. A field
     set both ways is an error.
     ``write_report`` defaults to ``False`` in batches (each run still writes
     ``metrics.json`` and ``solution.csv`` into its folder).
     """
-    from ..kitti_experiment import kitti_filter_config, run_kitti
+    from ..experiments.kitti import kitti_filter_config, run_kitti
 
     kw = dict(params)
     if "drive_dir" not in kw:
@@ -277,7 +277,7 @@ def _call_user(kind: str, params: dict, out_dir: str | None, allow_code: bool) -
 def _clean_metrics(m) -> dict:
     if not isinstance(m, dict):
         raise TypeError(f"a run must return a dict of metrics, got {type(m).__name__}")
-    from ..evaluate import to_jsonable
+    from ..analysis.evaluate import to_jsonable
 
     return to_jsonable(m)
 

@@ -9,7 +9,7 @@
 * :mod:`terranav.io.cpet`      -- CPET planetary rover run 3 (NaveGo conversion)
 * :mod:`terranav.io.writers`   -- solution writers: CSV, Parquet, KML, GeoJSON (atomic)
 
-Every reader validates its input, raises :class:`~terranav.exceptions.InputError` naming the
+Every reader validates its input, raises :class:`~terranav.core.exceptions.InputError` naming the
 file, line and field, and returns a :class:`ReadReport` of everything it repaired, dropped
 or flagged. Formats, frames and sign conventions: ``docs/formats.md``.
 """

@@ -11,7 +11,7 @@ at their line, and drops a leading UTF-8 byte-order mark. Error messages quote a
 :data:`EXCERPT_CHARS` characters of a bad token (:func:`excerpt`).
 
 Every reader in :mod:`terranav.io` validates its input and raises
-:class:`~terranav.exceptions.InputError` naming the file, the 1-based line (text files:
+:class:`~terranav.core.exceptions.InputError` naming the file, the 1-based line (text files:
 the physical line of the file, header included) and the field. Anything a reader repairs
 or drops is counted in a :class:`ReadReport` that is returned with the data.
 """
@@ -33,7 +33,7 @@ from typing import Iterable, Sequence
 import numpy as np
 import pandas as pd
 
-from ..exceptions import InputError
+from ..core.exceptions import InputError
 
 
 @dataclass

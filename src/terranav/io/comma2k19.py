@@ -30,9 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import earth, rotation
-from ..exceptions import InputError
-from ..types import GnssData, ImuData, OdometerData, Trajectory
+from ..core import earth, rotation
+from ..core.exceptions import InputError
+from ..core.types import GnssData, ImuData, OdometerData, Trajectory
 from ._common import ReadReport, check_imu_columns, check_increasing, check_range, read_table, report_gaps
 
 TIME_BASE = "comma2k19 device boot time t_boot_s [s]"

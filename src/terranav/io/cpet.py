@@ -15,7 +15,7 @@ Read the folder's PROVENANCE.md first; the points that matter here:
   in the UTM zone 18T "world" frame (ENU-like, but its y axis is **grid** north). The
   quaternion is ROS order (x, y, z, w). Attitude is converted to NED/FRD with the meridian
   convergence ``gamma`` removed: ``C_bn = T_ned_enu Rz(-gamma) R_grid S_flu_frd`` with
-  ``gamma`` of :func:`terranav.utm.meridian_convergence` (about 1.15 deg here; ignoring it would be a
+  ``gamma`` of :func:`terranav.core.utm.meridian_convergence` (about 1.15 deg here; ignoring it would be a
   1.15 deg heading error). Velocity is not in the file; it is differentiated from the
   positions (central differences) and flagged as such. Height is ``z_up_m`` (datum not stated).
 
@@ -24,7 +24,7 @@ Recovering the IMU's time base from the data
 :func:`estimate_imu_start` puts the relative IMU stamps onto the GPS's UNIX time without
 the ground truth: it matches the heading integrated from the z gyro with the GPS course
 over ground (a skid-steer rover drives where it points). It is a coarse estimate (a few
-tenths of a second); refine it with :func:`terranav.timecal.estimate_time_offset`.
+tenths of a second); refine it with :func:`terranav.estimation.timecal.estimate_time_offset`.
 """
 
 from __future__ import annotations
@@ -33,9 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import earth, rotation, utm
-from ..exceptions import InputError
-from ..types import GnssData, ImuData, Trajectory
+from ..core import earth, rotation, utm
+from ..core.exceptions import InputError
+from ..core.types import GnssData, ImuData, Trajectory
 from ._common import ReadReport, check_imu_columns, check_increasing, check_range, read_table, report_gaps
 from .kitti import S_FLU_FRD, T_NED_ENU
 

@@ -24,10 +24,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..exceptions import InputError
-from ..types import GnssData, ImuData, Trajectory
+from ..core.exceptions import InputError
+from ..core.types import GnssData, ImuData, Trajectory
 from ._common import ReadReport, atomic_open, check_increasing, check_range, read_table, report_gaps
-from ..units import D2R, DEG_PER_H, MGAL, PPM  # noqa: F401  (unit constants, kept as kfgins.*)
+from ..core.units import D2R, DEG_PER_H, MGAL, PPM  # noqa: F401  (unit constants, kept as kfgins.*)
 
 
 TIME_BASE = "GPS seconds of week"

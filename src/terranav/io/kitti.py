@@ -74,10 +74,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import earth, rotation
-from ..exceptions import InputError
-from ..types import GnssData, ImuData, OdometerData, Trajectory
-from ..units import HOUR
+from ..core import earth, rotation
+from ..core.exceptions import InputError
+from ..core.types import GnssData, ImuData, OdometerData, Trajectory
+from ..core.units import HOUR
 from ._common import (EXCERPT_CHARS, ReadReport, _kind_of, _os_reason, excerpt, open_regular, read_text,
                       report_gaps)
 

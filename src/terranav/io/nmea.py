@@ -3,7 +3,7 @@
 Sentences are split and typed with :mod:`pynmea2`; the checksum of every sentence is
 verified here first (XOR of the characters between ``$`` and ``*``, two upper-case hex
 digits; NMEA 0183 v4.10 section 5.3.1), and every field the reader uses is converted and
-range-checked here so that a bad value raises :class:`~terranav.exceptions.InputError`
+range-checked here so that a bad value raises :class:`~terranav.core.exceptions.InputError`
 naming the file, the 1-based line and the field (``"GGA.altitude"``).
 
 Epochs
@@ -75,10 +75,10 @@ from typing import Mapping
 import numpy as np
 import pynmea2
 
-from ..exceptions import InputError
-from ..types import GnssData
+from ..core.exceptions import InputError
+from ..core.types import GnssData
 from ._common import ReadReport, excerpt, read_text, report_gaps
-from ..units import KMH, KNOT  # noqa: F401  (1 km/h and 1 knot in m/s)
+from ..core.units import KMH, KNOT  # noqa: F401  (1 km/h and 1 knot in m/s)
 
 USED_TYPES = ("GGA", "GNS", "RMC", "VTG", "GST", "GSA", "ZDA")
 TIMED_TYPES = ("GGA", "GNS", "RMC", "GST", "ZDA")

@@ -14,7 +14,7 @@ terranav too), with the body axes of ROS (x forward, y left, z up: FLU):
   ``<name>.origin.txt`` sidecar.
 
 :func:`read_tum` and :func:`read_kitti_poses` turn such files back into a
-:class:`~terranav.types.Trajectory` (geodetic, NED, FRD) given the origin (from the
+:class:`~terranav.core.types.Trajectory` (geodetic, NED, FRD) given the origin (from the
 comment or the sidecar when terranav wrote them).
 """
 
@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import earth, rotation
-from ..exceptions import InputError
-from ..types import Trajectory
+from ..core import earth, rotation
+from ..core.exceptions import InputError
+from ..core.types import Trajectory
 from ._common import atomic_open
 
 #: FRD body axes -> FLU body axes (x kept, y and z negated); NED -> ENU (swap x/y, negate z)

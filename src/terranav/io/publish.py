@@ -56,7 +56,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..exceptions import InputError
+from ..core.exceptions import InputError
 
 __all__ = ["MANIFEST", "output_folder", "safe_name", "Staging", "read_manifest", "verify_folder",
            "check_out_folder", "make_out_folder"]

@@ -55,9 +55,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import rotation
-from ..exceptions import InputError
-from ..types import GnssData, ImuData, OdometerData
+from ..core import rotation
+from ..core.exceptions import InputError
+from ..core.types import GnssData, ImuData, OdometerData
 from ._common import (ReadReport, _os_reason, check_regular, clip, enforce_increasing, excerpt, open_regular,
                       report_gaps)
 

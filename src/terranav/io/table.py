@@ -3,7 +3,7 @@
 A :class:`TableSpec` says which column holds which field, in which unit and frame; the
 reader converts to terranav's SI/NED/FRD streams at load and validates every value
 (file, line -- or 1-based row for Parquet -- and column named in each
-:class:`~terranav.exceptions.InputError`). It is a plain dataclass; the TOML
+:class:`~terranav.core.exceptions.InputError`). It is a plain dataclass; the TOML
 configuration builds it with :meth:`TableSpec.from_dict`, which names the bad key.
 
 Fields per kind (``columns = {field: column}``; a column is a header name, or a 0-based
@@ -52,12 +52,12 @@ Frames
   in ENU, yaw counter-clockwise from east; converted with ``C_bn = T R S``, see
   :mod:`terranav.io.kitti`), ``"ecef_frd"`` (quaternion rotating FRD body vectors into
   ECEF, e.g. comma2k19; ``C_bn = C_en C_be``). ``yaw_reference = "utm_grid"`` with
-  ``utm_zone`` removes the meridian convergence (:func:`terranav.utm.meridian_convergence`,
+  ``utm_zone`` removes the meridian convergence (:func:`terranav.core.utm.meridian_convergence`,
   ellipsoidal; about ``atan(tan(lon - lon0) sin lat)``) from a heading given relative to
   UTM grid north.
 * Position: geodetic (WGS-84 latitude, longitude, ellipsoidal height), ECEF, or UTM
   easting/northing of the declared ``utm_zone`` and hemisphere (``utm_south``) with the
-  height ``h`` (:mod:`terranav.utm`, Krueger series; taken as ellipsoidal, the report
+  height ``h`` (:mod:`terranav.core.utm`, Krueger series; taken as ellipsoidal, the report
   notes it).
 * Velocity: vel_n/vel_e/vel_d are NED; vel_u is up (negated); ecef_v* are rotated to NED at
   each row's position; speed + course give ``(s cos c, s sin c)``. A missing vertical
@@ -87,13 +87,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import earth, rotation, utm
-from ..exceptions import ConfigError, InputError
-from ..types import GnssData, ImuData, OdometerData, Trajectory
+from ..core import earth, rotation, utm
+from ..core.exceptions import ConfigError, InputError
+from ..core.types import GnssData, ImuData, OdometerData, Trajectory
 from ._common import (EXCERPT_CHARS, ReadReport, clip, enforce_increasing, excerpt, open_regular, read_text,
                       report_gaps)
 from .kitti import S_FLU_FRD, T_NED_ENU
-from ..units import D2R, G0, GAL, HOUR, KMH, KNOT, MG, MGAL, MINUTE, MPH, RPM, UG, DEG_PER_H
+from ..core.units import D2R, G0, GAL, HOUR, KMH, KNOT, MG, MGAL, MINUTE, MPH, RPM, UG, DEG_PER_H
 
 KINDS = ("imu", "gnss", "odometer", "reference")
 
@@ -251,7 +251,7 @@ class TableSpec:
     @classmethod
     def from_dict(cls, d: dict, where: str = "table") -> "TableSpec":
         """Build from a plain dict (e.g. a TOML ``[inputs.imu]`` table without its ``path``).
-        Raises :class:`~terranav.exceptions.ConfigError` naming ``<where>.<key>``."""
+        Raises :class:`~terranav.core.exceptions.ConfigError` naming ``<where>.<key>``."""
         if not isinstance(d, dict):
             raise _cfg_error(where, f"expected a table, got {type(d).__name__}")
         names = [f.name for f in fields(cls)]
@@ -823,8 +823,8 @@ def _range_key(f: str) -> str:
 def read_mapped(path, spec: TableSpec, *, text=None):
     """Read one table through ``spec`` -> ``(stream, ReadReport)``.
 
-    ``stream`` is :class:`~terranav.types.ImuData`, :class:`~terranav.types.GnssData`,
-    :class:`~terranav.types.OdometerData` or :class:`~terranav.types.Trajectory` by
+    ``stream`` is :class:`~terranav.core.types.ImuData`, :class:`~terranav.core.types.GnssData`,
+    :class:`~terranav.core.types.OdometerData` or :class:`~terranav.core.types.Trajectory` by
     ``spec.kind``. ``text`` (CSV only) overrides reading ``path`` (then only its name).
 
     Raises

@@ -1,4 +1,4 @@
-"""Solution writers: CSV, Parquet, KML and GeoJSON tracks of a :class:`~terranav.types.Trajectory`.
+"""Solution writers: CSV, Parquet, KML and GeoJSON tracks of a :class:`~terranav.core.types.Trajectory`.
 
 Every writer is atomic: the file is written to a temporary file in the target folder and
 moved into place with ``os.replace``; on any error the temporary file is removed and an
@@ -11,7 +11,7 @@ Columns (CSV and Parquet), degrees at this edge::
 then one column per standard deviation in ``traj.std`` (see :func:`std_columns`), then
 the health columns of a filter solution when ``traj.extra`` has them (always written,
 :data:`HEALTH_COLUMNS`: ``untrusted``, 1 for an epoch whose solution is not trusted, and
-``flags``, the health bits ``terranav.filter_kernel.FL_*``), then, with
+``flags``, the health bits ``terranav.engine.filter_kernel.FL_*``), then, with
 ``include_extra=True``, the other ``traj.extra`` columns under their own names. Yaw is
 written in (-180, 180].
 """
@@ -23,16 +23,16 @@ from xml.sax.saxutils import escape
 
 import numpy as np
 
-from .. import rotation
-from ..exceptions import InputError
-from ..types import Trajectory
-from ..units import RAD2DEG
+from ..core import rotation
+from ..core.exceptions import InputError
+from ..core.types import Trajectory
+from ..core.units import RAD2DEG
 from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
 from ._numfmt import write_rows
 
 #: ``traj.extra`` keys written with every solution (after the std columns)
 HEALTH_COLUMNS = ("untrusted", "flags")
-#: local-frame columns (terranav.local_start.local_frame_columns), written when present:
+#: local-frame columns (terranav.estimation.local_start.local_frame_columns), written when present:
 #: runs started with init = "given" / "local"
 FRAME_COLUMNS = ("x_enu_m", "y_enu_m", "z_enu_m", "x_odom_m", "y_odom_m", "z_odom_m", "yaw_odom_deg")
 

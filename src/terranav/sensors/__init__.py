@@ -6,7 +6,7 @@ A sensor module declares, in one place:
     its name in :data:`terranav.sensors.registry.KINDS` and the event code that follows
     from its position there;
 ``OBSERVES``
-    the error-state blocks (names of :class:`terranav.errors.StateLayout` blocks: ``P``,
+    the error-state blocks (names of :class:`terranav.core.errors.StateLayout` blocks: ``P``,
     ``V``, ``PHI``, ``BG``, ``BA``, ``SG``, ``SA``, ``TD``, ``OS``, ``MA``) its Jacobian may
     touch -- ``tests/test_sensors.py`` checks every H against it;
 ``DIM``, ``DATA_COLUMNS``
@@ -23,8 +23,8 @@ A sensor module declares, in one place:
 
 The compiled loop reaches the models through
 :func:`terranav.sensors.dispatch.build_measurement_s`, the one dispatch over
-:data:`terranav.sensors.dispatch.SENSORS`; the kernel's per-kind storage (:mod:`terranav.kernel_layout`),
-the event table (:func:`terranav.events.build_events`), the update counts, the checkpoint
+:data:`terranav.sensors.dispatch.SENSORS`; the kernel's per-kind storage (:mod:`terranav.engine.kernel_layout`),
+the event table (:func:`terranav.engine.events.build_events`), the update counts, the checkpoint
 and the report all take the kinds from the registry.
 """
 

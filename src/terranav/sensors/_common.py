@@ -49,7 +49,7 @@ class EventContext:
     def __post_init__(self):
         odo = self.streams.get("odometer")
         if odo is not None and len(odo) and self.cfg.odometer_max_rate:
-            from ..events import decimate_odometer
+            from ..engine.events import decimate_odometer
 
             self.streams["odometer"] = decimate_odometer(odo, self.cfg.odometer_max_rate)
 
@@ -69,7 +69,7 @@ class EventContext:
 
 
 def _standstill(ctx: EventContext):
-    from ..events import imu_standstill_mask
+    from ..engine.events import imu_standstill_mask
 
     cfg, imu = ctx.cfg, ctx.imu
     imu_static = None

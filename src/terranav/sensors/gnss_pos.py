@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import earth
-from ..errors import L_P, L_PHI, L_TD, L_V
-from ..kernel_layout import FO_LEVER_GNSS
+from ..core import earth
+from ..core.errors import L_P, L_PHI, L_TD, L_V
+from ..engine.kernel_layout import FO_LEVER_GNSS
 from ._common import rows, skew_into_s
 from .registry import CODE
 

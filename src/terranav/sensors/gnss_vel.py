@@ -11,9 +11,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import earth
-from ..errors import L_BG, L_PHI, L_SG, L_TD, L_V
-from ..kernel_layout import FO_LEVER_GNSS
+from ..core import earth
+from ..core.errors import L_BG, L_PHI, L_SG, L_TD, L_V
+from ..engine.kernel_layout import FO_LEVER_GNSS
 from ._common import rows, skew_into_s
 from .gnss_pos import gnss_rows
 from .registry import CODE

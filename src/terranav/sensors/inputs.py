@@ -6,7 +6,7 @@ A sensor module that reads a stream of its own declares ``Settings`` (a subclass
 in the key names) and ``read(settings, path) -> (SensorStream, report)``. The run
 configuration validates each ``[sensors.<name>]`` section with the module's ``Settings``
 (:func:`validate_sections`), the pipeline reads the streams (:func:`load_streams`) and
-hands them to :meth:`terranav.navigator.Navigator.run` (``aiding=``), where the module's
+hands them to :meth:`terranav.engine.navigator.Navigator.run` (``aiding=``), where the module's
 ``events(ctx)`` finds them as ``ctx.stream(name)`` and ``ctx.settings[name]``.
 
 This module does not import numba; the sensor modules (which do) are imported only when

@@ -41,7 +41,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
-from ..errors import L_PHI
+from ..core.errors import L_PHI
 from ._common import rows
 from .inputs import SensorSettings, SensorStream
 from .registry import CODE
@@ -145,7 +145,7 @@ def read(settings: Settings, path):
     comma2k19 also ``field_uncal_uT``."""
     import pandas as pd
 
-    from ..exceptions import InputError
+    from ..core.exceptions import InputError
 
     src = str(path)
     try:
@@ -418,7 +418,7 @@ def events(ctx):
     st = ctx.settings.get(NAME)
     if s is None or st is None:
         return []
-    from ..ins import increments
+    from ..core.ins import increments
 
     imu = ctx.imu
     dth, dv = increments(imu)

@@ -13,8 +13,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..errors import L_BG, L_MA, L_OS, L_PHI, L_SG, L_V
-from ..kernel_layout import FO_LEVER_ODO
+from ..core.errors import L_BG, L_MA, L_OS, L_PHI, L_SG, L_V
+from ..engine.kernel_layout import FO_LEVER_ODO
 from ._common import rows, skew_into_s
 from .registry import CODE
 
@@ -240,7 +240,7 @@ def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
 
 def nhc_form_code(cfg) -> int:
     """Event-row code of ``cfg.nhc_form`` ("body" or "navigation")."""
-    from ..exceptions import ConfigError
+    from ..core.exceptions import ConfigError
 
     try:
         return _FORMS[cfg.nhc_form]

@@ -4,7 +4,7 @@ The position of a name in :data:`KINDS` is the sensor's event code in the compil
 loop (the ``ev_type`` of an event row, the ``kind`` of an update-log row). Each name
 is a module of :mod:`terranav.sensors` that declares everything else about the sensor
 (see :mod:`terranav.sensors` for the contract). This module imports nothing, so that
-the sensor modules and the kernel layout (:mod:`terranav.kernel_layout`) can both read
+the sensor modules and the kernel layout (:mod:`terranav.engine.kernel_layout`) can both read
 it.
 
 To add a sensor: write ``terranav/sensors/<name>.py``, append ``"<name>"`` here and add

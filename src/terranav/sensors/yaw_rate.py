@@ -50,9 +50,9 @@ from typing import Literal
 import numpy as np
 from numba import njit
 
-from .. import earth
+from ..core import earth
 from ..config import _nonneg, _pos, _sym
-from ..errors import L_BG, L_MA, L_PHI, L_SG
+from ..core.errors import L_BG, L_MA, L_PHI, L_SG
 from ._common import rows, skew_into_s
 from .inputs import SensorSettings, SensorStream
 from .odometer import mount_dcm_partials_s, mount_dcm_s
@@ -149,7 +149,7 @@ _CSV = ("t_s", "speed_mps")
 
 
 def _table(path: Path, need, what):
-    from ..exceptions import InputError
+    from ..core.exceptions import InputError
 
     if not path.exists():
         raise InputError(f"{what}: no such file", source=str(path))
@@ -252,7 +252,7 @@ def can_yaw_rate(x, speed, gain, offset):
 def imu_vehicle_z_rate(imu, mount_pitch_yaw=(0.0, 0.0)):
     """Per IMU sample: the rate over its interval (as the filter's ``w_b`` at an event)
     about the vehicle z axis of the given mounting [rad/s]."""
-    from ..ins import increments
+    from ..core.ins import increments
 
     dth, _ = increments(imu)
     dt = np.diff(imu.t, prepend=imu.t[0] - imu.dt_median)

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .. import earth
-from ..errors import L_BG, L_PHI, L_SG
+from ..core import earth
+from ..core.errors import L_BG, L_PHI, L_SG
 from ._common import rows, skew_into_s
 from .registry import CODE
 
@@ -51,7 +51,7 @@ def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
 
 
 def events(ctx):
-    from ..events import gyro_quiet
+    from ..engine.events import gyro_quiet
 
     _, ts = ctx.standstill()
     if len(ts) == 0:

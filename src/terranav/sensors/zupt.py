@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..errors import L_V
+from ..core.errors import L_V
 from ._common import rows
 from .registry import CODE
 

@@ -34,16 +34,16 @@ import numpy as np
 from scipy.interpolate import make_lsq_spline
 from scipy.spatial.transform import Rotation, RotationSpline
 
-from .. import earth, rotation
-from ..exceptions import InputError
-from ..types import Trajectory
+from ..core import earth, rotation
+from ..core.exceptions import InputError
+from ..core.types import Trajectory
 from .trajectory import TruthState, gravity_array, regular_times, truth_to_trajectory
 
 __all__ = ["SplineTrajectory"]
 
 
 class SplineTrajectory:
-    """A C2-smooth trajectory fitted to a sampled :class:`~terranav.types.Trajectory`.
+    """A C2-smooth trajectory fitted to a sampled :class:`~terranav.core.types.Trajectory`.
 
     Parameters
     ----------
@@ -52,7 +52,7 @@ class SplineTrajectory:
     knot_spacing_s : float
         Spline knot spacing [s] (module docstring).
     gravity_model : str
-        Normal-gravity model of :func:`terranav.earth.gravity`.
+        Normal-gravity model of :func:`terranav.core.earth.gravity`.
     t_start, t_end : float, optional
         Span to fit (default: the samples' span).
     """
@@ -160,7 +160,7 @@ class SplineTrajectory:
                           omega_en_n=w_en_n, f_b=f_b, gravity=g, speed=speed, distance=dist)
 
     def sample(self, rate_hz: float | None = None, t=None, source: str = "spline truth") -> Trajectory:
-        """The trajectory as a :class:`terranav.types.Trajectory` at ``t`` or at a rate."""
+        """The trajectory as a :class:`terranav.core.types.Trajectory` at ``t`` or at a rate."""
         if t is None:
             if rate_hz is None:
                 raise InputError("give rate_hz or t", field="rate_hz")

@@ -33,10 +33,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import earth
-from ..exceptions import InputError
-from ..types import GnssData
-from ..units import HOUR
+from ..core import earth
+from ..core.exceptions import InputError
+from ..core.types import GnssData
+from ..core.units import HOUR
 from .imu import gauss_markov, make_rng
 from .trajectory import SimTrajectory
 

@@ -7,7 +7,7 @@ instantaneous body frame -- i.e. what an ideal integrating IMU outputs
 (``dtheta_k = int w_ib^b dt``, ``dv_k = int f^b dt``); coning and sculling are left to
 the mechanization, as with a real IMU. Or it samples the rates themselves.
 
-:func:`corrupt_imu` applies an :class:`~terranav.imu.ImuErrorModel` (see that module
+:func:`corrupt_imu` applies an :class:`~terranav.core.imu.ImuErrorModel` (see that module
 for the measurement model) and returns the corrupted data with the true error values,
 so that estimators can be checked against them.
 
@@ -27,9 +27,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..exceptions import InputError
-from ..imu import ImuErrorModel
-from ..types import ImuData, Trajectory
+from ..core.exceptions import InputError
+from ..core.imu import ImuErrorModel
+from ..core.types import ImuData, Trajectory
 from .trajectory import SimTrajectory, truth_to_trajectory
 
 

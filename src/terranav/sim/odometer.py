@@ -31,8 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..exceptions import InputError
-from ..types import OdometerData
+from ..core.exceptions import InputError
+from ..core.types import OdometerData
 from .imu import make_rng
 from .trajectory import SimTrajectory
 

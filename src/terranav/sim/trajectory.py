@@ -36,8 +36,8 @@ analytic at any time:
     w_ib^b = w_nb^b + C_nb (w_ie^n + w_en^n),
     f^b    = C_nb (dv^n/dt + (2 w_ie^n + w_en^n) x v^n - g^n),
 
-with the normal gravity of :func:`terranav.earth.gravity_s` (the model of the
-mechanization in :mod:`terranav.ins`).
+with the normal gravity of :func:`terranav.core.earth.gravity_s` (the model of the
+mechanization in :mod:`terranav.core.ins`).
 
 References
 ----------
@@ -57,9 +57,9 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .. import earth, rotation
-from ..exceptions import InputError
-from ..types import Trajectory
+from ..core import earth, rotation
+from ..core.exceptions import InputError
+from ..core.types import Trajectory
 
 TWO_PI = 2.0 * np.pi
 # 5-point Gauss-Legendre nodes and weights on [-1, 1]
@@ -75,7 +75,7 @@ def _gravity_array(lat, h, model, out):
 
 def gravity_array(lat, h, model: str = "somigliana") -> np.ndarray:
     """Normal gravity [m/s^2] for 1-D arrays ``lat``, ``h`` (compiled loop over
-    :func:`terranav.earth.gravity_s`, the kernel the mechanization uses)."""
+    :func:`terranav.core.earth.gravity_s`, the kernel the mechanization uses)."""
     lat = np.ascontiguousarray(lat, dtype=np.float64).reshape(-1)
     h = np.ascontiguousarray(h, dtype=np.float64).reshape(-1)
     if model not in earth.GRAVITY_MODELS:
@@ -161,7 +161,7 @@ class SimTrajectory:
     t0 : float
         Start time [s].
     gravity_model : str
-        ``"somigliana"`` or ``"grs80_series"`` (match :class:`terranav.ins.InsOptions`).
+        ``"somigliana"`` or ``"grs80_series"`` (match :class:`terranav.core.ins.InsOptions`).
     grid_step : float
         Largest step of the position quadrature grid [s].
     """
@@ -335,7 +335,7 @@ class SimTrajectory:
         return regular_times(self, rate_hz, t_start, t_end)
 
     def sample(self, rate_hz: float | None = None, t=None, source: str = "truth") -> Trajectory:
-        """The truth as a :class:`terranav.types.Trajectory` at ``t`` or at a regular rate.
+        """The truth as a :class:`terranav.core.types.Trajectory` at ``t`` or at a regular rate.
 
         ``extra`` holds ``omega_ib_b``, ``f_b``, ``speed`` and ``distance``.
         """
@@ -358,7 +358,7 @@ def regular_times(traj, rate_hz: float, t_start: float | None = None, t_end: flo
 
 
 def truth_to_trajectory(st: TruthState, source: str = "truth") -> Trajectory:
-    """Convert a :class:`TruthState` to a :class:`terranav.types.Trajectory`."""
+    """Convert a :class:`TruthState` to a :class:`terranav.core.types.Trajectory`."""
     return Trajectory(st.t, st.lla, st.v_n, st.rpy, source=source, time_base="sim",
                       extra={"omega_ib_b": st.omega_ib_b, "f_b": st.f_b, "speed": st.speed,
                              "distance": st.distance})

@@ -1,0 +1,2 @@
+"""Estimation tools around the filter: alignment, time calibration, tuning, error budget,
+sensor calibration, Allan variance, odometer models, starts without GNSS."""

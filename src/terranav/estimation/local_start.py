@@ -1,0 +1,193 @@
+"""Starting without GNSS: a given or local origin, levelling from the IMU and the odometer,
+and the local and odom frames of the outputs.
+
+Two initialisations for runs that have no GNSS at the start (an indoor or yard robot, a car
+leaving a car park, a receiver that never got a fix):
+
+* ``init = "given"``: the configuration gives the initial position (latitude, longitude,
+  height) and optionally the heading (with its 1-sigma); the solution is geodetic.
+* ``init = "local"``: the absolute position is unknown. The origin is the vehicle's
+  position at the first sample; its latitude (default 45 deg) and height are used only for
+  gravity and the Earth rate (a wrong latitude acts as a gyro bias below 15 deg/h, which the
+  bias states absorb). The heading is given, or 0 (then the local frame *is* the vehicle's
+  start frame: the odom frame of ROS). Outputs are in the local frame (:func:`local_frame_columns`).
+
+Levelling (:func:`level_at_start`) uses the specific force over the first ``level_s``
+seconds: at standstill (odometer speed below ``standstill_speed``) the specific force is
+the reaction to gravity, ``f_b = -C_nb g_n``; in motion the vehicle's own acceleration in
+body axes, ``a_b = [ds/dt, w_z s, -w_y s]`` for a forward speed ``s`` (no lateral or vertical
+velocity: the non-holonomic assumption), is removed first: ``f_b - a_b = -C_nb g_n``. The
+roll/pitch sigma is the accelerometer bias sigma over g (a bias ``b`` tilts the solution by
+``b / g``), combined with the standard error of the mean specific force and, in motion, of
+the odometer's acceleration.
+
+Frames of the outputs (:func:`local_frame_columns`): the local tangent frame of the origin,
+east-north-up (``x_enu_m, y_enu_m, z_enu_m``, the ROS REP-103 convention for fixed frames),
+and the odom frame of REP-103 (``x_odom_m``: forward at the start, ``y_odom_m`` left,
+``z_odom_m`` up, ``yaw_odom_deg`` counter-clockwise from the start heading).
+
+References
+----------
+.. [1] D. H. Titterton, J. L. Weston, *Strapdown Inertial Navigation Technology*, 2nd ed.,
+       IET, 2004, section 10.2 (levelling and its error bound b/g).
+.. [2] ROS REP 103, "Standard Units of Measure and Coordinate Conventions", and REP 105,
+       "Coordinate Frames for Mobile Platforms" (odom: x forward, y left, z up).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..core import earth
+from .align import _rates, level
+from ..core.exceptions import ConfigError, InputError
+from ..core.ins import nav_from
+from ..core.types import ImuData, OdometerData, Trajectory
+
+#: latitude used for gravity and the Earth rate when a local run gives none [deg]
+DEFAULT_LOCAL_LAT_DEG = 45.0
+#: 1-sigma of an unknown heading: that of a heading uniform in [-180, 180) deg
+UNKNOWN_HEADING_STD_DEG = 360.0 / math.sqrt(12.0)
+
+
+def level_at_start(imu: ImuData, odometer: OdometerData | None = None, *, level_s: float = 1.0,
+                   accel_bias_sigma: float = 0.02, standstill_speed: float = 0.05) -> dict:
+    """Roll and pitch at ``imu.t[0]`` from the IMU (and the odometer in motion).
+
+    Parameters
+    ----------
+    imu : ImuData
+    odometer : OdometerData, optional
+        Forward speed; without it the vehicle is assumed at rest over the window (the
+        result says so, and the sigma cannot cover an unseen acceleration).
+    level_s : float
+        Window [s] from the first sample.
+    accel_bias_sigma : float
+        Accelerometer bias 1-sigma [m/s^2] (the levelling error bound).
+    standstill_speed : float
+        Odometer speed [m/s] below which the window counts as standstill.
+
+    Returns
+    -------
+    dict
+        ``roll``, ``pitch`` [rad], ``tilt_std`` [rad], ``speed`` (mean odometer speed over the
+        window, m/s, 0 without one), ``speed_start`` (at ``imu.t[0]``), ``moving`` (bool),
+        ``method`` (text).
+    """
+    w, f = _rates(imu)
+    m = imu.t <= imu.t[0] + level_s
+    if m.sum() < 3:
+        raise InputError(f"levelling window of {level_s} s holds fewer than 3 IMU samples", imu.source, field="time")
+    f_mean = f[m].mean(axis=0)
+    se_f = float(np.sqrt(np.mean(f[m].var(axis=0)) / m.sum()))
+    a_b = np.zeros(3)
+    speed = 0.0
+    speed_start = 0.0
+    moving = False
+    se_a = 0.0
+    method = "static levelling (no odometer: the vehicle is assumed at rest over the window)"
+    if odometer is not None and len(odometer) >= 2:
+        t0, t1 = float(imu.t[0]), float(imu.t[m][-1])
+        mo = (odometer.t >= t0 - 0.5) & (odometer.t <= t1 + 0.5)
+        speed_start = 0.0
+        if mo.sum() >= 2:
+            to, so = odometer.t[mo], odometer.speed[mo]
+            moving = bool(np.max(np.abs(so)) > standstill_speed)
+            speed = float(np.mean(so))
+            if moving:
+                # a local polynomial of the speed (quadratic with enough samples): its change
+                # over the IMU window is the window's mean acceleration, its value at t0 the
+                # initial speed; odd samples (an encoder's first interval) beyond 5 robust
+                # sigmas are dropped and the fit repeated
+                deg = 2 if len(to) >= 6 else 1
+                coef = np.polyfit(to - t0, so, deg)
+                r0 = so - np.polyval(coef, to - t0)
+                mad = 1.4826 * float(np.median(np.abs(r0 - np.median(r0))))
+                keep = np.abs(r0) <= max(5.0 * mad, 0.05)
+                if keep.sum() > deg + 1 and not keep.all():
+                    to, so = to[keep], so[keep]
+                    coef = np.polyfit(to - t0, so, deg)
+                resid = so - np.polyval(coef, to - t0)
+                span = max(t1 - t0, 1e-3)
+                s0, s1 = float(np.polyval(coef, 0.0)), float(np.polyval(coef, span))
+                s_dot = (s1 - s0) / span
+                speed_start = s0
+                speed = 0.5 * (s0 + s1)
+                w_mean = w[m].mean(axis=0)
+                a_b = np.array([s_dot, w_mean[2] * speed, -w_mean[1] * speed])
+                # standard error of the mean acceleration: two speed values of the fit
+                se_a = float(np.std(resid) * math.sqrt(2.0 * 4.0 / max(len(to), 2)) / span)
+                method = ("levelling in motion: specific force minus the odometer's acceleration "
+                          f"(speed {s0:.2f} m/s at the start, mean acceleration {s_dot:.3f} m/s^2)")
+            else:
+                method = f"static levelling (odometer speed below {standstill_speed} m/s)"
+    roll, pitch = level(f_mean - a_b)
+    g = float(np.linalg.norm(f_mean - a_b))
+    tilt_std = float(math.sqrt(accel_bias_sigma ** 2 + se_f ** 2 + se_a ** 2) / g)
+    return {"roll": roll, "pitch": pitch, "tilt_std": tilt_std, "speed": speed, "speed_start": speed_start,
+            "moving": moving, "method": method}
+
+
+def initial_state(imu: ImuData, odometer: OdometerData | None, lla0, *, heading_rad: float | None,
+                  heading_std_rad: float | None, level_s: float = 1.0, accel_bias_sigma: float = 0.02,
+                  standstill_speed: float = 0.05):
+    """Initial navigation state at ``imu.t[0]`` for ``init = "given"`` / ``"local"``.
+
+    The velocity is the odometer's forward speed along the levelled body x axis (zero at
+    rest or without an odometer). Returns ``(nav0, att_std_rad (3,), info)``: the attitude
+    sigmas are the levelling bound for roll and pitch and ``heading_std_rad`` for yaw
+    (:data:`UNKNOWN_HEADING_STD_DEG` when the heading is not given).
+    """
+    lev = level_at_start(imu, odometer, level_s=level_s, accel_bias_sigma=accel_bias_sigma,
+                         standstill_speed=standstill_speed)
+    known = heading_rad is not None
+    yaw = float(heading_rad) if known else 0.0
+    if heading_std_rad is None:
+        heading_std_rad = math.radians(1.0) if known else math.radians(UNKNOWN_HEADING_STD_DEG)
+    from ..core.rotation import euler_to_dcm
+
+    C_bn = euler_to_dcm(np.array([lev["roll"], lev["pitch"], yaw]))
+    v_n = C_bn @ np.array([lev["speed_start"] if lev["moving"] else 0.0, 0.0, 0.0])
+    nav0 = nav_from(np.asarray(lla0, float), v_n, rpy=[lev["roll"], lev["pitch"], yaw])
+    att_std = np.array([lev["tilt_std"], lev["tilt_std"], float(heading_std_rad)])
+    info = {"init_time_s": float(imu.t[0]), "init_roll_deg": math.degrees(lev["roll"]),
+            "init_pitch_deg": math.degrees(lev["pitch"]), "init_yaw_deg": math.degrees(yaw),
+            "init_heading_known": known, "init_heading_std_deg": math.degrees(heading_std_rad),
+            "init_tilt_std_deg": math.degrees(lev["tilt_std"]), "init_speed_mps": float(v_n[0] ** 2 + v_n[1] ** 2)
+            ** 0.5, "levelling": lev["method"]}
+    return nav0, att_std, info
+
+
+def origin_from_config(lat_deg, lon_deg, height_m, *, local: bool) -> tuple[np.ndarray, str]:
+    """The origin (rad, rad, m) and a note on what it is."""
+    if lat_deg is None or lon_deg is None:
+        if not local:
+            raise ConfigError("run.init = 'given' needs run.init_lat_deg and run.init_lon_deg "
+                              "(or init = 'local' when the absolute position is unknown)")
+        lat = DEFAULT_LOCAL_LAT_DEG if lat_deg is None else float(lat_deg)
+        return (np.array([math.radians(lat), 0.0, float(height_m or 0.0)]),
+                f"local origin (absolute position unknown; latitude {lat:g} deg used for gravity and Earth rate)")
+    return (np.array([math.radians(float(lat_deg)), math.radians(float(lon_deg)), float(height_m or 0.0)]),
+            "given origin")
+
+
+def local_frame_columns(traj: Trajectory, origin_lla, heading0_rad: float = 0.0) -> dict:
+    """Positions and heading of ``traj`` in the local ENU frame of ``origin_lla`` and in the
+    REP-103 odom frame (x forward at the start heading ``heading0_rad``, y left, z up).
+
+    Returns ``{column: (N,) array}``: ``x_enu_m, y_enu_m, z_enu_m, x_odom_m, y_odom_m,
+    z_odom_m, yaw_odom_deg`` (counter-clockwise from the start heading, in (-180, 180]).
+    """
+    ned = earth.lla_to_ned(traj.lla, np.asarray(origin_lla, float))
+    e, n, u = ned[:, 1], ned[:, 0], -ned[:, 2]
+    c, s = math.cos(heading0_rad), math.sin(heading0_rad)
+    # odom x along the start heading (clockwise from north), y 90 deg to its left
+    x_odom = c * n + s * e
+    y_odom = s * n - c * e
+    yaw_odom = -(traj.rpy[:, 2] - heading0_rad)
+    yaw_odom = (yaw_odom + np.pi) % (2 * np.pi) - np.pi
+    yaw_odom = np.where(yaw_odom == -np.pi, np.pi, yaw_odom)
+    return {"x_enu_m": e, "y_enu_m": n, "z_enu_m": u, "x_odom_m": x_odom, "y_odom_m": y_odom, "z_odom_m": u,
+            "yaw_odom_deg": np.degrees(yaw_odom)}

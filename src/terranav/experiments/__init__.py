@@ -1,0 +1,1 @@
+"""Ready-made experiments: the KITTI pipeline, baselines, the demo."""
