@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..estimation.calibration import detect_static_intervals
+from ..core.standstill import detect_static_intervals
 from ..core.exceptions import ConfigError
 from ..core.filter_config import FilterConfig
 from ..sensors import EVENT_DATA_COLS

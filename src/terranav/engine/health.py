@@ -32,7 +32,7 @@ from .filter_kernel import (FLAG_NAMES, HL_COLS, KERNEL_HEALTH_NAMES, RO_CHECK_E
                             RO_REINIT_AFTER, RO_REINIT_ATT_STD, RO_REINIT_POS_STD, RO_REINIT_VEL_STD,
                             RO_SAT_Q_SCALE, ROPTS_SIZE, IF_SATURATED, IF_STUCK, RO_DRIFT_ACC, RO_DRIFT_VEL,
                             RO_JUMP_SIGMAS, RO_REINIT_CONFIRM, RO_REINIT_MIN_SIGMAS, RO_SOFT_RECOVERY)
-from ..measurements import EVENT_NAMES
+from ..sensors import EVENT_NAMES
 from ..core.units import D2R  # noqa: F401  (kept as health.D2R)
 
 

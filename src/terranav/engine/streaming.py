@@ -54,7 +54,7 @@ from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, 
                             FilterState, run_filter)
 from .health import (PACKET_NOT_CLEAN, PACKET_WRITTEN, HealthConfig, HealthLog, hold_increments_over_gaps,
                      screen_imu_packet)
-from ..measurements import GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
+from ..sensors import GNSS_POS, GNSS_VEL, NHC, ODO, ZARU, ZUPT
 from ..sensors import EVENT_DATA_COLS, N_KINDS
 from .navigator import KernelInputs, KernelOutputs, Navigator, Solution
 from ..core.types import GnssData, ImuData, OdometerData
@@ -1030,7 +1030,7 @@ class StreamNavigator:
 
     def _finalize_before(self, g_old: int) -> None:
         """Without history: fold update / health rows of samples <= g_old into counts."""
-        from ..measurements import EVENT_NAMES
+        from ..sensors import EVENT_NAMES
         keep = []
         old_blocks = []
         for u, sm in self._h_upd:
@@ -1061,7 +1061,7 @@ class StreamNavigator:
 
     def update_counts(self) -> dict:
         """Processed / accepted / rejected updates per measurement type so far."""
-        from ..measurements import EVENT_NAMES
+        from ..sensors import EVENT_NAMES
         c = Counter(self._upd_counts_final)
         for u, _ in self._h_upd:
             for row in u:

@@ -62,12 +62,12 @@ from numba import njit
 from scipy.optimize import least_squares
 
 from ..core import earth, rotation
-from .calibration import detect_static_intervals
+from ..core.standstill import detect_static_intervals
 from ..core.exceptions import InputError
 from ..core.filter_config import FilterConfig, ImuNoise
 from ..core.imu import ImuErrorModel, filter_noise
 from ..core.ins import increments, nav_from
-from ..measurements import EVENT_DATA_COLS, ZARU, ZUPT
+from ..sensors import EVENT_DATA_COLS, ZARU, ZUPT
 from ..core.types import GnssData, ImuData, OdometerData
 from ..core.units import D2R  # degree in radians; kept as align.D2R
 

@@ -320,7 +320,7 @@ def analyze_static_segment(imu: ImuData, *, segment: str = "first", t0=None, t1=
         When the recording has no static interval of ``min_duration_s`` (a vehicle that never
         stops): the noise of a moving vehicle is not the sensor noise.
     """
-    from .calibration import detect_static_intervals
+    from ..core.standstill import detect_static_intervals
 
     if t0 is not None or t1 is not None:
         seg = imu.slice_time(-np.inf if t0 is None else t0, np.inf if t1 is None else t1)

@@ -185,7 +185,7 @@ SCORES = {"all": None, "gnss": ("gnss_pos", "gnss_vel")}
 
 
 def _kinds(score: str):
-    from ..measurements import EVENT_NAMES
+    from ..sensors import EVENT_NAMES
 
     if score not in SCORES:
         raise InputError(f"score must be one of {', '.join(SCORES)}, got {score!r}", field="score")

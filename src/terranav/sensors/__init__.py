@@ -37,8 +37,12 @@ EVENT_NAMES = KINDS
 #: columns of one event-table row (``events.build_events`` pads shorter rows with 0)
 EVENT_DATA_COLS = 8
 
-__all__ = ["CODE", "KINDS", "N_KINDS", "EVENT_NAMES", "EVENT_DATA_COLS", "SENSORS", "by_name",
-           "build_measurement_s"]
+#: event codes of the built-in sensors (the position of each name in the registry)
+GNSS_POS, GNSS_VEL, ODO, NHC, ZUPT, ZARU = (CODE[k] for k in ("gnss_pos", "gnss_vel", "odometer", "nhc", "zupt",
+                                                            "zaru"))
+
+__all__ = ["CODE", "KINDS", "N_KINDS", "EVENT_NAMES", "EVENT_DATA_COLS", "GNSS_POS", "GNSS_VEL", "ODO", "NHC",
+           "ZUPT", "ZARU", "SENSORS", "by_name", "build_measurement_s"]
 
 
 def __getattr__(name):

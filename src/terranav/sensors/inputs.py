@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import _Model, _sym
+from ..core.validation import _Model, _sym
 from .registry import KINDS
 
 

@@ -51,7 +51,7 @@ import numpy as np
 from numba import njit
 
 from ..core import earth
-from ..config import _nonneg, _pos, _sym
+from ..core.validation import _nonneg, _pos, _sym
 from ..core.errors import L_BG, L_MA, L_PHI, L_SG
 from ._common import rows, skew_into_s
 from .inputs import SensorSettings, SensorStream
