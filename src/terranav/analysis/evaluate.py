@@ -617,9 +617,22 @@ def parse_outages(spec: str, t_start: float, t_end: float) -> list[tuple[float, 
     :func:`outage_schedule` default) or ``"30:60,200:90"`` (``start:length`` pairs
     relative to ``t_start``); an empty string gives no outage.
     """
+    parsed = split_outage_spec(spec)
+    if parsed is None:
+        return []
+    if isinstance(parsed, dict):
+        return outage_schedule(t_start, t_end, **parsed)
+    return outage_intervals(parsed, t_start)
+
+
+def split_outage_spec(spec: str):
+    """The parts of an outage specification string (:func:`parse_outages`), without
+    times: ``None`` (no outage: empty or ``"none"``), a dict of the periodic keys given
+    (``every``, ``length``, ``first``, floats) or a list of ``(start, length)`` pairs.
+    Raises ``ValueError`` naming the part that is wrong."""
     spec = spec.strip()
     if not spec or spec.lower() == "none":
-        return []
+        return None
     if "=" in spec:
         kw = {}
         for part in spec.split(","):
@@ -631,7 +644,7 @@ def parse_outages(spec: str, t_start: float, t_end: float) -> list[tuple[float, 
                 kw[key] = float(val)
             except ValueError:
                 raise ValueError(f"outage {key}: '{val}' is not a number") from None
-        return outage_schedule(t_start, t_end, **kw)
+        return kw
     pairs = []
     for part in spec.split(","):
         a, sep, b = part.partition(":")
@@ -641,7 +654,7 @@ def parse_outages(spec: str, t_start: float, t_end: float) -> list[tuple[float, 
             pairs.append((float(a), float(b)))
         except ValueError:
             raise ValueError(f"outage '{part}': start and length must be numbers") from None
-    return outage_intervals(pairs, t_start)
+    return pairs
 
 
 def _interp_point(t, tk, y):

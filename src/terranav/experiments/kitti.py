@@ -138,41 +138,22 @@ def __getattr__(name):
 
 def _outages_table(outages) -> dict:
     """``outages`` as :func:`resolve_outages` takes them, as the ``[outages]`` table."""
-    from ..analysis.evaluate import outage_schedule
     import inspect
+
+    from ..analysis.evaluate import outage_schedule, split_outage_spec
 
     if outages is None:
         return {}
     if isinstance(outages, str):
-        spec = outages.strip()
-        if not spec or spec.lower() == "none":
-            return {}
         try:
-            if "=" in spec:
-                kw = {}
-                for part in spec.split(","):
-                    key, _, val = part.partition("=")
-                    key = key.strip()
-                    if key not in ("every", "length", "first"):
-                        raise ValueError(f"unknown outage key '{key}' (expected every, length, first)")
-                    try:
-                        kw[key] = float(val)
-                    except ValueError:
-                        raise ValueError(f"outage {key}: '{val}' is not a number") from None
-                outages = kw
-            else:
-                pairs = []
-                for part in spec.split(","):
-                    a, sep, b = part.partition(":")
-                    if not sep:
-                        raise ValueError(f"outage '{part}': expected start:length")
-                    try:
-                        pairs.append([float(a), float(b)])
-                    except ValueError:
-                        raise ValueError(f"outage '{part}': start and length must be numbers") from None
-                return {"intervals": pairs}
+            parsed = split_outage_spec(outages)
         except ValueError as exc:
             raise ConfigError(f"outages: {exc}") from None
+        if parsed is None:
+            return {}
+        if isinstance(parsed, list):
+            return {"intervals": [list(p) for p in parsed]}
+        outages = parsed
     if isinstance(outages, dict):
         unknown = set(outages) - {"every", "length", "first"}
         if unknown:
