@@ -90,7 +90,7 @@ FORMATS = {
 Vec3 = tuple[float, float, float]
 
 
-from .core.validation import _Model, _in_range, _nonneg, _pos, _range_text, _ranged, _sym  # noqa: E402,F401
+from .core.validation import _Model, _in_range, _nonneg, _pos, _range_text, _ranged, _sym, check_range  # noqa: E402,F401
 
 Sigma_m = _pos(1e6, "m")
 Sigma_mps = _pos(1e3, "m/s")

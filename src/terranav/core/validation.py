@@ -13,6 +13,8 @@ from typing import Annotated
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from .exceptions import ConfigError
+
 
 class _Model(BaseModel):
     # allow_inf_nan=False: no float anywhere in a run configuration may be NaN or inf
