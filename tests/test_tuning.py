@@ -113,7 +113,7 @@ def test_tuning_a_real_log_without_its_reference_improves_it(shared_data, tmp_pa
     shared_data("comma2k19_example_segment")
     cfg = Path(__file__).resolve().parents[1] / "examples" / "comma2k19_highway.toml"
     runner = CliRunner()
-    keys = ["imu.gyro_bias_dph", "imu.accel_bias_mg", "imu.corr_time_h", "odometer.nhc_sigma_lateral_mps",
+    keys = ["imu.gyro_bias_dph", "imu.accel_bias_mg", "imu.corr_time_s", "odometer.nhc_sigma_lateral_mps",
             "odometer.sigma_mps"]
     res = runner.invoke(app, ["tune", str(cfg), "--out", str(tmp_path / "tune"), "--json"]
                         + [a for k in keys for a in ("-p", k)])
@@ -168,6 +168,41 @@ def test_tuned_configuration_reproduces_the_tuned_filter(tmp_path):
     gn = m["innovations"]["by_type"]
     assert gn["gnss_pos"]["neg2ll"] + gn.get("gnss_vel", {}).get("neg2ll", 0.0) == pytest.approx(fit["neg2ll"],
                                                                                              rel=1e-9, abs=1e-6)
+    assert m["innovations"]["neg2ll_gnss"] == pytest.approx(fit["neg2ll"], rel=1e-9, abs=1e-6)
+
+
+def test_tuned_correlation_time_keeps_the_accelerometer_override(tmp_path):
+    """A file with [imu] accel_corr_time_s (the accelerometer bias's own correlation time,
+    as the KITTI examples have): tuning imu.corr_time_s scales every bias correlation time,
+    so the written file scales accel_corr_time_s too, and its run reproduces the fit."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+    from terranav.config import load_config
+
+    runner = CliRunner()
+    r = runner.invoke(app, ["simulate", "--out", str(tmp_path / "sim"), "--duration", "120", "--imu", "mems", "-q"])
+    assert r.exit_code == 0, r.output
+    cfg = tmp_path / "sim" / "config.toml"
+    text = cfg.read_text()
+    assert "\n[imu]\n" in text
+    cfg.write_text(text.replace("\n[imu]\n", "\n[imu]\naccel_corr_time_s = 60.0\n", 1))
+    r = runner.invoke(app, ["tune", str(cfg), "-p", "imu.corr_time_s", "--keep-unidentified", "--out",
+                            str(tmp_path / "t"), "--json", "--max-evaluations", "20"])
+    assert r.exit_code == 0, r.output
+    fit = json.loads(r.output)
+    f = fit["factor"]["imu.corr_time_s"]
+    assert abs(f - 1.0) > 1e-3, fit                      # the fit moved it: the test can tell
+    n0, n1 = load_config(cfg).imu_noise(), load_config(tmp_path / "t" / "tuned_config.toml").imu_noise()
+    assert n0.accel_bias_tau == pytest.approx(60.0) and n0.gyro_bias_tau != pytest.approx(60.0)
+    assert n1.gyro_bias_tau == pytest.approx(n0.gyro_bias_tau * f, rel=1e-12)
+    assert n1.accel_bias_tau == pytest.approx(60.0 * f, rel=1e-12)
+    r = runner.invoke(app, ["run", str(tmp_path / "t" / "tuned_config.toml"), "--out", str(tmp_path / "run"),
+                            "--json", "-q"])
+    assert r.exit_code == 0, r.output
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["innovations"]["neg2ll_gnss"] == pytest.approx(fit["neg2ll"], rel=1e-9, abs=1e-6)
 
 

@@ -514,5 +514,14 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, pro
             v = table[name] if present else c.value_of(k)
             f = res.factor[k]
             table[name] = [float(x) * f for x in v] if isinstance(v, (list, tuple)) else float(v) * f
+            # a key of the file that overrides some of the fields k scales (imu.accel_corr_time_s
+            # within imu.corr_time_s's taus) was scaled by the fit too: write it scaled
+            fields_k = set(SETTINGS[canonical_key(k)].fields)
+            for other, st in SETTINGS.items():
+                nm = other.split(".", 1)[1]
+                if (st.section == sec and other not in same_setting(k) and nm in table and st.replaced_by is None
+                        and set(st.fields) < fields_k):
+                    w = table[nm]
+                    table[nm] = [float(x) * f for x in w] if isinstance(w, (list, tuple)) else float(w) * f
         tuned.append(src)
     return res, (tuned if many else tuned[0])
