@@ -243,3 +243,33 @@ def test_several_configurations_are_tuned_jointly(tmp_path):
         m = json.loads((tmp_path / f"run{seed}" / "metrics.json").read_text())["innovations"]["by_type"]
         total += m["gnss_pos"]["neg2ll"] + m.get("gnss_vel", {}).get("neg2ll", 0.0)
     assert total == pytest.approx(fit["neg2ll"], rel=1e-9, abs=1e-6)
+
+
+def test_a_gain_chance_would_give_does_not_change_the_configuration():
+    """The likelihood-ratio safeguard: a fit whose -2 log L gain is below the chi-square
+    95 % point for the number of values it changed returns the starting configuration
+    (factors 1, the starting -2 log L) and says why; a larger gain is kept."""
+    from scipy.stats import chi2
+
+    from terranav.core.filter_config import FilterConfig
+    from terranav.estimation.tuning import TuningResult, _significant
+
+    base = FilterConfig()
+    params = ["noise.accel_bias_sigma", "nhc_sigma_lateral"]
+
+    def result(gain):
+        return TuningResult(FilterConfig(nhc_sigma_lateral=2.0 * base.nhc_sigma_lateral), params,
+                            {params[0]: 3.0, params[1]: 2.0}, {params[0]: 0.1, params[1]: 0.2},
+                            {p: 0.1 for p in params}, {p: True for p in params}, {p: False for p in params},
+                            100.0 - gain, 100.0, 500, 40, info={"kept_at_start": []})
+
+    thr = chi2.ppf(0.95, 2)
+    weak = _significant(result(0.9 * thr), base)
+    assert weak.factor == {params[0]: 1.0, params[1]: 1.0} and weak.config is base
+    assert weak.neg2ll == weak.neg2ll_start == 100.0 and weak.info["not_significant"] == params
+    assert weak.info["significance"]["threshold"] == pytest.approx(thr) and not weak.info["significance"]["significant"]
+    assert weak.value[params[1]] == pytest.approx(base.nhc_sigma_lateral)
+    assert "not significant" in weak.summary()
+    strong = _significant(result(1.1 * thr), base)
+    assert strong.factor == {params[0]: 3.0, params[1]: 2.0} and strong.neg2ll == pytest.approx(100.0 - 1.1 * thr)
+    assert strong.info["significance"]["significant"] and "not_significant" not in strong.info
