@@ -143,7 +143,7 @@ def _check_loaded(k, ts, data, extra, root):
     n = len(k.imu)
     assert n >= 2 and r.n_returned == n == len(k.reference) == len(k.t_ns) == len(k.frames) == len(k.raw)
     # counts add up: every frame read is returned or counted as dropped
-    assert r.n_read == len(ts) and r.n_read - r.n_returned == r.counts["duplicate_dropped"]
+    assert r.n_read == len(ts) and r.n_read - r.n_returned == sum(r.counts[k] for k in kitti.DROPPED_KINDS)
     assert np.all(np.diff(k.t_ns) > 0) and np.all(np.diff(k.imu.t) > 0) and np.all(np.isfinite(k.imu.t))
     assert k.imu.gyro.shape == k.imu.accel.shape == (n, 3) and k.reference.lla.shape == (n, 3)
     for a in (k.imu.gyro, k.imu.accel, k.reference.lla, k.reference.v_n, k.reference.rpy, k.raw):

@@ -239,15 +239,34 @@ def test_block_going_backwards_raises(sync_copy):
 
 
 def test_out_of_sequence_data_not_repaired(sync_copy):
-    """Time stamp back one step and the data of a later frame: not 'clearly in sequence'."""
+    """Time stamp back one step and the data of a later frame (not an exact copy: one value
+    differs): the record fits no place in the time line, so the drive is refused in one line
+    naming the file, the lines and why."""
     ts = sync_copy / "oxts" / "timestamps.txt"
     lines = ts.read_text().splitlines()
     lines[30] = lines[28]
     ts.write_text("\n".join(lines) + "\n")
     d = sync_copy / "oxts" / "data"
     (d / "0000000030.txt").write_text((d / "0000000038.txt").read_text())
+    _set_field(sync_copy, 30, "ax", "0.123456789")
     e = _err(sync_copy)
-    assert e.field == "timestamp"
+    assert e.field == "timestamp" and e.line == 31 and e.source.endswith("timestamps.txt")
+    assert "no consistent time line" in e.message and "line 31" in e.message and "\n" not in str(e)
+
+
+def test_restamped_copy_of_a_later_record_dropped(sync_copy):
+    """Time stamp back one step and exactly the values of frame 38: a re-stamped copy. Frame
+    38 keeps its place (its position fits its stamp); the copy is dropped and counted."""
+    ts = sync_copy / "oxts" / "timestamps.txt"
+    lines = ts.read_text().splitlines()
+    lines[30] = lines[28]
+    ts.write_text("\n".join(lines) + "\n")
+    d = sync_copy / "oxts" / "data"
+    (d / "0000000030.txt").write_text((d / "0000000038.txt").read_text())
+    k = kitti.read_oxts(sync_copy)
+    assert k.report.counts["duplicate_dropped"] == 1 and k.report.counts["duplicate_block"] == 1
+    assert 30 not in k.frames and 38 in k.frames and len(k.imu) == 143 and k.report.counts["gap"] == 1
+    assert any("frame 30" in s and "frame 38" in s and "other time stamps" in s for s in k.report.issues)
 
 
 def test_exact_duplicate_record_dropped(sync_copy):

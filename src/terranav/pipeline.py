@@ -617,6 +617,10 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     if "time_offset" in info:
         details["IMU time offset [s]"] = info["time_offset"].get("offset_s")
     health = _health(inp, sol)
+    repairs = input_repairs(inp)
+    if repairs:
+        details["input repairs"] = "; ".join(f"{stream}: " + ", ".join(f"{k} {c}" for k, c in counts.items())
+                                             for stream, counts in repairs.items())
     fhealth = _filter_health(sol) if sol is not None else None
     if cfg.output.report and out is not None:
         from .analysis.report import RunInfo, write_report
@@ -658,7 +662,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                 "wall_time_s": float(wall), "filter_wall_time_s": float(run_time),
                 "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
                 "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
-                "events": health, "seed": int(r.seed), "terranav_version": __version__}
+                "events": health, "input_repairs": repairs, "seed": int(r.seed),
+                "terranav_version": __version__}
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
         run_info["updates"] = sol.updates.counts()
@@ -738,6 +743,18 @@ def _gnss_as_trajectory(g: GnssData) -> Trajectory:
     std = {"pos_ned": g.std_ned} if g.std_ned is not None else {}
     return Trajectory(g.t, g.lla, v, np.full((len(g), 3), np.nan), source="GNSS only", time_base=g.time_base,
                       std=std)
+
+
+def input_repairs(inp: Inputs) -> dict:
+    """What the readers repaired, dropped or flagged, counted per kind: ``{stream: {kind: n}}``
+    (streams with a clean read are left out). metrics.json carries it as ``input_repairs``;
+    the lines behind the counts are its ``events`` and the report's filter-health section."""
+    out = {}
+    for stream, rep in inp.reports.items():
+        counts = getattr(rep, "counts", None)
+        if counts:
+            out[stream] = {k: int(v) for k, v in sorted(counts.items()) if v}
+    return out
 
 
 def _health(inp: Inputs, sol) -> list[str]:

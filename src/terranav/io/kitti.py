@@ -39,22 +39,38 @@ assumption the files do not confirm. The float64 ``t`` keeps about 0.24 us resol
 
 Time-stamp glitches
 -------------------
-Handled in this order, each counted in the report (never silently):
+Many KITTI raw drives have damaged ``timestamps.txt``/``data`` sequences. The reader repairs
+what it can, in this order, and counts each kind in the report (``report.counts``; the lines
+are in ``report.issues``; the run carries the counts into metrics.json as ``input_repairs``).
+Whether a record fits a place in the time line is decided by its data: its position must lie
+within ``FIT_ABS_M + FIT_REL * |v| * median dt`` (3 cm + a quarter of a sample's travel) of
+each neighbour's position carried to its time stamp with the OXTS's own velocities.
 
-1. *Exact duplicate records* (same time stamp string and the same 30 values as another
-   frame): the copy that is out of sequence is dropped (``duplicate_dropped``). The
-   2011_10_03_drive_0042 extract has one: frame 9991 is a byte-identical copy of frame
-   9997 (t = ...58.112980477) inserted between 58.0430 and 58.0630; dropping it leaves a
-   20 ms gap where the 58.053 sample is missing. (Interpolating its time stamp instead
-   would put data of 58.113 at 58.053, 60 ms off.)
-2. *Single out-of-sequence time stamps* (a backward or zero step where the neighbours on
-   either side are in order): if the record's data are clearly in sequence -- its position
-   lies within ``0.02 m + 0.1 * |v| * dt`` of the midpoint of its neighbours -- the time stamp
-   is replaced by the midpoint of its neighbours' (``timestamp_repaired``); otherwise an
-   :class:`InputError` is raised.
-3. Anything else non-monotonic raises :class:`InputError` naming the timestamps line.
+1. *Repeated records* (the same 30 values as another record -- a block of records copied a
+   few records earlier or later, with the same time stamps or re-stamped): of each set, the
+   record whose time stamp fits between its neighbours in the file and whose position fits
+   its time stamp is kept (among equals the earliest stamp, then the first in the file); the
+   copies are dropped (``duplicate_dropped`` per record, ``duplicate_block`` per run of
+   copies). The 2011_10_03_drive_0042 extract has one: frame 9991 is a byte-identical copy of
+   frame 9997 (t = ...58.112980477) inserted between 58.0430 and 58.0630; dropping it leaves
+   a 20 ms gap where the 58.053 sample is missing. (Interpolating its time stamp instead
+   would put data of 58.113 at 58.053, 60 ms off.) Copies that follow the kept record in the
+   file at later time stamps are a *frozen* output (``frozen_dropped``): the data are stale,
+   so they are dropped and the gap is kept.
+2. *Order*: at each backward or zero step, either the stretch of the file is in the wrong
+   order -- sorted by time stamp every record's position fits its neighbours -- and it is put
+   in time order (``pair_swapped`` for two adjacent records, ``reordered`` for more, at most
+   ``MAX_REORDER_WINDOW`` records), or one time stamp is wrong -- the record's data fit the
+   midpoint of its neighbours' stamps -- and it is set to that midpoint
+   (``timestamp_repaired``). Otherwise no consistent time line exists: :class:`InputError`
+   names timestamps.txt, the lines and why, in one line.
+3. *Frozen sensors* inside a record: accelerations and angular rates that repeat the
+   previous record's exactly (``imu_frozen``), or a position that repeats while the velocity
+   says the unit moved (``position_frozen``), are listed and counted; the records are kept.
 4. *Gaps* (steps longer than 1.5 times the median) are kept (no data are invented) and
    listed (``gap``).
+
+``repair_time=False`` skips steps 1-3: any non-increasing time stamp is an error.
 
 Altitude: the OXTS ``alt`` field's datum is not stated; at Karlsruhe it is about 116 m,
 which matches heights above mean sea level (the WGS-84 ellipsoidal height there is about
@@ -346,70 +362,257 @@ def _local_xy(raw: np.ndarray) -> np.ndarray:
     return np.column_stack([(lat - lat[0]) * r_m, (lon - lon[0]) * r_n * np.cos(lat[0])])
 
 
-def _repair_time(t_ns: np.ndarray, raw: np.ndarray, frames: np.ndarray, report: ReadReport, src: _Source):
-    """Steps 1-3 of the module docstring. Returns (t_ns, raw, frames) possibly shortened/repaired."""
-    ts_name = src.name("timestamps.txt")
-    # 1. exact duplicates (time stamp and data)
-    keyed = {}
-    for i in range(len(t_ns)):
-        keyed.setdefault((int(t_ns[i]), raw[i].tobytes()), []).append(i)
-    drop = []
-    for idxs in keyed.values():
-        if len(idxs) < 2:
-            continue
+#: kinds of records the reader drops (``n_read - n_returned`` is their sum)
+DROPPED_KINDS = ("duplicate_dropped", "frozen_dropped")
+#: most records one re-sorted stretch of the file may span; a longer disorder is refused
+MAX_REORDER_WINDOW = 64
+#: a record fits a place in the time line when its position lies within
+#: ``FIT_ABS_M + FIT_REL * |v| * median dt`` of where its neighbours' positions and the OXTS
+#: velocities put it (one sample misplaced is ``|v| * median dt`` off)
+FIT_ABS_M = 0.03
+FIT_REL = 0.25
+_IMU_COLS = slice(_IX["ax"], _IX["wu"] + 1)
 
-        def in_seq(i):
-            ok_prev = i == 0 or t_ns[i - 1] < t_ns[i]
-            ok_next = i == len(t_ns) - 1 or t_ns[i] < t_ns[i + 1]
-            return ok_prev and ok_next
 
-        keep = next((i for i in idxs if in_seq(i)), idxs[0])
-        for i in idxs:
-            if i != keep:
-                drop.append(i)
-                report.add("duplicate_dropped",
-                           f"frame {frames[i]} (timestamps.txt line {frames[i] + 1}) is an exact copy of frame "
-                           f"{frames[keep]} (same time stamp and values) and out of sequence: dropped")
-    if drop:
-        m = np.ones(len(t_ns), bool)
-        m[drop] = False
-        t_ns, raw, frames = t_ns[m], raw[m], frames[m]
-    # 2. single out-of-sequence time stamps
-    xy = _local_xy(raw)
-    for _ in range(len(t_ns)):
+def _lines(frames, rows) -> str:
+    """'line 12' or 'lines 12-15' of timestamps.txt for file rows (original frames)."""
+    f = sorted(int(frames[r]) + 1 for r in rows)
+    return f"line {f[0]}" if len(f) == 1 else (f"lines {f[0]}-{f[-1]}" if f[-1] - f[0] == len(f) - 1
+                                                else "lines " + ", ".join(map(str, f)))
+
+
+def _frames_text(frames, rows) -> str:
+    f = sorted(int(frames[r]) for r in rows)
+    return f"frame {f[0]}" if len(f) == 1 else f"frames {f[0]}-{f[-1]}"
+
+
+def _runs(rows):
+    """Consecutive runs of a sorted list of ints."""
+    out = []
+    for r in rows:
+        if out and r == out[-1][-1] + 1:
+            out[-1].append(r)
+        else:
+            out.append([r])
+    return out
+
+
+class _Motion:
+    """Positions (local north/east) and NE velocities of the records, to test whether a record
+    fits a time stamp between neighbours: its position must lie near each neighbour's position
+    carried to that stamp by the mean of the two records' velocities (trapezoid); the worse of
+    the two decides."""
+
+    def __init__(self, raw: np.ndarray, dt_med: float):
+        self.xy = _local_xy(raw)
+        self.v = raw[:, [_IX["vn"], _IX["ve"]]]
+        self.dt_med = dt_med
+
+    def fit(self, i: int, ti: int, t_ns: np.ndarray, nbrs) -> tuple[float, float]:
+        """(residual [m], tolerance [m]) of record ``i`` at stamp ``ti`` [ns] between ``nbrs``."""
+        nbrs = [j for j in nbrs if j is not None]
+        tol = FIT_ABS_M + FIT_REL * float(np.hypot(*self.v[i])) * self.dt_med
+        if not nbrs:
+            return 0.0, tol
+        return max(float(np.linalg.norm(self.xy[i] - self.xy[j]
+                                        - 0.5 * (self.v[j] + self.v[i]) * ((int(ti) - int(t_ns[j])) * 1e-9)))
+                   for j in nbrs), tol
+
+    def take(self, m):
+        self.xy, self.v = self.xy[m], self.v[m]
+
+
+def _drop_copies(t_ns, raw, frames, mo: _Motion, report: ReadReport):
+    """Step 1: records whose 30 values repeat another record's. One of each set is kept -- the
+    one whose time stamp fits between its neighbours in the file and whose position fits its
+    time stamp; among equals the earliest stamp, then the first in the file -- and the others
+    are dropped: ``frozen_dropped`` for copies that follow the kept record in the file at later
+    stamps (the OXTS output froze), ``duplicate_dropped`` otherwise (same stamp, or re-stamped;
+    ``duplicate_block`` counts their runs). Returns the mask of kept records."""
+    n = len(t_ns)
+    keep = np.ones(n, bool)
+    groups: dict = {}
+    for i in range(n):
+        groups.setdefault(raw[i].tobytes(), []).append(i)
+    multi = [g for g in groups.values() if len(g) > 1]
+    if not multi:
+        return keep
+    anchor = np.ones(n, bool)
+    for g in multi:
+        anchor[g] = False
+    ai = np.flatnonzero(anchor)
+    by_t = ai[np.argsort(t_ns[ai], kind="stable")]
+    ta = t_ns[by_t]
+    dropped = {}                       # row -> (kind, kept row, residual, kept residual)
+    for g in multi:
+        score = {}
+        for m in g:
+            k = int(np.searchsorted(ai, m))
+            p = int(ai[k - 1]) if k > 0 else None
+            q = int(ai[k]) if k < len(ai) else None
+            bracketed = (p is None or t_ns[p] < t_ns[m]) and (q is None or t_ns[m] < t_ns[q])
+            k = int(np.searchsorted(ta, t_ns[m]))
+            nb = [int(by_t[k - 1]) if k > 0 else None, int(by_t[k]) if k < len(by_t) else None]
+            r, tol = mo.fit(m, t_ns[m], t_ns, nb)
+            score[m] = ((not (bracketed and r <= tol), r > tol, not bracketed, int(t_ns[m]), m), r)
+        kept = min(g, key=lambda m: score[m][0])
+        for m in g:
+            if m == kept:
+                continue
+            frozen = m > kept and all(j in g for j in range(kept, m + 1)) and bool(np.all(np.diff(t_ns[kept:m + 1]) > 0))
+            dropped[m] = ("frozen_dropped" if frozen else "duplicate_dropped", kept, score[m][1], score[kept][1])
+    keep[list(dropped)] = False
+    for kind in ("duplicate_dropped", "frozen_dropped"):
+        for run in _runs(sorted(r for r, d in dropped.items() if d[0] == kind)):
+            src_rows = [dropped[r][1] for r in run]
+            same_t = all(t_ns[r] == t_ns[dropped[r][1]] for r in run)
+            what = f"{_frames_text(frames, run)} (timestamps.txt {_lines(frames, run)})"
+            orig = _frames_text(frames, src_rows)
+            if kind == "frozen_dropped":
+                msg = (f"{what} repeat the 30 values of {orig} at later time stamps (the OXTS output froze): "
+                       "dropped, the gap is kept")
+            elif same_t:
+                msg = (f"{what} {'is an exact copy' if len(run) == 1 else 'are exact copies'} of {orig} (same time "
+                       "stamp and values) and out of sequence: dropped")
+            else:
+                rr = max(dropped[r][2] for r in run)
+                rk = max(dropped[r][3] for r in run)
+                msg = (f"{what} repeat{'s' if len(run) == 1 else ''} the values of {orig} under other time stamps; "
+                       f"the copy's position lies up to {rr:.2f} m from where its time stamp puts it, the kept "
+                       f"record's {rk:.3f} m: dropped")
+            report.add(kind, msg, n=len(run))
+            if kind == "duplicate_dropped":
+                report.counts["duplicate_block"] += 1
+    return keep
+
+
+def _order(t_ns, raw, frames, mo: _Motion, report: ReadReport, ts_name: str):
+    """Step 2: make the time line increasing. At each backward or zero step, two readings are
+    tried: the stretch of the file is in the wrong order (sorted by time stamp, every record's
+    position fits between its new neighbours: ``pair_swapped`` for two adjacent records,
+    ``reordered`` otherwise), or one time stamp is wrong (the record's position fits the
+    midpoint of its neighbours' stamps: ``timestamp_repaired``). When neither holds, no
+    consistent time line exists and :class:`InputError` names the lines and why."""
+    n = len(t_ns)
+    for _ in range(n + 1):
         d = np.diff(t_ns)
-        bad = np.nonzero(d <= 0)[0]
+        bad = np.flatnonzero(d <= 0)
         if len(bad) == 0:
-            break
+            return t_ns, raw, frames
         i = int(bad[0])
-        med = float(np.median(d[d > 0])) * 1e-9 if (d > 0).any() else 0.01
+        a, b = i, i + 1
+        capped = False
+        while True:
+            seg = t_ns[a:b + 1]
+            grow = False
+            if a > 0 and t_ns[a - 1] >= seg.min():
+                a, grow = a - 1, True
+            if b < n - 1 and t_ns[b + 1] <= seg.max():
+                b, grow = b + 1, True
+            if not grow:
+                break
+            if b - a + 1 > MAX_REORDER_WINDOW:
+                capped = True
+                break
+        # (a) the records are in the wrong order
+        sort_ok, sort_worst, idx = False, None, None
+        if not capped:
+            idx = a + np.argsort(t_ns[a:b + 1], kind="stable")
+            if np.all(np.diff(t_ns[idx]) > 0):
+                seq = ([a - 1] if a > 0 else []) + [int(x) for x in idx] + ([b + 1] if b < n - 1 else [])
+                off = 1 if a > 0 else 0
+                sort_ok = True
+                for p in range(len(idx)):
+                    r_, tol = mo.fit(seq[p + off], t_ns[seq[p + off]], t_ns,
+                                     [seq[p + off - 1] if p + off > 0 else None,
+                                      seq[p + off + 1] if p + off + 1 < len(seq) else None])
+                    if sort_worst is None or r_ - tol > sort_worst[1] - sort_worst[2]:
+                        sort_worst = (seq[p + off], r_, tol)
+                    sort_ok &= r_ <= tol
+        if sort_ok:
+            moved = [int(x) for j, x in enumerate(idx) if x != a + j]
+            stamps = ", ".join(f"{t_ns[x] * 1e-9:.6f}" for x in range(a, b + 1))
+            if len(moved) == 2 and b == a + 1:
+                report.add("pair_swapped",
+                           f"{_frames_text(frames, moved)} (timestamps.txt {_lines(frames, moved)}) are in the wrong "
+                           f"order in the file (time stamps {stamps}); their positions fit their time stamps: "
+                           "swapped back")
+            else:
+                report.add("reordered",
+                           f"{len(moved)} records of {_frames_text(frames, range(a, b + 1))} (timestamps.txt "
+                           f"{_lines(frames, range(a, b + 1))}) are out of order in the file; sorted by time stamp "
+                           "their positions fit: put in time order", n=len(moved))
+            t_ns[a:b + 1], raw[a:b + 1], frames[a:b + 1] = t_ns[idx], raw[idx], frames[idx]
+            mo.xy[a:b + 1], mo.v[a:b + 1] = mo.xy[idx], mo.v[idx]
+            continue
+        # (b) one time stamp is wrong, the data are in sequence
         best = None
         for k in (i, i + 1):
-            if k == 0 or k == len(t_ns) - 1:
-                continue
-            if not (t_ns[k - 1] < t_ns[k + 1]):
+            if k == 0 or k == n - 1 or not (t_ns[k - 1] < t_ns[k + 1]):
                 continue
             rest = np.delete(t_ns, k)
             lo, hi = max(k - 3, 0), min(k + 2, len(rest) - 1)
             if np.any(np.diff(rest[lo:hi + 1]) <= 0):
                 continue
-            mid = 0.5 * (xy[k - 1] + xy[k + 1])
-            resid = float(np.linalg.norm(xy[k] - mid))
-            speed = float(np.hypot(raw[k, _IX["vn"]], raw[k, _IX["ve"]]))
-            tol = 0.02 + 0.1 * speed * med
+            mid = (int(t_ns[k - 1]) + int(t_ns[k + 1])) // 2
+            resid, tol = mo.fit(k, mid, t_ns, [k - 1, k + 1])
             if resid <= tol and (best is None or resid < best[1]):
-                best = (k, resid, tol)
-        if best is None:
-            raise InputError(f"time stamp not increasing ({(t_ns[i + 1] - t_ns[i]) * 1e-6:+.3f} ms step) and the "
-                             "record cannot be repaired as a single out-of-sequence time stamp", ts_name,
-                             line=int(frames[i + 1]) + 1, field="timestamp")
-        k, resid, tol = best
-        old = int(t_ns[k])
-        t_ns[k] = (int(t_ns[k - 1]) + int(t_ns[k + 1])) // 2
-        report.add("timestamp_repaired",
-                   f"frame {frames[k]} (timestamps.txt line {frames[k] + 1}): time stamp {old * 1e-9:.9f} out of "
-                   f"sequence; its position lies {resid * 100:.1f} cm from its neighbours' midpoint (tol "
-                   f"{tol * 100:.1f} cm), so it was set to their midpoint {t_ns[k] * 1e-9:.9f}")
+                best = (k, resid, tol, mid)
+        if best is not None:
+            k, resid, tol, mid = best
+            old = int(t_ns[k])
+            t_ns[k] = mid
+            report.add("timestamp_repaired",
+                       f"frame {frames[k]} (timestamps.txt line {frames[k] + 1}): time stamp {old * 1e-9:.9f} out of "
+                       f"sequence; its position lies {resid * 100:.1f} cm from where its neighbours put it at their "
+                       f"midpoint (tol {tol * 100:.1f} cm), so it was set to that midpoint {mid * 1e-9:.9f}")
+            continue
+        step = (int(t_ns[i + 1]) - int(t_ns[i])) * 1e-6
+        if capped:
+            why = (f"the disorder spans more than {MAX_REORDER_WINDOW} records "
+                   f"({_lines(frames, range(a, b + 1))} and on)")
+        elif sort_worst is None:
+            why = "two records carry the same time stamp with different values"
+        else:
+            w, r_, tol = sort_worst
+            why = (f"sorted by time stamp, the record of line {int(frames[w]) + 1} lies {r_:.2f} m from where its "
+                   f"neighbours' positions and velocities put it (tolerance {tol:.2f} m)")
+        raise InputError(f"no consistent time line: time stamp goes {'back' if step < 0 else 'nowhere'} "
+                         f"({step:+.3f} ms step) at {_lines(frames, [i + 1])} within {_lines(frames, range(a, b + 1))}"
+                         f"; {why}, and no single out-of-sequence time stamp explains it", ts_name,
+                         line=int(frames[i + 1]) + 1, field="timestamp")
+    raise AssertionError("unreachable")
+
+
+def _flag_frozen(raw, frames, t_ns, report: ReadReport):
+    """Step 3: runs of records whose accelerations and angular rates repeat the previous
+    record's exactly (``imu_frozen``), or whose position repeats while the velocity says the
+    unit moved more than 5 cm (``position_frozen``): listed and counted, kept."""
+    if len(raw) < 2:
+        return
+    same_imu = np.all(raw[1:, _IMU_COLS] == raw[:-1, _IMU_COLS], axis=1)
+    moved = np.hypot(raw[1:, _IX["vn"]], raw[1:, _IX["ve"]]) * (np.diff(t_ns) * 1e-9) > 0.05
+    same_pos = np.all(raw[1:, :2] == raw[:-1, :2], axis=1) & moved
+    for kind, mask, what in (("imu_frozen", same_imu, "accelerations and angular rates"),
+                             ("position_frozen", same_pos, "latitude and longitude")):
+        for run in _runs([int(j) + 1 for j in np.flatnonzero(mask)]):
+            report.add(kind, f"{_frames_text(frames, run)} (timestamps.txt {_lines(frames, run)}): the {what} repeat "
+                             f"frame {int(frames[run[0] - 1])}'s exactly (a frozen sensor?): kept", n=len(run))
+
+
+def _repair_time(t_ns: np.ndarray, raw: np.ndarray, frames: np.ndarray, report: ReadReport, src: _Source):
+    """Steps 1-3 of the module docstring. Returns (t_ns, raw, frames) possibly shortened/repaired."""
+    ts_name = src.name("timestamps.txt")
+    d = np.diff(t_ns)
+    dt_med = float(np.median(d[d > 0])) * 1e-9 if (d > 0).any() else 0.01
+    mo = _Motion(raw, dt_med)
+    keep = _drop_copies(t_ns, raw, frames, mo, report)
+    if not keep.all():
+        t_ns, raw, frames = t_ns[keep], raw[keep], frames[keep]
+        mo.take(keep)
+    t_ns, raw, frames = t_ns.copy(), raw.copy(), frames.copy()
+    t_ns, raw, frames = _order(t_ns, raw, frames, mo, report, ts_name)
+    _flag_frozen(raw, frames, t_ns, report)
     return t_ns, raw, frames
 
 
