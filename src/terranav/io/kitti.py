@@ -55,8 +55,8 @@ each neighbour's position carried to its time stamp with the OXTS's own velociti
    frame 9997 (t = ...58.112980477) inserted between 58.0430 and 58.0630; dropping it leaves
    a 20 ms gap where the 58.053 sample is missing. (Interpolating its time stamp instead
    would put data of 58.113 at 58.053, 60 ms off.) Copies that follow the kept record in the
-   file at later time stamps are a *frozen* output (``frozen_dropped``): the data are stale,
-   so they are dropped and the gap is kept.
+   file at later time stamps are a *frozen* output (``frozen_dropped`` per record,
+   ``frozen_run`` per run): the data are stale, so they are dropped and the gap is kept.
 2. *Order*: at each backward or zero step, either the stretch of the file is in the wrong
    order -- sorted by time stamp every record's position fits its neighbours -- and it is put
    in time order (``pair_swapped`` for two adjacent records, ``reordered`` for more, at most
@@ -428,7 +428,7 @@ def _drop_copies(t_ns, raw, frames, mo: _Motion, report: ReadReport):
     time stamp; among equals the earliest stamp, then the first in the file -- and the others
     are dropped: ``frozen_dropped`` for copies that follow the kept record in the file at later
     stamps (the OXTS output froze), ``duplicate_dropped`` otherwise (same stamp, or re-stamped;
-    ``duplicate_block`` counts their runs). Returns the mask of kept records."""
+    ``duplicate_block`` and ``frozen_run`` count their runs). Returns the mask of kept records."""
     n = len(t_ns)
     keep = np.ones(n, bool)
     groups: dict = {}
@@ -481,8 +481,7 @@ def _drop_copies(t_ns, raw, frames, mo: _Motion, report: ReadReport):
                        f"the copy's position lies up to {rr:.2f} m from where its time stamp puts it, the kept "
                        f"record's {rk:.3f} m: dropped")
             report.add(kind, msg, n=len(run))
-            if kind == "duplicate_dropped":
-                report.counts["duplicate_block"] += 1
+            report.counts["duplicate_block" if kind == "duplicate_dropped" else "frozen_run"] += 1
     return keep
 
 
