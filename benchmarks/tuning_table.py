@@ -142,6 +142,8 @@ def factor_table(rows: dict) -> str:
             sd = f["factor_std"].get(k)
             if kept:
                 cell = f"kept (×/ {_spread(sd)} when dropped; not identified)"
+            elif k in f.get("not_significant", []):
+                cell = f"kept (×/ {_spread(sd)}; identified, but the fit's gain is not significant)"
             else:
                 cell = (f"{f['factor'][k]:.3g} (×/ {_spread(sd)})"
                         + ("" if f["identified"][k] else " NOT identified"
@@ -166,7 +168,11 @@ def fit_lines(rows: dict) -> str:
         same = abs(got - f["neg2ll"]) <= 0.5
         out.append(f"- {VARIANTS[n][0]}: -2 log L ({f['score']}) {f['neg2ll_start']:.1f} -> {f['neg2ll']:.1f} over "
                    f"{f['updates']} innovations, {f['evaluations']} filter runs; kept: "
-                   f"{', '.join(f.get('kept_at_start', [])) or 'none'}; the run of tuned_config.toml: {got:.1f}"
+                   f"{', '.join(f.get('kept_at_start', [])) or 'none'}"
+                   + (f"; not significant (gain {f['significance']['gain']:.2f} < {f['significance']['threshold']:.2f}"
+                      f", chi-square {100 * f['significance']['level']:.0f} % for {f['significance']['dof']} values):"
+                      f" {', '.join(f['not_significant'])} kept" if f.get("not_significant") else "")
+                   + f"; the run of tuned_config.toml: {got:.1f}"
                    + ("" if same else " -- NOT the fitted filter"))
     return "\n".join(out)
 

@@ -543,8 +543,9 @@ def tune_run_config(cfg, keys: Sequence[str], *, source=None, progress=None, pro
         for old, new in rename.items():
             d[new] = d.pop(old)
     res.params = keys
-    if "kept_at_start" in res.info:
-        res.info["kept_at_start"] = [rename.get(k, k) for k in res.info["kept_at_start"]]
+    for name in ("kept_at_start", "not_significant"):
+        if name in res.info:
+            res.info[name] = [rename.get(k, k) for k in res.info[name]]
     res.info["time_offset"] = [p.info.get("time_offset") for p in preps] if many else preps[0].info.get("time_offset")
     tuned = []
     for c, src0 in zip(cfgs, sources):
