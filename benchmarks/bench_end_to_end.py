@@ -94,14 +94,17 @@ def profile_run(env, out: Path) -> dict:
     check(rc, err, "terranav run under cProfile")
     st = pstats.Stats(str(prof)).stats
     phases = {"reading the inputs (pipeline.load_inputs)": ("pipeline.py", "load_inputs"),
-              "filter (Navigator.run)": ("navigator.py", "run"),
-              "evaluation: compare": ("evaluate.py", "compare"),
-              "evaluation: metrics": ("evaluate.py", "metrics"),
-              "writing (writers.write_solution)": ("writers.py", "write_solution"),
-              "import of terranav.cli": ("cli.py", "<module>")}
+              "filter (Navigator.run)": ("engine/navigator.py", "run"),
+              "evaluation: compare": ("analysis/compare.py", "compare"),
+              "evaluation: metrics": ("analysis/metrics.py", "metrics"),
+              "  of which relative translation error": ("analysis/metrics.py", "relative_translation_error"),
+              "writing (writers.write_solution)": ("io/writers.py", "write_solution"),
+              "the whole run (pipeline._run_into)": ("pipeline.py", "_run_into"),
+              "  of which prepare_run": ("pipeline.py", "prepare_run"),
+              "import of terranav.cli": ("cli/__init__.py", "<module>")}
     res = {"total under cProfile": max(v[3] for v in st.values())}
     for label, (fname, func) in phases.items():
-        hits = [v[3] for (f, _, fn), v in st.items() if f.endswith(os.sep + fname) and fn == func]
+        hits = [v[3] for (f, _, fn), v in st.items() if f.endswith(os.sep + fname.replace("/", os.sep)) and fn == func]
         res[label] = max(hits) if hits else float("nan")
     return res
 
