@@ -1,7 +1,7 @@
 """terranav: multisensor positioning of land vehicles (strapdown INS, GNSS/INS,
 INS/odometry with non-holonomic constraints, error-state Kalman filtering)."""
 
-__version__ = "0.1.0"
+__version__ = "0.2.0.dev0"
 
 
 def _numba_source_digest(pkg) -> str:
