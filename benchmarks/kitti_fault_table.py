@@ -30,7 +30,7 @@ import numpy as np
 from terranav.config import parse_config
 from terranav.io import kitti
 from terranav.pipeline import run_config
-from terranav.sim.kitti_faults import FAULT_KINDS, horizontal_difference, inject
+from terranav.sim.kitti_faults import COUNTED_AS, FAULT_KINDS, horizontal_difference, inject
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
@@ -38,9 +38,6 @@ DATA = REPO.parent / "shared" / "data"
 DRIVES = {"kitti_raw_2011_09_26_drive_0001_extract": ("kitti_0001_city", 6),
           "kitti_raw_2011_09_26_drive_0013_sync": ("kitti_0013_sync", 2),
           "kitti_raw_2011_10_03_drive_0042_extract": ("kitti_0042_highway", 10)}
-#: the reader's count of repaired faults of each kind
-COUNTED_AS = {"duplicate_block": "duplicate_block", "restamped_block": "duplicate_block",
-              "swapped_pair": "pair_swapped", "gap": "gap", "frozen": "frozen_run", "stamp": "timestamp_repaired"}
 
 
 def example_run(example: str, drive_path):

@@ -182,35 +182,12 @@ def simulated_recovery() -> str:
     tests/test_tuning.py (same drives, seeds, start and call), with the errors printed."""
     from dataclasses import replace
 
-    import numpy as np
-
     sys.path.insert(0, str(ROOT / "tests"))
-    from _sim_drives import turning_drive
+    from _sim_drives import tuning_drives
 
-    from terranav.core import ins
-    from terranav.core.filter_config import FilterConfig
-    from terranav.core.imu import filter_noise, get_preset
     from terranav.estimation import tuning
-    from terranav.sim.gnss import simulate_gnss
-    from terranav.sim.imu import corrupt_imu, ideal_imu
 
-    d2r = np.pi / 180.0
-    traj = turning_drive()
-    imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
-    model = replace(get_preset("mems"), gyro_scale_sigma=0.0, accel_scale_sigma=0.0, gyro_misalignment_sigma=0.0,
-                    accel_misalignment_sigma=0.0, gyro_nonorthogonality_sigma=0.0,
-                    accel_nonorthogonality_sigma=0.0, gyro_bias_sigma=0.0, accel_bias_sigma=0.0,
-                    gyro_bias_instability=20.0 * d2r / 3600.0, accel_bias_instability=2e-3 * 9.81,
-                    gyro_bias_corr_time=60.0, accel_bias_corr_time=60.0)
-    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
-    data = []
-    for s in range(8):
-        imu, _ = corrupt_imu(imu_true, model, seed=100 + s)
-        g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.05, 0.05, 0.1),
-                          seed=200 + s).data
-        data.append(tuning.TuningData(imu, nav0, gnss=g))
-    true = FilterConfig(noise=filter_noise(model, scale_factors=False), use_gnss_velocity=True,
-                        init_att_std=np.array([0.1, 0.1, 0.5]) * d2r)
+    data, true = tuning_drives()
     start = replace(true, noise=replace(true.noise, accel_bias_sigma=3.0 * true.noise.accel_bias_sigma,
                                         gyro_bias_sigma=0.4 * true.noise.gyro_bias_sigma,
                                         accel_bias_tau=4.0 * true.noise.accel_bias_tau))

@@ -20,6 +20,39 @@ def turning_drive():
             .turn(-np.pi / 2, radius=50.0).cruise(10.0).build())
 
 
+def tuning_drives(n: int = 8):
+    """``n`` 3-minute drives (:func:`turning_drive`) with MEMS-like Gauss-Markov biases of a
+    60 s correlation time and no other IMU error, GNSS position and velocity at 1 Hz (IMU
+    seeds 100.., GNSS seeds 200..): ``(data, true)``, the :class:`TuningData` list and the
+    FilterConfig whose model holds exactly (tests/test_tuning.py, benchmarks/tuning_table.py)."""
+    from dataclasses import replace
+
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise, get_preset
+    from terranav.estimation import tuning
+    from terranav.sim.gnss import simulate_gnss
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+
+    traj = turning_drive()
+    imu_true, truth = ideal_imu(traj, 100.0, kind="increment")
+    model = replace(get_preset("mems"), gyro_scale_sigma=0.0, accel_scale_sigma=0.0, gyro_misalignment_sigma=0.0,
+                    accel_misalignment_sigma=0.0, gyro_nonorthogonality_sigma=0.0,
+                    accel_nonorthogonality_sigma=0.0, gyro_bias_sigma=0.0, accel_bias_sigma=0.0,
+                    gyro_bias_instability=20.0 * D2R / 3600.0, accel_bias_instability=2e-3 * 9.81,
+                    gyro_bias_corr_time=60.0, accel_bias_corr_time=60.0)
+    nav0 = ins.nav_from(truth.lla[0], truth.v_n[0], truth.rpy[0])
+    data = []
+    for s in range(n):
+        imu, _ = corrupt_imu(imu_true, model, seed=100 + s)
+        g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.05, 0.05, 0.1),
+                          seed=200 + s).data
+        data.append(tuning.TuningData(imu, nav0, gnss=g))
+    true = FilterConfig(noise=filter_noise(model, scale_factors=False), use_gnss_velocity=True,
+                        init_att_std=np.array([0.1, 0.1, 0.5]) * D2R)
+    return data, true
+
+
 def tactical_streams(duration_s: float, seed: int):
     """The demo drive over ``duration_s`` with a tactical IMU at 100 Hz (errors: ``seed``),
     5 Hz GNSS position and velocity (``seed + 1``) and a 10 Hz odometer with 0.05 m/s noise

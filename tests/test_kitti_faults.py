@@ -8,7 +8,7 @@ example run on the faulty copy must match the clean run to 1 cm horizontally."""
 from __future__ import annotations
 
 import re
-import tomllib
+import sys
 
 import numpy as np
 import pytest
@@ -16,17 +16,17 @@ import pytest
 from conftest import REPO
 from terranav.core.exceptions import InputError
 from terranav.io import kitti
-from terranav.sim.kitti_faults import FAULT_KINDS, LOSSLESS, horizontal_difference, inject
+from terranav.sim.kitti_faults import COUNTED_AS, FAULT_KINDS, LOSSLESS, horizontal_difference, inject
 
 #: drive -> (its shipped example, faults of each kind injected in the reader tests)
 DRIVES = {"kitti_raw_2011_09_26_drive_0001_extract": ("kitti_0001_city", 6),
           "kitti_raw_2011_09_26_drive_0013_sync": ("kitti_0013_sync", 2),
           "kitti_raw_2011_10_03_drive_0042_extract": ("kitti_0042_highway", 8)}
-#: the reader's count that must rise by one per injected fault of a kind
-COUNTED_AS = {"duplicate_block": "duplicate_block", "restamped_block": "duplicate_block",
-              "swapped_pair": "pair_swapped", "gap": "gap", "frozen": "frozen_run", "stamp": "timestamp_repaired"}
 
 _CLEAN: dict = {}
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+from kitti_fault_table import example_run  # noqa: E402  (the benchmark's run: one definition)
 
 
 def _clean(shared_data, drive):
@@ -75,18 +75,6 @@ def test_injected_faults_repaired(shared_data, tmp_path, drive, kind):
         assert any(re.search(rf"\blines? {f.line}\b", s) for s in k.report.issues), (f, k.report.issues)
 
 
-def _example_run(example, drive_path):
-    from terranav.config import parse_config
-    from terranav.pipeline import run_config
-
-    cfg_path = REPO / "examples" / f"{example}.toml"
-    data = tomllib.loads(cfg_path.read_text())
-    if drive_path is not None:
-        for stream in ("imu", "reference"):
-            data["inputs"][stream]["path"] = str(drive_path)
-    return run_config(parse_config(data, base_dir=cfg_path.parent, source=str(cfg_path)), None)
-
-
 @pytest.mark.parametrize("drive", list(DRIVES))
 def test_run_on_repaired_drive_equals_clean_run(shared_data, tmp_path, drive):
     """Every fault kind that destroys no record and changes no stamp, all at once: the repaired
@@ -97,8 +85,8 @@ def test_run_on_repaired_drive_equals_clean_run(shared_data, tmp_path, drive):
     fd = inject(shared_data(drive), tmp_path / "faulty", {kind: m for kind in LOSSLESS}, 7 + list(DRIVES).index(drive))
     clean = _clean(shared_data, drive)
     _check_records(kitti.read_oxts(fd.path), clean, fd)
-    ref_run = _example_run(example, None)
-    run = _example_run(example, fd.path)
+    ref_run = example_run(example, None)
+    run = example_run(example, fd.path)
     dh, n_common = horizontal_difference(run.solution, ref_run.solution)
     assert n_common == len(ref_run.solution) == len(run.solution)
     assert dh <= 0.01, f"{example}: {dh:.4f} m"

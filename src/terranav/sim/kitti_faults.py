@@ -39,6 +39,9 @@ import numpy as np
 FAULT_KINDS = ("duplicate_block", "restamped_block", "swapped_pair", "gap", "frozen", "stamp")
 #: kinds after which the repaired read holds every clean record (the stamp kind changes one stamp)
 LOSSLESS = ("duplicate_block", "restamped_block", "swapped_pair")
+#: the KITTI reader's repair count that rises by one per injected fault of each kind
+COUNTED_AS = {"duplicate_block": "duplicate_block", "restamped_block": "duplicate_block",
+              "swapped_pair": "pair_swapped", "gap": "gap", "frozen": "frozen_run", "stamp": "timestamp_repaired"}
 
 
 @dataclass
