@@ -54,6 +54,7 @@ from .core.exceptions import ConfigError
 from .core.units import HOUR, SETTINGS, canonical_key, to_si
 
 __all__ = ["RunConfig", "load_config", "parse_config", "toml_loads", "check_toml_depth", "check_range", "EXAMPLE",
+           "example_config", "table_spec",
            "MODES",
            "FORMATS", "config_error_message", "MAX_TOML_DEPTH", "MAX_SIM_GNSS_RATE_HZ", "MAX_SIM_ODOMETER_RATE_HZ",
            "MAX_NHC_RATE_HZ", "MIN_OUTAGE_EVERY_S", "MAX_OUTAGE_INTERVALS"]
@@ -432,6 +433,8 @@ class RunConfig(_Model):
                 raise ValueError(f"inputs.{stream}.path is required for format '{spec.format}'")
             if spec.format == "table" and spec.table is None:
                 raise ValueError(f"inputs.{stream}.table (the column mapping) is required for format 'table'")
+            if spec.format == "table":
+                table_spec(stream, spec.table)      # keys, fields and units now, not when the file is read
             if spec.format == "rosbag" and spec.topic is None:
                 raise ValueError(f"inputs.{stream}.topic is required for format 'rosbag'")
         if self.run.init == "reference" and mode != "gnss" and inp.reference is None:
@@ -521,6 +524,18 @@ class RunConfig(_Model):
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
             estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),
             zupt=f.zupt, **si)
+
+
+def table_spec(stream: str, table: dict):
+    """The :class:`terranav.io.table.TableSpec` of ``[inputs.<stream>.table]`` (its kind
+    defaults to the stream); ConfigError naming ``inputs.<stream>.table.<key>``."""
+    from .io.table import TableSpec
+
+    d = dict(table)
+    d.setdefault("kind", stream)
+    if d["kind"] != stream:
+        raise ConfigError(f"inputs.{stream}.table.kind: must be {stream!r} for this input, got {d['kind']!r}")
+    return TableSpec.from_dict(d, where=f"inputs.{stream}.table")
 
 
 # ---------------------------------------------------------------------- loading
@@ -648,19 +663,27 @@ def load_config(path) -> RunConfig:
     return parse_config(data, base_dir=p.resolve().parent, source=str(p))
 
 
+#: the text of ``terranav config --example``: :func:`example_config` fills ``{data}`` with
+#: the folder of the comma2k19 sample packaged with terranav, so the printed file runs as
+#: written wherever it is saved
 EXAMPLE = '''\
 # terranav run configuration (TOML). Every key is optional unless marked "required".
 # Units are in the key names: _deg, _m, _mps, _s, _hz, _dph (deg/h), _mg (milli-g),
 # _ppm, arw_deg_sqrth (deg/sqrt(h)), vrw_mps_sqrth (m/s/sqrt(h)).
 # Body frame: x forward, y right, z down (FRD). Relative paths are relative to this file.
-# Check a file without running it:  terranav run --check this.toml
+# The inputs are the real comma2k19 sample packaged with terranav (phone IMU, u-blox GNSS,
+# CAN speed; the data of `terranav demo`), so this file runs as it is:
+#   terranav run --check this.toml        (the keys, the files and the mapped columns)
+#   terranav run this.toml --out out/
 
 [run]
-name = "kitti-0042"                 # label of the run
-title = "KITTI 2011_10_03_drive_0042: GNSS/INS/odometry"
+name = "comma2k19-example"          # label of the run
+title = "comma2k19 sample: GNSS/INS/odometry (phone IMU, u-blox, CAN speed), 30 s outage"
 mode = "gnss-ins-odo"               # ins | odo | gnss | ins-odo | gnss-ins | gnss-ins-odo
-init = "reference"                  # reference (state of the reference at the first IMU
-                                    # epoch) | gnss (GNSS position/course, levelled IMU) | self
+init = "gnss"                       # reference (state of the reference at the first IMU
+                                    # epoch) | gnss (GNSS position/course, levelled IMU) | self |
+                                    # given | local
+init_min_speed_mps = 2.0            # init = "gnss": speed above which the GNSS course is the heading
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
 baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,
@@ -671,35 +694,43 @@ seed = 0                            # seed of simulated measurements
 # end_s = 120.0
 
 [inputs.imu]                        # required unless mode = "gnss"
-format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | rosbag
-path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
+format = "comma2k19"                # kitti | comma2k19 | cpet | kfgins | table | rosbag
+path = "{data}/imu.csv"
 # rotation_deg = [0, 0, 0]          # sensor axes -> body: roll, pitch, yaw of the sensor [deg]
+# A KITTI raw drive instead (IMU and reference from one folder):
+#   format = "kitti"
+#   path = "/data/kitti/2011_10_03_drive_0042_extract"
 
 [inputs.reference]                  # optional: enables metrics.json and the error figures
-format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | solution
-path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
-velocity_clock = "imu"              # reference | imu: the reference velocity runs on the IMU's clock
-                                    # (OXTS), so init = "reference" re-times it with time_offset
+format = "comma2k19"                # kitti | comma2k19 | cpet | kfgins | table | solution
+path = "{data}/ground_truth_pose.csv"
+# velocity_clock = "imu"            # reference | imu: the reference velocity runs on the IMU's clock
+                                    # (KITTI's OXTS), so init = "reference" re-times it with time_offset
 
 [inputs.gnss]
-format = "simulate"                 # simulate (from the reference) | comma2k19 | cpet | kfgins |
+format = "comma2k19"                # simulate (from the reference) | comma2k19 | cpet | kfgins |
                                     # nmea | table | rosbag
-rate_hz = 1.0                       # simulate: fix rate
-sigma_h_m = 3.0                     # simulate: 1 sigma per horizontal axis
-sigma_v_m = 5.0                     # simulate: 1 sigma vertical
+path = "{data}/gnss_ublox_fix.csv"
+# format = "simulate"               # instead: fixes simulated from the reference
+# rate_hz = 1.0                     # simulate: fix rate
+# sigma_h_m = 3.0                   # simulate: 1 sigma per horizontal axis
+# sigma_v_m = 5.0                   # simulate: 1 sigma vertical
 
 [inputs.odometer]
-format = "simulate"                 # simulate | comma2k19 | table | rosbag
-rate_hz = 10.0
-scale_error = 0.005                 # +0.5 %
-noise_mps = 0.05
+format = "comma2k19"                # simulate | comma2k19 | table | rosbag
+path = "{data}/can_speed.csv"
+speed = "can"                       # comma2k19: can | wheels
+# format = "simulate"               # instead, from the reference:
+# rate_hz = 10.0
+# scale_error = 0.005               # +0.5 %
+# noise_mps = 0.05
 
-[imu]                               # sensor model: a preset or all four noise values
-arw_deg_sqrth = 0.3                 # angle random walk
-vrw_mps_sqrth = 0.05                # velocity random walk
-gyro_bias_dph = 5.0                 # gyro bias (1 sigma, Gauss-Markov)
-accel_bias_mg = 2.0                 # accelerometer bias (1 sigma)
-corr_time_s = 3600.0                # bias correlation time (corr_time_h: the deprecated key in hours)
+[imu]                               # sensor model: a preset or all four noise values (a phone MEMS)
+arw_deg_sqrth = 0.5                 # angle random walk
+vrw_mps_sqrth = 0.2                 # velocity random walk
+gyro_bias_dph = 200.0               # gyro bias (1 sigma, Gauss-Markov)
+accel_bias_mg = 20.0                # accelerometer bias (1 sigma)
+corr_time_s = 1800.0                # bias correlation time (corr_time_h: the deprecated key in hours)
 # preset = "mems"                   # instead: navigation | tactical | mems | crossbow_imu440ca |
                                     # oxts_rt3003 | l3g4200d_lsm303dlm
 scale_factors = false               # 21-state filter with gyro/accel scale factors
@@ -708,43 +739,51 @@ scale_factors = false               # 21-state filter with gyro/accel scale fact
 
 [gnss]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> antenna, body frame (FRD) [m]
-sigma_h_m = 3.0                     # used when the input has no accuracy
-sigma_v_m = 5.0
+sigma_h_m = 1.5                     # used when the input has no accuracy (the u-blox files have none)
+sigma_v_m = 3.0
 use_velocity = true                 # use GNSS velocity when the input has it
-vel_sigma_mps = 0.1
+vel_sigma_mps = 0.3
 
 [odometer]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> measuring wheel, body frame [m]
 sigma_mps = 0.1                     # odometer speed noise (1 sigma)
 nhc = true                          # non-holonomic constraints (no lateral/vertical velocity)
-nhc_sigma_lateral_mps = 0.5
-nhc_sigma_vertical_mps = 0.2
-# max_rate_hz = 10.0                # average the odometer into blocks of at most this rate
+nhc_sigma_lateral_mps = 0.3
+nhc_sigma_vertical_mps = 0.3
+max_rate_hz = 10.0                  # average the odometer into blocks of at most this rate (CAN: 83 Hz)
 nhc_without_odometer = false        # also constrain in modes without an odometer (ins, gnss-ins)
 estimate_scale = true               # odometer scale-factor state
 scale_sigma = 0.02
-estimate_mounting = true            # IMU-to-vehicle mounting pitch/yaw states
+estimate_mounting = true            # IMU-to-vehicle mounting pitch/yaw states (the phone is pitched)
 mounting_pitch_yaw_deg = [0.0, 0.0]
-mounting_sigma_deg = 2.0
+mounting_sigma_deg = 5.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
-init_pos_std_m = [0.1, 0.1, 0.1]
-init_vel_std_mps = [0.05, 0.05, 0.05]
-init_att_std_deg = [0.1, 0.1, 0.3]
-estimate_time_offset = false        # filter state for the aiding-vs-IMU time offset
+init_pos_std_m = [2.0, 2.0, 3.0]
+init_vel_std_mps = [0.3, 0.3, 0.3]
+init_att_std_deg = [2.0, 2.0, 3.0]
+estimate_time_offset = true         # filter state for the aiding-vs-IMU time offset (u-blox stamps on arrival)
 zupt = true                         # zero-velocity updates at standstill (odometer)
 
 [outages]                           # GNSS outages, seconds after the first IMU sample
-every_s = 180.0                     # periodic: every_s, length_s, first_s
-length_s = 60.0
-first_s = 30.0
-# intervals = [[30.0, 60.0]]        # or explicit [start_s, length_s] pairs
+intervals = [[25.0, 30.0]]          # explicit [start_s, length_s] pairs
+# every_s = 180.0                   # or periodic: every_s, length_s, first_s
+# length_s = 60.0
+# first_s = 30.0
 
 [output]
-formats = ["csv", "kml"]            # csv (solution.csv) | parquet | kml | geojson
+formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson
 report = true                       # report.html and the figures as PNG
 smoothed = true                     # also solution_smoothed.csv when the smoother ran
 '''
+
+
+def example_config() -> str:
+    """:data:`EXAMPLE` with the absolute folder of the packaged comma2k19 sample in its
+    paths (what ``terranav config --example`` prints)."""
+    from .io.comma2k19 import demo_files
+
+    return EXAMPLE.replace("{data}", str(demo_files()).replace("\\", "/"))

@@ -768,6 +768,9 @@ def _health(inp: Inputs, sol) -> list[str]:
     for s in inp.notes:
         lines.append(s)
     if sol is not None:
+        from .core.timebase import event_time_text
+
+        tb = inp.imu.time_base if inp.imu is not None else ""
         for kind, c in sol.updates.counts().items():
             if c.get("rejected"):
                 lines.append(f"filter: {c['rejected']} of {c['processed']} {kind} updates rejected by the "
@@ -782,7 +785,8 @@ def _health(inp: Inputs, sol) -> list[str]:
                 evs = list(v.get("events") or [])
                 for e in evs[:40]:
                     if isinstance(e, dict):
-                        desc = ", ".join(f"{a} {b:.6g}" if isinstance(b, float) else f"{a} {b}"
+                        desc = ", ".join(event_time_text(b, sol.t[0], tb) if a == "t_s" and len(sol.t) else
+                                         f"{a} {b:.6g}" if isinstance(b, float) else f"{a} {b}"
                                          for a, b in e.items())
                         lines.append(f"filter event: {desc}")
                     else:

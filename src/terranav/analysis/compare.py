@@ -230,7 +230,7 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     inside = (tr_all >= ts[0]) & (tr_all <= ts[-1])
     n_outside = int((~inside).sum())
     if not inside.any():
-        raise ValueError(f"no reference epoch inside the solution's span [{ts[0]!r}, {ts[-1]!r}]")
+        raise ValueError(f"no reference epoch inside the solution's span [{float(ts[0])!r}, {float(ts[-1])!r}]")
     ri = ref_idx[inside]
     t = reference.t[ri]
 

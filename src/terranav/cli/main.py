@@ -104,6 +104,28 @@ def _summary_lines(s: dict):
     return out
 
 
+def _check_inputs(cfg) -> list[str]:
+    """What ``--check`` verifies beyond the configuration's keys: every input file or folder
+    exists, and a table's mapped columns are in its header (InputError, one line). Returns
+    one line per input checked."""
+    from ..config import table_spec
+    from ..core.exceptions import InputError
+    from ..io.table import check_columns
+
+    done = []
+    for stream in ("imu", "gnss", "odometer", "reference"):
+        spec = getattr(cfg.inputs, stream)
+        if spec is None or spec.format == "simulate":
+            continue
+        path = cfg.path_of(stream)
+        if path is None or not path.exists():
+            raise InputError(f"inputs.{stream}.path: file or folder not found", str(path))
+        if spec.format == "table":
+            check_columns(path, table_spec(stream, spec.table))
+        done.append(f"  inputs.{stream}: {spec.format} {path}")
+    return done
+
+
 # ------------------------------------------------------------------------------ commands
 @app.command()
 def version():
@@ -127,8 +149,9 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
     with _user_errors():
         cfg = load_config(config)
         if check:
+            inputs = _check_inputs(cfg)
             _print_summary({"config": str(config), "valid": True, "mode": cfg.run.mode}, as_json, quiet,
-                           [f"{config}: valid ({cfg.run.mode})"])
+                           [f"{config}: valid ({cfg.run.mode})"] + inputs)
             return
         from ..pipeline import run_config
 
@@ -207,41 +230,9 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
 
 def _read_trajectory(path: Path, fmt: str):
     """A solution or reference trajectory from a file in one of the known formats."""
-    from ..core.exceptions import InputError
-    from ..io import comma2k19, cpet, kfgins
-    from ..io.kitti import read_oxts
-    from ..io.writers import read_csv
+    from ._trajectories import read_trajectory
 
-    p = Path(path)
-    if fmt == "auto":
-        if p.is_dir() or p.suffix.lower() == ".zip":
-            fmt = "kitti"
-        elif p.suffix.lower() == ".nav":
-            fmt = "kfgins"
-        elif p.suffix.lower() == ".csv" and p.is_file():
-            with p.open("rb") as fh:                  # a bounded look at the header line
-                head = fh.readline(256).decode("utf-8", "replace").lstrip("\ufeff")
-            if head.startswith("time_s,lat_deg"):
-                fmt = "solution"
-            elif head.startswith("t_boot_s,gps_week"):
-                fmt = "comma2k19"
-            elif head.startswith("t_unix_s,utm18t"):
-                fmt = "cpet"
-        if fmt == "auto":
-            raise InputError("cannot tell the format of this file; give --format "
-                             "(solution, kitti, comma2k19, cpet, kfgins)", str(p))
-    if fmt == "solution":
-        return read_csv(p)
-    if fmt == "kitti":
-        return read_oxts(p).reference
-    if fmt == "comma2k19":
-        return comma2k19.read_ground_truth(p)[0]
-    if fmt == "cpet":
-        return cpet.read_ground_truth(p)[0]
-    if fmt == "kfgins":
-        return kfgins.read_nav(p)[0]
-    raise InputError(f"unknown format {fmt!r} (expected auto, solution, kitti, comma2k19, cpet, kfgins)", str(p),
-                     field="format")
+    return read_trajectory(path, fmt)
 
 
 @app.command()
@@ -268,8 +259,11 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
             from ..io.publish import check_out_folder
 
             check_out_folder(out)
-        sol = _read_trajectory(solution, solution_format)
-        ref = _read_trajectory(reference, reference_format)
+        from ._trajectories import on_common_clock
+
+        # a .nav (GPS week + seconds of week) against UNIX time: compared in UNIX time
+        sol, ref = on_common_clock(_read_trajectory(solution, solution_format),
+                                   _read_trajectory(reference, reference_format))
         la = None
         if lever_arm:
             try:
@@ -319,6 +313,9 @@ def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KI
 
     with _user_errors():
         traj = _read_trajectory(input, input_format)
+        from ..io.publish import make_out_folder
+
+        make_out_folder(output.parent)      # a missing folder is created; a file in the way: one line
         if output.suffix.lower() == ".nav":
             kfgins.write_nav(output, traj)
         else:
@@ -353,15 +350,18 @@ def simulate(out: Path = typer.Option(..., "--out", "-o", help="output folder"),
 def config_cmd(example: bool = typer.Option(False, "--example", help="print a complete, commented example"),
                check: Optional[Path] = typer.Option(None, "--check", help="validate a configuration file")):
     """Print an example run configuration, or validate one."""
-    from ..config import EXAMPLE, load_config
+    from ..config import example_config, load_config
 
     if example:
-        typer.echo(EXAMPLE, nl=False)
+        typer.echo(example_config(), nl=False)
         return
     if check is not None:
         with _user_errors():
             cfg = load_config(check)
+            inputs = _check_inputs(cfg)
         typer.echo(f"{check}: valid ({cfg.run.mode})")
+        for ln in inputs:
+            typer.echo(ln)
         return
     typer.echo("give --example or --check FILE", err=True)
     raise typer.Exit(code=2)

@@ -10,7 +10,9 @@ boot clock, ...). This module converts at the edges:
 - :func:`is_unix_utc` tells from a ``time_base`` whether the seconds are UNIX (UTC) time;
 - :func:`unix_to_gps` gives GPS week and seconds of week for UNIX UTC seconds, with the
   leap seconds between GPS time and UTC (:data:`LEAP_SECONDS`);
-- :func:`iso8601_utc` formats UNIX seconds as ISO 8601 UTC strings (vectorised).
+- :func:`iso8601_utc` formats UNIX seconds as ISO 8601 UTC strings (vectorised);
+- :func:`event_time_text` says when something happened for a person: seconds since the
+  start, and the UTC time when the clock is UNIX time.
 
 References
 ----------
@@ -155,3 +157,14 @@ def iso8601_utc(unix_s, digits: int = 6) -> np.ndarray:
     ticks = np.round(u * scale).astype(np.int64)
     s = np.datetime_as_string(ticks.astype(f"datetime64[{unit}]"), unit=unit)
     return np.char.add(s.astype(str), "Z")
+
+
+def event_time_text(t_s: float, t0_s: float, time_base: str = "") -> str:
+    """``t_s`` for a message: ``"t = +12.345 s"`` after ``t0_s`` (the run's first sample),
+    with ``" (2011-10-03T12:55:34.123Z)"`` when ``time_base`` is UNIX (UTC) time -- never
+    a bare ``1.71456e+09``."""
+    t, t0 = float(t_s), float(t0_s)
+    text = f"t = {t - t0:+.3f} s"
+    if np.isfinite(t) and is_unix_utc(time_base, np.array([t])):
+        text += f" ({iso8601_utc(np.array([t]), digits=3)[0]})"
+    return text

@@ -467,7 +467,7 @@ def check_range(values: np.ndarray, lo: float, hi: float, name: str, source: str
     bad = (v < lo) | (v > hi)
     if bad.any():
         r = int(np.argmax(bad.reshape(len(v), -1).any(axis=1)))
-        raise InputError(f"value {v[r]!r} outside the plausible range [{lo}, {hi}]" + (f" ({hint})" if hint else ""),
+        raise InputError(f"value {v[r].tolist()!r} outside the plausible range [{lo}, {hi}]" + (f" ({hint})" if hint else ""),
                          source, line=first_line + r, field=name)
 
 

@@ -132,23 +132,36 @@ def read_nav(path, *, text=None) -> tuple[Trajectory, ReadReport]:
 def write_nav(path, traj: Trajectory, week: int | None = None) -> None:
     """Write a Trajectory as an 11-column KF-GINS nav file (atomically).
 
-    ``week`` overrides ``traj.extra["week"]`` (default 0, as KF-GINS writes). Yaw is
-    written in [0, 360) degrees, the formats follow ``truth.nav``.
+    ``week`` overrides ``traj.extra["week"]`` (default 0, as KF-GINS writes). Without
+    either, UNIX (UTC) time -- a ``time_base`` saying so, or, with no ``time_base``
+    (solution.csv), stamps after 2000-01-01 -- is written as GPS week and seconds of
+    week (leap seconds applied, :func:`terranav.core.timebase.unix_to_gps`); other stamps
+    beyond one week are refused (they are no seconds of week). Yaw is written in
+    [0, 360) degrees, the formats follow ``truth.nav``.
     """
+    from ..core import timebase
+
     n = len(traj)
+    t = np.asarray(traj.t, dtype=np.float64)
     if week is not None:
         wk = np.full(n, int(week))
     elif "week" in traj.extra:
         wk = np.asarray(traj.extra["week"]).astype(np.int64)
+    elif n and np.all(np.isfinite(t)) and timebase.is_unix_utc(traj.time_base or "unix", t):
+        wk, t = timebase.unix_to_gps(t)
     else:
         wk = np.zeros(n, dtype=np.int64)
+        if n and np.nanmax(t) > 7 * 86400.0 + 1.0:
+            raise InputError(f"time {float(np.nanmax(t))!r} s is no GPS second of week and not UNIX time "
+                             f"(time base {traj.time_base or 'unknown'!r}); a KF-GINS .nav file needs GPS time",
+                             traj.source, field="time")
     for name, a in (("time", traj.t), ("lla", traj.lla), ("v_n", traj.v_n), ("rpy", traj.rpy)):
         if not np.all(np.isfinite(a)):
             r = int(np.argmax(~np.isfinite(np.asarray(a).reshape(n, -1)).any(axis=1)))
             raise InputError("non-finite value cannot be written", traj.source, line=r + 1, field=name)
     from .writers import check_written_times
 
-    check_written_times(traj.t, 4, traj.source)
+    check_written_times(t, 4, traj.source)
     yaw = np.mod(np.degrees(traj.rpy[:, 2]), 360.0)
     yaw = np.where(yaw >= 360.0, 0.0, yaw)
     lat, lon = np.degrees(traj.lla[:, 0]), np.degrees(traj.lla[:, 1])
@@ -156,7 +169,7 @@ def write_nav(path, traj: Trajectory, week: int | None = None) -> None:
     with atomic_open(path) as f:
         for k in range(n):
             f.write("%d %.4f %.11f %.11f %.4f %.6f %.6f %.6f %.8f %.8f %.8f\n" % (
-                wk[k], traj.t[k], lat[k], lon[k], traj.lla[k, 2], traj.v_n[k, 0], traj.v_n[k, 1], traj.v_n[k, 2],
+                wk[k], t[k], lat[k], lon[k], traj.lla[k, 2], traj.v_n[k, 0], traj.v_n[k, 1], traj.v_n[k, 2],
                 roll[k], pitch[k], yaw[k]))
 
 

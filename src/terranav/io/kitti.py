@@ -679,13 +679,13 @@ def read_oxts(path, *, tz=None, drive: str | None = None, repair_time: bool = Tr
         bad = (raw[:, j] < lo) | (raw[:, j] > hi)
         if bad.any():
             i = int(np.argmax(bad))
-            raise InputError(f"value {raw[i, j]!r} outside the plausible range [{lo:g}, {hi:g}] ({hint})",
+            raise InputError(f"value {float(raw[i, j])!r} outside the plausible range [{lo:g}, {hi:g}] ({hint})",
                              src.name(expect[i]), line=1, field=nm)
     for nm in ("navstat", "numsats", "posmode", "velmode", "orimode"):
         col = raw[:, _IX[nm]]
         if np.any(col != np.round(col)):
             i = int(np.argmax(col != np.round(col)))
-            raise InputError(f"expected an integer code, got {col[i]!r}", src.name(expect[i]), line=1, field=nm)
+            raise InputError(f"expected an integer code, got {float(col[i])!r}", src.name(expect[i]), line=1, field=nm)
     amag = float(np.median(np.linalg.norm(raw[:, 11:14], axis=1)))
     if not 3.0 < amag < 30.0:
         raise InputError(f"median |a| = {amag:.3g}: expected m/s^2 with gravity (about 9.8)", src.name(expect[0]),

@@ -1142,3 +1142,52 @@ def _build_reference(t, v, spec, src, tb, report, line_no, labels):
         rpy = np.full((n, 3), np.nan)
         report.note("no attitude columns: rpy is NaN (attitude metrics skipped)")
     return Trajectory(t, lla, vel, rpy, source=src, time_base=tb, extra={"line": line_no.astype(float)})
+
+
+#: bytes read from the head of a CSV file by :func:`check_columns`
+_HEAD_BYTES = 1 << 20
+
+
+def check_columns(path, spec: TableSpec) -> None:
+    """Check that every column ``spec`` maps is in the file's header (CSV: the header
+    line after ``skip_rows`` and comments, from the first MiB; Parquet: the schema), without
+    reading the data -- what ``terranav run --check`` verifies. Raises InputError naming the
+    file, the line and the missing column (with the header's columns)."""
+    src = str(path)
+    if spec.file_format(path) == "parquet":
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        fobj, _ = open_regular(path, max_bytes=None)
+        try:
+            names = pq.ParquetFile(fobj).schema_arrow.names
+        except (pa.ArrowException, OSError) as e:
+            raise InputError(f"not a Parquet file ({excerpt(e)})", src) from None
+        finally:
+            fobj.close()
+        line = None
+    else:
+        fobj, _ = open_regular(path, max_bytes=None)
+        try:
+            head = fobj.read(_HEAD_BYTES).decode("utf-8", "replace").lstrip("\ufeff")
+        finally:
+            fobj.close()
+        lines = head.splitlines()
+        i = spec.skip_rows
+        while i < len(lines) and (not lines[i].strip() or (spec.comment is not None
+                                                             and lines[i].lstrip().startswith(spec.comment))):
+            i += 1
+        if i >= len(lines):
+            raise InputError("no header or data line in the first MiB", src, line=max(len(lines), 1))
+        fields_ = [h.strip().strip('"') for h in _split_line(lines[i], spec.delimiter)]
+        names = fields_ if spec.header else list(range(len(fields_)))
+        line = i + 1
+    for f, col in spec.columns.items():
+        for c in (col if isinstance(col, list) else [col]):
+            if c not in names:
+                if isinstance(c, int):
+                    raise InputError(f"column index {c} (mapped to {f}) but the rows have {len(names)} fields",
+                                     src, line=line, field=f)
+                raise InputError(f"no column {excerpt(c)} (mapped to {f}) in the header; "
+                                 + _header_hint([str(n) for n in names], spec), src, line=line,
+                                 field=str(c)[:EXCERPT_CHARS])
