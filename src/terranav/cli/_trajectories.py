@@ -72,6 +72,8 @@ def read_trajectory(path, fmt: str = "auto"):
 
     p = Path(path)
     suffix = p.suffix.lower()
+    if not p.exists():
+        raise InputError("file or folder not found", str(p))
     if fmt == "auto":
         if p.is_dir() or suffix == ".zip":
             fmt = "kitti"

@@ -26,7 +26,7 @@ _SET = typer.Option(None, "--set", help="KEY=VALUE parameter for every run (repe
 _INPROC = typer.Option(False, "--in-process", help="run one by one in this process, without Dask")
 _FRESH = typer.Option(False, "--no-resume", help="run everything again even if a result is stored")
 _KEEP = typer.Option(False, "--keep-failed", help="on resume, keep stored failures instead of retrying them")
-_QUIET = typer.Option(False, "--quiet", help="no progress bar, print only the summary line")
+_QUIET = typer.Option(False, "--quiet", "-q", help="no progress bar, print only the summary line")
 _JSON = typer.Option(False, "--json", help="print a JSON summary")
 _CODE = typer.Option(False, "--allow-code", help="allow run kinds 'package.module:function' in batch files: they "
                                                  "import and run that Python code (only for files you trust; "

@@ -5,10 +5,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import List
+from typing import List, Literal
 
 import typer
 
+from .._modes import IMU_PRESET_NAMES
 from ._common import user_errors as _user_errors
 
 __all__ = ["register", "budget_command"]
@@ -55,7 +56,7 @@ def _plot(path: Path, budget) -> Path:
 
 def budget_command(
         out: Path = typer.Option(..., "--out", "-o", help="output folder: budget.json, budget.md, budget.png"),
-        imu: str = typer.Option("mems", "--imu", help="IMU preset (terranav.core.imu.IMU_PRESETS)"),
+        imu: Literal[IMU_PRESET_NAMES] = typer.Option("mems", "--imu", help="IMU preset (terranav.core.imu.IMU_PRESETS)"),
         duration: float = typer.Option(600.0, "--duration", help="length of the simulated drive [s]"),
         imu_rate: float = typer.Option(100.0, "--imu-rate", help="IMU rate [Hz]"),
         gnss_rate: float = typer.Option(1.0, "--gnss-rate", help="GNSS rate [Hz]"),

@@ -21,11 +21,11 @@ import math
 import sys
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, List, Optional
+from typing import TYPE_CHECKING, List, Literal, Optional
 
 import typer
 
-from ._common import fail
+from ._common import JSON, QUIET, fail
 from ..core.exceptions import InputError
 
 if TYPE_CHECKING:   # numpy, terranav.estimation.allan (allantools, scipy) and terranav.estimation.calibration are
@@ -235,14 +235,14 @@ def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, 
                                       min_duration_s=min_static_s, **grav)
     notes = [str(w.message) for w in caught]
     for n in notes:
-        typer.echo(f"warning: {n}", err=True)
+        typer.echo(f"terranav: warning: {n}", err=True)
     cal.info.setdefault("source", ", ".join(str(p) for p in csv_files))
     toml = cal.write(out / "calibration.toml")
     png = out / "calibration.png"
     _cal_plot(png, imus, cal, cal.info.get("static_intervals_s"), f"{method} calibration")
     _html_report(out / "calibration.html", f"terranav {method} calibration", png, _cal_sections(cal),
                  notes + [str(cal.info.get("gyro_note", ""))] * bool(cal.info.get("gyro_note")))
-    typer.echo(f"wrote {toml}, {png}, {out / 'calibration.html'}")
+    cal.info["files"] = [str(toml), str(png), str(out / "calibration.html")]
     return cal
 
 
@@ -255,30 +255,49 @@ _WIN = typer.Option(1.0, "--window-s", help="moving-variance window for static d
 @calibrate_app.command("six-position")
 def six_position_command(
         csv_files: List[Path] = typer.Argument(..., help="one continuous CSV, or six (or more) static CSVs"),
-        out: Path = typer.Option(..., "--out", help="output folder"),
+        out: Path = typer.Option(..., "--out", "-o", help="output folder"),
         lat_deg: Optional[float] = _LAT, height_m: float = _H, gravity: Optional[float] = _G,
         window_s: float = _WIN,
-        min_static_s: float = typer.Option(5.0, "--min-static-s", help="minimum static interval [s]")):
+        min_static_s: float = typer.Option(5.0, "--min-static-s", help="minimum static interval [s]"),
+        quiet: bool = QUIET, as_json: bool = JSON):
     """Six-position accelerometer calibration (bias and scale per axis)."""
     try:
-        _run_calibration("six-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s, min_static_s)
+        cal = _run_calibration("six-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s,
+                               min_static_s)
     except InputError as e:
         _fail(e)
+    _print_calibration(cal, quiet, as_json)
 
 
 @calibrate_app.command("multi-position")
 def multi_position_command(
         csv_files: List[Path] = typer.Argument(..., help="one continuous CSV, or nine (or more) static CSVs"),
-        out: Path = typer.Option(..., "--out", help="output folder"),
+        out: Path = typer.Option(..., "--out", "-o", help="output folder"),
         lat_deg: Optional[float] = _LAT, height_m: float = _H, gravity: Optional[float] = _G,
         window_s: float = _WIN,
-        min_static_s: float = typer.Option(3.0, "--min-static-s", help="minimum static interval [s]")):
+        min_static_s: float = typer.Option(3.0, "--min-static-s", help="minimum static interval [s]"),
+        quiet: bool = QUIET, as_json: bool = JSON):
     """Multi-position accelerometer calibration (bias, scale, misalignment; >= 9 orientations)."""
     try:
-        _run_calibration("multi-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s,
-                         min_static_s)
+        cal = _run_calibration("multi-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s,
+                               min_static_s)
     except InputError as e:
         _fail(e)
+    _print_calibration(cal, quiet, as_json)
+
+
+def _print_calibration(cal, quiet: bool, as_json: bool) -> None:
+    import json
+
+    files = cal.info.get("files", [])
+    if as_json:
+        from ..analysis.evaluate import to_jsonable
+
+        typer.echo(json.dumps(to_jsonable({"files": files, "method": cal.method, "accel_bias_mps2": cal.accel_bias,
+                                           "accel_matrix": cal.accel_matrix, "gyro_bias_radps": cal.gyro_bias}),
+                              indent=2))
+    elif not quiet:
+        typer.echo(f"wrote {', '.join(files)}")
 
 
 def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | None = None, t1: float | None = None,
@@ -312,23 +331,31 @@ def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | Non
                                          ["longest usable tau T/9 [s]", _fmt(res.tau_max_usable)]])
     _html_report(out / "allan.html", f"terranav Allan deviation: {csv_file}", png,
                  [("Segment", seg), ("Noise terms", tab)], res.notes)
-    typer.echo(f"wrote {toml}, {png}, {out / 'allan.html'}")
     return res
 
 
 def allan_command(
         csv_file: Path = typer.Argument(..., help="IMU CSV (time_s, ax, ay, az, gx, gy, gz)"),
-        out: Path = typer.Option(..., "--out", help="output folder"),
-        segment: str = typer.Option("first", "--segment",
-                                    help="static segment: 'first' or 'longest' detected, or 'whole' file"),
+        out: Path = typer.Option(..., "--out", "-o", help="output folder"),
+        segment: Literal["first", "longest", "whole"] = typer.Option(
+            "first", "--segment", help="static segment: the first or the longest detected, or the whole file"),
         t0: Optional[float] = typer.Option(None, "--t0", help="start of the static segment [s] (overrides detection)"),
         t1: Optional[float] = typer.Option(None, "--t1", help="end of the static segment [s]"),
-        min_static_s: float = typer.Option(1.0, "--min-static-s", help="minimum static segment [s]")):
+        min_static_s: float = typer.Option(1.0, "--min-static-s", help="minimum static segment [s]"),
+        quiet: bool = QUIET, as_json: bool = JSON):
     """Allan deviation of a static recording, noise-term fit, and the IMU noise configuration."""
+    import json
+
     try:
-        run_allan(csv_file, out, segment, t0, t1, min_static_s)
+        res = run_allan(csv_file, out, segment, t0, t1, min_static_s)
     except InputError as e:
         _fail(e)
+    files = [str(out / n) for n in ("imu_noise.toml", "allan.png", "allan.html")]
+    if as_json:
+        typer.echo(json.dumps({"files": files, "segment_s": list(res.segment_s), "duration_s": res.duration_s,
+                               "rate_hz": res.rate_hz}, indent=2))
+    elif not quiet:
+        typer.echo(f"wrote {', '.join(files)}")
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,20 +14,22 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 import typer
 
 from .. import __version__
-from ._common import fail, progress_bar, user_errors
+from ._common import JSON, QUIET, TerranavGroup, apply_conventions, fail, progress_bar, user_errors
+from ._trajectories import TRAJECTORY_FORMATS
 from ..core.exceptions import TerranavError
 
 # rich_markup_mode=None: click's plain help; typer's rich help imports rich.markdown and
 # markdown_it (0.3-0.4 s), most of what `terranav --help` would cost
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, cls=TerranavGroup,
                   rich_markup_mode=None, help="terranav: GNSS/INS/odometry navigation for land vehicles.")
 
-from .._modes import MODES as KITTI_MODES  # noqa: E402  (= terranav.config.MODES, without importing pydantic)
+from .._modes import IMU_PRESET_NAMES, MODES as KITTI_MODES  # noqa: E402  (= terranav.config.MODES, core.imu's
+#                                                                  presets, without importing pydantic or numpy)
 
 
 def _print_version(value: bool):
@@ -128,9 +130,9 @@ def _check_inputs(cfg) -> list[str]:
 
 # ------------------------------------------------------------------------------ commands
 @app.command()
-def version():
+def version(quiet: bool = QUIET, as_json: bool = JSON):
     """Print the terranav version."""
-    typer.echo(__version__)
+    _print_summary({"version": __version__}, as_json, quiet, [__version__])
 
 
 @app.command()
@@ -167,7 +169,7 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
 @app.command()
 def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (with oxts/), its oxts folder or zip"),
           out: Path = typer.Option(..., "--out", "-o", help="output folder"),
-          mode: str = typer.Option("gnss-ins-odo", "--mode", help="|".join(KITTI_MODES)),
+          mode: Literal[KITTI_MODES] = typer.Option("gnss-ins-odo", "--mode", help="what is fused"),
           gnss_rate: float = typer.Option(1.0, "--gnss-rate", help="simulated GNSS rate [Hz]"),
           gnss_sigma: float = typer.Option(3.0, "--gnss-sigma",
                                            help="simulated GNSS noise, 1 sigma per horizontal axis [m]; "
@@ -177,7 +179,8 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
           outages: str = typer.Option("", "--outages",
                                       help="GNSS outages: every=180,length=60,first=30 or start:length,... "
                                            "(seconds after the first sample); empty: none"),
-          init: str = typer.Option("reference", "--init", help="reference|self"),
+          init: Literal["reference", "self"] = typer.Option("reference", "--init",
+                                                            help="initial state: the reference's, or self-aligned"),
           seed: int = typer.Option(0, "--seed", help="seed of the simulated measurements"),
           smoother: bool = typer.Option(False, "--smoother", help="also run the RTS smoother"),
           time_offset: str = typer.Option("estimate", "--time-offset",
@@ -240,9 +243,10 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
              reference: Path = typer.Argument(..., help="reference trajectory"),
              out: Optional[Path] = typer.Option(None, "--out", "-o",
                                                 help="also write metrics.json and report.html here"),
-             solution_format: str = typer.Option("auto", "--solution-format", help="auto|solution|kitti|comma2k19|cpet|kfgins"),
-             reference_format: str = typer.Option("auto", "--reference-format",
-                                                  help="auto|solution|kitti|comma2k19|cpet|kfgins"),
+             solution_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--solution-format",
+                                                                          help="format of SOLUTION"),
+             reference_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--reference-format",
+                                                                           help="format of REFERENCE"),
              outages: str = typer.Option("", "--outages", help="outages to score (as for `terranav kitti`)"),
              lever_arm: str = typer.Option("", "--lever-arm",
                                            help="reference point relative to the solution's, body x,y,z [m]"),
@@ -305,8 +309,8 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
 def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KITTI drive, comma2k19/CPET pose, "
                                                    "KF-GINS .nav"),
             output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson or .nav (KF-GINS)"),
-            input_format: str = typer.Option("auto", "--format", help="auto|solution|kitti|comma2k19|cpet|kfgins"),
-            quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors")):
+            input_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--format", help="format of INPUT"),
+            quiet: bool = QUIET, as_json: bool = JSON):
     """Convert a trajectory between formats (the output format from OUTPUT's suffix)."""
     from ..io import kfgins
     from ..io.writers import write_solution
@@ -320,14 +324,14 @@ def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KI
             kfgins.write_nav(output, traj)
         else:
             write_solution(output, traj)
-    if not quiet:
-        typer.echo(f"{input} -> {output} ({len(traj)} epochs)")
+    _print_summary({"input": str(input), "output": str(output), "epochs": len(traj)}, as_json, quiet,
+                   [f"{input} -> {output} ({len(traj)} epochs)"])
 
 
 @app.command()
 def simulate(out: Path = typer.Option(..., "--out", "-o", help="output folder"),
              duration: float = typer.Option(600.0, "--duration", help="length of the drive [s]"),
-             imu_grade: str = typer.Option("mems", "--imu", help="IMU preset (navigation, tactical, mems, ...)"),
+             imu_grade: Literal[IMU_PRESET_NAMES] = typer.Option("mems", "--imu", help="IMU preset"),
              imu_rate: float = typer.Option(100.0, "--imu-rate", help="IMU rate [Hz]"),
              gnss_rate: float = typer.Option(1.0, "--gnss-rate", help="GNSS rate [Hz]"),
              gnss_sigma: float = typer.Option(1.0, "--gnss-sigma", help="GNSS noise per axis, 1 sigma [m]"),
@@ -348,23 +352,27 @@ def simulate(out: Path = typer.Option(..., "--out", "-o", help="output folder"),
 
 @app.command("config")
 def config_cmd(example: bool = typer.Option(False, "--example", help="print a complete, commented example"),
-               check: Optional[Path] = typer.Option(None, "--check", help="validate a configuration file")):
-    """Print an example run configuration, or validate one."""
+               check: Optional[Path] = typer.Option(None, "--check", help="validate a configuration file"),
+               quiet: bool = QUIET, as_json: bool = JSON):
+    """Print an example run configuration (it runs as printed: its inputs are the packaged
+    comma2k19 sample), or validate one (the keys, the input files and a table's columns)."""
     from ..config import example_config, load_config
 
     if example:
-        typer.echo(example_config(), nl=False)
+        text = example_config()
+        if as_json:
+            typer.echo(json.dumps({"example": text}))
+        else:
+            typer.echo(text, nl=False)      # the file itself: --quiet does not silence it
         return
     if check is not None:
         with _user_errors():
             cfg = load_config(check)
             inputs = _check_inputs(cfg)
-        typer.echo(f"{check}: valid ({cfg.run.mode})")
-        for ln in inputs:
-            typer.echo(ln)
+        _print_summary({"config": str(check), "valid": True, "mode": cfg.run.mode}, as_json, quiet,
+                       [f"{check}: valid ({cfg.run.mode})"] + inputs)
         return
-    typer.echo("give --example or --check FILE", err=True)
-    raise typer.Exit(code=2)
+    _fail("terranav config: give --example or --check FILE")
 
 
 @app.command()
@@ -427,6 +435,7 @@ def _tidy_help(typer_app: typer.Typer) -> None:
 
 _mount_subcommands()
 _tidy_help(app)
+apply_conventions(app)
 
 
 def main():  # pragma: no cover

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import List
+from typing import List, Literal
 
 import typer
 
@@ -27,7 +27,7 @@ def tune_command(
                                             help="optimizer budget (filter runs)"),
         max_factor: float = typer.Option(100.0, "--max-factor", min=1.01,
                                          help="each value is searched within [1/F, F] times its configured value"),
-        score: str = typer.Option("gnss", "--score",
+        score: Literal["gnss", "all"] = typer.Option("gnss", "--score",
                                   help="gnss: the GNSS innovations only (how well the filter predicts the next "
                                        "fix); all: every innovation, valid only when every measurement error is "
                                        "white (not NHC or odometer, whose errors are correlated in time)"),
