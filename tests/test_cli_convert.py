@@ -103,3 +103,20 @@ def test_convert_creates_the_output_folder(unix_solution, tmp_path):
     (tmp_path / "afile").write_text("x")
     res = runner.invoke(app, ["convert", str(unix_solution), str(tmp_path / "afile" / "x.csv")])
     assert res.exit_code == 2 and res.output.startswith("terranav: error:")
+
+
+@pytest.mark.parametrize("suffix", [".tum", ".kitti"])
+def test_convert_to_and_from_pose_files(unix_solution, tmp_path, suffix):
+    """TUM / KITTI-odometry poses (ENU of the first epoch, origin written beside them) and
+    back: the same positions (to the 1 um of the files' digits), attitudes and times."""
+    poses = tmp_path / f"sol{suffix}"
+    res = runner.invoke(app, ["convert", str(unix_solution), str(poses)])
+    assert res.exit_code == 0, res.output
+    back = tmp_path / "back.csv"
+    res = runner.invoke(app, ["convert", str(poses), str(back)])
+    assert res.exit_code == 0, res.output
+    a, b = read_csv(unix_solution), read_csv(back)
+    assert np.abs(b.t - a.t).max() < 1e-6
+    assert np.abs(b.lla[:, :2] - a.lla[:, :2]).max() * 6.4e6 < 1e-5      # metres on the ground
+    assert np.abs(b.lla[:, 2] - a.lla[:, 2]).max() < 1e-5
+    assert np.abs(b.rpy - a.rpy).max() < 1e-7

@@ -622,11 +622,17 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         details["input repairs"] = "; ".join(f"{stream}: " + ", ".join(f"{k} {c}" for k, c in counts.items())
                                              for stream, counts in repairs.items())
     fhealth = _filter_health(sol) if sol is not None else None
+    from .analysis.plausibility import check_run as _plausibility
+
+    # configuration mistakes the data give away (units, axes, mounting): summary, metrics.json, report
+    plausibility = _plausibility(imu, gnss_used if gnss_used is not None else inp.gnss,
+                                 traj if sol is not None else None, fhealth)
     if cfg.output.report and out is not None:
         from .analysis.report import RunInfo, write_report
 
         rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
                         description=_description(cfg, inp), details=details, events=health,
+                        warnings=[w.line() for w in plausibility],
                         untrusted_spans=[[a - float(sol.t[0]), b - float(sol.t[0])]
                                          for a, b in fhealth["untrusted_spans_s"]] if fhealth else [])
         rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
@@ -641,9 +647,15 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
     step("writing outputs", 0.9)
     for fmt in (cfg.output.formats if out is not None else ()):
-        ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson"}[fmt]
+        ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson", "tum": ".tum",
+               "kitti": ".kitti"}[fmt]
         p = out / f"solution{ext}"
-        writers.write_solution(p, traj)
+        if fmt in ("tum", "kitti"):
+            from .io import posefiles
+
+            (posefiles.write_tum if fmt == "tum" else posefiles.write_kitti_poses)(p, traj)
+        else:
+            writers.write_solution(p, traj)
         files[f"solution_{fmt}"] = p
         if smoothed is not None and cfg.output.smoothed and fmt == "csv":
             p2 = out / "solution_smoothed.csv"
@@ -663,6 +675,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                 "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
                 "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
                 "events": health, "input_repairs": repairs, "seed": int(r.seed),
+                "plausibility": [w.to_dict() for w in plausibility],
                 "terranav_version": __version__}
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
@@ -681,7 +694,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         if out is not None:
             files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
     summary = {"run": r.name, "mode": mode, "output": str(out) if out is not None else None, "imu_samples": run_info["imu_samples"],
-               "wall_time_s": round(wall, 3)}
+               "wall_time_s": round(wall, 3), "warnings": [w.line() for w in plausibility]}
     if metrics_out is not None:
         for k in ("horizontal_rmse_m", "horizontal_max_m", "vertical_rmse_m", "cep95_m", "yaw_rmse_deg",
                   "gnss_horizontal_rmse_m", "outage_horizontal_error_max_rms_m"):

@@ -51,6 +51,9 @@ class RunInfo:
         Filter health and events, one line each: what the readers repaired or dropped,
         updates rejected by the gate, time offset applied, ... (the "Filter health and
         events" section).
+    warnings : list of str
+        Plausibility warnings with their likely fix (:mod:`terranav.analysis.plausibility`:
+        units, axes, mounting), shown first, in a section of their own.
     untrusted_spans : list of [start, end]
         Time spans [s after the first epoch] of the epochs whose solution the filter does
         not trust (coasting on rejected GNSS, after a long IMU gap or a re-initialization;
@@ -64,6 +67,7 @@ class RunInfo:
     details: dict = field(default_factory=dict)
     events: list = field(default_factory=list)
     untrusted_spans: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
 
     def __post_init__(self):
         if not str(self.reference).strip():
@@ -330,6 +334,9 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
         out.append(_table(["item", "value"], [[k, v] for k, v in det.items()]))
     for name, why in (failures or {}).items():
         out.append(f'<div class="box warn">Solution <b>{_esc(name)}</b> could not be evaluated: {_esc(why)}</div>')
+    if info.warnings:
+        out.append("<h2>Plausibility warnings</h2><p>The data contradict the configuration (no reference "
+                   "used):</p><ul>" + "".join(f"<li><b>{_esc(w)}</b></li>" for w in info.warnings) + "</ul>")
     if info.events or info.untrusted_spans:
         out.append("<h2>Filter health and events</h2>")
     if info.untrusted_spans:

@@ -3,7 +3,8 @@ told from the file (or given), one reader per format.
 
 Formats: ``solution`` (solution.csv or solution.parquet, as terranav writes them),
 ``kitti`` (a KITTI raw drive), ``comma2k19`` and ``cpet`` ground-truth poses,
-``kfgins`` (.nav). A solution Parquet file is read through the generic table reader
+``kfgins`` (.nav), ``tum`` and ``kitti-poses`` (the pose files of
+:mod:`terranav.io.posefiles`, with the origin terranav writes beside them). A solution Parquet file is read through the generic table reader
 (:func:`terranav.io.table.read_mapped`, with its size budget and per-row checks) with the
 columns terranav writes; its time base comes from the file's metadata.
 """
@@ -13,7 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 #: formats of ``--format`` / ``--solution-format`` / ``--reference-format``
-TRAJECTORY_FORMATS = ("auto", "solution", "kitti", "comma2k19", "cpet", "kfgins")
+TRAJECTORY_FORMATS = ("auto", "solution", "kitti", "comma2k19", "cpet", "kfgins", "tum", "kitti-poses")
 
 #: solution.parquet column -> table field (the columns of terranav.io.writers.BASE_COLUMNS)
 _PARQUET_COLUMNS = {"t": "time_s", "lat": "lat_deg", "lon": "lon_deg", "h": "height_m", "vel_n": "vn_mps",
@@ -66,7 +67,7 @@ def _sniff_csv(p: Path) -> str:
 def read_trajectory(path, fmt: str = "auto"):
     """A solution or reference trajectory from a file in one of :data:`TRAJECTORY_FORMATS`."""
     from ..core.exceptions import InputError
-    from ..io import comma2k19, cpet, kfgins
+    from ..io import comma2k19, cpet, kfgins, posefiles
     from ..io.kitti import read_oxts
     from ..io.writers import read_csv
 
@@ -79,13 +80,17 @@ def read_trajectory(path, fmt: str = "auto"):
             fmt = "kitti"
         elif suffix == ".nav":
             fmt = "kfgins"
+        elif suffix == ".tum":
+            fmt = "tum"
+        elif suffix == ".kitti":
+            fmt = "kitti-poses"
         elif suffix in (".parquet", ".pq"):
             fmt = "solution"
         elif suffix == ".csv" and p.is_file():
             fmt = _sniff_csv(p)
         if fmt == "auto":
             raise InputError("cannot tell the format of this file; give --format "
-                             "(solution, kitti, comma2k19, cpet, kfgins)", str(p))
+                             f"({', '.join(TRAJECTORY_FORMATS[1:])})", str(p))
     if fmt == "solution":
         return read_solution_parquet(p) if suffix in (".parquet", ".pq") else read_csv(p)
     if fmt == "kitti":
@@ -96,6 +101,10 @@ def read_trajectory(path, fmt: str = "auto"):
         return cpet.read_ground_truth(p)[0]
     if fmt == "kfgins":
         return kfgins.read_nav(p)[0]
+    if fmt == "tum":
+        return posefiles.read_tum(p)
+    if fmt == "kitti-poses":
+        return posefiles.read_kitti_poses(p)
     raise InputError(f"unknown format {fmt!r} (expected {', '.join(TRAJECTORY_FORMATS)})", str(p), field="format")
 
 

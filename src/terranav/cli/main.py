@@ -101,6 +101,8 @@ def _summary_lines(s: dict):
     if s.get("reinit_gnss") is not None:
         out.append(f"  re-initializations from GNSS: {s['reinit_gnss']}; untrusted epochs: "
                    f"{s.get('untrusted_epochs', 0)} of {s.get('imu_samples', 0)}")
+    for w in s.get("warnings") or []:
+        out.append(f"  warning: {w}")
     if "output" in s:
         out.append(f"  output: {s['output']} ({', '.join(s.get('files', []))})")
     return out
@@ -308,7 +310,8 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
 @app.command()
 def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KITTI drive, comma2k19/CPET pose, "
                                                    "KF-GINS .nav"),
-            output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson or .nav (KF-GINS)"),
+            output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson, .nav (KF-GINS), "
+                                                    ".tum or .kitti (poses in ENU of the first epoch)"),
             input_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--format", help="format of INPUT"),
             quiet: bool = QUIET, as_json: bool = JSON):
     """Convert a trajectory between formats (the output format from OUTPUT's suffix)."""
@@ -320,8 +323,13 @@ def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KI
         from ..io.publish import make_out_folder
 
         make_out_folder(output.parent)      # a missing folder is created; a file in the way: one line
-        if output.suffix.lower() == ".nav":
+        suffix = output.suffix.lower()
+        if suffix == ".nav":
             kfgins.write_nav(output, traj)
+        elif suffix in (".tum", ".kitti"):
+            from ..io import posefiles
+
+            (posefiles.write_tum if suffix == ".tum" else posefiles.write_kitti_poses)(output, traj)
         else:
             write_solution(output, traj)
     _print_summary({"input": str(input), "output": str(output), "epochs": len(traj)}, as_json, quiet,
