@@ -90,3 +90,51 @@ def test_ape_agrees_with_evo_on_a_real_kitti_run(tmp_path, shared_data):
     got = ape.get_statistic(evo_metrics.StatisticsType.rmse)
     print(f"evo APE RMSE {got:.6f} m, terranav 3-D RMSE {rmse3:.6f} m over {len(e.t)} epochs")
     assert got == pytest.approx(rmse3, abs=1e-3)
+
+
+@pytest.mark.parametrize("length_m", [100.0, 400.0])
+def test_relative_error_agrees_with_evo_rpe_on_a_real_kitti_run(tmp_path, shared_data, length_m):
+    """terranav's KITTI-style relative translation error (METRICS.md) against evo's RPE
+    (translation part, delta in metres of the reference path, all pairs) on the TUM files
+    terranav writes of a KITTI 0042 run. The per-segment error is the same quantity in both
+    (the norm of the relative-pose translation difference, independent of the body axes);
+    segments start at every epoch in both (terranav's ``step=1``; METRICS.md's figure starts at
+    every 10th); the segment end differs by the rule -- terranav: the first epoch beyond L, evo:
+    the epoch closest to L, kept when within ``rel_delta_tol`` (2 % here; evo's default 10 %
+    keeps segments up to 10 % short near the end, which biased evo's mean by 3.7 % at 400 m).
+    So the means agree to the one-epoch spread of the ends, not to 1e-6 (measured: 100 m
+    1.7617 % vs evo 1.7276 %, 400 m 1.3398 % vs 1.3043 %: terranav 2.0 / 2.7 % higher, its
+    segments never shorter than L)."""
+    from evo.core import metrics as evo_metrics
+    from evo.core import sync as evo_sync
+    from evo.tools import file_interface
+
+    from terranav.analysis.metrics import relative_translation_error
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig, ImuNoise
+    from terranav.engine.navigator import Navigator
+    from terranav.io.kitti import read_oxts, simulate_gnss
+
+    k = read_oxts(shared_data("kitti_raw_2011_10_03_drive_0042_extract"))
+    gnss = simulate_gnss(k.reference, rate_hz=1.0, sigma_h=3.0, sigma_v=5.0, seed=0)
+    nav0 = ins.nav_from(k.reference.lla[0], k.reference.v_n[0], k.reference.rpy[0])
+    cfg = FilterConfig(noise=ImuNoise.from_datasheet(0.2, 0.05, 2.0, accel_bias_mg=0.25))
+    sol = Navigator(cfg).run(k.imu, nav0, gnss=gnss).trajectory()
+    e = compare(sol, k.reference)
+    ours = relative_translation_error(e, lengths=[length_m], step=1)
+    origin = k.reference.lla[0]
+    write_tum(tmp_path / "ref.tum", k.reference, origin)
+    write_tum(tmp_path / "est.tum", sol, origin)
+    ref = file_interface.read_tum_trajectory_file(str(tmp_path / "ref.tum"))
+    est = file_interface.read_tum_trajectory_file(str(tmp_path / "est.tum"))
+    ref, est = evo_sync.associate_trajectories(ref, est, max_diff=1e-4)
+    assert len(ref.timestamps) == len(e.t)
+    rpe = evo_metrics.RPE(evo_metrics.PoseRelation.translation_part, delta=length_m,
+                          delta_unit=evo_metrics.Unit.meters, all_pairs=True, rel_delta_tol=0.02)
+    rpe.process_data((ref, est))
+    evo_percent = 100.0 * rpe.get_statistic(evo_metrics.StatisticsType.mean) / length_m
+    print(f"L = {length_m:g} m: evo RPE {evo_percent:.4f} % ({len(rpe.error)} pairs), terranav "
+          f"{ours['relative_translation_error_percent']:.4f} % ({ours['relative_segments']} segments)")
+    assert ours["relative_segments"] > 100 and len(rpe.error) > 100
+    assert ours["relative_translation_error_percent"] == pytest.approx(evo_percent, rel=0.04)
+    assert ours["relative_translation_error_percent"] >= evo_percent

@@ -131,17 +131,37 @@ def _moving_mean(x: np.ndarray, n: int) -> np.ndarray:
     return (c[n:] - c[:-n]) / n
 
 
+#: a course from positions alone: fixes at least this far apart in time [s] ...
+COURSE_BASELINE_S = 2.0
+#: ... and displacements of at least this many position sigmas (else noise sets the course)
+COURSE_MIN_SIGMAS = 5.0
+
+
 def _course(gnss):
-    """(t, course [rad], speed [m/s]) of the GNSS fixes (velocity, or position differences)."""
+    """(t, course [rad], speed [m/s]) of the GNSS fixes: from their velocity, or from
+    position differences over :data:`COURSE_BASELINE_S` (speed 0 where the displacement is
+    below :data:`COURSE_MIN_SIGMAS` position sigmas, so noise never makes a course)."""
     if gnss is None or len(gnss) < 3:
         return None
     t = np.asarray(gnss.t, float)
     if gnss.vel_n is not None and np.isfinite(gnss.vel_n[:, :2]).all():
         vn, ve = gnss.vel_n[:, 0], gnss.vel_n[:, 1]
-    else:
-        ne = earth.lla_to_local_ne(gnss.lla, gnss.lla[0])
-        vn, ve = np.gradient(ne[:, 0], t), np.gradient(ne[:, 1], t)
-    return t, np.arctan2(ve, vn), np.hypot(vn, ve)
+        return t, np.arctan2(ve, vn), np.hypot(vn, ve)
+    keep = [0]
+    for k in range(1, len(t)):
+        if t[k] - t[keep[-1]] >= COURSE_BASELINE_S:
+            keep.append(k)
+    if len(keep) < 3:
+        return None
+    keep = np.asarray(keep)
+    ne = earth.lla_to_local_ne(gnss.lla[keep], gnss.lla[0])
+    d_n, d_e, dt = np.diff(ne[:, 0]), np.diff(ne[:, 1]), np.diff(t[keep])
+    sig = 3.0
+    if gnss.std_ned is not None and np.isfinite(gnss.std_ned[:, :2]).all():
+        sig = float(np.median(np.hypot(gnss.std_ned[:, 0], gnss.std_ned[:, 1])))
+    step = np.hypot(d_n, d_e)
+    speed = np.where(step > COURSE_MIN_SIGMAS * sig, step / dt, 0.0)
+    return 0.5 * (t[keep][1:] + t[keep][:-1]), np.arctan2(d_e, d_n), speed
 
 
 def _turn_ratio(t, w_v, gnss, window_s: float = 5.0) -> float | None:
