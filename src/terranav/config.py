@@ -237,6 +237,10 @@ class ImuSection(_Model):
     accel_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
     init_gyro_bias_dph: tuple[_sym(1e6, "deg/h"), _sym(1e6, "deg/h"), _sym(1e6, "deg/h")] = (0.0, 0.0, 0.0)
     init_accel_bias_mg: tuple[_sym(1e4, "mg"), _sym(1e4, "mg"), _sym(1e4, "mg")] = (0.0, 0.0, 0.0)
+    #: calibration.toml of ``terranav calibrate`` (relative to this file): its biases and
+    #: scale/misalignment matrices compensate the raw IMU, in the sensor's axes, before the
+    #: axes are rotated into the body frame and before mechanization
+    calibration_file: str | None = None
 
     @model_validator(mode="after")
     def _complete(self):
@@ -455,6 +459,13 @@ class RunConfig(_Model):
         if spec is None or spec.path is None:
             return None
         p = Path(spec.path).expanduser()
+        return p if p.is_absolute() else (Path(self.base_dir) / p)
+
+    def imu_calibration_path(self) -> Path | None:
+        """Absolute path of ``[imu] calibration_file`` (relative to the config file), or None."""
+        if self.imu is None or self.imu.calibration_file is None:
+            return None
+        p = Path(self.imu.calibration_file).expanduser()
         return p if p.is_absolute() else (Path(self.base_dir) / p)
 
     def imu_noise(self):
@@ -738,6 +749,7 @@ corr_time_s = 1800.0                # bias correlation time (corr_time_h: the de
 scale_factors = false               # 21-state filter with gyro/accel scale factors
 # gyro_scale_ppm = 1000.0
 # accel_scale_ppm = 1000.0
+# calibration_file = "calibration.toml"  # of `terranav calibrate`: applied to the raw IMU first
 
 [gnss]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> antenna, body frame (FRD) [m]

@@ -155,6 +155,17 @@ def load_inputs(cfg: RunConfig) -> Inputs:
             imu, rep = _rosbag(p, spec.topic, "imu")
         if not isinstance(imu, ImuData):
             raise ConfigError(f"inputs.imu: the {spec.format} reader did not return IMU data")
+        cal_path = cfg.imu_calibration_path()
+        if cal_path is not None:         # in the sensor's axes, before they are rotated
+            from .estimation.calibration import apply_calibration, load_calibration
+
+            cal = load_calibration(cal_path)
+            imu = apply_calibration(imu, cal)
+            inp.notes.append(
+                f"IMU calibrated with {cal_path} ({cal.method or 'calibration'}): accel bias "
+                f"[{', '.join(f'{x:.4g}' for x in cal.accel_bias)}] m/s^2, accel matrix diagonal "
+                f"[{', '.join(f'{x:.6g}' for x in np.diag(cal.accel_matrix))}], gyro bias "
+                f"[{', '.join(f'{x:.3g}' for x in np.degrees(cal.gyro_bias) * 3600.0)}] deg/h")
         inp.imu = rotate_imu(imu, spec.rotation_deg)
         inp.reports["imu"] = rep
 

@@ -127,6 +127,12 @@ def _check_inputs(cfg) -> list[str]:
         if spec.format == "table":
             check_columns(path, table_spec(stream, spec.table))
         done.append(f"  inputs.{stream}: {spec.format} {path}")
+    cal = cfg.imu_calibration_path()
+    if cal is not None:
+        from ..estimation.calibration import load_calibration
+
+        load_calibration(cal)
+        done.append(f"  imu.calibration_file: {cal}")
     return done
 
 
