@@ -191,8 +191,17 @@ class InputSpec(_Model):
     vel_sigma_mps: Sigma_mps | None = None
     # --- comma2k19 odometer channel
     speed: Literal["can", "wheels"] | None = None
-    # --- nmea
+    # --- nmea (terranav.io.nmea.read_nmea)
     sentences: list[str] | None = None
+    #: date of the first epoch (YYYY-MM-DD) for logs without RMC/ZDA dates
+    date: str | None = Field(None, pattern=r"^\d{4}-\d{2}-\d{2}$")
+    #: user equivalent range error [m] of the DOP-based sigmas
+    uere_m: _pos(1e4, "m") | None = None
+    #: GGA fix qualities kept (default 1, 2, 3, 4, 5, 9); the others are counted and dropped
+    accept_quality: list[Annotated[int, Field(ge=0, le=9)]] | None = None
+    #: "skip": a malformed sentence (framing, checksum, field) is counted and listed, not fatal
+    on_error: Literal["raise", "skip"] | None = None
+    require_checksum: bool | None = None
     # --- rosbag
     topic: str | None = None
     # --- table (CSV / Parquet with a column mapping; terranav.io.table.TableSpec)
@@ -430,6 +439,10 @@ class RunConfig(_Model):
             if spec.format not in FORMATS[stream]:
                 raise ValueError(f"inputs.{stream}.format: expected one of {', '.join(FORMATS[stream])}, "
                                  f"got {spec.format!r}")
+            nmea_keys = [k for k in ("date", "uere_m", "accept_quality", "on_error", "require_checksum")
+                         if getattr(spec, k) is not None]
+            if nmea_keys and spec.format != "nmea":
+                raise ValueError(f"inputs.{stream}.{nmea_keys[0]}: only for format 'nmea'")
             if spec.velocity_clock is not None and stream != "reference":
                 raise ValueError(f"inputs.{stream}.velocity_clock: only [inputs.reference] has a velocity clock")
             if spec.format == "simulate":

@@ -209,7 +209,11 @@ def load_inputs(cfg: RunConfig) -> Inputs:
         elif spec.format == "nmea":
             from .io import nmea
 
-            res = nmea.read_nmea(p)
+            opts = {k: getattr(spec, k) for k in ("date", "uere_m", "accept_quality", "on_error",
+                                                   "require_checksum") if getattr(spec, k) is not None}
+            if "accept_quality" in opts:
+                opts["accept_quality"] = tuple(opts["accept_quality"])
+            res = nmea.read_nmea(p, **opts)
             gn, rep = res.gnss, res.report
         elif spec.format == "table":
             gn, rep = _table(p, spec.table, "gnss")

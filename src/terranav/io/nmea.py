@@ -91,11 +91,9 @@ MAX_SENTENCE_BYTES = 4096
 
 
 def checksum(body: str) -> int:
-    """NMEA checksum: XOR of the characters of ``body`` (between ``$`` and ``*``)."""
-    c = 0
-    for ch in body:
-        c ^= ord(ch)
-    return c
+    """NMEA checksum: XOR of the characters of ``body`` (between ``$`` and ``*``), as pynmea2
+    computes it (:meth:`pynmea2.NMEASentence.checksum`)."""
+    return int(pynmea2.NMEASentence.checksum(body))
 
 
 def make_sentence(body: str) -> str:
