@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, List, Literal, Optional
 import typer
 
 from ._common import JSON, QUIET, fail
-from ..core.exceptions import InputError
+from ..core.exceptions import InputError, TerranavError
 
 if TYPE_CHECKING:   # numpy, terranav.estimation.allan (allantools, scipy) and terranav.estimation.calibration are
     # imported by the functions that use them: ``terranav --help`` does not pay for them
@@ -215,13 +215,48 @@ def _gravity(lat_deg, height_m, gravity):
     return dict(gravity=gravity, lat=None if lat_deg is None else math.radians(lat_deg), h=height_m)
 
 
+def read_imu_of_config(path) -> ImuData:
+    """The IMU as ``terranav run`` reads it with the run configuration ``path`` -- any input
+    format, a table's column mapping, units and axes -- as rates, in the reader's axes:
+    neither ``rotation_deg`` nor ``[imu] calibration_file`` is applied (a calibration is
+    applied to exactly these samples in a run)."""
+    from ..config import load_config
+    from ..core.exceptions import ConfigError
+    from ..core.types import ImuData
+    from ..pipeline import load_inputs
+
+    cfg = load_config(path)
+    if cfg.inputs.imu is None:
+        raise ConfigError(f"{path}: no [inputs.imu] to read the IMU from")
+    only = cfg.inputs.model_copy(update={"imu": cfg.inputs.imu.model_copy(update={"rotation_deg": None}),
+                                         "gnss": None, "odometer": None, "reference": None})
+    imu_sec = cfg.imu.model_copy(update={"calibration_file": None}) if cfg.imu is not None else None
+    imu = load_inputs(cfg.model_copy(update={"inputs": only, "imu": imu_sec, "sensors": {}})).imu
+    if imu.kind == "increment":
+        from ..analysis.plausibility import imu_rates
+
+        t, g, a = imu_rates(imu)
+        imu = ImuData(t, g, a, kind="rate", source=imu.source, time_base=imu.time_base)
+    return imu
+
+
+def _read_imus(csv_files, config) -> list:
+    if config is not None and csv_files:
+        raise InputError("give CSV files or --config, not both")
+    if config is not None:
+        return [read_imu_of_config(config)]
+    if not csv_files:
+        raise InputError("give one or more IMU CSV files, or --config RUN.toml")
+    return [read_imu_csv(p) for p in csv_files]
+
+
 def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, window_s: float,
-                     min_static_s: float) -> _cal.Calibration:
+                     min_static_s: float, config=None) -> _cal.Calibration:
     from ..estimation import calibration as _cal
     from ..io.publish import check_out_folder, make_out_folder
 
     check_out_folder(out)
-    imus = [read_imu_csv(p) for p in csv_files]
+    imus = _read_imus(csv_files, config)
     make_out_folder(out)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", _cal.CalibrationWarning)
@@ -236,7 +271,7 @@ def _run_calibration(method: str, csv_files: List[Path], out: Path, grav: dict, 
     notes = [str(w.message) for w in caught]
     for n in notes:
         typer.echo(f"terranav: warning: {n}", err=True)
-    cal.info.setdefault("source", ", ".join(str(p) for p in csv_files))
+    cal.info.setdefault("source", str(config) if config is not None else ", ".join(str(p) for p in csv_files))
     toml = cal.write(out / "calibration.toml")
     png = out / "calibration.png"
     _cal_plot(png, imus, cal, cal.info.get("static_intervals_s"), f"{method} calibration")
@@ -250,38 +285,42 @@ _LAT = typer.Option(None, "--lat-deg", help="latitude of the calibration site [d
 _H = typer.Option(0.0, "--height-m", help="ellipsoidal height of the site [m]")
 _G = typer.Option(None, "--gravity", help="local gravity [m/s^2] (instead of --lat-deg)")
 _WIN = typer.Option(1.0, "--window-s", help="moving-variance window for static detection [s]")
+_CONFIG = typer.Option(None, "--config", help="read the IMU as this run configuration's [inputs.imu] does "
+                                              "(any format, a table's mapping, units and axes) instead of CSV")
 
 
 @calibrate_app.command("six-position")
 def six_position_command(
-        csv_files: List[Path] = typer.Argument(..., help="one continuous CSV, or six (or more) static CSVs"),
+        csv_files: Optional[List[Path]] = typer.Argument(None, help="one continuous CSV, or six (or more) static "
+                                                                   "CSVs (or --config)"),
         out: Path = typer.Option(..., "--out", "-o", help="output folder"),
         lat_deg: Optional[float] = _LAT, height_m: float = _H, gravity: Optional[float] = _G,
         window_s: float = _WIN,
         min_static_s: float = typer.Option(5.0, "--min-static-s", help="minimum static interval [s]"),
-        quiet: bool = QUIET, as_json: bool = JSON):
+        config: Optional[Path] = _CONFIG, quiet: bool = QUIET, as_json: bool = JSON):
     """Six-position accelerometer calibration (bias and scale per axis)."""
     try:
-        cal = _run_calibration("six-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s,
-                               min_static_s)
-    except InputError as e:
+        cal = _run_calibration("six-position", csv_files or [], out, _gravity(lat_deg, height_m, gravity), window_s,
+                               min_static_s, config)
+    except TerranavError as e:
         _fail(e)
     _print_calibration(cal, quiet, as_json)
 
 
 @calibrate_app.command("multi-position")
 def multi_position_command(
-        csv_files: List[Path] = typer.Argument(..., help="one continuous CSV, or nine (or more) static CSVs"),
+        csv_files: Optional[List[Path]] = typer.Argument(None, help="one continuous CSV, or nine (or more) static "
+                                                                   "CSVs (or --config)"),
         out: Path = typer.Option(..., "--out", "-o", help="output folder"),
         lat_deg: Optional[float] = _LAT, height_m: float = _H, gravity: Optional[float] = _G,
         window_s: float = _WIN,
         min_static_s: float = typer.Option(3.0, "--min-static-s", help="minimum static interval [s]"),
-        quiet: bool = QUIET, as_json: bool = JSON):
+        config: Optional[Path] = _CONFIG, quiet: bool = QUIET, as_json: bool = JSON):
     """Multi-position accelerometer calibration (bias, scale, misalignment; >= 9 orientations)."""
     try:
-        cal = _run_calibration("multi-position", csv_files, out, _gravity(lat_deg, height_m, gravity), window_s,
-                               min_static_s)
-    except InputError as e:
+        cal = _run_calibration("multi-position", csv_files or [], out, _gravity(lat_deg, height_m, gravity),
+                               window_s, min_static_s, config)
+    except TerranavError as e:
         _fail(e)
     _print_calibration(cal, quiet, as_json)
 
@@ -300,15 +339,15 @@ def _print_calibration(cal, quiet: bool, as_json: bool) -> None:
         typer.echo(f"wrote {', '.join(files)}")
 
 
-def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | None = None, t1: float | None = None,
-              min_static_s: float = 1.0) -> _allan.AllanResult:
+def run_allan(csv_file: Path | None, out: Path, segment: str = "first", t0: float | None = None,
+              t1: float | None = None, min_static_s: float = 1.0, config=None) -> _allan.AllanResult:
     """Library form of ``terranav allan``: analyse, then write imu_noise.toml, allan.png and
     allan.html into ``out``."""
     from ..estimation import allan as _allan
     from ..io.publish import check_out_folder, make_out_folder
 
     check_out_folder(out)
-    imu = read_imu_csv(csv_file)
+    imu = _read_imus([csv_file] if csv_file is not None else [], config)[0]
     if segment == "whole":
         res = _allan.analyze(imu)
         res.segment_s = (float(imu.t[0]), float(imu.t[-1]))
@@ -329,26 +368,26 @@ def run_allan(csv_file: Path, out: Path, segment: str = "first", t0: float | Non
     seg = _table(["quantity", "value"], [["segment [s]", f"{res.segment_s[0]:.3f} – {res.segment_s[1]:.3f}"],
                                          ["duration [s]", _fmt(res.duration_s)], ["rate [Hz]", _fmt(res.rate_hz)],
                                          ["longest usable tau T/9 [s]", _fmt(res.tau_max_usable)]])
-    _html_report(out / "allan.html", f"terranav Allan deviation: {csv_file}", png,
+    _html_report(out / "allan.html", f"terranav Allan deviation: {csv_file or config}", png,
                  [("Segment", seg), ("Noise terms", tab)], res.notes)
     return res
 
 
 def allan_command(
-        csv_file: Path = typer.Argument(..., help="IMU CSV (time_s, ax, ay, az, gx, gy, gz)"),
+        csv_file: Optional[Path] = typer.Argument(None, help="IMU CSV (time_s, ax, ay, az, gx, gy, gz), or --config"),
         out: Path = typer.Option(..., "--out", "-o", help="output folder"),
         segment: Literal["first", "longest", "whole"] = typer.Option(
             "first", "--segment", help="static segment: the first or the longest detected, or the whole file"),
         t0: Optional[float] = typer.Option(None, "--t0", help="start of the static segment [s] (overrides detection)"),
         t1: Optional[float] = typer.Option(None, "--t1", help="end of the static segment [s]"),
         min_static_s: float = typer.Option(1.0, "--min-static-s", help="minimum static segment [s]"),
-        quiet: bool = QUIET, as_json: bool = JSON):
+        config: Optional[Path] = _CONFIG, quiet: bool = QUIET, as_json: bool = JSON):
     """Allan deviation of a static recording, noise-term fit, and the IMU noise configuration."""
     import json
 
     try:
-        res = run_allan(csv_file, out, segment, t0, t1, min_static_s)
-    except InputError as e:
+        res = run_allan(csv_file, out, segment, t0, t1, min_static_s, config)
+    except TerranavError as e:
         _fail(e)
     files = [str(out / n) for n in ("imu_noise.toml", "allan.png", "allan.html")]
     if as_json:
