@@ -94,3 +94,32 @@ def test_csv_and_config_together_or_neither_is_one_line(tmp_path):
     for args in ([str(plain), "--config", str(cfg)], []):
         res = runner.invoke(app, ["allan", *args, "--out", str(tmp_path / "o")])
         assert res.exit_code == 2 and res.output.startswith("terranav: error:"), res.output
+
+
+def test_the_allan_noise_file_sets_the_run_s_random_walks(tmp_path):
+    """`terranav allan` -> `[imu] noise_file`: the run's filter takes the file's per-axis ARW
+    and VRW (the bias model stays [imu]'s); --check reads the file; a run notes it."""
+    from terranav.config import load_config
+    from terranav.core.filter_config import ImuNoise
+    from terranav.core.imu import filter_noise, get_preset
+
+    plain, cfg = _recording(tmp_path)
+    res = runner.invoke(app, ["allan", "--config", str(cfg), "--out", str(tmp_path / "allan"), "--t0", "0",
+                              "--t1", "19.9", "-q"])
+    assert res.exit_code == 0, res.output
+    noise = tomllib.loads((tmp_path / "allan" / "imu_noise.toml").read_text())["noise"]
+    text = cfg.read_text().replace('[imu]\npreset = "mems"', '[imu]\npreset = "mems"\nnoise_file = "allan/imu_noise.toml"')
+    cfg2 = tmp_path / "with_noise.toml"
+    cfg2.write_text(text)
+    fc = load_config(cfg2).filter_config()
+    assert np.allclose(fc.noise.gyro_arw, noise["gyro_arw"]) and np.allclose(fc.noise.accel_vrw, noise["accel_vrw"])
+    mems = filter_noise(get_preset("mems"))
+    assert isinstance(mems, ImuNoise) and np.allclose(fc.noise.gyro_bias_sigma, mems.gyro_bias_sigma)
+    res = runner.invoke(app, ["run", "--check", str(cfg2)])
+    assert res.exit_code == 0 and "imu.noise_file" in res.output, res.output
+    from terranav.pipeline import load_inputs
+
+    assert any(n.startswith("IMU noise from") and "deg/sqrt(h)" in n for n in load_inputs(load_config(cfg2)).notes)
+    (tmp_path / "allan" / "imu_noise.toml").write_text("[meta]\nformat = 'something else'\n")
+    res = runner.invoke(app, ["run", "--check", str(cfg2)])
+    assert res.exit_code == 2 and "imu_noise.toml" in res.output, res.output

@@ -250,6 +250,10 @@ class ImuSection(_Model):
     #: scale/misalignment matrices compensate the raw IMU, in the sensor's axes, before the
     #: axes are rotated into the body frame and before mechanization
     calibration_file: str | None = None
+    #: imu_noise.toml of ``terranav allan`` (relative to this file): its per-axis angle and
+    #: velocity random walks replace ``arw_deg_sqrth`` / ``vrw_mps_sqrth`` (or the preset's);
+    #: the bias and scale-factor model stays this section's
+    noise_file: str | None = None
 
     @model_validator(mode="after")
     def _complete(self):
@@ -476,9 +480,17 @@ class RunConfig(_Model):
 
     def imu_calibration_path(self) -> Path | None:
         """Absolute path of ``[imu] calibration_file`` (relative to the config file), or None."""
-        if self.imu is None or self.imu.calibration_file is None:
+        return self._imu_file("calibration_file")
+
+    def imu_noise_path(self) -> Path | None:
+        """Absolute path of ``[imu] noise_file`` (relative to the config file), or None."""
+        return self._imu_file("noise_file")
+
+    def _imu_file(self, key: str) -> Path | None:
+        name = None if self.imu is None else getattr(self.imu, key)
+        if name is None:
             return None
-        p = Path(self.imu.calibration_file).expanduser()
+        p = Path(name).expanduser()
         return p if p.is_absolute() else (Path(self.base_dir) / p)
 
     def imu_noise(self):
@@ -498,6 +510,11 @@ class RunConfig(_Model):
                                             corr_time_s=s.corr_time)
         if s.accel_corr_time_s is not None:
             noise = dataclasses.replace(noise, accel_bias_tau=float(s.accel_corr_time_s))
+        if s.noise_file is not None:          # terranav allan's white-noise terms, per axis
+            from .estimation.allan import load_noise_config
+
+            nf = load_noise_config(self.imu_noise_path())
+            noise = dataclasses.replace(noise, **{k: nf[k] for k in ("gyro_arw", "accel_vrw") if k in nf})
         return noise
 
     def value_of(self, key: str):
@@ -763,6 +780,7 @@ scale_factors = false               # 21-state filter with gyro/accel scale fact
 # gyro_scale_ppm = 1000.0
 # accel_scale_ppm = 1000.0
 # calibration_file = "calibration.toml"  # of `terranav calibrate`: applied to the raw IMU first
+# noise_file = "imu_noise.toml"     # of `terranav allan`: its ARW and VRW replace the two above
 
 [gnss]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> antenna, body frame (FRD) [m]

@@ -167,6 +167,14 @@ def load_inputs(cfg: RunConfig) -> Inputs:
                 f"[{', '.join(f'{x:.6g}' for x in np.diag(cal.accel_matrix))}], gyro bias "
                 f"[{', '.join(f'{x:.3g}' for x in np.degrees(cal.gyro_bias) * 3600.0)}] deg/h")
         inp.imu = rotate_imu(imu, spec.rotation_deg)
+        if cfg.imu_noise_path() is not None:
+            from .core.units import DEG_PER_SQRT_H, MPS_PER_SQRT_H
+
+            n = cfg.imu_noise()
+            inp.notes.append(f"IMU noise from {cfg.imu_noise_path()}: ARW "
+                             f"[{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.gyro_arw) / DEG_PER_SQRT_H)}] "
+                             f"deg/sqrt(h), VRW [{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.accel_vrw) / MPS_PER_SQRT_H)}]"
+                             " m/s/sqrt(h)")
         inp.reports["imu"] = rep
 
     spec = cfg.inputs.reference

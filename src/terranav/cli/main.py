@@ -133,6 +133,10 @@ def _check_inputs(cfg) -> list[str]:
 
         load_calibration(cal)
         done.append(f"  imu.calibration_file: {cal}")
+    noise = cfg.imu_noise_path()
+    if noise is not None:
+        cfg.imu_noise()                      # reads and checks the file
+        done.append(f"  imu.noise_file: {noise}")
     return done
 
 
