@@ -123,6 +123,16 @@ class RunSection(_Model):
     #: unset: unknown (sigma of a uniform heading, 104 deg; "local": the frame's x axis)
     init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
     init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
+    #: init = "self" from a moving start: "bank" (a bank of filters over heading hypotheses, the
+    #: winner re-linearized over the window: terranav.estimation.heading_bank) or "fit" (the
+    #: in-motion least-squares fit of the first seconds, terranav.estimation.align.fit_in_motion);
+    #: standstill starts level (and gyrocompass with a high-grade IMU) either way
+    align: Literal["bank", "fit"] = "bank"
+    #: align = "bank": heading of the first hypothesis [deg] (the result must not depend on it),
+    #: number of hypotheses and the window they are compared over [s]
+    align_yaw0_deg: float = Field(0.0, ge=-360.0, le=360.0)
+    align_headings: int = Field(12, ge=3, le=72)
+    align_window_s: _pos(600.0, "s") = 20.0
     #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
@@ -661,6 +671,10 @@ title = "KITTI 2011_10_03_drive_0042: GNSS/INS/odometry"
 mode = "gnss-ins-odo"               # ins | odo | gnss | ins-odo | gnss-ins | gnss-ins-odo
 init = "reference"                  # reference (state of the reference at the first IMU
                                     # epoch) | gnss (GNSS position/course, levelled IMU) | self
+# align = "bank"                    # init = self, moving start: bank (heading hypotheses) | fit
+# align_yaw0_deg = 0.0              # bank: heading of the first hypothesis [deg]
+# align_headings = 12               # bank: number of heading hypotheses
+# align_window_s = 20.0             # bank: seconds over which the hypotheses are compared
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
 baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,

@@ -433,7 +433,11 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             if inp.gnss is None:
                 raise ConfigError("run.init = 'self' needs [inputs.gnss]")
             # the fixes the run uses (none from inside an outage) and the mode's odometer
-            res = align.initialize(imu, gnss=gnss_used, odometer=inp.odometer if uses_odo else None, config=fcfg)
+            fcfg_run = fcfg
+            res = align.initialize(imu, gnss=gnss_used, odometer=inp.odometer if uses_odo else None, config=fcfg,
+                                   moving=r.align, bank={"yaw0": np.radians(r.align_yaw0_deg),
+                                                         "n_headings": r.align_headings,
+                                                         "window_s": r.align_window_s})
             nav0 = res.nav0
             info.update({"init": "self", "alignment": res.to_dict()})
             imu = imu.slice_time(float(res.t0_s), np.inf)
@@ -447,10 +451,18 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             spec = cfg.inputs.reference
             vel_on_imu_clock = r.init == "reference" and spec is not None and spec.velocity_clock == "imu"
             imu_at_start = imu          # the stamps (so t0) stay the same after apply_offset
+            bank_start = None
+            if r.init == "self" and res.method == "heading-bank":
+                # the bank's start re-fitted for the offset (every candidate of the estimate)
+                from .estimation.heading_bank import start_for_offset
+
+                bank_start = start_for_offset(imu_at_start, gnss_used, inp.odometer if uses_odo else None, fcfg_run,
+                                              res)
             if r.time_offset == "estimate":
                 step("estimating the IMU time offset", 0.3)
                 nav0_of = ((lambda tau: _init_from_reference(imu_at_start, inp.reference, tau)[0])
                            if vel_on_imu_clock else nav0)
+                nav0_of = bank_start or nav0_of
                 est = timecal.estimate_time_offset(imu, gnss_used if uses_gnss else None, nav0_of, fcfg,
                                                    odometer=odo, search_s=r.time_offset_search_s,
                                                    fit_rise=r.time_offset_fit_rise)
@@ -459,6 +471,8 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             else:
                 offset = float(r.time_offset)
                 info["time_offset"] = {"offset_s": offset, "method": "configured"}
+            if bank_start is not None:
+                nav0 = bank_start(offset)
             imu = timecal.apply_offset(imu, offset)
             if vel_on_imu_clock:
                 nav0, info0 = _init_from_reference(imu_at_start, inp.reference, offset)

@@ -688,7 +688,7 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
                config: FilterConfig | None = None, *, lever_arm_b=None, noise=None, heading: str = "auto",
                speed_min: float = 3.0, fit_window_s: float = 10.0, standstill=None, start_within_s: float = 5.0,
                gyrocompass_max_sigma: float = 2.0 * D2R, nhc_sigma: float | None = 0.5,
-               state_at: str = "end") -> Alignment:
+               state_at: str = "end", moving: str = "fit", bank: dict | None = None) -> Alignment:
     """Self-initialization from the data: no reference state is used.
 
     1. The standstill at the start is found (:func:`detect_standstill`, or ``standstill``
@@ -732,6 +732,10 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         Soft non-holonomic constraint of the in-motion fit [m/s].
     state_at : {"end", "start"}
         Of the in-motion fit (:func:`fit_in_motion`).
+    moving : {"fit", "bank"}
+        Moving start: :func:`fit_in_motion` (``state_at`` its epoch) or the heading bank
+        (:func:`terranav.estimation.heading_bank.heading_bank`, state at the first IMU
+        sample, with ``config``'s filter and ``odometer``; ``bank`` its keyword arguments).
 
     Run the filter from the alignment epoch and only with later fixes::
 
@@ -746,6 +750,8 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     Alignment
         ``info["standstill"]`` lists the detected intervals.
     """
+    if moving not in ("fit", "bank"):
+        raise InputError(f"moving must be 'fit' or 'bank', got {moving!r}", field="moving")
     if heading not in ("auto", "gnss", "gyrocompass"):
         raise InputError(f"heading must be 'auto', 'gnss' or 'gyrocompass', got {heading!r}", field="heading")
     if gnss is None or len(gnss) == 0:
@@ -766,6 +772,12 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         if k_a >= len(gnss):
             raise InputError("no GNSS fix after the first IMU sample", gnss.source, field="t")
         t_a = float(gnss.t[k_a])
+        if moving == "bank":
+            from .heading_bank import heading_bank
+
+            al = heading_bank(imu, gnss, odometer, config, **(bank or {}))
+            al.info.update(info)
+            return al
         al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma, accel_bias_sigma=ba,
                            state_at=state_at)
         al.info.update(info)

@@ -178,7 +178,19 @@ def demo_filter_config(odometer: bool = True, smoother: bool = True) -> FilterCo
                         odometer_max_rate=10.0 if odometer else None)
 
 
-def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odometer: bool = True) -> dict:
+def cold_start(imu, gnss, odometer, cfg: FilterConfig, **bank):
+    """The demo's start from its own sensors (issue #18): the heading bank of
+    :mod:`terranav.estimation.heading_bank` over the first seconds of the phone IMU, the
+    u-blox fixes and the CAN speed, with the demo's filter ``cfg`` (``bank``: its keyword
+    arguments). Returns the :class:`terranav.estimation.align.Alignment` (state at the first
+    IMU sample)."""
+    from ..estimation.heading_bank import heading_bank
+
+    return heading_bank(imu, gnss, odometer, cfg, **bank)
+
+
+def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odometer: bool = True,
+                    init: str = "self") -> dict:
     """GNSS/INS/odometry on the packaged comma2k19 segment, with one GNSS outage.
 
     Real phone IMU (104 Hz), real u-blox fixes (10 Hz, position and course/speed
@@ -188,8 +200,11 @@ def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odom
     published), so the metrics are also given after removing the constant north/east
     offset estimated over the first 20 s with GNSS. The fixes in
     ``[t0 + outage[0], t0 + outage[0] + outage[1]]`` are withheld (the filter coasts on
-    the IMU and the odometer there). Writes ``report.html``, PNG figures, ``solution.csv``
-    and ``metrics.json`` into ``out_dir``; returns the metrics of every solution.
+    the IMU and the odometer there). ``init = "self"`` (default) starts from the demo's own
+    sensors (:func:`cold_start`: the reference only scores); ``init = "reference"`` from the
+    reference (:func:`initial_state`). Writes ``report.html``, PNG figures, ``solution.csv``
+    and ``metrics.json`` into ``out_dir``; returns the metrics of every solution and
+    ``alignment`` (the cold start's summary).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -197,11 +212,22 @@ def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odom
     imu_all, ref, gnss, odo = seg.imu, seg.reference, seg.gnss, seg.odometer
     t0 = max(imu_all.t[0], ref.t[0])
     imu = imu_all.slice_time(t0, ref.t[-1])
-    nav0, _ = initial_state(imu, ref, 1.0)
     o0 = t0 + outage[0]
     o1 = o0 + outage[1]
     keep = (gnss.t < o0) | (gnss.t > o1)
     cfg = demo_filter_config(odometer, smoother)
+    alignment = None
+    if init == "self":
+        g_used = gnss.__class__(gnss.t[keep], gnss.lla[keep], gnss.std_ned[keep],
+                                None if gnss.vel_n is None else gnss.vel_n[keep],
+                                None if gnss.vel_std is None else gnss.vel_std[keep], gnss.source, gnss.time_base)
+        alignment = cold_start(imu, g_used, odo if odometer else None, cfg)
+        nav0 = alignment.nav0
+        cfg = alignment.apply(cfg)
+    elif init == "reference":
+        nav0, _ = initial_state(imu, ref, 1.0)
+    else:
+        raise InputError(f"init must be 'self' or 'reference', got {init!r}", field="init")
     wall = time.perf_counter()
     sol = Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo if odometer else None, gnss_mask=keep)
     wall = time.perf_counter() - wall
@@ -225,7 +251,10 @@ def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odom
                      f"{sol.layout.n} states"
                      + (" (odometer scale factor and IMU mounting pitch/yaw estimated; non-holonomic constraints)"
                         if odometer else "") + ", RTS smoother."),
-        details={"IMU samples": len(imu), "filter states": sol.layout.n, "wall time [s]": round(wall, 3),
+        details={"initial state": ("own sensors: heading bank, start re-linearized over the first "
+                                   f"{alignment.info['bank_window_s'][1] - alignment.info['bank_window_s'][0]:.0f} s"
+                                   if alignment is not None else "reference pose (levelled IMU)"),
+                 "IMU samples": len(imu), "filter states": sol.layout.n, "wall time [s]": round(wall, 3),
                  "updates": sol.updates.counts()},
         events=events)
     primary = f"{label} forward"
@@ -240,5 +269,6 @@ def run_fusion_demo(out_dir, *, outage=(25.0, 30.0), smoother: bool = True, odom
     metrics = res.metrics
     write_metrics_json(out / "metrics.json", metrics)
     return {"report": str(out / "report.html"), "metrics": metrics, "wall_time_s": wall,
-            "updates": sol.updates.counts()}
+            "updates": sol.updates.counts(), "alignment": None if alignment is None else alignment.to_dict(),
+            "solution": sol}
 
