@@ -63,7 +63,135 @@ def kitti_case(mode: str, init: str, align: str | None = None, yaw0_deg: float =
             "fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"], "fwd_rmse_m": s0["fwd"]["horizontal_rmse_m"],
             "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"], "yaw_rmse_from_10s_deg": s10["fwd"]["yaw_rmse_deg"],
             "offset_ms": 1e3 * res.metrics["time_offset"]["offset_s"],
-            "bank_yaw_best_deg": al.get("bank_yaw_best_deg"), "bank_margin": al.get("bank_margin")}
+            "bank_yaw_best_deg": al.get("bank_yaw_best_deg"), "bank_margin": al.get("bank_margin"), "alignment": al}
+
+
+def known_position_gap(mode: str, bank_row_alignment: dict, folder=None) -> dict:
+    """Diagnostic (not a CLI figure): the reference-initialized run of ``mode`` (time offset
+    estimated) with its start *position* replaced by the cold start's (and that sigma). The
+    reference start knows the position to 0.1 m, which the INS carries for a long time; no
+    start from the fixes can. Returns the forward RMSE from 10 s and the smoothed RMSE."""
+    import dataclasses
+
+    from terranav.engine.navigator import Navigator
+    from terranav.experiments.kitti import kitti_run_config
+    from terranav.pipeline import prepare_run
+
+    p = prepare_run(kitti_run_config(folder or A.DATA / A.KITTI, mode=mode, smoother=True, time_offset="estimate",
+                                     init="reference"))
+    nav0 = np.array(p.nav0, float)
+    a = bank_row_alignment
+    nav0[0:3] = [np.radians(a["lat_deg"]), np.radians(a["lon_deg"]), a["h_m"]]
+    cfg = dataclasses.replace(p.filter_config, init_pos_std=np.array(a["std_pos_m"], float))
+    sol = Navigator(cfg).run(p.imu, nav0, gnss=p.gnss, odometer=p.odometer, gnss_mask=p.gnss_mask)
+    inp = p.inputs
+    s10 = A.score(sol, inp.reference, inp.gnss, t_from=float(inp.imu.t[0]) + 10.0)
+    s0 = A.score(sol, inp.reference, inp.gnss)
+    return {"fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"], "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"]}
+
+
+def demo_rows() -> dict:
+    """``terranav demo``'s fusion part (comma2k19, real sensors, 30 s outage) from the
+    reference (the former start) and from its own sensors (the heading bank, the default)."""
+    from terranav.experiments.demo import run_fusion_demo
+    from terranav.io.comma2k19 import load_demo
+    import tempfile
+
+    ref = load_demo().reference
+    out = {}
+    for init in ("reference", "self"):
+        with tempfile.TemporaryDirectory() as d:
+            r = run_fusion_demo(d, init=init)
+        m = r["metrics"]
+        fwd = next(v for k, v in m.items() if k.endswith("forward"))
+        smo = next(v for k, v in m.items() if k.endswith("smoothed"))
+        tt, ey = yaw_error_deg(r["solution"].trajectory(), ref)
+        out[init] = {"fwd_rmse_m": fwd["horizontal_rmse_m"], "smooth_rmse_m": smo["horizontal_rmse_m"],
+                     "outage_max_m": fwd.get("outage_horizontal_error_max_rms_m"),
+                     "yaw_at_0s_deg": float(ey[0]), "yaw_at_10s_deg": float(np.interp(10.0, tt, ey)),
+                     "yaw_max_from_10s_deg": float(ey[tt >= 10.0].max()), "alignment": r["alignment"]}
+    return out
+
+
+def format_demo(rows: dict) -> str:
+    lines = ["", "terranav demo (comma2k19, phone IMU + u-blox + CAN speed, 30 s outage); yaw error against the "
+             "reference camera pose", "",
+             "| start | forward RMSE [m] | smoothed RMSE [m] | outage max [m] | yaw err @0 s [deg] | @10 s "
+             "| max from 10 s |", "|" + "---|" * 7]
+    for init, r in rows.items():
+        lines.append(f"| {'reference pose (before)' if init == 'reference' else 'own sensors (heading bank)'} | "
+                     f"{r['fwd_rmse_m']:.3f} | {r['smooth_rmse_m']:.3f} | {r['outage_max_m']:.3f} | "
+                     f"{r['yaw_at_0s_deg']:.2f} | {r['yaw_at_10s_deg']:.2f} | {r['yaw_max_from_10s_deg']:.2f} |")
+    ref, own = rows["reference"], rows["self"]
+    lines.append("")
+    lines.append("own start within 10 % of the reference start: forward "
+                 f"{own['fwd_rmse_m'] <= RMSE_RATIO * ref['fwd_rmse_m']}, smoothed "
+                 f"{own['smooth_rmse_m'] <= RMSE_RATIO * ref['smooth_rmse_m']}, outage max "
+                 f"{own['outage_max_m'] <= RMSE_RATIO * ref['outage_max_m']}; heading within 2 deg from 10 s: "
+                 f"{own['yaw_max_from_10s_deg'] < 2.0}")
+    return "\n".join(lines)
+
+
+STATIC_S = 300.0          #: the static start's length [s]
+STATIC_LAT_DEG = 45.0
+
+
+def static_rows(presets=("navigation", "tactical", "mems"), seeds=range(5)) -> dict:
+    """A simulated 5-minute standstill (latitude 45 deg, yaw 130 deg, pitch 1 deg), then 20 s
+    of acceleration and 30 s cruise; the IMU of each grade preset (errors drawn per seed),
+    1 Hz GNSS positions and velocities (1 m / 0.1 m/s). :func:`terranav.estimation.align.initialize`
+    with the preset's filter noise: levelling and gyrocompass errors against the truth next to
+    their predicted sigmas, the method it chose and from when the heading counts as known."""
+    from terranav.core import rotation
+    from terranav.core.imu import get_preset
+    from terranav.estimation import align
+    from terranav.sim import TrajectoryBuilder, corrupt_imu, ideal_imu, simulate_gnss
+
+    D2R = np.pi / 180.0
+    b = TrajectoryBuilder([STATIC_LAT_DEG * D2R, 7.0 * D2R, 250.0], yaw0=130.0 * D2R, pitch0=1.0 * D2R)
+    b.stand(STATIC_S).accelerate(15.0, 20.0).cruise(30.0)
+    traj = b.build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    out = {}
+    for name in presets:
+        rows = []
+        for seed in seeds:
+            imu, _ = corrupt_imu(imu0, get_preset(name), seed=100 + seed)
+            g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.1, 0.1, 0.2), seed=200 + seed).data
+            al = align.initialize(imu, g, noise=name)
+            i = al.info
+            tilt = np.degrees(np.array([np.radians(i["roll_deg"]), np.radians(i["pitch_deg"])]) - truth.rpy[0, :2])
+            gc = np.degrees(rotation.wrap_angle(np.radians(i["gyrocompass_yaw_deg"]) - truth.rpy[0, 2]))
+            yaw = np.degrees(rotation.wrap_angle(al.rpy[2] - truth.rpy[0, 2]))
+            rows.append({"tilt_err_deg": tilt, "tilt_sigma_deg": float(np.degrees(al.std_att_rad[0])),
+                         "gyrocompass_err_deg": float(gc), "gyrocompass_sigma_deg": float(i["gyrocompass_sigma_deg"]),
+                         "method": al.method, "yaw_err_deg": float(yaw),
+                         "yaw_sigma_deg": float(np.degrees(al.std_att_rad[2])),
+                         "heading_known_from_s": float(i["heading_known_from_s"]) - float(imu.t[0]),
+                         "standstill_s": [float(a) for a in i["level_interval_s"]]})
+        out[name] = rows
+    return out
+
+
+def format_static(rows: dict) -> str:
+    sec = 1.0 / np.cos(np.radians(STATIC_LAT_DEG))
+    lines = ["", f"Static start, {STATIC_S:.0f} s at latitude {STATIC_LAT_DEG:.0f} deg (simulated), "
+             f"{len(next(iter(rows.values())))} seeds per preset; rms over the seeds", "",
+             "| preset | tilt err rms [deg] | tilt sigma [deg] | gyrocompass err rms [deg] | gyrocompass sigma [deg] "
+             "| method chosen | heading known from [s] |", "|" + "---|" * 7]
+    for name, rr in rows.items():
+        te = np.sqrt(np.mean([r["tilt_err_deg"] ** 2 for r in rr]))
+        ge = np.sqrt(np.mean([r["gyrocompass_err_deg"] ** 2 for r in rr]))
+        lines.append(f"| {name} | {te:.4f} | {np.mean([r['tilt_sigma_deg'] for r in rr]):.4f} | {ge:.3f} | "
+                     f"{np.mean([r['gyrocompass_sigma_deg'] for r in rr]):.3f} | "
+                     f"{', '.join(sorted(set(r['method'] for r in rr)))} | "
+                     f"{min(r['heading_known_from_s'] for r in rr):.1f} |")
+    nav = rows.get("navigation")
+    if nav:
+        lines.append("")
+        lines.append(f"navigation grade: gyrocompass sigma {np.mean([r['gyrocompass_sigma_deg'] for r in nav]):.3f} "
+                     f"deg against the target 0.1 deg x sec(lat) = {0.1 * sec:.3f} deg")
+    return "\n".join(lines)
 
 
 def kitti_rows(modes=("gnss-ins", "gnss-ins-odo"), draws: int = 20, folder=None, progress=print) -> dict:
@@ -81,7 +209,9 @@ def kitti_rows(modes=("gnss-ins", "gnss-ins-odo"), draws: int = 20, folder=None,
             if progress:
                 progress(f"  {mode} draw {len(bank)}/{draws}: yaw0 {y:+7.1f} deg -> yaw@10s "
                          f"{bank[-1]['yaw_at_10s_deg']:.2f} deg, fwd {bank[-1]['fwd_rmse_from_10s_m']:.3f} m")
-        out[mode] = {"reference": ref, "fit": fit, "bank": bank, "wall_s": time.perf_counter() - w}
+        gap = known_position_gap(mode, bank[0]["alignment"], folder)
+        out[mode] = {"reference": ref, "fit": fit, "bank": bank, "known_position": gap,
+                     "wall_s": time.perf_counter() - w}
     return out
 
 
@@ -120,6 +250,9 @@ def format_kitti(rows: dict) -> str:
                   f"hypothesis selected (deg): "
                   + ", ".join(f"{b['bank_yaw_best_deg']:.0f}" for b in bank)
                   + f"; smallest -2 log L margin to a non-neighbour {min(b['bank_margin'] for b in bank):.1f}",
+                  f"diagnostic: reference init with the cold start's position and sigma (draw 1): forward from 10 s "
+                  f"{r['known_position']['fwd_rmse_from_10s_m']:.3f} m, smoothed {r['known_position']['smooth_rmse_m']:.3f} m "
+                  "(the reference start knows the position to 0.1 m, which no start from the fixes can)",
                   f"({r['wall_s']:.0f} s)"]
     return "\n".join(lines)
 
@@ -127,11 +260,18 @@ def format_kitti(rows: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--draws", type=int, default=20)
-    p.add_argument("--modes", default="gnss-ins,gnss-ins-odo")
+    p.add_argument("--modes", default="gnss-ins,gnss-ins-odo", help="KITTI modes ('' for none)")
+    p.add_argument("--demo", action="store_true", help="also the terranav demo rows")
+    p.add_argument("--static", action="store_true", help="also the static starts per IMU grade preset")
     a = p.parse_args(argv)
     modes = [m.strip() for m in a.modes.split(",") if m.strip()]
-    rows = kitti_rows(modes, a.draws)
-    print(format_kitti(rows))
+    if modes:
+        rows = kitti_rows(modes, a.draws)
+        print(format_kitti(rows))
+    if a.demo:
+        print(format_demo(demo_rows()))
+    if a.static:
+        print(format_static(static_rows()))
     return 0
 
 

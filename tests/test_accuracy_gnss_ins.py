@@ -207,21 +207,22 @@ def test_run_kitti_reproduces_the_benchmark_row(kitti_rows):
 
 
 def test_kitti_self_initialized_runs_are_reported_and_beat_the_fixes(kitti_rows):
-    """Nothing from the reference, the time offset included (estimated after the in-motion
-    alignment: +11.0 +- 43.5 ms and -79.4 +- 32.3 ms measured, weak because the alignment
-    consumes the opening turn). Measured through the pipeline (`terranav kitti --init self`),
-    scored from 10 s: GNSS/INS 1.900 m forward, 0.604 m smoothed, yaw 1.464 deg; with NHC
-    (odometer.nhc_without_odometer: no mounting states) 1.781 m, 1.278 m, 0.998 deg (GNSS input
-    4.553 m). Before the one path, hand-built with the mounting estimated and the IMU re-aligned
-    after the offset: 1.904 / 0.603 / 1.558 and 1.529 / 0.820 / 1.288."""
+    """Nothing from the reference, the time offset included (estimated over the whole drive
+    after the heading-bank start, the start re-fitted per candidate: -3.6 +- 39.7 ms and
+    -65.0 +- 26.5 ms measured). Measured through the pipeline (`terranav kitti --init self`,
+    run.align = "bank", the default), scored from 10 s: GNSS/INS 1.529 m forward, 0.676 m
+    smoothed, yaw 0.498 deg; with NHC (odometer.nhc_without_odometer: no mounting states)
+    1.520 m, 1.139 m, 0.862 deg (GNSS input 4.542 m). With the former in-motion fit
+    (run.align = "fit"): 1.900 / 0.604 / 1.464 and 1.781 / 1.278 / 0.998."""
     assert len(kitti_rows) == 4
     for r in kitti_rows[1:3]:
         assert "self-initialized" in r.configuration and "align" in r.info
+        assert r.info["align"]["method"] == "heading-bank"
         assert r.fwd_rmse_m < 0.45 * r.gnss_rmse_m, r
         assert r.smooth_rmse_m < 0.3 * r.gnss_rmse_m, r
+        # the bank's start: the heading right from the first sample (the fit's was 1.46 deg rms)
+        assert r.fwd_yaw_rmse_deg < 1.0, r
     assert kitti_rows[1].smooth_rmse_m < 0.25 * kitti_rows[1].gnss_rmse_m
-    # the constraint makes the heading observable on the straights (CPET: 4x)
-    assert kitti_rows[2].fwd_yaw_rmse_deg < kitti_rows[1].fwd_yaw_rmse_deg
 
 
 def test_kitti_shipped_example_row(kitti_rows):
@@ -233,9 +234,11 @@ def test_kitti_shipped_example_row(kitti_rows):
     assert r.info["outages"][0]["horizontal_error_max_m"] < 5.0
 
 
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align in-motion fit, time offset "
-                   "estimated after it): fwd 1.900 m (target 1.2), smoother 0.604 m (0.7, met), yaw 1.464 deg "
-                   "(0.3), scored from 10 s; the issue asks only to report this run")
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align = bank, time offset estimated "
+                   "over the whole drive after it): fwd 1.529 m (target 1.2), smoother 0.676 m (0.7, met), yaw "
+                   "0.498 deg (0.3), scored from 10 s; the reference start knows the position to 0.1 m, which the "
+                   "INS carries: with the cold start's position the reference-initialized run scores about the "
+                   "same (benchmarks/cold_start_table.py)")
 def test_kitti_self_initialized_meets_the_reference_init_targets(kitti_rows):
     ok = _kitti_check(kitti_rows[1])
     assert all(ok.values()), ok

@@ -25,9 +25,10 @@ def test_demo_writes_report_solution_and_metrics(tmp_path):
     fwd = summary["fusion"]["GNSS/INS/odometry forward"]
     smo = summary["fusion"]["GNSS/INS/odometry smoothed"]
     # a 30 s outage on a phone IMU with the CAN speed as odometer (NHC, scale, mounting and
-    # GNSS latency estimated; CAN as 10 Hz block means): measured forward RMSE 0.80 m, outage
-    # max 1.57 m (2.49 m without the latency state, 17.5 m without the odometer), smoothed
-    # 0.76 m -- against a camera-pose reference ~1.4 m from the antenna
+    # GNSS latency estimated; CAN as 10 Hz block means), started from its own sensors (heading
+    # bank, issue #18): measured forward RMSE 0.753 m, outage max 1.640 m, smoothed 0.739 m
+    # (from the reference pose: 0.80 / 1.57 / 0.76 m; 2.49 m outage max without the latency
+    # state, 17.5 m without the odometer) -- against a camera-pose reference ~1.4 m from the antenna
     assert fwd["outage_horizontal_error_max_rms_m"] < 2.5
     assert fwd["horizontal_rmse_m"] < 1.2
     assert fwd["horizontal_max_m"] < 4.0

@@ -588,6 +588,13 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         solutions = {f"{label} forward": traj}
         if fcfg.smoother and sol.smoothed_nav is not None:
             solutions[f"{label} smoothed"] = sol.trajectory(smoothed=True)
+        if info.get("init") == "self":
+            # heading known (1) or not yet (0): a static MEMS start has none until the course of the
+            # first fast fix (terranav.estimation.align); the smoother carries it back to the start
+            t_h = float(info["alignment"].get("heading_known_from_s", traj.t[0]))
+            for name, tr in solutions.items():
+                tr.extra["aligned"] = (np.ones(len(tr.t)) if name.endswith("smoothed")
+                                       else (tr.t >= t_h).astype(float))
     run_time = time.perf_counter() - t_run
     baseline_logs = {}
     if r.baselines and imu is not None and mode != "gnss" and mode != "odo":

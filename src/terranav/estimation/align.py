@@ -776,11 +776,11 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
             from .heading_bank import heading_bank
 
             al = heading_bank(imu, gnss, odometer, config, **(bank or {}))
-            al.info.update(info)
-            return al
-        al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma, accel_bias_sigma=ba,
-                           state_at=state_at)
+        else:
+            al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma,
+                               accel_bias_sigma=ba, state_at=state_at)
         al.info.update(info)
+        al.info["heading_known_from_s"] = float(al.t0_s)
         return al
     ts, te = float(max(start[0][0], imu.t[0])), float(start[0][1])
     roll, pitch, s_tilt, _ = static_leveling(imu, (ts, te), accel_bias_sigma=ba)
@@ -805,6 +805,7 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
                                v0_prior=(np.zeros(3), 0.02), nhc_sigma=nhc_sigma, accel_bias_sigma=ba)
             al.method = "static-level+in-motion-fit"
             al.info.update(info)
+            al.info["heading_known_from_s"] = float(al.t0_s)
             return al
         hc = heading_from_gnss(gnss, speed_min, t_after=te)
         if hc is None:
@@ -822,7 +823,8 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         yaw = float(rotation.wrap_angle(course - d_yaw))
         s_yaw = float(np.hypot(s_course, 1.0 * D2R))   # + side slip / mounting of a land vehicle
         method = "static-level+gnss-course"
-        info.update({"course_fix_t_s": t_c, "course_deg": course / D2R, "gyro_heading_change_deg": d_yaw / D2R})
+        info.update({"course_fix_t_s": t_c, "course_deg": course / D2R, "gyro_heading_change_deg": d_yaw / D2R,
+                     "heading_known_from_s": float(t_c)})
     rpy = np.array([roll, pitch, yaw])
     C_bn = rotation.euler_to_dcm(rpy[None])[0]
     ne = earth.lla_to_local_ne(gnss.lla[g_in], gnss.lla[g_in[0]])
@@ -836,4 +838,5 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     std_pos = np.sqrt(np.mean(std**2, axis=0))
     info.update({"yaw_deg": yaw / D2R})
     k_s = int(np.searchsorted(imu.t, ts))
+    info.setdefault("heading_known_from_s", float(imu.t[k_s]))      # gyrocompass: at the standstill
     return Alignment(float(imu.t[k_s]), nav0, std_att, std_pos, np.full(3, 0.02), method, info)

@@ -30,8 +30,9 @@ from ..core.units import RAD2DEG
 from ._common import atomic_open, atomic_path, check_increasing, check_range, read_table
 from ._numfmt import write_rows
 
-#: ``traj.extra`` keys written with every solution (after the std columns)
-HEALTH_COLUMNS = ("untrusted", "flags")
+#: ``traj.extra`` keys written with every solution (after the std columns); ``aligned`` (runs
+#: with init = "self"): 1 once the heading is known, 0 before (a static MEMS start until motion)
+HEALTH_COLUMNS = ("untrusted", "flags", "aligned")
 #: local-frame columns (terranav.estimation.local_start.local_frame_columns), written when present:
 #: runs started with init = "given" / "local"
 FRAME_COLUMNS = ("x_enu_m", "y_enu_m", "z_enu_m", "x_odom_m", "y_odom_m", "z_odom_m", "yaw_odom_deg")
