@@ -82,12 +82,24 @@ def known_position_gap(mode: str, bank_row_alignment: dict, folder=None) -> dict
     nav0 = np.array(p.nav0, float)
     a = bank_row_alignment
     nav0[0:3] = [np.radians(a["lat_deg"]), np.radians(a["lon_deg"]), a["h_m"]]
-    cfg = dataclasses.replace(p.filter_config, init_pos_std=np.array(a["std_pos_m"], float))
-    sol = Navigator(cfg).run(p.imu, nav0, gnss=p.gnss, odometer=p.odometer, gnss_mask=p.gnss_mask)
     inp = p.inputs
-    s10 = A.score(sol, inp.reference, inp.gnss, t_from=float(inp.imu.t[0]) + 10.0)
-    s0 = A.score(sol, inp.reference, inp.gnss)
-    return {"fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"], "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"]}
+    out = {}
+    sig = {"init_pos_std": np.array(a["std_pos_m"], float), "init_vel_std": np.array(a["std_vel_mps"], float),
+           "init_att_std": np.radians(np.array(a["std_att_deg"], float))}
+    for key, start, kw in (("position", nav0, {"init_pos_std": sig["init_pos_std"]}),
+                           ("sigmas", np.array(p.nav0, float), sig)):
+        cfg = dataclasses.replace(p.filter_config, **kw)
+        sol = Navigator(cfg).run(p.imu, start, gnss=p.gnss, odometer=p.odometer, gnss_mask=p.gnss_mask)
+        s10 = A.score(sol, inp.reference, inp.gnss, t_from=float(inp.imu.t[0]) + 10.0)
+        s0 = A.score(sol, inp.reference, inp.gnss)
+        out[key] = {"fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"],
+                    "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"]}
+    from terranav.core import rotation
+
+    rpy_ref = rotation.quat_to_euler(np.array(p.nav0[6:10], float)[None])[0]
+    out["start_yaw_diff_deg"] = float(np.degrees(rotation.wrap_angle(np.radians(a["rpy_deg"][2]) - rpy_ref[2])))
+    out["start_vel_diff_mps"] = float(np.linalg.norm(np.array(a["v_n_mps"]) - np.array(p.nav0[3:6])))
+    return out
 
 
 def demo_rows() -> dict:
@@ -250,9 +262,14 @@ def format_kitti(rows: dict) -> str:
                   f"hypothesis selected (deg): "
                   + ", ".join(f"{b['bank_yaw_best_deg']:.0f}" for b in bank)
                   + f"; smallest -2 log L margin to a non-neighbour {min(b['bank_margin'] for b in bank):.1f}",
-                  f"diagnostic: reference init with the cold start's position and sigma (draw 1): forward from 10 s "
-                  f"{r['known_position']['fwd_rmse_from_10s_m']:.3f} m, smoothed {r['known_position']['smooth_rmse_m']:.3f} m "
-                  "(the reference start knows the position to 0.1 m, which no start from the fixes can)",
+                  "diagnostic (not CLI figures; draw 1, the reference-initialized run's time offset): the reference "
+                  f"start with the cold start's position and its sigma: forward from 10 s "
+                  f"{r['known_position']['position']['fwd_rmse_from_10s_m']:.3f} m, smoothed "
+                  f"{r['known_position']['position']['smooth_rmse_m']:.3f} m; the reference start with all the cold "
+                  f"start's sigmas: {r['known_position']['sigmas']['fwd_rmse_from_10s_m']:.3f} m, smoothed "
+                  f"{r['known_position']['sigmas']['smooth_rmse_m']:.3f} m; cold start - reference start: yaw "
+                  f"{r['known_position']['start_yaw_diff_deg']:+.2f} deg, velocity "
+                  f"{r['known_position']['start_vel_diff_mps']:.2f} m/s",
                   f"({r['wall_s']:.0f} s)"]
     return "\n".join(lines)
 

@@ -59,8 +59,8 @@ def kitti():
 def test_kitti_heading_from_any_first_hypothesis(kitti, mode):
     """Three first hypotheses drawn from [-180, 180): the same start, the yaw error below 2 deg
     from 10 s on, the smoothed RMSE over the whole drive within 10 % of the reference-initialized
-    smoother (measured, 20 draws: gnss-ins 0.667 against 0.624 m, gnss-ins-odo 0.99 against
-    1.07 m), far better than the former in-motion fit's heading."""
+    smoother (measured, 20 draws: gnss-ins 0.667-0.668 against 0.624 m, gnss-ins-odo
+    1.046-1.068 against 1.073 m), far better than the former in-motion fit's heading."""
     r = kitti[mode]
     ref = r["reference"]
     for b in r["bank"]:
@@ -81,8 +81,9 @@ def test_kitti_odometer_cold_start_forward_within_ten_percent(kitti):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/cold_start_table.py, 20 draws): gnss-ins forward from "
-                   "10 s 1.529-1.531 m against 1.172 m reference-initialized (target 1.289): the reference start "
-                   "knows the position to 0.1 m, which the INS carries for minutes")
+                   "10 s 1.529-1.532 m against 1.172 m reference-initialized (target 1.289): the cold start is "
+                   "about 1.2 deg / 0.3 m/s off the reference start at the first sample, which the OXTS-grade INS "
+                   "carries (the reference start with the cold start's sigmas: 1.294 m)")
 def test_kitti_gnss_ins_cold_start_forward_within_ten_percent(kitti):
     r = kitti["gnss-ins"]
     for b in r["bank"]:
@@ -91,7 +92,7 @@ def test_kitti_gnss_ins_cold_start_forward_within_ten_percent(kitti):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/cold_start_table.py, 20 draws): yaw error max from 30 s "
-                   "1.29 deg (gnss-ins) / 0.79-0.81 deg (gnss-ins-odo) against 0.5; the reference-initialized runs "
+                   "1.29 deg (gnss-ins) / 0.93 deg (gnss-ins-odo) against 0.5; the reference-initialized runs "
                    "themselves reach 0.54 / 0.74 deg there")
 def test_kitti_yaw_below_half_a_degree_from_30s(kitti):
     for mode, r in kitti.items():
