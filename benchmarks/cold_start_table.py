@@ -11,7 +11,8 @@ reference-initialized run (``--init reference``) it is measured against. Every f
 
 Columns: yaw error at 10 s and 30 s after the first sample (the vehicle moves from the first
 sample on), its maximum from 10 s and from 30 s to the end, forward horizontal RMSE from 10 s
-on, smoothed horizontal RMSE over the whole drive (start included), the IMU time offset.
+on, smoothed horizontal RMSE over the whole drive (start included), the IMU time offset; times are
+from the drive's first IMU sample (the in-motion fit's run starts at its window's end: "nan" before).
 
 Usage::
 
@@ -36,12 +37,18 @@ import accuracy as A  # noqa: E402
 YAW_10S_DEG, YAW_30S_DEG, RMSE_RATIO = 2.0, 0.5, 1.10
 
 
-def yaw_error_deg(traj, reference) -> tuple[np.ndarray, np.ndarray]:
-    """Times since the solution's start [s] and |yaw error| [deg] at the reference epochs."""
+def yaw_error_deg(traj, reference, t_first: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Times since ``t_first`` (default the solution's start; the drive's first IMU sample for a
+    run that starts later) [s] and |yaw error| [deg] at the reference epochs."""
     from terranav.analysis import evaluate as ev
 
     e = ev.compare(traj, reference)
-    return e.t - float(traj.t[0]), np.degrees(np.abs(e.att[:, 2]))
+    return e.t - float(traj.t[0] if t_first is None else t_first), np.degrees(np.abs(e.att[:, 2]))
+
+
+def _at(x, tt, ey):
+    """The error at ``x`` s, NaN before the solution starts."""
+    return float(np.interp(x, tt, ey)) if x >= tt[0] else float("nan")
 
 
 def kitti_case(mode: str, init: str, align: str | None = None, yaw0_deg: float = 0.0, folder=None) -> dict:
@@ -54,11 +61,11 @@ def kitti_case(mode: str, init: str, align: str | None = None, yaw0_deg: float =
     t0 = float(inp.imu.t[0])
     s10 = A.score(sol, inp.reference, inp.gnss, t_from=t0 + 10.0)
     s0 = A.score(sol, inp.reference, inp.gnss)
-    tt, ey = yaw_error_deg(sol.trajectory(), inp.reference)
+    tt, ey = yaw_error_deg(sol.trajectory(), inp.reference, t0)
     al = res.metrics.get("alignment", {})
     return {"mode": mode, "init": init, "align": al.get("method", "reference"), "yaw0_deg": float(yaw0_deg),
             "start_s": float(sol.t[0] - t0),
-            "yaw_at_10s_deg": float(np.interp(10.0, tt, ey)), "yaw_at_30s_deg": float(np.interp(30.0, tt, ey)),
+            "yaw_at_10s_deg": _at(10.0, tt, ey), "yaw_at_30s_deg": _at(30.0, tt, ey),
             "yaw_max_from_10s_deg": float(ey[tt >= 10.0].max()), "yaw_max_from_30s_deg": float(ey[tt >= 30.0].max()),
             "fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"], "fwd_rmse_m": s0["fwd"]["horizontal_rmse_m"],
             "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"], "yaw_rmse_from_10s_deg": s10["fwd"]["yaw_rmse_deg"],

@@ -237,7 +237,7 @@ def test_kitti_shipped_example_row(kitti_rows):
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py, align = bank, time offset estimated "
                    "over the whole drive after it): fwd 1.529 m (target 1.2), smoother 0.676 m (0.7, met), yaw "
                    "0.498 deg (0.3), scored from 10 s; the cold start differs from the reference start by about "
-                   "1.2 deg of yaw and 0.3 m/s at the first sample, which the OXTS-grade INS carries for a long "
+                   "1.1 deg of yaw and 0.3 m/s at the first sample, which the OXTS-grade INS carries for a long "
                    "time (benchmarks/cold_start_table.py diagnostic: the reference start with the cold start's "
                    "sigmas 1.294 m, with its position 1.215 m)")
 def test_kitti_self_initialized_meets_the_reference_init_targets(kitti_rows):

@@ -60,7 +60,7 @@ def test_kitti_heading_from_any_first_hypothesis(kitti, mode):
     """Three first hypotheses drawn from [-180, 180): the same start, the yaw error below 2 deg
     from 10 s on, the smoothed RMSE over the whole drive within 10 % of the reference-initialized
     smoother (measured, 20 draws: gnss-ins 0.667-0.668 against 0.624 m, gnss-ins-odo
-    1.046-1.068 against 1.073 m), far better than the former in-motion fit's heading."""
+    1.046-1.068 against 1.073 m)."""
     r = kitti[mode]
     ref = r["reference"]
     for b in r["bank"]:
@@ -69,7 +69,11 @@ def test_kitti_heading_from_any_first_hypothesis(kitti, mode):
         assert b["smooth_rmse_m"] <= cst.RMSE_RATIO * ref["smooth_rmse_m"], (b, ref)
         assert b["bank_margin"] > 10.0
     assert np.ptp([b["fwd_rmse_from_10s_m"] for b in r["bank"]]) < 0.05
-    assert max(b["yaw_at_10s_deg"] for b in r["bank"]) < r["fit"]["yaw_at_10s_deg"]
+    # the former in-motion fit starts after its 10 s window (the first seconds not navigated);
+    # without the odometer its heading is worse for long after (5.9 deg max from 10 s)
+    assert r["fit"]["start_s"] > 10.0
+    if mode == "gnss-ins":
+        assert max(b["yaw_max_from_10s_deg"] for b in r["bank"]) < r["fit"]["yaw_max_from_10s_deg"]
 
 
 @pytest.mark.slow
@@ -82,7 +86,7 @@ def test_kitti_odometer_cold_start_forward_within_ten_percent(kitti):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured (benchmarks/cold_start_table.py, 20 draws): gnss-ins forward from "
                    "10 s 1.529-1.532 m against 1.172 m reference-initialized (target 1.289): the cold start is "
-                   "about 1.2 deg / 0.3 m/s off the reference start at the first sample, which the OXTS-grade INS "
+                   "about 1.1 deg / 0.3 m/s off the reference start at the first sample, which the OXTS-grade INS "
                    "carries (the reference start with the cold start's sigmas: 1.294 m)")
 def test_kitti_gnss_ins_cold_start_forward_within_ten_percent(kitti):
     r = kitti["gnss-ins"]
