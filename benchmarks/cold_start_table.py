@@ -176,7 +176,8 @@ def static_rows(presets=("navigation", "tactical", "mems"), seeds=range(5)) -> d
         rows = []
         for seed in seeds:
             imu, _ = corrupt_imu(imu0, get_preset(name), seed=100 + seed)
-            g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.1, 0.1, 0.2), seed=200 + seed).data
+            g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), velocity=True, vel_sigma=(0.1, 0.1, 0.2),
+                              seed=200 + seed).data
             al = align.initialize(imu, g, noise=name)
             i = al.info
             tilt = np.degrees(np.array([np.radians(i["roll_deg"]), np.radians(i["pitch_deg"])]) - truth.rpy[0, :2])

@@ -9,16 +9,17 @@ non-holonomic constraints), with a heading sigma of ``pi / n`` -- over the first
 ``window_s`` seconds. Each filter's innovations give the likelihood of the measurements
 under its hypothesis (prediction-error decomposition, :func:`terranav.analysis.innovations.
 innovation_neg2ll`); the hypothesis with the lowest ``-2 log L`` wins, and the run's
-filter starts from it (:class:`terranav.estimation.align.Alignment` at the first IMU
-sample, so the whole record is navigated and the later time-offset estimation sees the
-whole drive). This is the Gaussian-sum / multiple-model selection of [1]_ in its
-simplest, hard-decision form; [2]_ uses the same idea for GNSS/INS heading.
+filter starts from it, re-linearized over the window (``refine``; post-processing) --
+:class:`terranav.estimation.align.Alignment` at the first IMU sample, so the whole record
+is navigated and the later time-offset estimation sees the whole drive. This is the
+Gaussian-sum / multiple-model selection of [1]_ in its simplest, hard-decision form; [2]_
+uses the same idea for GNSS/INS heading.
 
 The other start quantities need no heading:
 
-* position: a quadratic fit of the fixes of the first ``fit_s`` seconds, evaluated at the
-  first IMU sample (its standard error, plus the lever arm's length, whose direction is
-  unknown);
+* position: the track fit of the fixes of the first ``fit_s`` seconds (:func:`_track_fit`:
+  along the gyro-integrated heading change), evaluated at the first IMU sample (its
+  standard error, plus the lever arm's length, whose direction is unknown);
 * speed: the odometer at the start when there is one, else the fixes' velocity (reported,
   or from the same fit); each hypothesis moves along its body x axis,
   ``v_n = C_bn(yaw_k) [speed, 0, 0]``;
@@ -169,7 +170,8 @@ def _track_fit(imu: ImuData, w_b, f_b, gnss: GnssData, sel) -> dict:
     for _ in range(30):
         # speeds for the course C
         g1, g2 = C * ic, C * jc
-        cols = [np.r_[one, zero], np.r_[zero, one], np.r_[g1.real, g1.imag]] + ([np.r_[g2.real, g2.imag]] if use_s1 else [])
+        cols = [np.r_[one, zero], np.r_[zero, one], np.r_[g1.real, g1.imag]]
+        cols += [np.r_[g2.real, g2.imag]] if use_s1 else []
         ck = C * kc
         xs, Hw = solve(np.column_stack(cols), z - np.r_[ck.real, ck.imag])
         s0, s1 = xs[2], (xs[3] if use_s1 else 0.0)
@@ -358,8 +360,9 @@ def heading_bank(imu: ImuData, gnss: GnssData, odometer: OdometerData | None = N
     info = {"state_at": "start", "bank_window_s": [t0, float(imu_w.t[-1])], "bank_n_headings": int(n_headings),
             "bank_yaw_deg": [float(y / D2R) for y in yaws], "bank_neg2ll": [float(s) for s in scores],
             "bank_best": best, "bank_margin": margin, "start_speed_mps": float(speed),
-            "speed_from": kin["speed_from"], "track_speed_mps": kin["track_speed_mps"], "roll_deg": float(kin["roll"] / D2R),
-            "pitch_deg": float(kin["pitch"] / D2R), "yaw_deg": float(rotation.quat_to_euler(nav_best[6:10][None])[0, 2] / D2R),
+            "speed_from": kin["speed_from"], "track_speed_mps": kin["track_speed_mps"],
+            "roll_deg": float(kin["roll"] / D2R), "pitch_deg": float(kin["pitch"] / D2R),
+            "yaw_deg": float(rotation.quat_to_euler(nav_best[6:10][None])[0, 2] / D2R),
             "bank_yaw_best_deg": float(yaws[best] / D2R), "refine": int(refine), "bank_nhc": bool(cfg_k.use_nhc),
             "bank_prior_std": [float(x) for x in std_bank], "bank_inflate": float(inflate)}
     return Alignment(t0, nav_best, std_att, std_pos, std_vel, "heading-bank", info)
