@@ -70,7 +70,9 @@ def kitti_case(mode: str, init: str, align: str | None = None, yaw0_deg: float =
             "fwd_rmse_from_10s_m": s10["fwd"]["horizontal_rmse_m"], "fwd_rmse_m": s0["fwd"]["horizontal_rmse_m"],
             "smooth_rmse_m": s0["smooth"]["horizontal_rmse_m"], "yaw_rmse_from_10s_deg": s10["fwd"]["yaw_rmse_deg"],
             "offset_ms": 1e3 * res.metrics["time_offset"]["offset_s"],
-            "bank_yaw_best_deg": al.get("bank_yaw_best_deg"), "bank_margin": al.get("bank_margin"), "alignment": al}
+            "bank_yaw_best_deg": al.get("bank_yaw_best_deg"), "bank_margin": al.get("bank_margin"), "alignment": al,
+            "aligned_column": (None if "aligned" not in res.solution.extra
+                               else float(np.mean(res.solution.extra["aligned"])))}
 
 
 def known_position_gap(mode: str, bank_row_alignment: dict, folder=None) -> dict:

@@ -65,6 +65,7 @@ def test_kitti_heading_from_any_first_hypothesis(kitti, mode):
     ref = r["reference"]
     for b in r["bank"]:
         assert b["align"] == "heading-bank" and b["start_s"] == 0.0
+        assert b["aligned_column"] == 1.0          # the solution's `aligned` column: known from the start
         assert b["yaw_max_from_10s_deg"] < cst.YAW_10S_DEG, b
         assert b["smooth_rmse_m"] <= cst.RMSE_RATIO * ref["smooth_rmse_m"], (b, ref)
         assert b["bank_margin"] > 10.0
@@ -72,6 +73,7 @@ def test_kitti_heading_from_any_first_hypothesis(kitti, mode):
     # the former in-motion fit starts after its 10 s window (the first seconds not navigated);
     # without the odometer its heading is worse for long after (5.9 deg max from 10 s)
     assert r["fit"]["start_s"] > 10.0
+    assert ref["aligned_column"] is None           # only init = "self" runs carry the column
     if mode == "gnss-ins":
         assert max(b["yaw_max_from_10s_deg"] for b in r["bank"]) < r["fit"]["yaw_max_from_10s_deg"]
 
