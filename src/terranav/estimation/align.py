@@ -688,7 +688,7 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
                config: FilterConfig | None = None, *, lever_arm_b=None, noise=None, heading: str = "auto",
                speed_min: float = 3.0, fit_window_s: float = 10.0, standstill=None, start_within_s: float = 5.0,
                gyrocompass_max_sigma: float = 2.0 * D2R, nhc_sigma: float | None = 0.5,
-               state_at: str = "end") -> Alignment:
+               state_at: str = "end", moving: str = "fit", bank: dict | None = None) -> Alignment:
     """Self-initialization from the data: no reference state is used.
 
     1. The standstill at the start is found (:func:`detect_standstill`, or ``standstill``
@@ -732,6 +732,10 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         Soft non-holonomic constraint of the in-motion fit [m/s].
     state_at : {"end", "start"}
         Of the in-motion fit (:func:`fit_in_motion`).
+    moving : {"fit", "bank"}
+        Moving start: :func:`fit_in_motion` (``state_at`` its epoch) or the heading bank
+        (:func:`terranav.estimation.heading_bank.heading_bank`, state at the first IMU
+        sample, with ``config``'s filter and ``odometer``; ``bank`` its keyword arguments).
 
     Run the filter from the alignment epoch and only with later fixes::
 
@@ -746,6 +750,8 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     Alignment
         ``info["standstill"]`` lists the detected intervals.
     """
+    if moving not in ("fit", "bank"):
+        raise InputError(f"moving must be 'fit' or 'bank', got {moving!r}", field="moving")
     if heading not in ("auto", "gnss", "gyrocompass"):
         raise InputError(f"heading must be 'auto', 'gnss' or 'gyrocompass', got {heading!r}", field="heading")
     if gnss is None or len(gnss) == 0:
@@ -766,9 +772,15 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         if k_a >= len(gnss):
             raise InputError("no GNSS fix after the first IMU sample", gnss.source, field="t")
         t_a = float(gnss.t[k_a])
-        al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma, accel_bias_sigma=ba,
-                           state_at=state_at)
+        if moving == "bank":
+            from .heading_bank import heading_bank
+
+            al = heading_bank(imu, gnss, odometer, config, **(bank or {}))
+        else:
+            al = fit_in_motion(imu, gnss, t_a, fit_window_s, lever_arm_b=l_b, nhc_sigma=nhc_sigma,
+                               accel_bias_sigma=ba, state_at=state_at)
         al.info.update(info)
+        al.info["heading_known_from_s"] = float(al.t0_s)
         return al
     ts, te = float(max(start[0][0], imu.t[0])), float(start[0][1])
     roll, pitch, s_tilt, _ = static_leveling(imu, (ts, te), accel_bias_sigma=ba)
@@ -793,6 +805,7 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
                                v0_prior=(np.zeros(3), 0.02), nhc_sigma=nhc_sigma, accel_bias_sigma=ba)
             al.method = "static-level+in-motion-fit"
             al.info.update(info)
+            al.info["heading_known_from_s"] = float(al.t0_s)
             return al
         hc = heading_from_gnss(gnss, speed_min, t_after=te)
         if hc is None:
@@ -810,7 +823,8 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
         yaw = float(rotation.wrap_angle(course - d_yaw))
         s_yaw = float(np.hypot(s_course, 1.0 * D2R))   # + side slip / mounting of a land vehicle
         method = "static-level+gnss-course"
-        info.update({"course_fix_t_s": t_c, "course_deg": course / D2R, "gyro_heading_change_deg": d_yaw / D2R})
+        info.update({"course_fix_t_s": t_c, "course_deg": course / D2R, "gyro_heading_change_deg": d_yaw / D2R,
+                     "heading_known_from_s": float(t_c)})
     rpy = np.array([roll, pitch, yaw])
     C_bn = rotation.euler_to_dcm(rpy[None])[0]
     ne = earth.lla_to_local_ne(gnss.lla[g_in], gnss.lla[g_in[0]])
@@ -824,4 +838,5 @@ def initialize(imu: ImuData, gnss: GnssData | None = None, odometer: OdometerDat
     std_pos = np.sqrt(np.mean(std**2, axis=0))
     info.update({"yaw_deg": yaw / D2R})
     k_s = int(np.searchsorted(imu.t, ts))
+    info.setdefault("heading_known_from_s", float(imu.t[k_s]))      # gyrocompass: at the standstill
     return Alignment(float(imu.t[k_s]), nav0, std_att, std_pos, np.full(3, 0.02), method, info)
