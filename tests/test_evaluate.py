@@ -453,3 +453,50 @@ def test_relative_error_equals_the_segment_by_segment_definition():
     assert r["relative_translation_error_percent"] == pytest.approx(te, rel=1e-9, abs=1e-12)
     assert r["relative_rotation_error_deg_per_m"] == pytest.approx(re, rel=1e-7, abs=1e-12)
     assert r["relative_translation_error_percent"] > 0.2 and r["relative_rotation_error_deg_per_m"] > 1e-4
+
+
+def test_compare_on_the_solution_epochs_equals_interpolation():
+    """A reference at every solution epoch skips the interpolation (issue #16): the error
+    series and every metric equal those of the interpolating path to 1e-9 (that path is
+    taken when the solution has one more epoch past the reference's end)."""
+    rng = np.random.default_rng(3)
+    t = 100.0 + np.arange(0, 3001) * 0.05
+    yaw = 0.3 + 0.01 * (t - t[0]) + 0.5 * np.sin(t / 20.0)
+    vn = np.column_stack([12.0 * np.cos(yaw), 12.0 * np.sin(yaw), 0.2 * np.sin(t / 5.0)])
+    ned = np.cumsum(vn * 0.05, axis=0)
+    rpy = np.column_stack([0.03 * np.sin(t / 9.0), -0.02 + 0.01 * np.cos(t / 13.0), yaw])
+    ref = make_traj(t, ned, vn, rpy, "ref")
+    n = len(t)
+    A = rng.standard_normal((n, 3, 3)) * 1e-3
+    cov_att = A @ np.swapaxes(A, 1, 2) + np.eye(3) * 1e-6
+    sig = np.abs(rng.standard_normal((n, 3))) + 0.1
+
+    d_pos_all = np.cumsum(rng.standard_normal((n + 1, 3)) * 0.02, axis=0)
+    d_att_all = np.cumsum(rng.standard_normal((n + 1, 3)) * 1e-4, axis=0)
+
+    def sol_on(tt):
+        m = len(tt)
+        d_pos, d_att = d_pos_all[:m], d_att_all[:m]
+        ned_s = np.vstack([ned, ned[-1:] + vn[-1:] * 0.05])[:m] + d_pos
+        v_s = np.vstack([vn, vn[-1:]])[:m] + 0.01
+        rpy_s = np.vstack([rpy, rpy[-1:]])[:m] + d_att
+        pad = lambda a: np.concatenate([a, a[-1:]])[:m]  # noqa: E731
+        return make_traj(tt, ned_s, v_s, rpy_s, "sol", std={"pos_ned": pad(sig), "vel_ned": pad(sig) * 0.1,
+                                                               "att": pad(sig) * 1e-3},
+                         extra={"cov_att": pad(cov_att)})
+
+    fast = ev.compare(sol_on(t), ref)
+    slow = ev.compare(sol_on(np.append(t, t[-1] + 0.05)), ref)
+    assert len(fast) == len(slow) == n
+    for name in ("ned", "e_h", "e_v", "sol_ned", "vel", "att", "att_n"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-9, err_msg=name)
+    assert abs(np.abs(np.sum(fast.q_sol * slow.q_sol, axis=1)) - 1.0).max() < 1e-12
+    for key in ("pos", "vel", "att", "rpy"):
+        np.testing.assert_allclose(fast.std[key], slow.std[key], rtol=1e-9, atol=1e-15, err_msg=key)
+    np.testing.assert_allclose(fast.cov["att"], slow.cov["att"], rtol=1e-9, atol=1e-18)
+    mf, ms = ev.metrics(fast), ev.metrics(slow)
+    assert set(mf) == set(ms)
+    for k, v in mf.items():
+        if isinstance(v, float):
+            assert v == pytest.approx(ms[k], rel=1e-9, abs=1e-12), k
+    assert mf["horizontal_rmse_m"] > 0.01 and mf["yaw_rmse_deg"] > 1e-3 and mf["nees_att_mean"] > 0

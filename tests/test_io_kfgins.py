@@ -132,3 +132,116 @@ def test_gap_reported(bench20, tmp_path):
     p = _mutate(bench20 / "imu.txt", tmp_path / "imu.txt", 200, None)
     imu, rep = kfgins.read_imu(p)
     assert rep.counts["gap"] == 1 and len(imu) == 4000 and "line 200" in rep.issues[0]
+
+
+# --- the columnar fast path of large tables (issue #16) -----------------------------------
+@pytest.fixture(scope="module")
+def bench60(tmp_path_factory):
+    """60 s at 200 Hz: 12,001 IMU lines (1.6 MB), above io._common.FAST_TABLE_BYTES."""
+    from conftest import BENCH, require_path
+    gen = require_path(BENCH / "gen_kfgins_data.py")
+    out = tmp_path_factory.mktemp("kfgins") / "d60"
+    subprocess.run([sys.executable, str(gen), "--duration", "60", "--outdir", str(out)], check=True,
+                   capture_output=True)
+    return out
+
+
+def _outcome(read, path, monkeypatch, fast: bool):
+    """(values, None) or (None, error text) of ``read(path)`` with the fast path allowed or not."""
+    from terranav.io import _common
+
+    with monkeypatch.context() as m:
+        if not fast:
+            m.setattr(_common, "FAST_TABLE_BYTES", 1 << 62)
+        taken = []
+        real = _common._fast_table
+        m.setattr(_common, "_fast_table", lambda *a, **k: taken.append(real(*a, **k)) or taken[-1])
+        try:
+            data, _ = read(path)
+        except InputError as e:
+            return None, str(e), taken
+    arrs = [np.asarray(data.t)] + [np.asarray(getattr(data, f)) for f in ("gyro", "accel", "lla", "v_n", "rpy")
+                                   if hasattr(data, f)]
+    return arrs, None, taken
+
+
+def test_large_tables_fast_path_equals_line_by_line(bench60, monkeypatch):
+    assert (bench60 / "imu.txt").stat().st_size > 1 << 20
+    for read, name in ((kfgins.read_imu, "imu.txt"), (kfgins.read_nav, "truth.nav")):
+        fast, err_f, taken = _outcome(read, bench60 / name, monkeypatch, True)
+        slow, err_s, _ = _outcome(read, bench60 / name, monkeypatch, False)
+        assert err_f is None and err_s is None and taken and taken[0] is not None    # the fast path ran
+        for a, b in zip(fast, slow):
+            np.testing.assert_array_equal(a, b)
+        assert len(fast[0]) == 12001
+
+
+LINE = 9000          #: the 1-based line of imu.txt each mutation changes
+
+
+def _fields(ln):
+    return ln.split(" ")
+
+
+MUTATIONS = {
+    "token": lambda ln: " ".join(_fields(ln)[:2] + ["abc"] + _fields(ln)[3:]),
+    "nan": lambda ln: " ".join(_fields(ln)[:1] + ["nan"] + _fields(ln)[2:]),
+    "inf": lambda ln: " ".join(_fields(ln)[:4] + ["-inf"] + _fields(ln)[5:]),
+    "blank": lambda ln: "",
+    "spaces": lambda ln: "   ",
+    "short": lambda ln: " ".join(_fields(ln)[:-1]),
+    "long": lambda ln: ln + " 0.0",
+    "comment": lambda ln: "# " + ln,
+    "lone_cr": lambda ln: ln + "\r" + ln,
+    "formfeed": lambda ln: ln + "\x0c",
+    "vtab_field": lambda ln: ln.replace(" ", "\x0b", 1),
+    "nul": lambda ln: ln[:5] + "\0" + ln[5:],
+    "utf8": lambda ln: ln + "é",
+    "tabs": lambda ln: ln.replace(" ", "\t"),
+    "double_space": lambda ln: "  " + ln.replace(" ", "  "),
+    "quoted": lambda ln: " ".join(_fields(ln)[:1] + ['"' + _fields(ln)[1] + '"'] + _fields(ln)[2:]),
+    "degrees": lambda ln: " ".join(_fields(ln)[:1] + ["57.3"] + _fields(ln)[2:]),
+}
+
+
+@pytest.mark.parametrize("mutation", sorted(MUTATIONS) + ["dup_time", "crlf", "trailing_blank", "no_final_newline",
+                                                         "bom", "long_line"])
+def test_large_tables_errors_are_those_of_the_line_by_line_path(bench60, tmp_path, monkeypatch, mutation):
+    """Every damage to line 9000 of a 1.6 MB IMU file gives the same values, or the same
+    one-line error (file, line, field), with the fast path as without it."""
+    lines = (bench60 / "imu.txt").read_text().split("\n")
+    assert lines[-1] == ""
+    k = LINE - 1
+    if mutation in MUTATIONS:
+        lines[k] = MUTATIONS[mutation](lines[k])
+    elif mutation == "dup_time":
+        lines[k] = lines[k - 1].split(" ")[0] + " " + lines[k].split(" ", 1)[1]
+    elif mutation == "trailing_blank":
+        lines += ["", "   ", ""]
+    elif mutation == "long_line":
+        lines[k] = lines[k] + " " * 300_000
+    text = "\n".join(lines)
+    if mutation == "crlf":
+        text = text.replace("\n", "\r\n")
+    elif mutation == "no_final_newline":
+        text = text.rstrip("\n")
+    elif mutation == "bom":
+        text = "\ufeff" + text
+    p = tmp_path / "imu.txt"
+    p.write_bytes(text.encode("utf-8"))
+    fast = _outcome(kfgins.read_imu, p, monkeypatch, True)
+    slow = _outcome(kfgins.read_imu, p, monkeypatch, False)
+    assert fast[1] == slow[1]
+    if fast[1] is None:
+        for a, b in zip(fast[0], slow[0]):
+            np.testing.assert_array_equal(a, b)
+    expected = {"token": ("not a number", "field 'dtheta_y'"), "blank": ("empty line", ""),
+                "nan": ("non-finite", "field 'dtheta_x'"), "short": ("expected 7 fields", ""),
+                "comment": ("expected 7 fields", ""), "dup_time": ("duplicate time stamp", "field 'time'"),
+                "degrees": ("too large", "field 'dtheta_x'"), "nul": ("NUL byte", ""),
+                "long_line": ("line longer than", "")}
+    if mutation in expected:
+        assert fast[1] is not None and f"line {LINE}" in fast[1], fast[1]
+        assert all(s in fast[1] for s in expected[mutation]), fast[1]
+    if mutation in ("crlf", "trailing_blank", "no_final_newline", "tabs", "double_space"):
+        assert fast[1] is None and fast[2] and fast[2][0] is not None       # read, by the fast path

@@ -53,6 +53,66 @@ def test_parquet(traj, tmp_path):
     assert tab.schema.metadata[b"terranav.time_base"] == b"test seconds"
 
 
+def test_parquet_roundtrip_equals_the_csv_roundtrip(traj, tmp_path):
+    """terranav reads its own Parquet solution back (issue #16): the same trajectory as from
+    its CSV, to the CSV's printed digits (Parquet keeps every bit), with the time base."""
+    writers.write_parquet(tmp_path / "sol.parquet", traj, include_extra=True)
+    writers.write_csv(tmp_path / "sol.csv", traj, include_extra=True)
+    pq_back = writers.read_solution(tmp_path / "sol.parquet")
+    csv_back = writers.read_solution(tmp_path / "sol.csv")
+    assert pq_back.time_base == "test seconds"
+    np.testing.assert_array_equal(pq_back.t, traj.t)
+    np.testing.assert_allclose(pq_back.lla, traj.lla, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(pq_back.rpy, traj.rpy, rtol=0, atol=1e-15)
+    for a, b in ((pq_back.lla, csv_back.lla), (pq_back.v_n, csv_back.v_n), (pq_back.rpy, csv_back.rpy)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-9)
+    assert sorted(pq_back.std) == sorted(csv_back.std) == ["pos_horizontal", "pos_ned", "rpy"]
+    for k in pq_back.std:
+        np.testing.assert_allclose(pq_back.std[k], traj.std[k], rtol=1e-15)
+    np.testing.assert_array_equal(pq_back.extra["numsats"], 9.0)
+
+
+def test_parquet_reader_names_row_and_column(traj, tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    p = tmp_path / "sol.parquet"
+    writers.write_parquet(p, traj)
+    tab = pq.read_table(p)
+    lat = tab.column("lat_deg").to_numpy().copy()
+    lat[7] = 95.0
+    pq.write_table(tab.set_column(1, "lat_deg", pa.array(lat)), p)
+    with pytest.raises(InputError, match="outside the plausible range") as e:
+        writers.read_parquet(p)
+    assert e.value.line == 8 and e.value.field == "lat_deg"
+    t = tab.column("time_s").to_numpy().copy()
+    t[3] = np.nan
+    pq.write_table(tab.set_column(0, "time_s", pa.array(t)), p)
+    with pytest.raises(InputError, match="non-finite") as e:
+        writers.read_parquet(p)
+    assert e.value.line == 4 and e.value.field == "time_s"
+    pq.write_table(tab.drop(["roll_deg"]), p)
+    with pytest.raises(InputError, match="header must start with") as e:
+        writers.read_parquet(p)
+    assert e.value.field == "roll_deg"
+    p.write_bytes(b"PAR1 not really")
+    with pytest.raises(InputError, match="not a Parquet file"):
+        writers.read_parquet(p)
+
+
+def test_cli_converts_a_parquet_solution_back_to_csv(traj, tmp_path):
+    from typer.testing import CliRunner
+
+    from terranav.cli import app
+
+    writers.write_parquet(tmp_path / "sol.parquet", traj)
+    res = CliRunner().invoke(app, ["convert", str(tmp_path / "sol.parquet"), str(tmp_path / "back.csv")])
+    assert res.exit_code == 0, res.output
+    back = writers.read_csv(tmp_path / "back.csv")
+    np.testing.assert_allclose(back.lla[:, :2], traj.lla[:, :2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(back.rpy, traj.rpy, rtol=0, atol=1e-9)
+
+
 def test_kml_and_geojson(traj, tmp_path):
     k = tmp_path / "sol.kml"
     writers.write_kml(k, traj, name="a & b")

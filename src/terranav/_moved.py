@@ -12,7 +12,6 @@ import. The old names are removed in 0.3 (CHANGELOG.md).
 from __future__ import annotations
 
 import importlib
-import importlib.abc
 import importlib.util
 import sys
 import warnings
@@ -40,8 +39,12 @@ MOVED = {
 }
 
 
-class _MovedModuleFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
-    """``terranav.<old>`` -> ``terranav.<new>`` (the same module object in sys.modules)."""
+class _MovedModuleFinder:
+    """``terranav.<old>`` -> ``terranav.<new>`` (the same module object in sys.modules).
+
+    A meta-path finder and loader by their methods (``find_spec``, ``create_module``,
+    ``exec_module``): subclassing :mod:`importlib.abc` would import ``importlib.resources``
+    on every start of the command line (tens of ms)."""
 
     def find_spec(self, fullname, path=None, target=None):
         head, _, name = fullname.partition(".")

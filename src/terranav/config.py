@@ -46,7 +46,6 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union
 
-import numpy as np
 from pydantic import (AfterValidator, BaseModel, ConfigDict, Field, ValidationError, field_validator,
                       model_validator)
 
@@ -486,12 +485,16 @@ class RunConfig(_Model):
     def si_value(self, key: str):
         """:meth:`value_of` in SI (the unit of the FilterConfig fields the key sets), a
         float or an array."""
+        import numpy as np          # here, not at module level: `terranav run --check` needs no numpy
+
         v = self.value_of(key)
         return None if v is None else to_si(key, np.array(v, dtype=float) if isinstance(v, (list, tuple)) else float(v))
 
     def filter_config(self):
         """The SI :class:`terranav.core.filter_config.FilterConfig` of this run (the keys with a
         unit are converted through :data:`terranav.core.units.SETTINGS`)."""
+        import numpy as np
+
         from .core.filter_config import FilterConfig
 
         f, g, o, r = self.filter, self.gnss, self.odometer, self.run

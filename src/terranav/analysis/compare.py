@@ -234,13 +234,21 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     ri = ref_idx[inside]
     t = reference.t[ri]
 
+    # the reference epochs are the solution's (a reference at every IMU epoch): interpolation
+    # at a knot is the knot's value, so it is skipped (the same values; slerp to 1e-16)
+    same = len(t) == len(ts) and bool(np.array_equal(t, ts))
+
+    def at_ref(y):
+        return np.asarray(y, dtype=float) if same else _interp_cols(t, ts, y)
+
     ref_ned = lla_to_local_ne(_unwrap_lon(reference.lla[ri], lla0[1]), lla0)
-    sol_ned_k = lla_to_local_ne(_unwrap_lon(solution.lla[sol_ok], lla0[1]), lla0)
-    sol_ned = _interp_cols(t, ts, sol_ned_k)
+    sol_ned = at_ref(lla_to_local_ne(_unwrap_lon(solution.lla[sol_ok], lla0[1]), lla0))
 
     has_att = bool(np.isfinite(solution.rpy[sol_ok]).all() and np.isfinite(reference.rpy[ri]).all())
     has_vel = bool(np.isfinite(solution.v_n[sol_ok]).all() and np.isfinite(reference.v_n[ri]).all())
-    q_sol = slerp(t, ts, euler_to_quat(solution.rpy[sol_ok])) if has_att else None
+    q_sol = None
+    if has_att:
+        q_sol = euler_to_quat(solution.rpy[sol_ok]) if same else slerp(t, ts, euler_to_quat(solution.rpy[sol_ok]))
     q_ref = euler_to_quat(reference.rpy[ri]) if has_att else None
     if lever_arm_b is not None:
         if not has_att:
@@ -251,7 +259,7 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     ned = sol_ned - ref_ned
     e_h = np.hypot(ned[:, 0], ned[:, 1])
     e_v = -ned[:, 2]
-    vel = _interp_cols(t, ts, solution.v_n[sol_ok]) - reference.v_n[ri] if has_vel else None
+    vel = at_ref(solution.v_n[sol_ok]) - reference.v_n[ri] if has_vel else None
     att = att_n = sol_rpy = None
     if has_att:
         sol_rpy = quat_to_euler(q_sol)
@@ -262,14 +270,14 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     for key in _STD_ALIASES:
         v = _std_lookup(solution, key)
         if v is not None:
-            std[key] = _interp_cols(t, ts, v[sol_ok])
+            std[key] = at_ref(v[sol_ok])
     cov = {}
     for key, ekey in _COV_KEYS.items():
         v = solution.extra.get(ekey)
         if v is not None:
             v = np.asarray(v, dtype=float)
             if v.shape == (len(solution.t), 3, 3):
-                c = _interp_cols(t, ts, v[sol_ok])
+                c = at_ref(v[sol_ok])
                 cov[key] = 0.5 * (c + np.swapaxes(c, 1, 2))
     if not has_att:
         std.pop("att", None)
@@ -281,7 +289,7 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     if "rpy" not in std and ("att" in cov or "att" in std):
         J = misalignment_to_euler_jacobian(sol_rpy)
         if "att" in cov:
-            var = np.einsum("kij,kjl,kil->ki", J, cov["att"], J)
+            var = np.sum((J @ cov["att"]) * J, axis=2)         # diag(J P J^T)
         else:                   # diagonal P_phi: diag(J P J^T)_i = sum_j J_ij^2 sigma_j^2
             s2 = std["att"] ** 2
             var = (J[:, :, 0] ** 2) * s2[:, 0:1] + (J[:, :, 1] ** 2) * s2[:, 1:2] + (J[:, :, 2] ** 2) * s2[:, 2:3]

@@ -210,7 +210,7 @@ def _read_trajectory(path: Path, fmt: str):
     from ..core.exceptions import InputError
     from ..io import comma2k19, cpet, kfgins
     from ..io.kitti import read_oxts
-    from ..io.writers import read_csv
+    from ..io.writers import read_csv as read_solution_csv, read_solution
 
     p = Path(path)
     if fmt == "auto":
@@ -218,6 +218,8 @@ def _read_trajectory(path: Path, fmt: str):
             fmt = "kitti"
         elif p.suffix.lower() == ".nav":
             fmt = "kfgins"
+        elif p.suffix.lower() == ".parquet":
+            fmt = "solution"
         elif p.suffix.lower() == ".csv" and p.is_file():
             with p.open("rb") as fh:                  # a bounded look at the header line
                 head = fh.readline(256).decode("utf-8", "replace").lstrip("\ufeff")
@@ -231,7 +233,7 @@ def _read_trajectory(path: Path, fmt: str):
             raise InputError("cannot tell the format of this file; give --format "
                              "(solution, kitti, comma2k19, cpet, kfgins)", str(p))
     if fmt == "solution":
-        return read_csv(p)
+        return read_solution(p) if p.suffix.lower() == ".parquet" else read_solution_csv(p)
     if fmt == "kitti":
         return read_oxts(p).reference
     if fmt == "comma2k19":
@@ -308,8 +310,8 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
 
 
 @app.command()
-def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KITTI drive, comma2k19/CPET pose, "
-                                                   "KF-GINS .nav"),
+def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv or .parquet, KITTI drive, "
+                                                   "comma2k19/CPET pose, KF-GINS .nav"),
             output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson or .nav (KF-GINS)"),
             input_format: str = typer.Option("auto", "--format", help="auto|solution|kitti|comma2k19|cpet|kfgins"),
             quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors")):

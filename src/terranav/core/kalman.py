@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
+
+from .chi2 import chi2_ppf
 
 
 def chi2_thresholds(probability: float, max_dim: int = 6) -> np.ndarray:
@@ -29,8 +30,7 @@ def chi2_thresholds(probability: float, max_dim: int = 6) -> np.ndarray:
     """
     thr = np.full(max_dim + 1, np.inf)
     if probability < 1.0:
-        for m in range(1, max_dim + 1):
-            thr[m] = chi2.ppf(probability, m)
+        thr[1:] = chi2_ppf(probability, np.arange(1, max_dim + 1))
     return thr
 
 

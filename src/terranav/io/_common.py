@@ -276,9 +276,9 @@ class _TextCheck:
         return "".join(self.parts)
 
 
-def _read_fd(fd: int, src: str) -> bytes:
+def _read_fd(fd: int, src: str, n: int = CHUNK_BYTES) -> bytes:
     try:
-        return os.read(fd, CHUNK_BYTES)          # a regular file: short only at the end
+        return os.read(fd, n)                    # a regular file: short only at the end
     except OSError as e:
         raise InputError(_os_reason(e), src) from None
 
@@ -366,6 +366,146 @@ def _locate_bad_value(lines: list[str], first_line_no: int, names: Sequence[str]
     return None
 
 
+#: inputs at least this large are parsed by :func:`_fast_table` first (smaller ones take the
+#: line-by-line path directly: same result, no gain)
+FAST_TABLE_BYTES = 1 << 20
+
+
+#: ASCII characters other than LF and CR that ``str.splitlines`` breaks lines at
+_OTHER_BREAKS = (b"\x0b", b"\x0c", b"\x1c", b"\x1d", b"\x1e")
+#: bytes read at a time by :func:`_scan_clean`
+SCAN_CHUNK_BYTES = 16 * CHUNK_BYTES
+
+
+def _lines_ok(b: bytes, start: int, max_line: int) -> bool:
+    """No line of ``b[start:]`` (but a last unterminated one) is longer than ``max_line``
+    bytes, checked on aligned windows of ``max_line // 2`` bytes: a longer line covers one
+    of them entirely, so a window without a line feed gives False (conservative)."""
+    w = max(max_line // 2, 1)
+    end = b.rfind(b"\n")
+    return all(b.find(b"\n", k, k + w) >= 0 for k in range(start, end - w + 1, w))
+
+
+@dataclass
+class _Scan:
+    head: bytes            # the first chunk
+    tail: bytes            # at least the last 4 KiB (or the whole file)
+    n_lf: int              # line feeds in the file
+    size: int
+
+
+def _scan_clean(fd: int, src: str, max_bytes: int | None, max_line: int) -> "_Scan | None":
+    """Read a regular file's descriptor once, in chunks, keeping only its head and tail:
+    ``None`` as soon as a chunk holds a NUL byte, a line may be longer than ``max_line``
+    (conservative: a line between ``max_line // 2`` and ``max_line`` may also give it), a
+    line break other than LF / CR LF or a lone CR (the line-by-line path names or handles
+    it, having read at most one chunk past a bad byte)."""
+    head, prev, last = b"", b"", b""
+    n, run, n_lf, cr_end = 0, 0, 0, False
+    while True:
+        b = _read_fd(fd, src, SCAN_CHUNK_BYTES)
+        if not b:
+            break
+        n += len(b)
+        if max_bytes is not None and n > max_bytes:
+            raise InputError(f"file grew beyond the limit of {max_bytes} bytes while it was read", src)
+        if b.find(b"\0") >= 0 or any(b.find(c) >= 0 for c in _OTHER_BREAKS):
+            return None
+        nl = b.find(b"\n")
+        if nl < 0:
+            run += len(b)
+            if run > max_line:
+                return None
+        else:
+            if run + nl > max_line or not _lines_ok(b, nl, max_line):
+                return None
+            run = len(b) - b.rfind(b"\n") - 1
+        if b.find(b"\r") >= 0 or cr_end:
+            n_cr = b.count(b"\r")
+            n_crlf = b.count(b"\r\n") + (cr_end and b[:1] == b"\n")
+            if n_cr + cr_end != n_crlf + (b[-1:] == b"\r"):
+                return None
+        cr_end = b[-1:] == b"\r"
+        n_lf += b.count(b"\n")
+        if not head:
+            head = b
+        prev, last = last, b
+    if cr_end:
+        return None
+    tail = last if len(last) >= 4096 or not prev else prev[-4096:] + last
+    return _Scan(head=head, tail=tail, n_lf=n_lf, size=n)
+
+
+def _fast_table(path, names, sep, header, comment, min_rows, allow_nan, require_header):
+    """:func:`read_table` of a large, clean file in one columnar parse (pandas C engine on
+    the open file, no per-line Python): ``(values, first_line_no)``, or ``None`` whenever
+    anything is unusual (a small file, a NUL byte, a long line, an unusual line break,
+    non-ASCII or unexpected header text, a row count that is not the line count, a value
+    that is not finite, a comment or blank line in the data) -- the caller then takes the
+    line-by-line path, which gives the same values for a clean file and the one-line error
+    otherwise."""
+    src = str(path)
+    fd, size = _open_fd(path, MAX_TEXT_BYTES, "file", "")
+    try:
+        if size < FAST_TABLE_BYTES:
+            return None
+        sc = _scan_clean(fd, src, MAX_TEXT_BYTES, MAX_LINE_BYTES)
+        if sc is None or sc.size < FAST_TABLE_BYTES or sc.head.startswith(_BOM):
+            return None
+        raw = sc.head
+        pos = k = 0
+
+        def next_line(pos):
+            e = raw.find(b"\n", pos)
+            if e < 0:
+                return None, pos
+            try:
+                return raw[pos:e].decode("ascii"), e + 1
+            except UnicodeDecodeError:
+                return None, pos
+
+        line, nxt = next_line(pos)
+        while comment and line is not None and line.lstrip().startswith(comment):
+            k, pos = k + 1, nxt
+            line, nxt = next_line(pos)
+        if line is None:
+            return None
+        if header:
+            hdr = [h.strip() for h in (line.split(sep) if sep else line.split())]
+            if hdr != list(require_header if require_header is not None else names):
+                return None
+            k, pos = k + 1, nxt
+        # the data: from byte ``pos`` to the last non-blank byte (trailing blank lines ignored)
+        body_tail = sc.tail.rstrip()
+        if not body_tail or sc.size - (len(sc.tail) - len(body_tail)) <= pos:
+            return None
+        n_lines = sc.n_lf - k - sc.tail.count(b"\n", len(body_tail)) + 1
+        if n_lines < max(min_rows, 1):
+            return None
+        os.lseek(fd, pos, os.SEEK_SET)
+        with open(fd, "rb", closefd=False) as f:
+            try:
+                df = pd.read_csv(f, sep=sep if sep else r"\s+", header=None, dtype=np.float64,
+                                 engine="c", na_filter=True, skip_blank_lines=False, nrows=n_lines)
+            except (ValueError, pd.errors.ParserError, UnicodeDecodeError):
+                return None
+    finally:
+        os.close(fd)
+    if df.shape != (n_lines, len(names)):
+        return None
+    vals = np.empty(df.shape)
+    for j in range(df.shape[1]):
+        vals[:, j] = df.iloc[:, j].to_numpy(dtype=np.float64)
+    del df
+    bad = ~np.isfinite(vals)
+    for j, nm in enumerate(names):
+        if nm in allow_nan:
+            bad[:, j] &= ~np.isnan(vals[:, j])
+    if bad.any():
+        return None
+    return vals, k + 1
+
+
 def read_table(path, names: Sequence[str], *, sep: str | None = ",", header: bool = True,
                comment: str | None = None, text=None, min_rows: int = 1,
                allow_nan: Iterable[str] = (), require_header: Sequence[str] | None = None
@@ -387,6 +527,12 @@ def read_table(path, names: Sequence[str], *, sep: str | None = ",", header: boo
     first_line_no : 1-based file line of ``values[0]``
     source : the name used in messages
     """
+    if text is None:
+        src = str(path)
+        fast = _fast_table(path, names, sep, header, comment, min_rows, set(allow_nan), require_header)
+        if fast is not None:
+            return fast[0], fast[1], src
+        # anything unusual: the exact line-by-line path below (it names the line and field)
     text, src = read_text(path, text)
     all_lines = text.splitlines()
     # skip leading comment lines (and count them for the line numbers)

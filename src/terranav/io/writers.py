@@ -132,19 +132,31 @@ def read_csv(path) -> Trajectory:
     (lat [-90, 90], lon [-180, 360], roll [-180, 180], pitch [-90, 90], yaw [-180, 360];
     lon and yaw above 180 are wrapped), std columns not negative. Raises InputError naming
     the file, line and column."""
-    from ._common import EXCERPT_CHARS, excerpt, read_text
+    from ._common import read_text
 
     txt, src = read_text(path)
     first = txt.split("\n", 1)[0]
     names = [h.strip() for h in first.split(",")]
+    _check_names(names, src, 1)
+    v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
+    return _trajectory_from_columns(names, v, src, first)
+
+
+def _check_names(names, src, line):
+    from ._common import EXCERPT_CHARS, excerpt
+
     if tuple(names[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
         j = next(j for j, b in enumerate(BASE_COLUMNS) if j >= len(names) or names[j] != b)
         raise InputError(f"header must start with {', '.join(BASE_COLUMNS)} (column {j + 1} is not "
-                         f"{BASE_COLUMNS[j]})", src, line=1, field=BASE_COLUMNS[j])
+                         f"{BASE_COLUMNS[j]})", src, line=line, field=BASE_COLUMNS[j])
     if len(set(names)) != len(names):
         dup = next(nm for nm in names if names.count(nm) > 1)
-        raise InputError(f"duplicate column {excerpt(dup)} in the header", src, line=1, field=dup[:EXCERPT_CHARS])
-    v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
+        raise InputError(f"duplicate column {excerpt(dup)} in the header", src, line=line, field=dup[:EXCERPT_CHARS])
+
+
+def _trajectory_from_columns(names, v, src, first, time_base=None) -> Trajectory:
+    """The Trajectory of the solution columns ``v`` (N, len(names)) read from ``src``, whose
+    row 0 is line (or row) ``first``: the checks and conversions of :func:`read_csv`."""
     col = {nm: v[:, i] for i, nm in enumerate(names)}
     check_increasing(col["time_s"], src, first, "time_s")
     for nm, lo, hi in (("lat_deg", -90.0, 90.0), ("lon_deg", -180.0, 360.0), ("roll_deg", -180.0, 180.0),
@@ -170,10 +182,76 @@ def read_csv(path) -> Trajectory:
             extra[nm] = col[nm]
     lon = np.where(col["lon_deg"] > 180.0, col["lon_deg"] - 360.0, col["lon_deg"])
     yaw = np.where(col["yaw_deg"] > 180.0, col["yaw_deg"] - 360.0, col["yaw_deg"])
+    kw = {} if time_base is None else {"time_base": time_base}
     return Trajectory(col["time_s"], np.column_stack([r(col["lat_deg"]), r(lon), col["height_m"]]),
                       np.column_stack([col["vn_mps"], col["ve_mps"], col["vd_mps"]]),
                       np.column_stack([r(col["roll_deg"]), r(col["pitch_deg"]), r(yaw)]),
-                      source=src, std=std, extra=extra)
+                      source=src, std=std, extra=extra, **kw)
+
+
+def read_parquet(path) -> Trajectory:
+    """Read a Parquet solution written by :func:`write_parquet` back into a Trajectory.
+
+    The checks of :func:`read_csv` (base columns first and in order, no duplicate column,
+    finite base values, NaN only in the std/extra columns, strictly increasing ``time_s``,
+    angles in degrees, std not negative), errors naming the file, the 1-based row and the
+    column; the file is opened as a regular file only and its metadata may not declare
+    more rows than its size can hold (the limits of :mod:`terranav.io.table`). The time
+    base stored by :func:`write_parquet` is restored."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from ._common import excerpt, open_regular
+    from .table import _parquet_budget
+
+    src = str(path)
+    fobj, size = open_regular(path, max_bytes=None)
+    try:
+        try:
+            pf = pq.ParquetFile(fobj)
+        except (pa.ArrowInvalid, pa.ArrowException, OSError) as e:
+            raise InputError(f"not a Parquet file ({excerpt(e)})", src) from None
+        schema = pf.schema_arrow
+        names = list(schema.names)
+        _check_names(names, src, None)
+        for nm in names:
+            t = schema.field(nm).type
+            if not (pa.types.is_floating(t) or pa.types.is_integer(t)):
+                raise InputError(f"column of type {t}, expected numbers", src, field=nm)
+        _parquet_budget(pf, src, size, names, schema)
+        try:
+            table = pf.read()
+        except (pa.ArrowException, OSError) as e:
+            raise InputError(f"cannot read the Parquet file ({excerpt(e)})", src) from None
+        meta = schema.metadata or {}
+    finally:
+        fobj.close()
+    n = table.num_rows
+    if n == 0:
+        raise InputError("empty file: no rows", src, line=1)
+    v = np.empty((n, len(names)))
+    for j, nm in enumerate(names):
+        v[:, j] = table.column(j).cast(pa.float64()).to_numpy(zero_copy_only=False)
+    ok = np.isfinite(v[:, :len(BASE_COLUMNS)])
+    if not ok.all():
+        r, j = map(int, np.argwhere(~ok)[0])
+        raise InputError(f"non-finite value {v[r, j]!r}", src, line=r + 1, field=names[j])
+    tb = meta.get(b"terranav.time_base")
+    return _trajectory_from_columns(names, v, src, 1, time_base=tb.decode("utf-8", "replace") if tb else None)
+
+
+#: trajectory readers of the solution files terranav writes, by suffix
+READERS = {".csv": read_csv, ".parquet": read_parquet}
+
+
+def read_solution(path) -> Trajectory:
+    """Read a solution written by :func:`write_solution` (.csv or .parquet) back."""
+    from pathlib import Path
+
+    suf = Path(path).suffix.lower()
+    if suf not in READERS:
+        raise InputError(f"cannot read solutions of format {suf!r}; expected one of {sorted(READERS)}", str(path))
+    return READERS[suf](path)
 
 
 def write_parquet(path, traj: Trajectory, *, include_extra: bool = False) -> None:
