@@ -6,11 +6,12 @@ See :mod:`terranav.analysis.evaluate` for the definitions and conventions."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 
 from ..core.earth import lla_to_local_ne
-from ..core.rotation import (euler_to_dcm, euler_to_quat, quat_conj, quat_mult, quat_to_dcm, quat_to_euler,
+from ..core.rotation import (dcm_to_euler, euler_to_dcm, euler_to_quat, quat_conj, quat_mult, quat_to_dcm,
                              quat_to_rotvec, slerp, wrap_angle)
 from ..core.types import GnssData, Trajectory
 
@@ -93,6 +94,16 @@ class ErrorSeries:
     def __len__(self):
         return len(self.t)
 
+    @cached_property
+    def C_bn_sol(self) -> np.ndarray | None:
+        """DCMs ``C_bn`` of ``q_sol`` (M, 3, 3), computed once (None without attitude)."""
+        return None if self.q_sol is None else quat_to_dcm(self.q_sol)
+
+    @cached_property
+    def C_bn_ref(self) -> np.ndarray | None:
+        """DCMs ``C_bn`` of ``q_ref`` (M, 3, 3), computed once (None without attitude)."""
+        return None if self.q_ref is None else quat_to_dcm(self.q_ref)
+
     @property
     def path_length(self) -> np.ndarray:
         """Cumulative 3-D path length of the reference along the epochs [m], shape (M,)."""
@@ -159,11 +170,12 @@ def _interp_cols(t, tk, y):
     return out.reshape((len(t),) + y.shape[1:])
 
 
-def misalignment_to_euler_jacobian(rpy) -> np.ndarray:
+def misalignment_to_euler_jacobian(rpy, C_bn=None) -> np.ndarray:
     """``J = d(roll, pitch, yaw) / d(phi)`` for ``C_bn' = exp([phi x]) C_bn``, shape (N, 3, 3).
 
     ``J = W^-1 C_bn^T`` with ``W = [[1, 0, -sin p], [0, cos r, sin r cos p], [0, -sin r, cos r cos p]]``
-    (body rates from Euler-angle rates, z-y-x); singular at pitch = +-90 deg.
+    (body rates from Euler-angle rates, z-y-x); singular at pitch = +-90 deg. ``C_bn``
+    (N, 3, 3): the DCMs of ``rpy`` when the caller has them (else computed from ``rpy``).
     """
     rpy = np.atleast_2d(np.asarray(rpy, dtype=float))
     r, p = rpy[:, 0], rpy[:, 1]
@@ -177,7 +189,7 @@ def misalignment_to_euler_jacobian(rpy) -> np.ndarray:
     Winv[:, 1, 2] = -sr
     Winv[:, 2, 1] = sr / cp
     Winv[:, 2, 2] = cr / cp
-    C = euler_to_dcm(rpy)
+    C = euler_to_dcm(rpy) if C_bn is None else np.asarray(C_bn, dtype=float)
     return Winv @ np.swapaxes(C, 1, 2)
 
 
@@ -250,11 +262,12 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     if has_att:
         q_sol = euler_to_quat(solution.rpy[sol_ok]) if same else slerp(t, ts, euler_to_quat(solution.rpy[sol_ok]))
     q_ref = euler_to_quat(reference.rpy[ri]) if has_att else None
+    C_sol = quat_to_dcm(q_sol) if has_att else None
     if lever_arm_b is not None:
         if not has_att:
             raise ValueError("a lever arm needs the solution's attitude, which is not finite")
         lb = np.asarray(lever_arm_b, dtype=float).reshape(3)
-        sol_ned = sol_ned + quat_to_dcm(q_sol) @ lb
+        sol_ned = sol_ned + C_sol @ lb
 
     ned = sol_ned - ref_ned
     e_h = np.hypot(ned[:, 0], ned[:, 1])
@@ -262,7 +275,7 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     vel = at_ref(solution.v_n[sol_ok]) - reference.v_n[ri] if has_vel else None
     att = att_n = sol_rpy = None
     if has_att:
-        sol_rpy = quat_to_euler(q_sol)
+        sol_rpy = dcm_to_euler(C_sol)                       # = quat_to_euler(q_sol)
         att = wrap_angle(sol_rpy - reference.rpy[ri])
         att_n = quat_to_rotvec(quat_mult(q_sol, quat_conj(q_ref)))
 
@@ -287,17 +300,20 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
         std.pop("vel", None)
         cov.pop("vel", None)
     if "rpy" not in std and ("att" in cov or "att" in std):
-        J = misalignment_to_euler_jacobian(sol_rpy)
+        J = misalignment_to_euler_jacobian(sol_rpy, C_sol)
         if "att" in cov:
             var = np.sum((J @ cov["att"]) * J, axis=2)         # diag(J P J^T)
         else:                   # diagonal P_phi: diag(J P J^T)_i = sum_j J_ij^2 sigma_j^2
             s2 = std["att"] ** 2
             var = (J[:, :, 0] ** 2) * s2[:, 0:1] + (J[:, :, 1] ** 2) * s2[:, 1:2] + (J[:, :, 2] ** 2) * s2[:, 2:3]
         std["rpy"] = np.sqrt(np.maximum(var, 0.0))
-    return ErrorSeries(t=t, ned=ned, e_h=e_h, e_v=e_v, ref_ned=ref_ned, sol_ned=sol_ned, lla0=lla0, vel=vel,
-                       att=att, att_n=att_n, q_ref=q_ref, q_sol=q_sol, std=std, cov=cov,
-                       n_reference_dropped=n_ref_drop, n_reference_outside=n_outside,
-                       n_solution_dropped=n_sol_drop, name=name or solution.source)
+    es = ErrorSeries(t=t, ned=ned, e_h=e_h, e_v=e_v, ref_ned=ref_ned, sol_ned=sol_ned, lla0=lla0, vel=vel,
+                     att=att, att_n=att_n, q_ref=q_ref, q_sol=q_sol, std=std, cov=cov,
+                     n_reference_dropped=n_ref_drop, n_reference_outside=n_outside,
+                     n_solution_dropped=n_sol_drop, name=name or solution.source)
+    if C_sol is not None:
+        es.__dict__["C_bn_sol"] = C_sol                 # the cached_property's value, computed above
+    return es
 
 
 def compare_fixes(gnss: GnssData, reference: Trajectory, lever_arm_b=None, *, lla0=None,

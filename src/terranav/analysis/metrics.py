@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.rotation import quat_to_dcm
 from ..core.types import GnssData, Trajectory
 from ..core.units import RAD2DEG
 from .compare import ErrorSeries, _max, _rms, compare_fixes, remove_constant_offset
@@ -136,7 +135,7 @@ def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, ste
     # error rotation dC_sol^T dC_ref = C_sol,j^T (M_i M_j^T) C_sol,j is a conjugate of
     # F = M_i M_j^T: same angle (trace and |vee(F - F^T)| are invariant). One 3x3 product
     # per epoch and one per segment instead of five per segment.
-    C_sol, C_ref = quat_to_dcm(errors.q_sol), quat_to_dcm(errors.q_ref)
+    C_sol, C_ref = errors.C_bn_sol, errors.C_bn_ref
     M = np.empty_like(C_sol)
     for a in range(3):          # M[:, a, b] = sum_c C_sol[:, a, c] C_ref[:, b, c], written out
         M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
