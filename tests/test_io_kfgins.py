@@ -146,13 +146,18 @@ def bench60(tmp_path_factory):
     return out
 
 
-def _outcome(read, path, monkeypatch, fast: bool):
-    """(values, None) or (None, error text) of ``read(path)`` with the fast path allowed or not."""
+def _outcome(read, path, monkeypatch, fast: bool, parts: bool = False):
+    """(values, None) or (None, error text) of ``read(path)`` with the fast path allowed or
+    not; ``parts``: parsed in three parts at once (64 KiB scan chunks)."""
     from terranav.io import _common
 
     with monkeypatch.context() as m:
         if not fast:
             m.setattr(_common, "FAST_TABLE_BYTES", 1 << 62)
+        if parts:
+            m.setattr(_common, "PARALLEL_TABLE_BYTES", 0)
+            m.setattr(_common, "SCAN_CHUNK_BYTES", 1 << 16)
+            m.setattr(_common, "PARSE_THREADS", 3)
         taken = []
         real = _common._fast_table
         m.setattr(_common, "_fast_table", lambda *a, **k: taken.append(real(*a, **k)) or taken[-1])
@@ -170,10 +175,27 @@ def test_large_tables_fast_path_equals_line_by_line(bench60, monkeypatch):
     for read, name in ((kfgins.read_imu, "imu.txt"), (kfgins.read_nav, "truth.nav")):
         fast, err_f, taken = _outcome(read, bench60 / name, monkeypatch, True)
         slow, err_s, _ = _outcome(read, bench60 / name, monkeypatch, False)
-        assert err_f is None and err_s is None and taken and taken[0] is not None    # the fast path ran
-        for a, b in zip(fast, slow):
+        parts, err_p, taken_p = _outcome(read, bench60 / name, monkeypatch, True, parts=True)
+        assert err_f is None and err_s is None and err_p is None
+        assert taken and taken[0] is not None and taken_p and taken_p[0] is not None    # the fast path ran
+        for a, b, c in zip(fast, slow, parts):
             np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(c, b)
         assert len(fast[0]) == 12001
+    from terranav.io import _common
+
+    with monkeypatch.context() as m:
+        m.setattr(_common, "PARALLEL_TABLE_BYTES", 0)
+        m.setattr(_common, "SCAN_CHUNK_BYTES", 1 << 16)
+        m.setattr(_common, "PARSE_THREADS", 3)
+        fd, size = _common._open_fd(bench60 / "imu.txt", None, "file", "")
+        try:
+            sc = _common._scan_clean(fd, "imu.txt", None, _common.MAX_LINE_BYTES)
+        finally:
+            import os
+            os.close(fd)
+        p = _common._parts(sc, 0, 0, 12001)
+    assert len(p) == 3 and p[0][2] == 0 and sum(x[3] for x in p) == 12001 and p[-1][0] + p[-1][1] == size
 
 
 LINE = 9000          #: the 1-based line of imu.txt each mutation changes
@@ -231,10 +253,12 @@ def test_large_tables_errors_are_those_of_the_line_by_line_path(bench60, tmp_pat
     p.write_bytes(text.encode("utf-8"))
     fast = _outcome(kfgins.read_imu, p, monkeypatch, True)
     slow = _outcome(kfgins.read_imu, p, monkeypatch, False)
-    assert fast[1] == slow[1]
+    parts = _outcome(kfgins.read_imu, p, monkeypatch, True, parts=True)
+    assert fast[1] == slow[1] == parts[1]
     if fast[1] is None:
-        for a, b in zip(fast[0], slow[0]):
+        for a, b, c in zip(fast[0], slow[0], parts[0]):
             np.testing.assert_array_equal(a, b)
+            np.testing.assert_array_equal(c, b)
     expected = {"token": ("not a number", "field 'dtheta_y'"), "blank": ("empty line", ""),
                 "nan": ("non-finite", "field 'dtheta_x'"), "short": ("expected 7 fields", ""),
                 "comment": ("expected 7 fields", ""), "dup_time": ("duplicate time stamp", "field 'time'"),

@@ -392,6 +392,7 @@ class _Scan:
     tail: bytes            # at least the last 4 KiB (or the whole file)
     n_lf: int              # line feeds in the file
     size: int
+    marks: list            # per chunk: (offset, line feeds before it, offset of its first line feed or -1)
 
 
 def _scan_clean(fd: int, src: str, max_bytes: int | None, max_line: int) -> "_Scan | None":
@@ -401,6 +402,7 @@ def _scan_clean(fd: int, src: str, max_bytes: int | None, max_line: int) -> "_Sc
     line break other than LF / CR LF or a lone CR (the line-by-line path names or handles
     it, having read at most one chunk past a bad byte)."""
     head, prev, last = b"", b"", b""
+    marks = []
     n, run, n_lf, cr_end = 0, 0, 0, False
     while True:
         b = _read_fd(fd, src, SCAN_CHUNK_BYTES)
@@ -412,6 +414,7 @@ def _scan_clean(fd: int, src: str, max_bytes: int | None, max_line: int) -> "_Sc
         if b.find(b"\0") >= 0 or any(b.find(c) >= 0 for c in _OTHER_BREAKS):
             return None
         nl = b.find(b"\n")
+        marks.append((n - len(b), n_lf, -1 if nl < 0 else n - len(b) + nl))
         if nl < 0:
             run += len(b)
             if run > max_line:
@@ -433,7 +436,32 @@ def _scan_clean(fd: int, src: str, max_bytes: int | None, max_line: int) -> "_Sc
     if cr_end:
         return None
     tail = last if len(last) >= 4096 or not prev else prev[-4096:] + last
-    return _Scan(head=head, tail=tail, n_lf=n_lf, size=n)
+    return _Scan(head=head, tail=tail, n_lf=n_lf, size=n, marks=marks)
+
+
+#: files of at least this many bytes are parsed in :data:`PARSE_THREADS` parts at once
+PARALLEL_TABLE_BYTES = 8 << 20
+PARSE_THREADS = min(2, os.cpu_count() or 1)
+
+
+def _parts(sc: _Scan, pos: int, k: int, n_lines: int) -> list:
+    """``(offset, length, first row, rows)`` of the parts a table is parsed in: one, or
+    :data:`PARSE_THREADS` split at the first line feed of a chunk (the scan counted the lines
+    before it), the last part running to the end of the file (its blank tail is never
+    parsed: ``rows`` bounds it)."""
+    cuts = [pos]
+    rows = [0]
+    if sc.size >= PARALLEL_TABLE_BYTES and PARSE_THREADS > 1 and len(sc.marks) >= PARSE_THREADS:
+        for q in range(1, PARSE_THREADS):
+            off, lf_before, first_nl = sc.marks[q * len(sc.marks) // PARSE_THREADS]
+            r = lf_before + 1 - k                      # data lines before the cut
+            if first_nl < 0 or first_nl + 1 <= cuts[-1] or not rows[-1] < r < n_lines:
+                continue
+            cuts.append(first_nl + 1)
+            rows.append(r)
+    cuts.append(sc.size)
+    rows.append(n_lines)
+    return [(cuts[i], cuts[i + 1] - cuts[i], rows[i], rows[i + 1] - rows[i]) for i in range(len(cuts) - 1)]
 
 
 def _fast_table(path, names, sep, header, comment, min_rows, allow_nan, require_header):
@@ -482,21 +510,36 @@ def _fast_table(path, names, sep, header, comment, min_rows, allow_nan, require_
         n_lines = sc.n_lf - k - sc.tail.count(b"\n", len(body_tail)) + 1
         if n_lines < max(min_rows, 1):
             return None
-        os.lseek(fd, pos, os.SEEK_SET)
-        with open(fd, "rb", closefd=False) as f:
+        parts = _parts(sc, pos, k, n_lines)
+        vals = np.empty((n_lines, len(names)))
+
+        def parse(part):
+            offset, length, row0, nrows = part
+            data = os.pread(fd, length, offset)
+            if len(data) != length:
+                return False
             try:
-                df = pd.read_csv(f, sep=sep if sep else r"\s+", header=None, dtype=np.float64,
-                                 engine="c", na_filter=True, skip_blank_lines=False, nrows=n_lines)
+                df = pd.read_csv(io.BytesIO(data), sep=sep if sep else r"\s+", header=None, dtype=np.float64,
+                                 engine="c", na_filter=True, skip_blank_lines=False, nrows=nrows)
             except (ValueError, pd.errors.ParserError, UnicodeDecodeError):
-                return None
+                return False
+            if df.shape != (nrows, len(names)):
+                return False
+            for j in range(df.shape[1]):
+                vals[row0:row0 + nrows, j] = df.iloc[:, j].to_numpy(dtype=np.float64)
+            return True
+
+        if len(parts) == 1:
+            ok = parse(parts[0])
+        else:                  # the C parser releases the GIL: the parts are read at once
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(len(parts)) as ex:
+                ok = all(list(ex.map(parse, parts)))
+        if not ok:
+            return None
     finally:
         os.close(fd)
-    if df.shape != (n_lines, len(names)):
-        return None
-    vals = np.empty(df.shape)
-    for j in range(df.shape[1]):
-        vals[:, j] = df.iloc[:, j].to_numpy(dtype=np.float64)
-    del df
     bad = ~np.isfinite(vals)
     for j, nm in enumerate(names):
         if nm in allow_nan:
