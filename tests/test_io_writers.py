@@ -204,15 +204,18 @@ def test_block_formatting_rows_and_separator():
         format_rows([a], ["%.3f", "%.3f"])
 
 
-@pytest.mark.parametrize("py_below", [0, 10 ** 9])
-def test_csv_text_is_the_rowwise_format(tmp_path, monkeypatch, py_below):
-    """write_csv formats whole blocks (or, small, through ``%``); the text is what the
-    row-by-row ``%`` writer gave."""
+@pytest.mark.parametrize("py_below,threads", [(0, 1), (0, 3), (10 ** 9, 1)])
+def test_csv_text_is_the_rowwise_format(tmp_path, monkeypatch, py_below, threads):
+    """write_csv formats whole blocks (or, small, through ``%``), ``threads`` blocks of 256
+    rows at once; the text is what the row-by-row ``%`` writer gave."""
     from terranav.io import _numfmt
 
     if py_below:
         monkeypatch.setattr(_numfmt, "_kernel_ready", lambda: False)    # as in a first run
     monkeypatch.setattr(_numfmt, "PY_BELOW_VALUES", py_below)
+    monkeypatch.setattr(_numfmt, "FORMAT_THREADS", threads)
+    if threads > 1:
+        monkeypatch.setattr(_numfmt, "CHUNK_ROWS", 256)
     rng = np.random.default_rng(3)
     n = 3000
     t = 456250.0 + 0.005 * np.arange(n)

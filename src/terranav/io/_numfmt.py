@@ -17,6 +17,7 @@ Formats: ``"%.Nf"`` (1 <= N <= 15; exact path for |x| < 1e14), ``"%.Ng"``
 
 from __future__ import annotations
 
+import os
 import re
 
 import numpy as np
@@ -105,7 +106,7 @@ def _put_int(out, pos, n, width):
     return pos + width
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _format_block(cols, kinds, precs, fb_index, fb_bytes, fb_start, sep, out):
     """Format ``cols`` (m, ncol) row by row into ``out``; cells with ``fb_index >= 0`` are
     copied from ``fb_bytes[fb_start[i]:fb_start[i + 1]]``. Returns the bytes written."""
@@ -252,10 +253,19 @@ def _kernel_ready() -> bool:
 PY_BELOW_VALUES = 300_000
 
 
-def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int = 65536) -> None:
-    """Write the lines of :func:`format_rows` to the binary file ``f``, ``chunk_rows`` at a
-    time (the working buffer stays a few MB whatever the length); small tables (fewer
-    than :data:`PY_BELOW_VALUES` values) through Python's ``%``, row by row."""
+#: rows formatted at a time by :func:`write_rows`
+CHUNK_ROWS = 65536
+#: threads formatting blocks at once (the compiled loop runs without the GIL)
+FORMAT_THREADS = min(2, os.cpu_count() or 1)
+
+
+def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int | None = None) -> None:
+    """Write the lines of :func:`format_rows` to the binary file ``f``, ``chunk_rows``
+    (default :data:`CHUNK_ROWS`) at a time, :data:`FORMAT_THREADS` blocks being formatted
+    at once and written in order (the working buffers stay a few blocks whatever the
+    length); small tables (fewer than :data:`PY_BELOW_VALUES` values) through Python's
+    ``%``, row by row."""
+    chunk_rows = CHUNK_ROWS if chunk_rows is None else int(chunk_rows)
     cols = [np.asarray(c, dtype=np.float64) for c in columns]
     n = len(cols[0]) if cols else 0
     if n * len(cols) < PY_BELOW_VALUES and not _kernel_ready():
@@ -263,5 +273,23 @@ def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int = 65536) -> No
         mat = np.column_stack(cols) if cols else np.zeros((0, 0))
         f.write("".join(line % row for row in map(tuple, mat.tolist())).encode("ascii"))
         return
-    for a in range(0, n, chunk_rows):
-        f.write(format_rows([c[a:a + chunk_rows] for c in cols], specs, sep))
+    starts = range(0, n, chunk_rows)
+
+    def block(a):
+        return format_rows([c[a:a + chunk_rows] for c in cols], specs, sep)
+
+    if FORMAT_THREADS < 2 or len(starts) < 2:
+        for a in starts:
+            f.write(block(a))
+        return
+    from collections import deque
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(FORMAT_THREADS) as ex:
+        pending = deque()
+        for a in starts:
+            pending.append(ex.submit(block, a))
+            if len(pending) > FORMAT_THREADS:          # at most a few formatted blocks in memory
+                f.write(pending.popleft().result())
+        while pending:
+            f.write(pending.popleft().result())
