@@ -263,3 +263,75 @@ def test_kfgins_writers_text(tmp_path, monkeypatch):
                                                               np.degrees(g.lla[k, 1]), g.lla[k, 2], *g.std_ned[k])
                    for k in range(3))
     assert (tmp_path / "gnss.txt").read_text() == want
+
+
+@pytest.mark.parametrize("damage", ["none", "crlf", "bad_value", "nan_lat", "nan_std", "header_dup", "nul", "bom",
+                                    "backwards"])
+def test_large_solution_csv_fast_read_equals_line_by_line(tmp_path, monkeypatch, damage):
+    """A 5 MB solution.csv is read by the columnar path (issue #16): the trajectory, or the
+    one-line error, equals that of the line-by-line path."""
+    from terranav.io import _common
+
+    rng = np.random.default_rng(5)
+    n = 20000
+    t = 456250.0 + 0.005 * np.arange(n)
+    lla = np.column_stack([np.radians(30.4 + 1e-5 * np.cumsum(rng.standard_normal(n))),
+                           np.radians(114.47 + np.zeros(n)), 21.0 + rng.standard_normal(n)])
+    tr = Trajectory(t, lla, rng.standard_normal((n, 3)), np.radians(rng.uniform(-170, 170, (n, 3)) * [0.01, 0.01, 1]),
+                    source="test", std={"pos_ned": np.abs(rng.standard_normal((n, 3))),
+                                        "att": np.abs(rng.standard_normal((n, 3))) * 1e-3})
+    p = tmp_path / "solution.csv"
+    writers.write_csv(p, tr)
+    lines = p.read_text().split("\n")
+    k = 12345                                           # the file's line k + 1
+    f = lines[k].split(",")
+    if damage == "bad_value":
+        f[4] = "1.2.3"
+    elif damage == "nan_lat":
+        f[1] = "nan"
+    elif damage == "nan_std":
+        f[11] = "nan"
+    elif damage == "backwards":
+        f[0] = lines[k - 2].split(",")[0]
+    lines[k] = ",".join(f)
+    if damage == "header_dup":
+        lines[0] = lines[0] + ",std_pos_n_m"
+        lines[1:-1] = [ln + ",0" for ln in lines[1:-1]]
+    text = "\n".join(lines)
+    if damage == "crlf":
+        text = text.replace("\n", "\r\n")
+    elif damage == "nul":
+        text = text[:5000] + "\0" + text[5000:]
+    elif damage == "bom":
+        text = "\ufeff" + text
+    p.write_bytes(text.encode())
+    assert p.stat().st_size > 4 << 20
+
+    taken = []
+
+    def outcome(fast):
+        with monkeypatch.context() as m:
+            if not fast:
+                m.setattr(_common, "FAST_TABLE_BYTES", 1 << 62)
+            real = _common._fast_table
+            m.setattr(_common, "_fast_table", lambda *a, **kw: taken.append(real(*a, **kw)) or taken[-1])
+            try:
+                b = writers.read_csv(p)
+            except InputError as e:
+                return str(e), None
+            return None, b
+
+    (err_f, fast), (err_s, slow) = outcome(True), outcome(False)
+    assert err_f == err_s
+    if damage in ("none", "crlf", "nan_std"):
+        assert taken and taken[0] is not None                 # read by the columnar path
+    if damage in ("none", "crlf", "nan_std", "bom"):
+        assert err_f is None
+        for a, b in ((fast.t, slow.t), (fast.lla, slow.lla), (fast.v_n, slow.v_n), (fast.rpy, slow.rpy),
+                     (fast.std["pos_ned"], slow.std["pos_ned"]), (fast.std["att"], slow.std["att"])):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_allclose(fast.lla[:, :2], tr.lla[:, :2], rtol=0, atol=1e-12)
+    else:
+        assert err_f is not None
+        if damage in ("bad_value", "nan_lat", "backwards"):
+            assert f"line {k + 1}" in err_f, err_f

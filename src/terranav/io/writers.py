@@ -134,12 +134,42 @@ def read_csv(path) -> Trajectory:
     the file, line and column."""
     from ._common import read_text
 
+    names = _clean_header(path)
+    if names is not None:
+        # a plain header with the base columns: the table is read from the file (columnar
+        # for a large one); it checks the whole text as read_text does
+        v, first, src = read_table(path, names, sep=",", header=True, allow_nan=names[len(BASE_COLUMNS):])
+        return _trajectory_from_columns(names, v, src, first)
     txt, src = read_text(path)
     first = txt.split("\n", 1)[0]
     names = [h.strip() for h in first.split(",")]
     _check_names(names, src, 1)
     v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
     return _trajectory_from_columns(names, v, src, first)
+
+
+def _clean_header(path, max_bytes: int = 1 << 16):
+    """The column names of a solution CSV's first line when it is plain (ASCII, no NUL, no
+    byte-order mark, at most ``max_bytes``) and valid (:func:`_check_names`); else ``None``
+    (:func:`read_csv` then reads the whole text first, as it always did, so a damaged file
+    gives the error it gave)."""
+    from ._common import open_regular
+
+    f, _ = open_regular(path)
+    try:
+        line = f.readline(max_bytes)
+    finally:
+        f.close()
+    if not line.endswith(b"\n") or b"\0" in line or line.startswith(b"\xef\xbb\xbf") or not line.isascii():
+        return None
+    names = [h.strip() for h in line[:-1].decode("ascii").split(",")]
+    if len(line.decode("ascii").splitlines()) != 1:
+        return None
+    try:
+        _check_names(names, str(path), 1)
+    except InputError:
+        return None
+    return names
 
 
 def _check_names(names, src, line):
