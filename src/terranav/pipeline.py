@@ -155,7 +155,26 @@ def load_inputs(cfg: RunConfig) -> Inputs:
             imu, rep = _rosbag(p, spec.topic, "imu")
         if not isinstance(imu, ImuData):
             raise ConfigError(f"inputs.imu: the {spec.format} reader did not return IMU data")
+        cal_path = cfg.imu_calibration_path()
+        if cal_path is not None:         # in the sensor's axes, before they are rotated
+            from .estimation.calibration import apply_calibration, load_calibration
+
+            cal = load_calibration(cal_path)
+            imu = apply_calibration(imu, cal)
+            inp.notes.append(
+                f"IMU calibrated with {cal_path} ({cal.method or 'calibration'}): accel bias "
+                f"[{', '.join(f'{x:.4g}' for x in cal.accel_bias)}] m/s^2, accel matrix diagonal "
+                f"[{', '.join(f'{x:.6g}' for x in np.diag(cal.accel_matrix))}], gyro bias "
+                f"[{', '.join(f'{x:.3g}' for x in np.degrees(cal.gyro_bias) * 3600.0)}] deg/h")
         inp.imu = rotate_imu(imu, spec.rotation_deg)
+        if cfg.imu_noise_path() is not None:
+            from .core.units import DEG_PER_SQRT_H, MPS_PER_SQRT_H
+
+            n = cfg.imu_noise()
+            inp.notes.append(f"IMU noise from {cfg.imu_noise_path()}: ARW "
+                             f"[{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.gyro_arw) / DEG_PER_SQRT_H)}] "
+                             f"deg/sqrt(h), VRW [{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.accel_vrw) / MPS_PER_SQRT_H)}]"
+                             " m/s/sqrt(h)")
         inp.reports["imu"] = rep
 
     spec = cfg.inputs.reference
@@ -198,7 +217,11 @@ def load_inputs(cfg: RunConfig) -> Inputs:
         elif spec.format == "nmea":
             from .io import nmea
 
-            res = nmea.read_nmea(p)
+            opts = {k: getattr(spec, k) for k in ("date", "uere_m", "accept_quality", "on_error",
+                                                   "require_checksum") if getattr(spec, k) is not None}
+            if "accept_quality" in opts:
+                opts["accept_quality"] = tuple(opts["accept_quality"])
+            res = nmea.read_nmea(p, **opts)
             gn, rep = res.gnss, res.report
         elif spec.format == "table":
             gn, rep = _table(p, spec.table, "gnss")
@@ -622,11 +645,17 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         details["input repairs"] = "; ".join(f"{stream}: " + ", ".join(f"{k} {c}" for k, c in counts.items())
                                              for stream, counts in repairs.items())
     fhealth = _filter_health(sol) if sol is not None else None
+    from .analysis.plausibility import check_run as _plausibility
+
+    # configuration mistakes the data give away (units, axes, mounting): summary, metrics.json, report
+    plausibility = _plausibility(imu, gnss_used if gnss_used is not None else inp.gnss,
+                                 traj if sol is not None else None, fhealth)
     if cfg.output.report and out is not None:
         from .analysis.report import RunInfo, write_report
 
         rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
                         description=_description(cfg, inp), details=details, events=health,
+                        warnings=[w.line() for w in plausibility],
                         untrusted_spans=[[a - float(sol.t[0]), b - float(sol.t[0])]
                                          for a, b in fhealth["untrusted_spans_s"]] if fhealth else [])
         rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
@@ -641,9 +670,15 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
     step("writing outputs", 0.9)
     for fmt in (cfg.output.formats if out is not None else ()):
-        ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson"}[fmt]
+        ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson", "tum": ".tum",
+               "kitti": ".kitti"}[fmt]
         p = out / f"solution{ext}"
-        writers.write_solution(p, traj)
+        if fmt in ("tum", "kitti"):
+            from .io import posefiles
+
+            (posefiles.write_tum if fmt == "tum" else posefiles.write_kitti_poses)(p, traj)
+        else:
+            writers.write_solution(p, traj)
         files[f"solution_{fmt}"] = p
         if smoothed is not None and cfg.output.smoothed and fmt == "csv":
             p2 = out / "solution_smoothed.csv"
@@ -663,6 +698,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                 "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
                 "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
                 "events": health, "input_repairs": repairs, "seed": int(r.seed),
+                "plausibility": [w.to_dict() for w in plausibility],
                 "terranav_version": __version__}
     run_info.update({k: v for k, v in info.items()})
     if sol is not None:
@@ -681,7 +717,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         if out is not None:
             files["metrics"] = write_metrics_json(out / "metrics.json", metrics_out)
     summary = {"run": r.name, "mode": mode, "output": str(out) if out is not None else None, "imu_samples": run_info["imu_samples"],
-               "wall_time_s": round(wall, 3)}
+               "wall_time_s": round(wall, 3), "warnings": [w.line() for w in plausibility]}
     if metrics_out is not None:
         for k in ("horizontal_rmse_m", "horizontal_max_m", "vertical_rmse_m", "cep95_m", "yaw_rmse_deg",
                   "gnss_horizontal_rmse_m", "outage_horizontal_error_max_rms_m"):
@@ -768,6 +804,9 @@ def _health(inp: Inputs, sol) -> list[str]:
     for s in inp.notes:
         lines.append(s)
     if sol is not None:
+        from .core.timebase import event_time_text
+
+        tb = inp.imu.time_base if inp.imu is not None else ""
         for kind, c in sol.updates.counts().items():
             if c.get("rejected"):
                 lines.append(f"filter: {c['rejected']} of {c['processed']} {kind} updates rejected by the "
@@ -782,7 +821,8 @@ def _health(inp: Inputs, sol) -> list[str]:
                 evs = list(v.get("events") or [])
                 for e in evs[:40]:
                     if isinstance(e, dict):
-                        desc = ", ".join(f"{a} {b:.6g}" if isinstance(b, float) else f"{a} {b}"
+                        desc = ", ".join(event_time_text(b, sol.t[0], tb) if a == "t_s" and len(sol.t) else
+                                         f"{a} {b:.6g}" if isinstance(b, float) else f"{a} {b}"
                                          for a, b in e.items())
                         lines.append(f"filter event: {desc}")
                     else:
