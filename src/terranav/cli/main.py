@@ -114,7 +114,6 @@ def _check_inputs(cfg) -> list[str]:
     one line per input checked."""
     from ..config import table_spec
     from ..core.exceptions import InputError
-    from ..io.table import check_columns
 
     done = []
     for stream in ("imu", "gnss", "odometer", "reference"):
@@ -125,6 +124,8 @@ def _check_inputs(cfg) -> list[str]:
         if path is None or not path.exists():
             raise InputError(f"inputs.{stream}.path: file or folder not found", str(path))
         if spec.format == "table":
+            from ..io.table import check_columns    # here: pandas and numpy only for a table (0.3-0.5 s)
+
             check_columns(path, table_spec(stream, spec.table))
         done.append(f"  inputs.{stream}: {spec.format} {path}")
     cal = cfg.imu_calibration_path()

@@ -133,19 +133,61 @@ def read_csv(path) -> Trajectory:
     (lat [-90, 90], lon [-180, 360], roll [-180, 180], pitch [-90, 90], yaw [-180, 360];
     lon and yaw above 180 are wrapped), std columns not negative. Raises InputError naming
     the file, line and column."""
-    from ._common import EXCERPT_CHARS, excerpt, read_text
+    from ._common import read_text
 
+    names = _clean_header(path)
+    if names is not None:
+        # a plain header with the base columns: the table is read from the file (columnar
+        # for a large one); it checks the whole text as read_text does
+        v, first, src = read_table(path, names, sep=",", header=True, allow_nan=names[len(BASE_COLUMNS):])
+        return _trajectory_from_columns(names, v, src, first)
     txt, src = read_text(path)
     first = txt.split("\n", 1)[0]
     names = [h.strip() for h in first.split(",")]
+    _check_names(names, src, 1)
+    v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
+    return _trajectory_from_columns(names, v, src, first)
+
+
+def _clean_header(path, max_bytes: int = 1 << 16):
+    """The column names of a solution CSV's first line when it is plain (ASCII, no NUL, no
+    byte-order mark, at most ``max_bytes``) and valid (:func:`_check_names`); else ``None``
+    (:func:`read_csv` then reads the whole text first, as it always did, so a damaged file
+    gives the error it gave)."""
+    from ._common import open_regular
+
+    f, _ = open_regular(path)
+    try:
+        line = f.readline(max_bytes)
+    finally:
+        f.close()
+    if not line.endswith(b"\n") or b"\0" in line or line.startswith(b"\xef\xbb\xbf") or not line.isascii():
+        return None
+    names = [h.strip() for h in line[:-1].decode("ascii").split(",")]
+    if len(line.decode("ascii").splitlines()) != 1:
+        return None
+    try:
+        _check_names(names, str(path), 1)
+    except InputError:
+        return None
+    return names
+
+
+def _check_names(names, src, line):
+    from ._common import EXCERPT_CHARS, excerpt
+
     if tuple(names[:len(BASE_COLUMNS)]) != BASE_COLUMNS:
         j = next(j for j, b in enumerate(BASE_COLUMNS) if j >= len(names) or names[j] != b)
         raise InputError(f"header must start with {', '.join(BASE_COLUMNS)} (column {j + 1} is not "
-                         f"{BASE_COLUMNS[j]})", src, line=1, field=BASE_COLUMNS[j])
+                         f"{BASE_COLUMNS[j]})", src, line=line, field=BASE_COLUMNS[j])
     if len(set(names)) != len(names):
         dup = next(nm for nm in names if names.count(nm) > 1)
-        raise InputError(f"duplicate column {excerpt(dup)} in the header", src, line=1, field=dup[:EXCERPT_CHARS])
-    v, first, src = read_table(path, names, sep=",", header=True, text=txt, allow_nan=names[len(BASE_COLUMNS):])
+        raise InputError(f"duplicate column {excerpt(dup)} in the header", src, line=line, field=dup[:EXCERPT_CHARS])
+
+
+def _trajectory_from_columns(names, v, src, first) -> Trajectory:
+    """The Trajectory of the solution columns ``v`` (N, len(names)) read from ``src``, whose
+    row 0 is line (or row) ``first``: the checks and conversions of :func:`read_csv`."""
     col = {nm: v[:, i] for i, nm in enumerate(names)}
     check_increasing(col["time_s"], src, first, "time_s")
     for nm, lo, hi in (("lat_deg", -90.0, 90.0), ("lon_deg", -180.0, 360.0), ("roll_deg", -180.0, 180.0),
