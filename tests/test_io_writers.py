@@ -57,10 +57,12 @@ def test_kml_and_geojson(traj, tmp_path):
     k = tmp_path / "sol.kml"
     writers.write_kml(k, traj, name="a & b")
     root = ET.parse(k).getroot()
-    ns = {"k": "http://www.opengis.net/kml/2.2"}
-    coords = root.find(".//k:LineString/k:coordinates", ns).text.split()
-    assert len(coords) == 50
-    lon, lat, h = map(float, coords[0].split(","))
+    ns = {"k": "http://www.opengis.net/kml/2.2", "gx": "http://www.google.com/kml/ext/2.2"}
+    assert root.find("k:Document/k:name", ns).text == "a & b"
+    track = root.find(".//gx:Track", ns)
+    coords = [c.text for c in track.findall("gx:coord", ns)]
+    assert len(coords) == len(track.findall("k:when", ns)) == 50
+    lon, lat, h = map(float, coords[0].split())
     assert (lon, lat, h) == pytest.approx((8.4, 49.0, 116.0))
     g = tmp_path / "sol.geojson"
     writers.write_geojson(g, traj, points=True, max_points=10)

@@ -625,6 +625,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
     files = {}
+    rep_errors = None
     ref = inp.reference
     lever_ref = None
     logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
@@ -659,8 +660,10 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                         untrusted_spans=[[a - float(sol.t[0]), b - float(sol.t[0])]
                                          for a, b in fhealth["untrusted_spans_s"]] if fhealth else [])
         rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
-                           else None, logs=logs, outages=outages, lever_arm_b=lever_ref)
+                           else None, logs=logs, outages=outages, lever_arm_b=lever_ref,
+                           geographic=info.get("init") != "local")
         files["report"] = rep.html
+        rep_errors = rep.errors
         files.update({f"figure:{k}": v for k, v in rep.figures.items()})
         mets = rep.metrics
     elif ref is not None:
@@ -677,6 +680,12 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
             from .io import posefiles
 
             (posefiles.write_tum if fmt == "tum" else posefiles.write_kitti_poses)(p, traj)
+        elif fmt in ("kml", "geojson"):
+            if info.get("init") == "local":
+                raise ConfigError(f"[output] formats: {fmt!r} needs absolute positions; init = 'local' has none "
+                                  "(write csv, tum or kitti: the local frame's columns and poses)", field="formats")
+            _write_map_file(p, fmt, traj, primary, ref, gnss_used, outages, lever_ref,
+                            rep_errors.get(primary) if rep_errors else None)
         else:
             writers.write_solution(p, traj)
         files[f"solution_{fmt}"] = p
@@ -791,6 +800,22 @@ def input_repairs(inp: Inputs) -> dict:
         if counts:
             out[stream] = {k: int(v) for k, v in sorted(counts.items()) if v}
     return out
+
+
+def _write_map_file(path, fmt, traj, name, ref, gnss, outages, lever_ref, errors) -> None:
+    """solution.kml / solution.geojson with the map layers: reference, solution (with its
+    horizontal error when a reference exists), GNSS fixes, outages (terranav.io.geo)."""
+    from .analysis.evaluate import compare
+    from .analysis.maps import map_layers
+    from .io import geo
+
+    if errors is None and ref is not None:
+        try:
+            errors = compare(traj, ref, lever_ref, name=name)
+        except ValueError:
+            errors = None        # not comparable (no overlap): the map without errors
+    layers = map_layers(traj, ref, gnss, outages, errors, name=name)
+    (geo.write_kml if fmt == "kml" else geo.write_geojson)(path, layers)
 
 
 def _health(inp: Inputs, sol) -> list[str]:

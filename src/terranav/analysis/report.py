@@ -293,7 +293,7 @@ def _consistency_html(metrics_by_name: dict, primary, nis_tables) -> list[str]:
 
 def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figures: list, *,
                 gnss: dict | None = None, nis_tables: dict | None = None, failures: dict | None = None,
-                outages=None, t0: float = 0.0) -> str:
+                outages=None, t0: float = 0.0, map_html: str | None = None) -> str:
     """Build the report's HTML text.
 
     Parameters
@@ -314,6 +314,8 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
     outages : sequence of (t0, t1), optional
     t0 : float
         Time origin for the outage list (the first reference epoch).
+    map_html : str, optional
+        The interactive map's fragment (:func:`terranav.analysis.maps.leaflet_html`).
     """
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     out = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
@@ -413,6 +415,9 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
                            "NIS inside 95 % bounds [share]", "-2 log L (lower: better supported; "
                            "terranav tune)"], rows))
 
+    if map_html:
+        out.append("<h2>Map</h2>")
+        out.append(map_html)
     if figures:
         out.append("<h2>Figures</h2>")
         for title, caption, png in figures:
@@ -428,7 +433,7 @@ def render_html(info: RunInfo, metrics_by_name: dict, primary: str | None, figur
 def write_report(path, info: RunInfo, reference: Trajectory | None, solutions: dict, *, gnss: GnssData | None = None,
                  logs: dict | None = None, outages=None, primary: str | None = None, lever_arm_b=None,
                  gnss_lever_arm_b=None, offset_window=None, extra_metrics: dict | None = None,
-                 write_png: bool = True, dpi: int = 110) -> ReportResult:
+                 write_png: bool = True, dpi: int = 110, geographic: bool = True) -> ReportResult:
     """Evaluate every solution against the reference and write the HTML report and its PNGs.
 
     Parameters
@@ -462,6 +467,9 @@ def write_report(path, info: RunInfo, reference: Trajectory | None, solutions: d
         Also write each figure as PNG beside the report.
     dpi : int
         Figure resolution.
+    geographic : bool
+        Whether latitude and longitude are absolute (an interactive map of the primary
+        solution, :mod:`terranav.analysis.maps`); ``False`` for a local-frame run: no map.
 
     Returns
     -------
@@ -555,8 +563,14 @@ def write_report(path, info: RunInfo, reference: Trajectory | None, solutions: d
         info = RunInfo(info.title, info.reference, info.simulated, info.description,
                        {**info.details, "reference point relative to the IMU (body x, y, z) [m]":
                         ", ".join(f"{float(x):.3f}" for x in lever_arm_b)})
+    map_html = None
+    if geographic and primary in solutions and len(solutions[primary]):
+        from .maps import leaflet_html, map_layers
+
+        map_html = leaflet_html(map_layers(solutions[primary], reference, gnss, outages, errors.get(primary),
+                                           name=primary))
     text = render_html(info, mets, primary if primary in mets else None, rendered, gnss=gm,
-                       nis_tables=nis_tables, failures=failures, outages=outages, t0=t0)
+                       nis_tables=nis_tables, failures=failures, outages=outages, t0=t0, map_html=map_html)
     atomic_write(path, text)
     return ReportResult(html=path, figures=fig_paths, metrics=mets, errors=errors, primary=primary,
                         failures=failures)

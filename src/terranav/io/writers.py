@@ -191,64 +191,25 @@ def write_parquet(path, traj: Trajectory, *, include_extra: bool = False) -> Non
         pq.write_table(table, tmp)
 
 
-def _decimate(n: int, max_points: int | None) -> np.ndarray:
-    if max_points is None or n <= max_points:
-        return np.arange(n)
-    if max_points < 2:
-        raise InputError("max_points must be >= 2", field="max_points")
-    idx = np.unique(np.round(np.linspace(0, n - 1, max_points)).astype(int))
-    return idx
+def write_kml(path, traj: Trajectory, *, name: str = "terranav track", altitude_mode: str = "clampToGround",
+              max_points: int | None = 20000, layers=None) -> None:
+    """KML of the solution as a time-stamped ``gx:Track`` (:func:`terranav.io.geo.write_kml`);
+    ``layers`` (a :class:`terranav.io.geo.MapLayers` of ``traj``) adds the reference, GNSS and outages."""
+    from . import geo
 
-
-def write_kml(path, traj: Trajectory, *, name: str = "terranav track", color: str = "ff0000ff",
-              width: float = 3.0, altitude_mode: str = "clampToGround", max_points: int | None = 20000) -> None:
-    """KML LineString track (lon, lat, height).
-
-    ``altitude_mode`` defaults to ``clampToGround`` because terranav heights are
-    ellipsoidal and KML's "absolute" means above mean sea level; use ``"absolute"`` only for
-    heights on that datum. ``color`` is KML's aabbggrr. ``max_points`` thins the track evenly.
-    """
-    if altitude_mode not in ("clampToGround", "relativeToGround", "absolute"):
-        raise InputError(f"unknown KML altitude mode {altitude_mode!r}", field="altitude_mode")
-    _check_core_finite(traj)
-    idx = _decimate(len(traj), max_points)
-    lat, lon, h = np.degrees(traj.lla[idx, 0]), np.degrees(traj.lla[idx, 1]), traj.lla[idx, 2]
-    with atomic_open(path) as f:
-        f.write('<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="http://www.opengis.net/kml/2.2">\n<Document>\n')
-        f.write(f"<name>{escape(name)}</name>\n")
-        f.write(f'<Style id="track"><LineStyle><color>{escape(color)}</color><width>{width:g}</width></LineStyle></Style>\n')
-        f.write(f"<Placemark>\n<name>{escape(name)}</name>\n")
-        f.write(f"<description>{escape(str(traj.source))}; t = {traj.t[0]:.3f} .. {traj.t[-1]:.3f} s "
-                f"({escape(str(traj.time_base))})</description>\n")
-        f.write(f"<styleUrl>#track</styleUrl>\n<LineString>\n<tessellate>1</tessellate>\n"
-                f"<altitudeMode>{altitude_mode}</altitudeMode>\n<coordinates>\n")
-        for a, b, c in zip(lon, lat, h):
-            f.write(f"{a:.9f},{b:.9f},{c:.3f}\n")
-        f.write("</coordinates>\n</LineString>\n</Placemark>\n</Document>\n</kml>\n")
+    geo.write_kml(path, layers if layers is not None else geo.MapLayers(traj, name=name),
+                  altitude_mode=altitude_mode, max_points=max_points)
 
 
 def write_geojson(path, traj: Trajectory, *, name: str = "terranav track", max_points: int | None = 20000,
-                  points: bool = False) -> None:
-    """GeoJSON (RFC 7946) FeatureCollection: one LineString of [lon, lat, height]; with
-    ``points=True`` also one Point feature per (thinned) epoch carrying time and attitude."""
-    _check_core_finite(traj)
-    idx = _decimate(len(traj), max_points)
-    lat, lon, h = np.degrees(traj.lla[idx, 0]), np.degrees(traj.lla[idx, 1]), traj.lla[idx, 2]
-    coords = [[round(float(a), 9), round(float(b), 9), round(float(c), 3)] for a, b, c in zip(lon, lat, h)]
-    feats = [{"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords},
-              "properties": {"name": name, "source": str(traj.source), "time_base": str(traj.time_base),
-                             "t_start_s": float(traj.t[0]), "t_end_s": float(traj.t[-1]), "n_points": len(idx)}}]
-    if points:
-        rpy = np.degrees(traj.rpy[idx])
-        for k, i in enumerate(idx):
-            feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": coords[k]},
-                          "properties": {"time_s": float(traj.t[i]),
-                                         "roll_deg": _num(rpy[k, 0]), "pitch_deg": _num(rpy[k, 1]),
-                                         "yaw_deg": _num(float(rotation.wrap_deg(rpy[k, 2])))}})
-    doc = {"type": "FeatureCollection", "features": feats}
-    with atomic_open(path) as f:
-        json.dump(doc, f, allow_nan=False)
-        f.write("\n")
+                  points: bool = False, layers=None) -> None:
+    """GeoJSON (RFC 7946) of the solution (:func:`terranav.io.geo.write_geojson`): a LineString
+    with per-point times; ``points=True`` adds a Point per epoch with time, error and attitude;
+    ``layers`` adds the reference, GNSS and outages."""
+    from . import geo
+
+    geo.write_geojson(path, layers if layers is not None else geo.MapLayers(traj, name=name),
+                      max_points=max_points, points=points)
 
 
 def _num(x):
