@@ -389,7 +389,7 @@ class OutputSection(_Model):
 
     #: tum: solution.tum, kitti: solution.kitti (+ .times.txt, .origin.txt): the pose files of
     #: terranav.io.posefiles (ENU of the first epoch, body FLU), which evo reads as they are
-    formats: list[Literal["csv", "parquet", "kml", "geojson", "tum", "kitti"]] = ["csv"]
+    formats: list[Literal["csv", "parquet", "kml", "geojson", "tum", "kitti", "ros2"]] = ["csv"]
     report: bool = True
     smoothed: bool = True   #: write solution_smoothed.csv when the smoother ran
 
@@ -820,7 +820,7 @@ intervals = [[25.0, 30.0]]          # explicit [start_s, length_s] pairs
 # first_s = 30.0
 
 [output]
-formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson | tum | kitti (poses)
+formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson | tum | kitti (poses) | ros2 (bag)
 report = true                       # report.html and the figures as PNG
 smoothed = true                     # also solution_smoothed.csv when the smoother ran
 '''

@@ -674,9 +674,13 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     step("writing outputs", 0.9)
     for fmt in (cfg.output.formats if out is not None else ()):
         ext = {"csv": ".csv", "parquet": ".parquet", "kml": ".kml", "geojson": ".geojson", "tum": ".tum",
-               "kitti": ".kitti"}[fmt]
+               "kitti": ".kitti", "ros2": "_ros2"}[fmt]
         p = out / f"solution{ext}"
-        if fmt in ("tum", "kitti"):
+        if fmt == "ros2":
+            from .io.ros2bag import write_ros2_bag     # a bag folder: Odometry + NavSatFix per epoch
+
+            write_ros2_bag(p, traj)
+        elif fmt in ("tum", "kitti"):
             from .io import posefiles
 
             (posefiles.write_tum if fmt == "tum" else posefiles.write_kitti_poses)(p, traj)
