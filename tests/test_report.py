@@ -93,9 +93,16 @@ def test_report_is_self_contained_with_figures_and_tables(tmp_path):
                        extra_metrics={"fused": {"imu_samples": 12000, "wall_time_s": 1.5}})
     text = res.html.read_text(encoding="utf-8")
     assert text.startswith("<!DOCTYPE html>") and text.rstrip().endswith("</html>")
-    # self-contained: no external reference of any kind
-    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", text)
-    assert "<script" not in text and "<link" not in text and "@import" not in text and "url(" not in text
+    # self-contained: no external reference apart from the map's Leaflet (CDN) and the tiles' attribution link
+    allowed = r"https://unpkg\.com/leaflet@[0-9.]+/dist/leaflet\.(?:js|css)|https://www\.openstreetmap\.org/copyright"
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:|""" + allowed + ")", text)
+    # the only scripts and style links: the map's data, Leaflet and the drawing script (tests/test_maps.py)
+    assert re.findall(r"<script[^>]*>", text) == ['<script type="application/json" id="tn-map-data">',
+                                                 '<script src="https://unpkg.com/leaflet@1.9.4/dist/leaflet.js" '
+                                                 'crossorigin="">', "<script>"]
+    assert re.findall(r"<link[^>]*>", text) == ['<link rel="stylesheet" href="https://unpkg.com/leaflet@1.9.4/dist/'
+                                               'leaflet.css" crossorigin="">']
+    assert "@import" not in text and "url(" not in text
     imgs = re.findall(r'<img alt="([^"]*)" src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)
     names = {"trajectory_map", "position_error", "velocity_error", "attitude", "error_cdf", "states_fused",
              "innovations_fused"}

@@ -84,7 +84,9 @@ def test_converted_ros2_bag_gives_the_ros1_solution_and_exports_it(husky_ros2, t
     assert h1 == h2 and s1.shape == s2.shape and len(s1) > 10000
     np.testing.assert_allclose(s2, s1, rtol=0, atol=1e-9)
     back = read_bag(tmp_path / "mcap" / "solution_ros2")      # terranav's own reader on the export
-    np.testing.assert_allclose(back.gnss.t, res.solution.t, atol=1e-9, rtol=0)
+    # stamps in whole ns; UNIX seconds near 1.4e9 resolve 2.4e-7 s in float64
+    np.testing.assert_allclose(back.gnss.t, res.solution.t, atol=5e-7, rtol=0)
+    assert len(back.gnss.t) == len(res.solution)
     np.testing.assert_allclose(back.gnss.lla, res.solution.lla, atol=1e-12, rtol=0)
 
 

@@ -269,6 +269,54 @@ def test_ros1_bag_bombs(tmp_path):
     ], tmp_path)
 
 
+def _mcap_zstd_bomb(dst: Path, src_bag: Path, inflated: int, declared: int) -> Path:
+    """A ROS 2 bag folder: ``src_bag``'s metadata.yaml and an MCAP file holding one zstd
+    chunk that inflates to ``inflated`` bytes and declares ``declared``."""
+    try:
+        from compression import zstd
+    except ImportError:
+        from backports import zstd
+    dst.mkdir()
+    shutil.copy(src_bag / "metadata.yaml", dst / "metadata.yaml")
+    name = next(p.name for p in src_bag.iterdir() if p.suffix == ".mcap")
+    c = zstd.ZstdCompressor()
+    block = b"\0" * (1 << 20)
+    data = b"".join(c.compress(block) for _ in range(inflated >> 20)) + c.flush()
+
+    def rec(op, body):
+        return struct.pack("<BQ", op, len(body)) + body
+
+    def s(x):
+        return struct.pack("<I", len(x)) + x
+
+    chunk = struct.pack("<QQQI", 0, 1, declared, 0) + s(b"zstd") + struct.pack("<Q", len(data)) + data
+    magic = b"\x89MCAP0\r\n"
+    (dst / name).write_bytes(magic + rec(0x01, s(b"ros2") + s(b"forge")) + rec(0x06, chunk)
+                             + rec(0x0F, struct.pack("<I", 0)) + rec(0x02, struct.pack("<QQI", 0, 0, 0)) + magic)
+    return dst
+
+
+def test_ros2_mcap_bombs(tmp_path):
+    """A 33 KB MCAP bag whose zstd chunk inflates to 1 GiB, declared honestly and declaring
+    4 KiB: before, rosbags inflated it whole (peak RSS 2289 MB, then 'Chunk size mismatch');
+    now refused from the chunk header, or when the chunk inflates past its declared size."""
+    sys.path.insert(0, str(Path(__file__).parents[1]))
+    from test_fuzz_rosbag import _write_bag
+
+    ok = tmp_path / "ok_bag"
+    _write_bag(ok, "mcap")
+    from terranav.io import rosbag
+
+    assert len(rosbag.read_bag(ok).imu.t) > 0                 # a real MCAP bag reads as before
+    honest = _mcap_zstd_bomb(tmp_path / "honest", ok, GIB, GIB)
+    lying = _mcap_zstd_bomb(tmp_path / "lying", ok, GIB, 4096)
+    assert sum(p.stat().st_size for p in lying.iterdir()) < 64 << 10
+    refuse_all([
+        ("mcap_1g", _call(f"rosbag.read_bag({str(honest)!r})"), "more than the limit of 268435456"),
+        ("mcap_lie", _call(f"rosbag.read_bag({str(lying)!r})"), "inflates beyond its declared 4096"),
+    ], tmp_path)
+
+
 def test_ros1_bag_messages_kept_as_columns(tmp_path):
     """Memory per message: 40 000 distinct IMU messages (uncompressed chunks, a 15 MB bag)
     add at most 50 MB to the peak RSS of the child over reading a 300-message bag (measured

@@ -281,6 +281,98 @@ def _prescan_ros1(f, src: str) -> dict:
     return out
 
 
+_MCAP_MAGIC = b"\x89MCAP0\r\n"
+_MCAP_CHUNK, _MCAP_FOOTER, _MCAP_DATA_END = 0x06, 0x02, 0x0F
+
+
+def _prescan_mcap(f, src: str) -> dict:
+    """Walk an MCAP file's top-level records before rosbags does (nothing is inflated) and
+    refuse what cannot be a real bag: each chunk may declare at most ``BAG_MAX_CHUNK_BYTES``
+    uncompressed, all chunks together at most ``max(BAG_EXPANSION * their compressed bytes,
+    BAG_MIN_INFLATED_BYTES)``, compression "" / "lz4" / "zstd", and every record must lie
+    inside the file. Returns ``{chunk position: (compression, declared size)}``."""
+    size = os.fstat(f.fileno()).st_size
+    if f.read(8) != _MCAP_MAGIC:
+        raise InputError("not an MCAP file (no MCAP magic)", src)
+    pos = 8
+    out = {}
+    declared = compressed = 0
+    while pos + 9 <= size:
+        f.seek(pos)
+        op, length = struct.unpack("<BQ", f.read(9))
+        body = pos + 9
+        if body + length > size:
+            raise InputError(f"MCAP record at byte {pos} ({length} bytes) runs past the end of the file", src)
+        if op == _MCAP_CHUNK:
+            head = f.read(28 + 4)
+            if length < 40 or len(head) < 32:
+                raise InputError(f"MCAP chunk at byte {pos} is too short", src)
+            usize, = struct.unpack_from("<Q", head, 16)
+            nlen, = struct.unpack_from("<I", head, 28)
+            if nlen > 16 or 32 + nlen + 8 > length:
+                raise InputError(f"MCAP chunk at byte {pos}: bad compression name length {nlen}", src)
+            comp = f.read(nlen).decode("ascii", "replace")
+            csize, = struct.unpack("<Q", f.read(8))
+            if comp not in ("", "lz4", "zstd"):
+                raise InputError(f"MCAP chunk at byte {pos}: unsupported compression {excerpt(comp)}", src)
+            if 32 + nlen + 8 + csize > length:
+                raise InputError(f"MCAP chunk at byte {pos}: compressed data exceed the record", src)
+            if usize > BAG_MAX_CHUNK_BYTES:
+                raise InputError(f"chunk at byte {pos} declares {usize} bytes uncompressed, more than the limit of "
+                                 f"{BAG_MAX_CHUNK_BYTES} bytes", src)
+            if comp == "" and usize != csize:
+                raise InputError(f"uncompressed chunk at byte {pos} declares {usize} bytes but holds {csize}", src)
+            declared += usize
+            compressed += csize
+            out[pos] = (comp, usize)
+        elif op in (_MCAP_FOOTER, _MCAP_DATA_END):
+            break
+        pos = body + length
+    limit = max(BAG_EXPANSION * compressed, BAG_MIN_INFLATED_BYTES)
+    if declared > limit:
+        raise InputError(f"the chunks declare {declared} bytes uncompressed from {compressed} compressed bytes, "
+                         f"more than the limit of {limit} bytes ({BAG_EXPANSION} x, at least "
+                         f"{BAG_MIN_INFLATED_BYTES}): a compression bomb?", src)
+    return out
+
+
+def _bounded_mcap(compression: str):
+    """rosbags' MCAP chunk decompressor for ``compression``, made to stop at the chunk's
+    declared size (which :func:`_prescan_mcap` has capped): a lying size cannot inflate further."""
+    def run(data: bytes, size: int) -> bytes:
+        if compression == "zstd":
+            try:
+                from compression import zstd
+            except ImportError:
+                from backports import zstd
+            d = zstd.ZstdDecompressor()
+        else:
+            import lz4.frame
+
+            d = lz4.frame.LZ4FrameDecompressor()
+        try:
+            raw = d.decompress(bytes(data), max_length=size + 1)
+        except Exception as e:  # zstd.ZstdError, lz4's RuntimeError: a damaged chunk
+            raise InputError(f"damaged {compression} chunk ({type(e).__name__}: {excerpt(e)})") from None
+        if len(raw) > size:
+            raise InputError(f"{compression} chunk inflates beyond its declared {size} bytes")
+        return raw
+
+    return run
+
+
+def _guard_mcap() -> None:
+    """Give rosbags' MCAP reader the bounded chunk decompressors (:func:`_bounded_mcap`). They
+    inflate a valid chunk exactly as the originals (its declared size) and refuse more."""
+    from rosbags.rosbag2 import storage_mcap
+
+    for comp in ("lz4", "zstd"):
+        if not getattr(storage_mcap.DECOMPRESSORS.get(comp), "_terranav_bounded", False):
+            fn = _bounded_mcap(comp)
+            fn._terranav_bounded = True
+            storage_mcap.DECOMPRESSORS[comp] = fn
+
+
 def _guard_ros1(bag, src: str, declared: dict) -> None:
     """Give every chunk of an opened rosbags ROS1 reader a decompressor that stops at the
     chunk's declared size (:func:`_bounded`): a lying header cannot inflate further."""
@@ -314,6 +406,16 @@ def _open(path):
         for e in entries:
             if e.name == "metadata.yaml" or e.suffix in (".db3", ".mcap", ".yaml", ".zstd"):
                 check_regular(e, "bag file")   # a FIFO would block rosbags forever
+        for e in entries:
+            if e.suffix == ".mcap":            # chunk sizes checked before anything is inflated
+                f, _ = open_regular(e, max_bytes=None, what="bag file")
+                with f:
+                    try:
+                        _prescan_mcap(f, str(e))
+                    except (OSError, struct.error, OverflowError) as exc:
+                        raise InputError(f"not a readable MCAP file ({type(exc).__name__}: {excerpt(exc)})",
+                                         str(e)) from None
+                _guard_mcap()
     else:
         f, _ = open_regular(p, max_bytes=None, what="bag file")   # FIFOs, devices, sockets refused unopened
         with f:
@@ -325,6 +427,8 @@ def _open(path):
         reader = AnyReader([p], default_typestore=get_typestore(Stores.ROS2_HUMBLE))
         reader.open()
     except Exception as e:  # rosbags raises its own reader errors (AnyReaderError, ReaderError, ...)
+        if isinstance(e, InputError):          # a bounded decompressor refused a chunk
+            raise InputError(e.message, str(p)) from None
         raise InputError(f"not a readable ROS1/ROS2 bag ({type(e).__name__}: {excerpt(e)})", str(p)) from None
     try:
         for bag in getattr(reader, "readers", ()):
