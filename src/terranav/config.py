@@ -464,6 +464,10 @@ class RunConfig(_Model):
             raise ValueError("run.init = 'reference' needs [inputs.reference] (or use init = 'gnss')")
         if self.run.init == "gnss" and mode != "gnss" and inp.gnss is None:
             raise ValueError("run.init = 'gnss' needs [inputs.gnss]")
+        maps = [f for f in self.output.formats if f in ("kml", "geojson")]
+        if self.run.init == "local" and maps:
+            raise ValueError(f"output.formats: {maps[0]!r} needs absolute positions; run.init = 'local' has none "
+                             "(csv, tum and kitti hold the local frame)")
         if self.run.time_offset == "estimate" and inp.gnss is None and inp.odometer is None:
             raise ValueError("run.time_offset = 'estimate' needs an aiding stream ([inputs.gnss] or "
                              "[inputs.odometer])")

@@ -685,9 +685,6 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
             (posefiles.write_tum if fmt == "tum" else posefiles.write_kitti_poses)(p, traj)
         elif fmt in ("kml", "geojson"):
-            if info.get("init") == "local":
-                raise ConfigError(f"[output] formats: {fmt!r} needs absolute positions; init = 'local' has none "
-                                  "(write csv, tum or kitti: the local frame's columns and poses)", field="formats")
             _write_map_file(p, fmt, traj, primary, ref, gnss_used, outages, lever_ref,
                             rep_errors.get(primary) if rep_errors else None)
         else:
