@@ -21,10 +21,10 @@ EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 HUSKY = "robot_localization_husky_test1"
 
 
-def _convert(bag: Path, dst: Path, storage: str) -> Path:
+def _convert(bag: Path, dst: Path, storage: str, compress: str | None = None) -> Path:
     from rosbags.convert import convert
 
-    convert([bag], dst, dst_storage=storage, dst_version=8, compress=None, compress_mode="file",
+    convert([bag], dst, dst_storage=storage, dst_version=8, compress=compress, compress_mode="storage",
             default_typestore=None, typestore=None, exclude_topics=(), include_topics=(), exclude_msgtypes=(),
             include_msgtypes=())
     return dst
@@ -44,7 +44,10 @@ def husky_ros2(tmp_path_factory):
 
     bag = require_path(DATA / HUSKY) / "original" / "test1.bag"
     d = tmp_path_factory.mktemp("husky_ros2")
-    return bag, {s: _convert(bag, d / f"test1_{s}", s) for s in ("sqlite3", "mcap")}
+    bags = {s: _convert(bag, d / f"test1_{s}", s) for s in ("sqlite3", "mcap")}
+    for comp in ("zstd",):                # zstd MCAP chunks (rosbags writes no lz4 ROS 2 bags): bounded inflation
+        bags[f"mcap_{comp}"] = _convert(bag, d / f"test1_mcap_{comp}", "mcap", comp)
+    return bag, bags
 
 
 def test_converted_ros2_bag_gives_the_ros1_streams(husky_ros2, tmp_path):
@@ -54,6 +57,8 @@ def test_converted_ros2_bag_gives_the_ros1_streams(husky_ros2, tmp_path):
     one = load_inputs(_config_on(bag, tmp_path, "ros1"))
     for storage, folder in ros2.items():
         assert (folder / f"{folder.name}.db3" if storage == "sqlite3" else folder / f"{folder.name}.mcap").is_file()
+        if storage.startswith("mcap_"):
+            assert (folder / f"{folder.name}.mcap").stat().st_size < 0.3 * (ros2["mcap"] / "test1_mcap.mcap").stat().st_size
         two = load_inputs(_config_on(folder, tmp_path, storage))
         for a, b in ((one.imu, two.imu), (one.gnss, two.gnss), (one.odometer, two.odometer)):
             assert len(a.t) == len(b.t) > 900
@@ -150,3 +155,23 @@ def test_exported_ros2_bag_reads_back(storage, tmp_path):
     write_ros2_bag(tmp_path / "b", sol.slice(slice(0, 10)), storage=storage)
     assert _read_all(tmp_path / "b")[0] == {ODOMETRY_TOPIC: 10, FIX_TOPIC: 10}
     assert sorted(x.name for x in tmp_path.iterdir()) == ["b"]
+
+
+def test_mcap_chunk_decompressors_stop_at_the_declared_size():
+    import lz4.frame
+
+    from terranav.core.exceptions import InputError
+    from terranav.io.rosbag import _bounded_mcap
+
+    try:
+        from compression import zstd
+    except ImportError:
+        from backports import zstd
+    a, b = b"x" * 5000, b"y" * 7000
+    for comp, pack in (("zstd", zstd.compress), ("lz4", lz4.frame.compress)):
+        data = pack(a) + pack(b)                       # two frames in one chunk
+        assert _bounded_mcap(comp)(data, 12000) == a + b
+        with pytest.raises(InputError, match="inflates beyond its declared 11999 bytes"):
+            _bounded_mcap(comp)(data, 11999)
+        with pytest.raises(InputError, match="damaged"):
+            _bounded_mcap(comp)(data[:-3], 12000)

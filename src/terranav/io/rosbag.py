@@ -339,24 +339,34 @@ def _prescan_mcap(f, src: str) -> dict:
 def _bounded_mcap(compression: str):
     """rosbags' MCAP chunk decompressor for ``compression``, made to stop at the chunk's
     declared size (which :func:`_prescan_mcap` has capped): a lying size cannot inflate further."""
-    def run(data: bytes, size: int) -> bytes:
+    def new_decompressor():
         if compression == "zstd":
             try:
                 from compression import zstd
             except ImportError:
                 from backports import zstd
-            d = zstd.ZstdDecompressor()
-        else:
-            import lz4.frame
+            return zstd.ZstdDecompressor()
+        import lz4.frame
 
-            d = lz4.frame.LZ4FrameDecompressor()
+        return lz4.frame.LZ4FrameDecompressor()
+
+    def run(data: bytes, size: int) -> bytes:
+        out = bytearray()
+        rest = bytes(data)
         try:
-            raw = d.decompress(bytes(data), max_length=size + 1)
-        except Exception as e:  # zstd.ZstdError, lz4's RuntimeError: a damaged chunk
+            while rest:                  # concatenated frames are inflated in turn
+                d = new_decompressor()
+                out += d.decompress(rest, max_length=size + 1 - len(out))
+                if len(out) > size or not d.eof:
+                    if not d.eof and d.needs_input:
+                        raise EOFError("compressed data end before the end-of-frame marker")
+                    raise InputError(f"{compression} chunk inflates beyond its declared {size} bytes")
+                rest = d.unused_data or b""
+        except InputError:
+            raise
+        except Exception as e:  # zstd.ZstdError, lz4's RuntimeError, EOFError: a damaged chunk
             raise InputError(f"damaged {compression} chunk ({type(e).__name__}: {excerpt(e)})") from None
-        if len(raw) > size:
-            raise InputError(f"{compression} chunk inflates beyond its declared {size} bytes")
-        return raw
+        return bytes(out)
 
     return run
 
