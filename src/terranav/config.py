@@ -398,7 +398,7 @@ class OutputSection(_Model):
 
     #: tum: solution.tum, kitti: solution.kitti (+ .times.txt, .origin.txt): the pose files of
     #: terranav.io.posefiles (ENU of the first epoch, body FLU), which evo reads as they are
-    formats: list[Literal["csv", "parquet", "kml", "geojson", "tum", "kitti"]] = ["csv"]
+    formats: list[Literal["csv", "parquet", "kml", "geojson", "tum", "kitti", "ros2"]] = ["csv"]
     report: bool = True
     smoothed: bool = True   #: write solution_smoothed.csv when the smoother ran
 
@@ -473,6 +473,10 @@ class RunConfig(_Model):
             raise ValueError("run.init = 'reference' needs [inputs.reference] (or use init = 'gnss')")
         if self.run.init == "gnss" and mode != "gnss" and inp.gnss is None:
             raise ValueError("run.init = 'gnss' needs [inputs.gnss]")
+        maps = [f for f in self.output.formats if f in ("kml", "geojson")]
+        if self.run.init == "local" and maps:
+            raise ValueError(f"output.formats: {maps[0]!r} needs absolute positions; run.init = 'local' has none "
+                             "(csv, tum and kitti hold the local frame)")
         if self.run.time_offset == "estimate" and inp.gnss is None and inp.odometer is None:
             raise ValueError("run.time_offset = 'estimate' needs an aiding stream ([inputs.gnss] or "
                              "[inputs.odometer])")
@@ -837,7 +841,7 @@ intervals = [[25.0, 30.0]]          # explicit [start_s, length_s] pairs
 # first_s = 30.0
 
 [output]
-formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson | tum | kitti (poses)
+formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson | tum | kitti (poses) | ros2 (bag)
 report = true                       # report.html and the figures as PNG
 smoothed = true                     # also solution_smoothed.csv when the smoother ran
 '''
