@@ -81,7 +81,10 @@ def update_s(x, P, y, H, R, thr, force):
     IKH = -K @ H
     for i in range(n):
         IKH[i, i] += 1.0
-    P[:, :] = IKH @ P @ IKH.T + K @ R @ K.T
+    Pn = IKH @ P @ IKH.T + K @ R @ K.T
+    for i in range(n):             # element copy: no array assignment (its shape-mismatch
+        for j in range(n):         # message formatting would be compiled into the kernel)
+            P[i, j] = Pn[i, j]
     symmetrize_s(P)
     return nis, True, s_diag
 

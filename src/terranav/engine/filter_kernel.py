@@ -197,12 +197,12 @@ def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
         si[SI_NEED_REINIT] = 1
         si[SI_N_RESTORE] += 1
         si[SI_DEGRADED] = 1
-        _log_health(hl, si, t_now, HE_STATE_RESTORED, 0.0, kg, -1)
+        _log_health(hl, si, t_now, np.int64(HE_STATE_RESTORED), 0.0, kg, np.int64(-1))
         return FL_RESTORED | FL_DEGRADED
     if not cholesky_ok_s(P, tmp):
         wmin = repair_covariance_s(P, ropts[RO_MIN_EIG])
         si[SI_N_REPAIR] += 1
-        _log_health(hl, si, t_now, HE_COV_REPAIRED, wmin, kg, -1)
+        _log_health(hl, si, t_now, np.int64(HE_COV_REPAIRED), wmin, kg, np.int64(-1))
         flags |= FL_COV_REPAIRED
     # remember this state as the last good one
     for j in range(NAV_SIZE):
@@ -237,7 +237,9 @@ def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, es
     nav[LAT] = lat
     nav[LON] = data[1] - cl[1] / ((rn + h) * np.cos(lat))
     nav[H_NAV] = h
-    P[:, :] = P0
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = P0[i, j]
     PI = lay[L_P]
     VI = lay[L_V]
     AI = lay[L_PHI]
@@ -323,7 +325,7 @@ def _gnss_supervise(y, H, R, s_diag, x, x_bak, nis, ok, thr, P, sv, si, ropts, t
         if not cons:
             if si[SI_GNSS_JUMP] == 0:
                 si[SI_N_JUMP] += 1
-                _log_health(hl, si, t_now, HE_GNSS_JUMP, d, kg, GNSS_POS)
+                _log_health(hl, si, t_now, np.int64(HE_GNSS_JUMP), d, kg, np.int64(GNSS_POS))
             si[SI_GNSS_JUMP] = 1
         elif si[SI_GNSS_JUMP] != 0:
             T = t_now - sv[g + G_T_ANCHOR]
@@ -340,10 +342,10 @@ def _gnss_supervise(y, H, R, s_diag, x, x_bak, nis, ok, thr, P, sv, si, ropts, t
                     P[VI + i, VI + i] *= f   # the drift came through the velocity
                 si[SI_N_INFLATE] += 1
                 if rejrun == 2:
-                    _log_health(hl, si, t_now, HE_COV_INFLATED, f, kg, GNSS_POS)
+                    _log_health(hl, si, t_now, np.int64(HE_COV_INFLATED), f, kg, np.int64(GNSS_POS))
         if not reinit and reinit_after > 0 and rejrun == reinit_after:
             si[SI_N_REFUSED] += 1
-            _log_health(hl, si, t_now, HE_REINIT_REFUSED, rn, kg, GNSS_POS)
+            _log_health(hl, si, t_now, np.int64(HE_REINIT_REFUSED), rn, kg, np.int64(GNSS_POS))
     sv[g + G_T_PREV] = t_now
     sv[g + G_R_PREV] = q0
     sv[g + G_R_PREV + 1] = q1
@@ -383,23 +385,39 @@ def _reinit_at_fix(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, est, 
 @njit(cache=True)
 def _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T, pending_Tq,
                  pending_cnt, t_now):
-    """Store the loop's working variables into the state arrays."""
-    sv[SV_NAV:SV_NAV + NAV_SIZE] = nav
-    sv[SV_EST:SV_EST + n] = est
-    sv[SV_EST + n:SV_EST + 2 * n] = x
-    sv[SV_MEM:SV_MEM + 6] = mem
-    sv[SV_GP:SV_GP + 3] = g_p
-    sv[SV_AP:SV_AP + 3] = a_p
-    sv[SV_WB:SV_WB + 3] = w_b
-    sv[SV_FB:SV_FB + 3] = f_b
-    sv[SV_AN:SV_AN + 3] = a_n
-    sm[SM_P] = P
-    sm[SM_PHI] = Phi
-    sm[SM_FSUM] = Fsum
+    """Store the loop's working variables into the state arrays (element loops: an
+    array assignment would compile numba's shape-mismatch message formatting)."""
+    for j in range(NAV_SIZE):
+        sv[SV_NAV + j] = nav[j]
+    for j in range(n):
+        sv[SV_EST + j] = est[j]
+        sv[SV_EST + n + j] = x[j]
+    for j in range(6):
+        sv[SV_MEM + j] = mem[j]
+    for j in range(3):
+        sv[SV_GP + j] = g_p[j]
+        sv[SV_AP + j] = a_p[j]
+        sv[SV_WB + j] = w_b[j]
+        sv[SV_FB + j] = f_b[j]
+        sv[SV_AN + j] = a_n[j]
+    for i in range(n):
+        for j in range(n):
+            sm[SM_P, i, j] = P[i, j]
+            sm[SM_PHI, i, j] = Phi[i, j]
+            sm[SM_FSUM, i, j] = Fsum[i, j]
     sv[SV_PENDT] = pending_T
     sv[SV_PENDTQ] = pending_Tq
     sv[SV_TNOW] = t_now
     si[SI_PENDCNT] = pending_cnt
+
+
+@njit(cache=True)
+def _copy_mat_s(dst, src):
+    """``dst[:, :] = src`` for square (n, n) matrices, element by element (an array
+    assignment would compile numba's shape-mismatch message formatting into the kernel)."""
+    for i in range(src.shape[0]):
+        for j in range(src.shape[1]):
+            dst[i, j] = src[i, j]
 
 
 @njit(cache=True)
@@ -529,12 +547,12 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
             qs = ropts[RO_SAT_Q_SCALE]
             flag |= FL_SATURATED
             if si[SI_N_SAT] == 0 or (k > k0 and (iflag[k - 1] & IF_SATURATED) == 0):
-                _log_health(hl, si, t_end, HE_IMU_SATURATED, 0.0, kg, -1)
+                _log_health(hl, si, t_end, np.int64(HE_IMU_SATURATED), 0.0, kg, np.int64(-1))
             si[SI_N_SAT] += 1
         if iflag[k] & IF_STUCK:
             flag |= FL_STUCK
             if si[SI_N_STUCK] == 0 or (k > k0 and (iflag[k - 1] & IF_STUCK) == 0):
-                _log_health(hl, si, t_end, HE_IMU_STUCK, 0.0, kg, -1)
+                _log_health(hl, si, t_end, np.int64(HE_IMU_STUCK), 0.0, kg, np.int64(-1))
             si[SI_N_STUCK] += 1
         if started:
             for j in range(3):
@@ -556,7 +574,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 if t_end + gap > sv[SV_GNSS + G_T_UNTIL]:
                     sv[SV_GNSS + G_T_UNTIL] = t_end + gap
                 si[SI_N_GAP] += 1
-                _log_health(hl, si, t_end, HE_IMU_GAP, gap, kg, -1)
+                _log_health(hl, si, t_end, np.int64(HE_IMU_GAP), gap, kg, np.int64(-1))
         # events up to the end of this interval
         while True:
             last = ei >= E or ev_t[ei] > t_end
@@ -630,10 +648,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                     for j in range(n):
                         Ph[i, j] += tmp[i, j]
                     Ph[i, i] += 1.0
-                P[:, :] = Ph @ P @ Ph.T
+                _copy_mat_s(P, Ph @ P @ Ph.T)
                 add_process_noise_s(P, lay, C, q_diag, pending_Tq)
                 if smooth:
-                    Phi[:, :] = Ph @ Phi
+                    _copy_mat_s(Phi, Ph @ Phi)
                 for i in range(n):
                     for j in range(n):
                         Fsum[i, j] = 0.0
@@ -649,7 +667,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 flag |= _reinit_at_fix(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est, sv, si,
                                        t_now)
                 si[SI_NEED_REINIT] = 0
-                _log_health(hl, si, t_now, HE_REINIT_GNSS, 0.0, kg, et)
+                _log_health(hl, si, t_now, np.int64(HE_REINIT_GNSS), 0.0, kg, np.int64(et))
             m = build_measurement_s(et, ev_data[ei], nav, est, lay, C, w_b, a_n, fopts, y, H, R)
             if m > 0:
                 ym = y[:m].copy()
@@ -657,8 +675,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 Rm = R[:m, :m].copy()
                 force = iopts[IO_FORCE_FIRST] > si[SI_FIRST + et]
                 if smooth:
-                    sm_Pm[n_upd] = P
-                    sm_Phi[n_upd] = Phi
+                    _copy_mat_s(sm_Pm[n_upd], P)
+                    _copy_mat_s(sm_Phi[n_upd], Phi)
                 for j in range(n):
                     x_bak[j] = x[j]
                     for c in range(n):
@@ -666,7 +684,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 nis, ok, sd = update_s(x, P, ym, Hm, Rm, thr[m], force)
                 if not np.isfinite(nis):
                     si[SI_N_EV_INVALID] += 1
-                    _log_health(hl, si, t_now, HE_EVENT_INVALID, et, kg, et)
+                    _log_health(hl, si, t_now, np.int64(HE_EVENT_INVALID), float(et), kg, np.int64(et))
                 elif ok and not _state_finite(nav, est, x, P):
                     for j in range(n):
                         x[j] = x_bak[j]
@@ -674,7 +692,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                             P[j, c] = P_bak[j, c]
                     ok = False
                     si[SI_N_UPD_NONFINITE] += 1
-                    _log_health(hl, si, t_now, HE_UPDATE_NONFINITE, et, kg, et)
+                    _log_health(hl, si, t_now, np.int64(HE_UPDATE_NONFINITE), float(et), kg, np.int64(et))
                 if ok:
                     si[SI_FIRST + et] += 1
                     si[SI_REJRUN + et] = 0
@@ -691,10 +709,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                     if si[SI_NISHIGH + et] == 0 and ema > ropts[RO_NIS_HIGH]:
                         si[SI_NISHIGH + et] = 1
                         si[SI_N_NIS_HIGH] += 1
-                        _log_health(hl, si, t_now, HE_NIS_HIGH, ema, kg, et)
+                        _log_health(hl, si, t_now, np.int64(HE_NIS_HIGH), ema, kg, np.int64(et))
                     elif si[SI_NISHIGH + et] != 0 and ema < 0.8 * ropts[RO_NIS_HIGH]:
                         si[SI_NISHIGH + et] = 0
-                        _log_health(hl, si, t_now, HE_NIS_NORMAL, ema, kg, et)
+                        _log_health(hl, si, t_now, np.int64(HE_NIS_NORMAL), ema, kg, np.int64(et))
                 row = upd[n_upd]
                 row[U_T] = t_now
                 row[U_TYPE] = et
@@ -708,7 +726,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                     row[U_Y + j] = np.nan
                     row[U_S + j] = np.nan
                 if smooth:
-                    sm_Pp[n_upd] = P
+                    _copy_mat_s(sm_Pp[n_upd], P)
                     for j in range(n):
                         sm_dx[n_upd, j] = x[j] - x_bak[j]
                     for i in range(n):
@@ -731,7 +749,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                                             kg, hl, PI, VI, reinit_after)):
                     # a consistent run of rejected fixes far beyond their noise: the INS has
                     # really left the GNSS track
-                    _log_health(hl, si, t_now, HE_REINIT_GNSS, si[SI_REJRUN + GNSS_POS], kg, et)
+                    _log_health(hl, si, t_now, np.int64(HE_REINIT_GNSS), float(si[SI_REJRUN + GNSS_POS]), kg,
+                                np.int64(et))
                     flag |= _reinit_at_fix(nav, x, P, P0, ev_data[ei], C, fopts, ropts, lay, closed, Phi, est, sv,
                                            si, t_now)
                     si[SI_REJRUN + GNSS_POS] = 0
@@ -775,9 +794,12 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
         if snap_every > 0 and (kg + 1) % snap_every == 0 and n_snap < snap_k.shape[0]:
             _write_state(sv, sm, si, n, nav, est, x, mem, g_p, a_p, w_b, f_b, a_n, P, Phi, Fsum, pending_T,
                          pending_Tq, pending_cnt, t_now)
-            snap_sv[n_snap] = sv
-            snap_sm[n_snap] = sm
-            snap_si[n_snap] = si
+            for j in range(sv.shape[0]):
+                snap_sv[n_snap, j] = sv[j]
+            for b in range(SM_SIZE):
+                _copy_mat_s(snap_sm[n_snap, b], sm[b])
+            for j in range(si.shape[0]):
+                snap_si[n_snap, j] = si[j]
             snap_k[n_snap, 0] = kg
             snap_k[n_snap, 1] = ei
             snap_k[n_snap, 2] = n_upd

@@ -26,7 +26,7 @@ DATA_COLUMNS = _ODO_COLUMNS
 
 @njit(cache=True)
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
-    return vehicle_velocity_s(False, data, nav, est, lay, C, w_b, fopts, y, H, R)
+    return vehicle_velocity_s(np.bool_(False), data, nav, est, lay, C, w_b, fopts, y, H, R)
 
 
 def events(ctx):

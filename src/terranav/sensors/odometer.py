@@ -87,9 +87,14 @@ def mount_dcm_partials_s(th, ps, Cvb, dCvb_dth, dCvb_dps):
     dRyT = np.array([[-st, 0.0, -ct], [0.0, 0.0, 0.0], [ct, 0.0, -st]])
     RzT = np.array([[cp, sp, 0.0], [-sp, cp, 0.0], [0.0, 0.0, 1.0]])
     dRzT = np.array([[-sp, cp, 0.0], [-cp, -sp, 0.0], [0.0, 0.0, 0.0]])
-    Cvb[:, :] = RyT @ RzT
-    dCvb_dth[:, :] = dRyT @ RzT
-    dCvb_dps[:, :] = RyT @ dRzT
+    M = RyT @ RzT
+    M_th = dRyT @ RzT
+    M_ps = RyT @ dRzT
+    for i in range(3):             # element copies (no array assignment in the kernels)
+        for j in range(3):
+            Cvb[i, j] = M[i, j]
+            dCvb_dth[i, j] = M_th[i, j]
+            dCvb_dps[i, j] = M_ps[i, j]
 
 
 @njit(cache=True)
@@ -235,7 +240,7 @@ def vehicle_velocity_s(with_speed, data, nav, est, lay, C, w_b, fopts, y, H, R):
 
 @njit(cache=True)
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
-    return vehicle_velocity_s(True, data, nav, est, lay, C, w_b, fopts, y, H, R)
+    return vehicle_velocity_s(np.bool_(True), data, nav, est, lay, C, w_b, fopts, y, H, R)
 
 
 def nhc_form_code(cfg) -> int:
