@@ -241,3 +241,25 @@ def test_faulty_packets_equal_faulty_single_samples(drive, K):
     rej = single.rejections
     assert sum(rej.values()) >= 3 if isinstance(rej, dict) else len(rej) >= 3
     assert np.all(np.isfinite(single.solution().nav))
+
+
+def test_compiled_entry_call_equals_dispatcher_call(drive, monkeypatch):
+    """The per-push kernel call goes through run_filter's compiled entry point (no per-call
+    argument typing, terranav.engine.compile_stage.compiled_entry); the result is the one of
+    the plain dispatcher call, bit for bit, with late GNSS (re-processing) included."""
+    from terranav.engine import streaming
+    from terranav.engine.filter_kernel import run_filter
+
+    imu, gnss, odo, _, nav0 = drive
+    cfg = config(use_nhc=True, estimate_odometer_scale=True)
+    msgs = messages(imu, gnss, odo, gnss_delay=0.15)
+    fast = stream(cfg, nav0, msgs)
+    assert fast._entry is not None and fast._entry is not run_filter   # the entry point was used
+    monkeypatch.setattr(streaming, "compiled_entry", lambda dispatcher, args: None)   # every call typed
+    plain = stream(cfg, nav0, msgs)
+    assert plain._entry is None
+    assert fast.rollbacks == plain.rollbacks > 0
+    assert fast.state.equal(plain.state)
+    a, b = fast.solution(), plain.solution()
+    assert_same(a, b, tol=0.0)
+    np.testing.assert_array_equal(a.updates.innovation, b.updates.innovation)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import time
 
-__all__ = ["needs_compiling", "compile_kernels", "STAGE"]
+__all__ = ["needs_compiling", "compile_kernels", "compiled_entry", "STAGE"]
 
 #: the progress-bar label of the compile stage
 STAGE = "compiling the navigation kernels (first run only)"
@@ -43,3 +43,20 @@ def compile_kernels(config, imu, nav0, gnss=None, odometer=None, samples: int = 
     head = imu.slice_time(imu.t[0], imu.t[k - 1])
     Navigator(config).run(head, nav0, gnss=gnss, odometer=odometer)   # aiding past the head: dropped
     return time.perf_counter() - t0
+
+
+def compiled_entry(dispatcher, args: tuple):
+    """The machine-code entry point of ``dispatcher``'s overload for the types of ``args``
+    (already compiled or loaded, e.g. by a first call with ``args``), or the dispatcher
+    itself when that overload is not found.
+
+    A call through the entry point skips numba's per-call typing of the arguments (for
+    :func:`~terranav.engine.filter_kernel.run_filter`, with its dozen tuples of arrays,
+    about half the cost of a one-sample call). The entry point does not check the types:
+    the caller must pass arguments of exactly the types of ``args`` to it.
+    """
+    try:
+        sig = tuple(dispatcher.typeof_pyval(a) for a in args)
+        return dispatcher.overloads[sig].entry_point
+    except (AttributeError, KeyError, TypeError, ValueError):   # numba internals changed: the plain call
+        return dispatcher

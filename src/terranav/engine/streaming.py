@@ -50,6 +50,7 @@ from ..core import rotation
 from .events import build_events
 from ..core.exceptions import ConfigError, InputError
 from ..core.filter_config import FilterConfig
+from .compile_stage import compiled_entry
 from .filter_kernel import (FL_DEGRADED, HL_COLS, IF_SATURATED, IF_STUCK, SI_K, SI_STARTED, SV_TNOW, U_K,
                             FilterState, run_filter)
 from .health import (PACKET_NOT_CLEAN, PACKET_WRITTEN, HealthConfig, HealthLog, hold_increments_over_gaps,
@@ -240,6 +241,10 @@ class StreamNavigator:
         self._kconst = kin.model()
         self._out1 = kin.outputs(1, 16, 64)
         self._outs1 = _out_arrays(self._out1)
+        # the one output row of a one-sample call, and its flag as a Python int (no numpy scalar)
+        self._nav1 = self._out1.nav[0]
+        self._std1 = self._out1.std[0]
+        self._mv_flag1 = memoryview(self._out1.flags)
         self._ev_cache: dict = {}      # E -> reusable (t, type, data) event arrays for small E
         self._snap1 = None  # set when the state size is known (below)
         self._no_ev = (np.zeros(0), np.zeros(0, np.int64), np.zeros((0, EVENT_DATA_COLS)))
@@ -900,6 +905,9 @@ class StreamNavigator:
         """Cache the views the per-sample fast path writes through (after the state or
         the ring buffers are (re)allocated: construction, first samples, resume)."""
         self._si = self.state.si
+        st = self.state
+        self._state_args = (st.sv, st.sm, st.si)
+        self._entry = None     # run_filter's compiled overload for this binding's argument types (_kernel)
         self._mv_si = memoryview(self.state.si)
         self._mv_sv = memoryview(self.state.sv)
         if self._ring_t is not None:
@@ -971,9 +979,14 @@ class StreamNavigator:
                 c = self._out_cache[key] = (o, _out_arrays(o))
             out, outs = c
         snaps = self._snap1 if N < self._snap_every else self._snap_buffers(N)
-        st = self.state
-        n_upd, n_hl, n_used, n_snap = run_filter(t, dth, dv, fl, k0, k1, (st.sv, st.sm, st.si), self._kconst,
-                                                 ev, outs[0], outs[1], snaps)
+        entry = self._entry
+        if entry is not None:
+            n_upd, n_hl, n_used, n_snap = entry(t, dth, dv, fl, k0, k1, self._state_args, self._kconst, ev,
+                                                outs[0], outs[1], snaps)
+        else:
+            args = (t, dth, dv, fl, k0, k1, self._state_args, self._kconst, ev, outs[0], outs[1], snaps)
+            n_upd, n_hl, n_used, n_snap = run_filter(*args)
+            self._entry = compiled_entry(run_filter, args)
         if due:
             if n_used < E:  # cannot happen (all due events are <= t_end); keep them pending
                 for e in due[n_used:]:
@@ -981,8 +994,11 @@ class StreamNavigator:
                 due = due[:n_used]
             self._window.extend(due)
         # records
-        self._last_out = NavOutput(t_end, out.nav[N - 1].copy(), out.std[N - 1].copy(), int(out.flags[N - 1]),
-                                   g0 + N - 1)
+        if out is self._out1:
+            self._last_out = NavOutput(t_end, self._nav1.copy(), self._std1.copy(), self._mv_flag1[0], g0)
+        else:
+            self._last_out = NavOutput(t_end, out.nav[N - 1].copy(), out.std[N - 1].copy(), int(out.flags[N - 1]),
+                                       g0 + N - 1)
         if n_hl:
             self._h_hl.append(out.hl[:n_hl].copy())
         if n_upd:
