@@ -172,7 +172,7 @@ def sparsity_pattern(layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
     return rows.astype(np.int64), cols.astype(np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau):
     """Write the continuous-time error dynamics into ``F`` (only the pattern entries).
 
@@ -311,7 +311,7 @@ def fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau):
         F[k + 1, k + 1] = inv_tau[k + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def propagate_cov_s(P, F, rows, cols, dt, tmp):
     """``P <- (I + F dt) P (I + F dt)^T`` using the sparsity pattern of F (no Q)."""
     n = P.shape[0]
@@ -358,7 +358,7 @@ def add_process_noise_s(P, lay, C, q_diag, dt):
         P[i, i] += q_diag[i] * dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def propagate_state_s(x, F, rows, cols, dt, tmp):
     """``x <- (I + F dt) x`` (open-loop error-state propagation)."""
     n = x.shape[0]

@@ -44,7 +44,7 @@ def symmetrize_s(P):
             P[j, i] = s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_s(x, P, y, H, R, thr, force):
     """Measurement update in place; returns ``(nis, accepted, s_diag)``.
 
@@ -151,7 +151,7 @@ def rts_error_state(P_minus, P_plus, dx_plus, Phi):
     return e_minus, e_plus, Ps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cholesky_ok_s(P, L):
     """True when the symmetric ``P`` is finite and positive definite.
 
@@ -176,7 +176,7 @@ def cholesky_ok_s(P, L):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def repair_covariance_s(P, min_eig):
     """Make a finite symmetric ``P`` positive definite in place.
 

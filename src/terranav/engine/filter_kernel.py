@@ -171,7 +171,7 @@ def _state_finite(nav, est, x, P):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts):
     """Check the state (finite, P positive definite); repair or restore it, and keep a
     copy of a good state. Returns output flag bits."""
@@ -215,7 +215,7 @@ def _health_check(nav, est, x, P, mem, sv, sm, si, n, tmp, t_now, kg, hl, ropts)
     return flags
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, est):
     """Position from a GNSS fix (antenna minus lever arm); covariance reset to ``P0``
     with position, velocity and attitude sigmas of at least the re-init values."""
@@ -261,7 +261,7 @@ def _reinit_from_gnss(nav, x, P, P0, data, C, fopts, ropts, lay, closed, Phi, es
         Phi[i, i] = 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _gnss_supervise(y, H, R, s_diag, x, x_bak, nis, ok, thr, P, sv, si, ropts, t_now, kg, hl, PI, VI,
                     reinit_after):
     """Supervision of one GNSS position update (finite NIS): is the filter or the fix
@@ -354,7 +354,7 @@ def _gnss_supervise(y, H, R, s_diag, x, x_bak, nis, ok, thr, P, sv, si, ropts, t
     return reinit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _after_reinit(sv, si, t_now, ropts):
     """GNSS supervision state after a re-initialization onto the fix at ``t_now``."""
     g = SV_GNSS
@@ -420,7 +420,7 @@ def _copy_mat_s(dst, src):
             dst[i, j] = src[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _write_cov_blocks(row, P, PI, VI, AI):
     """Columns 9..35 of an output row: the 3x3 covariance blocks of position, velocity and
     attitude (row-major), ``FilterConfig.output_cov_blocks``."""

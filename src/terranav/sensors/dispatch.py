@@ -25,7 +25,7 @@ def by_name(name: str):
     return SENSORS[CODE[name]]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def build_measurement_s(etype, data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     """Fill residual ``y`` (INS minus aiding), ``H`` and ``R`` for one event of kind
     ``etype``; returns the measurement dimension m (0 when the event carries nothing

@@ -26,7 +26,7 @@ DIM = 3
 DATA_COLUMNS = ("lat_rad", "lon_rad", "h_m", "sigma_n_m", "sigma_e_m", "sigma_d_m")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     P = lay[L_P]
     V = lay[L_V]

@@ -25,7 +25,7 @@ DIM = 3
 DATA_COLUMNS = ("v_n_mps", "v_e_mps", "v_d_mps", "sigma_n_mps", "sigma_e_mps", "sigma_d_mps")
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     V = lay[L_V]
     A = lay[L_PHI]

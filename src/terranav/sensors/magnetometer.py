@@ -103,7 +103,7 @@ class Settings(SensorSettings):
 
 
 # ------------------------------------------------------------------------------ model
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     A = lay[L_PHI]
     mn = np.empty(3)

@@ -24,7 +24,7 @@ DIM = 2
 DATA_COLUMNS = _ODO_COLUMNS
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     return vehicle_velocity_s(np.bool_(False), data, nav, est, lay, C, w_b, fopts, y, H, R)
 

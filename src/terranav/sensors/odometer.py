@@ -238,7 +238,7 @@ def vehicle_velocity_s(with_speed, data, nav, est, lay, C, w_b, fopts, y, H, R):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     return vehicle_velocity_s(np.bool_(True), data, nav, est, lay, C, w_b, fopts, y, H, R)
 

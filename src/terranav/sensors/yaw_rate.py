@@ -100,7 +100,7 @@ class Settings(SensorSettings):
 
 
 # ---------------------------------------------------------------- compiled model
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     if not data[ED_SIGMA] > 0.0:
         return 0

@@ -24,7 +24,7 @@ DIM = 3
 DATA_COLUMNS = ("sigma_radps",)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     A = lay[L_PHI]
     G = lay[L_BG]

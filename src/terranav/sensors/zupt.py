@@ -21,7 +21,7 @@ DIM = 3
 DATA_COLUMNS = ("sigma_mps",)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def measure_s(data, nav, est, lay, C, w_b, a_n, fopts, y, H, R):
     V = lay[L_V]
     for i in range(3):
