@@ -145,6 +145,8 @@ KERNEL_HEALTH_NAMES = ("imu_gap", "cov_repaired", "state_restored", "reinit_gnss
 
 @njit(cache=True)
 def _log_health(hl, si, t, code, value, k, etype):
+    # callers pass np.int64(code), a float value and np.int64(etype): a module constant passed as
+    # it is is a Literal[int] argument, and numba compiles one specialisation per literal value
     nh = si[SI_HL_COUNT]  # running count of rows written in this call (reset by the caller)
     if nh < hl.shape[0]:
         hl[nh, 0] = t
