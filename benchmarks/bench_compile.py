@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import collections
 import os
+import shutil
 import sys
 import tempfile
 import time
@@ -101,6 +102,7 @@ def main() -> int:
             literal += lit and name.startswith("terranav.")
             print(f"    {'LITERAL ' if lit else ''}{str(s)[:300]}")
     print(f"\nterranav signatures specialised on a literal value: {literal}")
+    shutil.rmtree(tmp, ignore_errors=True)   # the demo output and (without --keep-cache) the cache
     return 0 if rc == 0 else 1
 
 
