@@ -44,7 +44,7 @@ def symmetrize_s(P):
             P[j, i] = s
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_s(x, P, y, H, R, thr, force):
     """Measurement update in place; returns ``(nis, accepted, s_diag)``.
 
@@ -81,7 +81,10 @@ def update_s(x, P, y, H, R, thr, force):
     IKH = -K @ H
     for i in range(n):
         IKH[i, i] += 1.0
-    P[:, :] = IKH @ P @ IKH.T + K @ R @ K.T
+    Pn = IKH @ P @ IKH.T + K @ R @ K.T
+    for i in range(n):             # element copy: no array assignment (its shape-mismatch
+        for j in range(n):         # message formatting would be compiled into the kernel)
+            P[i, j] = Pn[i, j]
     symmetrize_s(P)
     return nis, True, s_diag
 
@@ -148,7 +151,7 @@ def rts_error_state(P_minus, P_plus, dx_plus, Phi):
     return e_minus, e_plus, Ps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def cholesky_ok_s(P, L):
     """True when the symmetric ``P`` is finite and positive definite.
 
@@ -173,7 +176,7 @@ def cholesky_ok_s(P, L):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def repair_covariance_s(P, min_eig):
     """Make a finite symmetric ``P`` positive definite in place.
 
