@@ -282,6 +282,21 @@ class GnssSection(_Model):
     sigma_v_m: Sigma_m | None = None
     use_velocity: bool = True
     vel_sigma_mps: Sigma_mps = 0.1
+    #: use at most this many fixes per second [Hz] (receiver fixes at 5-20 Hz have errors
+    #: correlated over seconds: as independent updates they make the filter overconfident)
+    max_rate_hz: _pos(MAX_SIM_GNSS_RATE_HZ, "Hz") | None = None
+    #: time-correlated fix error as a Gauss-Markov state per axis (both set, or neither:
+    #: white fix errors): steady-state sigma [m] horizontal (per axis) and vertical, and
+    #: its correlation time; sigma_h_m / sigma_v_m are then the white part only
+    bias_sigma_h_m: Sigma_m | None = None
+    bias_sigma_v_m: Sigma_m | None = None
+    bias_corr_time_s: _pos(1e7, "s") = 60.0
+
+    @model_validator(mode="after")
+    def _bias_pair(self):
+        if (self.bias_sigma_h_m is None) != (self.bias_sigma_v_m is None):
+            raise ValueError("gnss.bias_sigma_h_m and gnss.bias_sigma_v_m: set both or neither")
+        return self
 
 
 class OdometerSection(_Model):
@@ -518,6 +533,9 @@ class RunConfig(_Model):
             estimate_time_offset=f.estimate_time_offset,
             closed_loop=f.closed_loop, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
             gnss_sigma_ned=np.array([sh, sh, sv], float), use_gnss_velocity=g.use_velocity,
+            gnss_bias_sigma=(None if g.bias_sigma_h_m is None else
+                             np.array([g.bias_sigma_h_m, g.bias_sigma_h_m, g.bias_sigma_v_m], float)),
+            gnss_bias_tau=float(g.bias_corr_time_s),
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
             estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),
             zupt=f.zupt, **si)
@@ -712,6 +730,10 @@ sigma_h_m = 3.0                     # used when the input has no accuracy
 sigma_v_m = 5.0
 use_velocity = true                 # use GNSS velocity when the input has it
 vel_sigma_mps = 0.1
+# max_rate_hz = 1.0                 # use at most this many fixes per second (correlated fix errors)
+# bias_sigma_h_m = 1.0              # time-correlated fix error (Gauss-Markov state): sigma per
+# bias_sigma_v_m = 2.0              #   horizontal axis and vertical [m]; sigma_h_m / sigma_v_m are
+# bias_corr_time_s = 60.0           #   then the white part only
 
 [odometer]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> measuring wheel, body frame [m]

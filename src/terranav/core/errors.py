@@ -13,6 +13,9 @@ through a :class:`StateLayout` (never through magic numbers)::
     TD_ID  tau     time offset of the aiding stamps w.r.t. the IMU clock, s (optional)
     OS_ID  ds_o    odometer scale-factor error (optional)
     MA_ID  dpsi_m  IMU-to-vehicle mounting angles (pitch, yaw), rad (optional)
+    GB_ID  db_r    GNSS position error, NED metres: a first-order Gauss-Markov process
+                   (time-correlated fix errors, Groves 2013 sec. 3.4.3), the residual
+                   ``true minus estimated`` like the IMU biases (optional)
 
 Biases and scale factors are first-order Gauss-Markov processes ``x' = -x/T + w`` with
 ``E[w^2] = 2 sigma^2 / T`` (steady-state sigma), or random walks when T is infinite.
@@ -39,8 +42,8 @@ from numba import njit
 from . import earth
 
 # indices into the integer layout vector handed to the compiled kernels
-L_N, L_P, L_V, L_PHI, L_BG, L_BA, L_SG, L_SA, L_TD, L_OS, L_MA = range(11)
-LAYOUT_SIZE = 11
+L_N, L_P, L_V, L_PHI, L_BG, L_BA, L_SG, L_SA, L_TD, L_OS, L_MA, L_GB = range(12)
+LAYOUT_SIZE = 12
 
 
 @dataclass(frozen=True)
@@ -51,6 +54,7 @@ class StateLayout:
     time_offset: bool = False
     odometer_scale: bool = False
     mounting: bool = False
+    gnss_bias: bool = False
 
     @property
     def P_ID(self) -> int:
@@ -74,7 +78,7 @@ class StateLayout:
 
     def _offsets(self):
         n = 15
-        sg = sa = td = os_ = ma = -1
+        sg = sa = td = os_ = ma = gb = -1
         if self.scale_factors:
             sg, sa = n, n + 3
             n += 6
@@ -87,7 +91,10 @@ class StateLayout:
         if self.mounting:
             ma = n
             n += 2
-        return n, sg, sa, td, os_, ma
+        if self.gnss_bias:
+            gb = n
+            n += 3
+        return n, sg, sa, td, os_, ma, gb
 
     @property
     def n(self) -> int:
@@ -113,9 +120,13 @@ class StateLayout:
     def MA_ID(self) -> int:
         return self._offsets()[5]
 
+    @property
+    def GB_ID(self) -> int:
+        return self._offsets()[6]
+
     def to_array(self) -> np.ndarray:
-        n, sg, sa, td, os_, ma = self._offsets()
-        return np.array([n, 0, 3, 6, 9, 12, sg, sa, td, os_, ma], dtype=np.int64)
+        n, sg, sa, td, os_, ma, gb = self._offsets()
+        return np.array([n, 0, 3, 6, 9, 12, sg, sa, td, os_, ma, gb], dtype=np.int64)
 
     def names(self) -> list[str]:
         """Human-readable name of every state, in order."""
@@ -130,6 +141,8 @@ class StateLayout:
             out += ["odo_scale"]
         if self.mounting:
             out += ["mount_pitch", "mount_yaw"]
+        if self.gnss_bias:
+            out += [f"gnss_bias_{a}" for a in "NED"]
         return out
 
 
@@ -168,6 +181,8 @@ def sparsity_pattern(layout: StateLayout) -> tuple[np.ndarray, np.ndarray]:
     if layout.MA_ID >= 0:
         m[layout.MA_ID, layout.MA_ID] = True
         m[layout.MA_ID + 1, layout.MA_ID + 1] = True
+    if layout.GB_ID >= 0:
+        blk(layout.GB_ID, layout.GB_ID, full=False)
     rows, cols = np.nonzero(m)
     return rows.astype(np.int64), cols.astype(np.int64)
 
@@ -309,6 +324,10 @@ def fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau):
     if k >= 0:
         F[k, k] = inv_tau[k]
         F[k + 1, k + 1] = inv_tau[k + 1]
+    k = lay[L_GB]
+    if k >= 0:
+        for i in range(3):
+            F[k + i, k + i] = inv_tau[k + i]
 
 
 @njit(cache=True)

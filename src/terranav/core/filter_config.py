@@ -150,6 +150,8 @@ _LIMITS = {
     "gnss_sigma_ned": (0.0, 1e6, False, 3), "gnss_vel_sigma": (0.0, 1e3, False, None),
     "odometer_sigma": (0.0, 1e3, False, None), "odometer_sigma_min": (0.0, 1e3, False, None),
     "odometer_time_offset": (-10.0, 10.0, False, None), "odometer_max_rate": (0.0, 1e4, True, None),
+    "gnss_max_rate": (0.0, 1e4, True, None),
+    "gnss_bias_sigma": (0.0, 1e6, False, 3), "gnss_bias_tau": (0.0, 1e7, True, None),
     "nhc_sigma_lateral": (-1e3, 1e3, False, None), "nhc_sigma_vertical": (-1e3, 1e3, False, None),
     "nhc_rate": (0.0, 1000.0, True, None), "odometer_scale_sigma": (0.0, 1.0, False, None),
     "mounting_sigma": (0.0, _PI, False, None), "mounting_pitch_yaw": (-_PI, _PI, False, 2),
@@ -164,7 +166,7 @@ _FLAGS = ("scale_factors", "estimate_time_offset", "closed_loop", "smoother", "o
           "use_nhc", "estimate_odometer_scale", "estimate_mounting", "zupt")
 _CHOICES = {"nhc_form": ("body", "navigation"), "zupt_source": ("odometer", "imu", "both")}
 _OPTIONAL = {"init_gyro_bias_std", "init_accel_bias_std", "init_gyro_scale_std", "init_accel_scale_std",
-             "odometer_max_rate"}
+             "odometer_max_rate", "gnss_max_rate", "gnss_bias_sigma"}
 
 
 @dataclass
@@ -206,6 +208,16 @@ class FilterConfig:
     gnss_sigma_ned: np.ndarray = field(default_factory=lambda: np.array([3.0, 3.0, 5.0]))
     gnss_vel_sigma: float = 0.1
     use_gnss_velocity: bool = True
+    #: use at most this many GNSS fixes per second [Hz] (None: all). Receiver fixes at
+    #: 5-20 Hz have errors correlated over seconds; as white updates they make the filter
+    #: overconfident (sensors.gnss_pos.thin_fixes)
+    gnss_max_rate: float | None = None
+    #: time-correlated GNSS position error as a Gauss-Markov state per NED axis
+    #: (``core.errors.StateLayout.gnss_bias``): its steady-state sigma [m] (N, E, D; None:
+    #: no such state, the fixes' errors are white) and correlation time [s]. The fix's
+    #: own ``sigma`` (``gnss_sigma_ned`` or the reader's) is then the white part only.
+    gnss_bias_sigma: np.ndarray | None = None
+    gnss_bias_tau: float = 60.0
     ins: InsOptions = field(default_factory=InsOptions)
     # odometer / vehicle constraints (used by the INS/odometry configurations)
     odometer_sigma: float = 0.1            #: odometer speed sigma when the stream has none [m/s]
@@ -267,4 +279,5 @@ class FilterConfig:
 
     def layout(self) -> StateLayout:
         return StateLayout(scale_factors=self.scale_factors, time_offset=self.estimate_time_offset,
-                           odometer_scale=self.estimate_odometer_scale, mounting=self.estimate_mounting)
+                           odometer_scale=self.estimate_odometer_scale, mounting=self.estimate_mounting,
+                           gnss_bias=self.gnss_bias_sigma is not None)

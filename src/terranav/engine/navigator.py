@@ -152,6 +152,8 @@ def _initial_covariance(cfg: FilterConfig, lay: StateLayout):
     if lay.MA_ID >= 0:
         P0[lay.MA_ID:lay.MA_ID + 2, lay.MA_ID:lay.MA_ID + 2] = np.eye(2) * cfg.mounting_sigma**2
         q[lay.MA_ID:lay.MA_ID + 2] = (1e-6) ** 2
+    if lay.GB_ID >= 0:
+        gm(lay.GB_ID, cfg.gnss_bias_sigma, cfg.gnss_bias_tau, None)
     return P0, q, inv_tau
 
 

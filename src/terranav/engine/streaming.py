@@ -200,6 +200,8 @@ class StreamNavigator:
                               "uses a centred window)")
         if cfg.odometer_max_rate:
             raise ConfigError("streaming does not support odometer_max_rate (block averaging)")
+        if cfg.gnss_max_rate:
+            raise ConfigError("streaming does not support gnss_max_rate (thin the fixes before pushing them)")
         self.imu_kind = imu_kind
         self.keep_history = bool(keep_history)
         self.nhc_pseudo = bool(nhc_pseudo and cfg.use_nhc)
