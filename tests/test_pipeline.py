@@ -102,12 +102,14 @@ def test_comma2k19_gnss_ins(shared_data, tmp_path):
     assert m["outages"] == [] and "odometer" not in m["updates"]
 
 
-@pytest.mark.xfail(strict=True, reason="measured: GNSS position NIS mean 0.049 against [1, 6] (issue #15): the "
-                   "u-blox errors are correlated over seconds, which white-noise 10 Hz updates cannot represent; "
-                   "needs a Gauss-Markov GNSS error state")
+@pytest.mark.slow
 def test_comma2k19_gnss_nis_within_the_band(shared_data, tmp_path):
+    # issue #15: the u-blox errors are correlated over minutes; with them a Gauss-Markov
+    # state (gnss.bias_*) the GNSS position NIS is 1.51 (was 0.049 as white updates) and the
+    # position NEES 1.44 forward, 1.48 smoothed (was 5.7 / 22.5)
     _, m, _ = _run("comma2k19_highway", shared_data, "comma2k19_example_segment", tmp_path)
     assert 1.0 <= m["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0
+    assert m["nees_pos_mean"] <= 9.0 and m["smoothed"]["nees_pos_mean"] <= 9.0
 
 
 @pytest.mark.slow

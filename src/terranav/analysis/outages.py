@@ -154,7 +154,10 @@ def outage_metrics(errors: ErrorSeries, outages) -> dict:
     * ``horizontal_error_max_m``: max ``e_h`` over the epochs in ``[t0, t1]``;
     * ``percent``: max / distance * 100;
     * ``covered``: whether the compared epochs span the whole outage (else the figures are
-      over the covered part only).
+      over the covered part only);
+    * ``horizontal_sigma_end_m``: the solution's own stated horizontal 1-sigma at that last
+      epoch, ``sqrt(sigma_N^2 + sigma_E^2)`` (the RMS of ``e_h`` a consistent filter has;
+      NaN when the solution carries no position sigma).
 
     Returns
     -------
@@ -173,7 +176,8 @@ def outage_metrics(errors: ErrorSeries, outages) -> dict:
         row = {"start_s": t0, "length_s": t1 - t0, "end_s": t1}
         if not m.any():
             row.update(distance_m=float("nan"), horizontal_error_end_m=float("nan"),
-                       horizontal_error_max_m=float("nan"), percent=float("nan"), covered=False)
+                       horizontal_error_max_m=float("nan"), percent=float("nan"), covered=False,
+                       horizontal_sigma_end_m=float("nan"))
             rows.append(row)
             continue
         pts = errors.ref_ned[m, :2]
@@ -184,9 +188,11 @@ def outage_metrics(errors: ErrorSeries, outages) -> dict:
         dist = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
         eh = errors.e_h[m]
         emax = float(eh.max())
+        sp = errors.std.get("pos")
+        sig_end = float(np.hypot(*sp[m][-1, :2])) if sp is not None else float("nan")
         row.update(distance_m=dist, horizontal_error_end_m=float(eh[-1]), horizontal_error_max_m=emax,
                    percent=emax / dist * 100.0 if dist > 0 else float("nan"),
-                   covered=bool(t[0] <= t0 and t[-1] >= t1))
+                   covered=bool(t[0] <= t0 and t[-1] >= t1), horizontal_sigma_end_m=sig_end)
         rows.append(row)
     maxima = np.array([r["horizontal_error_max_m"] for r in rows], dtype=float)
     ends = np.array([r["horizontal_error_end_m"] for r in rows], dtype=float)
