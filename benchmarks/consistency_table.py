@@ -24,7 +24,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / "shared" / "data"
-EXAMPLES = ["comma2k19_highway", "cpet_rover", "husky_outdoor", "kitti_0042_highway", "katwijk_beach_rover"]
+EXAMPLES = ["comma2k19_highway", "comma2k19_gnss_ins", "comma2k19_yaw_rate", "comma2k19_magnetometer", "cpet_rover",
+            "husky_outdoor", "husky_rosbag", "kitti_0042_highway", "katwijk_beach_rover"]
 KITTI = {"kitti 0042 gnss-ins (default)": "gnss-ins", "kitti 0042 gnss-ins-odo (default)": "gnss-ins-odo"}
 
 

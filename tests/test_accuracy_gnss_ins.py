@@ -165,7 +165,10 @@ def test_cpet_gnss_ins_nhc_below_gps(cpet_rows):
     assert r.met
     assert r.fwd_rmse_m < r.gnss_rmse_m
     assert r.smooth_rmse_m < r.gnss_rmse_m
-    assert r.fwd_yaw_rmse_deg < cpet_rows[0].fwd_yaw_rmse_deg / 4   # NHC makes heading observable
+    # NHC makes heading observable: measured yaw 3.18 deg against 5.77 deg without NHC. (The
+    # former factor of 4 came from the mis-mounted IMU, x axis taken as forward, which left
+    # GNSS/INS alone far worse: 3.67 against > 14.7 deg; issue #15, examples/cpet_rover.toml)
+    assert r.fwd_yaw_rmse_deg < 0.7 * cpet_rows[0].fwd_yaw_rmse_deg
 
 
 # --- KITTI ----------------------------------------------------------------------------------

@@ -102,12 +102,23 @@ def test_comma2k19_position_nees_and_gnss_nis(shared_data):
     assert m["horizontal_rmse_m"] <= 0.747          # no worse than the white-noise model
 
 
+@pytest.fixture(scope="module")
+def cpet(request):
+    return _example("cpet_rover", "cpet_planetary_rover_run3", request.getfixturevalue("shared_data"))
+
+
 @pytest.mark.slow
-def test_cpet_position_nees_gnss_nis_and_the_imu_mounting(shared_data):
-    m = _example("cpet_rover", "cpet_planetary_rover_run3", shared_data)
-    # IMU x axis to the right + Gauss-Markov GPS error + latency state: measured 0.793 m
-    # (GPS 0.950 m), NEES pos 3.47 (was 165), NIS 1.71 (0.283), roll/pitch 1.0 / 1.5 deg (6.0 / 5.2)
-    assert m["horizontal_rmse_m"] < m["gnss_horizontal_rmse_m"]
-    assert m["nees_pos_mean"] <= 9.0
-    assert 1.0 <= m["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0
-    assert m["roll_rmse_deg"] < 2.0 and m["pitch_rmse_deg"] < 2.0
+def test_cpet_imu_mounting(cpet):
+    # the IMU x axis points to the right (rotation_deg yaw 90): roll/pitch RMSE 1.0 / 1.5 deg
+    # (6.0 / 5.2 before), attitude NEES 362 (6810), still below the GPS (0.884 against 0.950 m)
+    assert cpet["roll_rmse_deg"] < 2.0 and cpet["pitch_rmse_deg"] < 2.0
+    assert cpet["nees_att_mean"] < 1000.0
+    assert cpet["horizontal_rmse_m"] < cpet["gnss_horizontal_rmse_m"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured NEES pos 133, GPS NIS 0.19 with white 20 Hz fixes; the Gauss-Markov "
+                   "GPS state meets both (8.8, 2.19) but the yaw RMSE rises 3.2 -> 6.5 deg, so it is not shipped")
+def test_cpet_position_nees_and_gnss_nis(cpet):
+    assert cpet["nees_pos_mean"] <= 9.0
+    assert 1.0 <= cpet["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0

@@ -19,10 +19,10 @@ from terranav.sensors import EVENT_DATA_COLS, KINDS, N_KINDS
 from terranav.sensors.dispatch import SENSORS, build_measurement_s
 from terranav.core.types import ImuData
 
-LAY = StateLayout(scale_factors=True, time_offset=True, odometer_scale=True, mounting=True)
+LAY = StateLayout(scale_factors=True, time_offset=True, odometer_scale=True, mounting=True, gnss_bias=True)
 BLOCKS = {"P": (LAY.P_ID, 3), "V": (LAY.V_ID, 3), "PHI": (LAY.PHI_ID, 3), "BG": (LAY.BG_ID, 3),
           "BA": (LAY.BA_ID, 3), "SG": (LAY.SG_ID, 3), "SA": (LAY.SA_ID, 3), "TD": (LAY.TD_ID, 1),
-          "OS": (LAY.OS_ID, 1), "MA": (LAY.MA_ID, 2)}
+          "OS": (LAY.OS_ID, 1), "MA": (LAY.MA_ID, 2), "GB": (LAY.GB_ID, 3)}
 
 
 def _state(seed=0):
