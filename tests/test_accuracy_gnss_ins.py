@@ -61,8 +61,9 @@ def test_comma2k19_fixes_as_stamped_are_late_negative_control(comma_rows):
 
 
 def test_comma2k19_latency_state_beats_ublox(comma_rows):
-    """examples/comma2k19_gnss_ins.toml as shipped (measured 0.897 m forward, 0.662 m
-    smoothed, latency 53 +- 13 ms; GNSS 1.477 m)."""
+    """examples/comma2k19_gnss_ins.toml as shipped (measured 1.097 m forward, 1.009 m
+    smoothed, latency 50 +- 12 ms; GNSS 1.477 m; with the u-blox error state of issue #15:
+    0.897 / 0.662 m as white fixes)."""
     r = comma_rows[1]
     assert r.met
     assert r.fwd_rmse_m <= r.gnss_rmse_m
@@ -73,7 +74,7 @@ def test_comma2k19_latency_state_beats_ublox(comma_rows):
 
 def test_comma2k19_shipped_highway_example_beats_ublox(comma_rows):
     """examples/comma2k19_highway.toml as shipped, its 30 s outage included (measured
-    0.747 m forward, 0.665 m smoothed, outage max 1.230 m)."""
+    0.675 m forward, 0.535 m smoothed; 0.747 / 0.665 m as white fixes)."""
     r = comma_rows[2]
     assert r.met
     assert r.fwd_rmse_m <= r.gnss_rmse_m and r.smooth_rmse_m < r.gnss_rmse_m
@@ -229,7 +230,8 @@ def test_kitti_self_initialized_runs_are_reported_and_beat_the_fixes(kitti_rows)
 
 def test_kitti_shipped_example_row(kitti_rows):
     """`terranav run examples/kitti_0042_highway.toml` as shipped (GNSS/INS/odometry, one 60 s
-    outage). Measured: 1.744 m forward, 1.311 m smoothed, yaw 0.465 deg, outage max 4.14 m."""
+    outage). Measured: 1.378 m forward, 0.665 m smoothed, yaw 0.212 deg, outage max 2.44 m
+    (odometer/NHC as 0.5 Hz blocks, issue #15; 1.744 / 1.311 m, 0.465 deg, 4.14 m at 10 Hz)."""
     r = kitti_rows[3]
     assert "kitti_0042_highway.toml" in r.configuration and len(r.info["outages"]) == 1
     assert r.fwd_rmse_m < 0.5 * r.gnss_rmse_m and r.smooth_rmse_m < r.fwd_rmse_m

@@ -97,6 +97,8 @@ def _example_with_gnss(**keys):
 
     d = load_config(REPO / "examples" / "comma2k19_highway.toml").model_dump(exclude_none=True)
     base = d.pop("base_dir")
+    for k in ("bias_sigma_h_m", "bias_sigma_v_m", "bias_corr_time_s", "max_rate_hz"):
+        d["gnss"].pop(k, None)
     d["gnss"].update(keys)
     return parse_config(d, base_dir=base)
 

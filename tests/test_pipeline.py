@@ -79,8 +79,9 @@ def test_kitti_0013_sync(shared_data, tmp_path):
 def test_comma2k19(shared_data, tmp_path):
     _, m, _ = _run("comma2k19_highway", shared_data, "comma2k19_example_segment", tmp_path)
     _required_keys(m)
-    # camera reference ~1.4 m from the antenna; u-blox latency state and 10 Hz CAN blocks:
-    # measured 0.747 m forward, 0.665 m smoothed, outage max 1.230 m, NEES pos 5.7 (issue #15:
+    # camera reference ~1.4 m from the antenna; u-blox latency and error states, 10 Hz CAN
+    # blocks: measured 0.675 m forward, 0.535 m smoothed, outage max 0.684 m, NEES pos 1.44 (white: 0.747 /
+    # 0.665 m, outage max 1.230 m, NEES 5.7) (issue #15:
     # at least as good as the demo, forward <= 0.9 m, smoothed below the u-blox 1.551 m,
     # outage <= 2 m, position NEES <= 9)
     assert m["horizontal_rmse_m"] <= 0.9
@@ -116,8 +117,9 @@ def test_comma2k19_gnss_nis_within_the_band(shared_data, tmp_path):
 def test_cpet(shared_data, tmp_path):
     _, m, _ = _run("cpet_rover", shared_data, "cpet_planetary_rover_run3", tmp_path)
     _required_keys(m)
-    # measured 0.859 m against 0.950 m of the GPS input (1.05 m with the NaveGo lever arm and
-    # the generic MEMS preset): the fused solution beats the GPS it is built from
+    # measured 0.884 m against 0.950 m of the GPS input (0.859 m before the IMU mounting fix of
+    # issue #15; 1.05 m with the NaveGo lever arm and the generic MEMS preset): the fused
+    # solution beats the GPS it is built from
     assert m["horizontal_rmse_m"] < m["gnss_horizontal_rmse_m"]
 
 
