@@ -83,9 +83,9 @@ def test_comma2k19_shipped_highway_example_beats_ublox(comma_rows):
     assert 0.02 < lat < 0.15 and r.info["gnss_latency_state_std_s"] < 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py): offset removed, forward 0.691 m "
-                   "(comma2k19_gnss_ins) / 1.065 m (comma2k19_highway, 30 s outage) against 0.356 m for the fixes; "
-                   "smoothed 0.291 / 0.296 m (met). Only the former hand-built row with the fixes re-timed by two "
+@pytest.mark.xfail(strict=True, reason="measured (benchmarks/accuracy.py): offset removed, forward 0.567 m "
+                   "(comma2k19_gnss_ins) / 0.802 m (comma2k19_highway, 30 s outage) against 0.356 m for the fixes; "
+                   "smoothed 0.282 / 0.269 m (met). Only the former hand-built row with the fixes re-timed by two "
                    "timecal profiles (position and velocity latency apart) met it (0.224 / 0.248 vs 0.342 m); no run "
                    "configuration key gives a GNSS stream its own latency")
 def test_comma2k19_offset_removed_beats_ublox(comma_rows):
