@@ -54,6 +54,7 @@ from .core.exceptions import ConfigError
 from .core.units import HOUR, SETTINGS, canonical_key, to_si
 
 __all__ = ["RunConfig", "load_config", "parse_config", "toml_loads", "check_toml_depth", "check_range", "EXAMPLE",
+           "example_config", "table_spec",
            "MODES",
            "FORMATS", "config_error_message", "MAX_TOML_DEPTH", "MAX_SIM_GNSS_RATE_HZ", "MAX_SIM_ODOMETER_RATE_HZ",
            "MAX_NHC_RATE_HZ", "MIN_OUTAGE_EVERY_S", "MAX_OUTAGE_INTERVALS"]
@@ -123,6 +124,16 @@ class RunSection(_Model):
     #: unset: unknown (sigma of a uniform heading, 104 deg; "local": the frame's x axis)
     init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
     init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
+    #: init = "self" from a moving start: "bank" (a bank of filters over heading hypotheses, the
+    #: winner re-linearized over the window: terranav.estimation.heading_bank) or "fit" (the
+    #: in-motion least-squares fit of the first seconds, terranav.estimation.align.fit_in_motion);
+    #: standstill starts level (and gyrocompass with a high-grade IMU) either way
+    align: Literal["bank", "fit"] = "bank"
+    #: align = "bank": heading of the first hypothesis [deg] (the result must not depend on it),
+    #: number of hypotheses and the window they are compared over [s]
+    align_yaw0_deg: float = Field(0.0, ge=-360.0, le=360.0)
+    align_headings: int = Field(12, ge=3, le=72)
+    align_window_s: _pos(600.0, "s") = 20.0
     #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
@@ -190,8 +201,17 @@ class InputSpec(_Model):
     vel_sigma_mps: Sigma_mps | None = None
     # --- comma2k19 odometer channel
     speed: Literal["can", "wheels"] | None = None
-    # --- nmea
+    # --- nmea (terranav.io.nmea.read_nmea)
     sentences: list[str] | None = None
+    #: date of the first epoch (YYYY-MM-DD) for logs without RMC/ZDA dates
+    date: str | None = Field(None, pattern=r"^\d{4}-\d{2}-\d{2}$")
+    #: user equivalent range error [m] of the DOP-based sigmas
+    uere_m: _pos(1e4, "m") | None = None
+    #: GGA fix qualities kept (default 1, 2, 3, 4, 5, 9); the others are counted and dropped
+    accept_quality: list[Annotated[int, Field(ge=0, le=9)]] | None = None
+    #: "skip": a malformed sentence (framing, checksum, field) is counted and listed, not fatal
+    on_error: Literal["raise", "skip"] | None = None
+    require_checksum: bool | None = None
     # --- rosbag
     topic: str | None = None
     # --- table (CSV / Parquet with a column mapping; terranav.io.table.TableSpec)
@@ -236,6 +256,14 @@ class ImuSection(_Model):
     accel_scale_ppm: _nonneg(1e6, "ppm") = 1000.0
     init_gyro_bias_dph: tuple[_sym(1e6, "deg/h"), _sym(1e6, "deg/h"), _sym(1e6, "deg/h")] = (0.0, 0.0, 0.0)
     init_accel_bias_mg: tuple[_sym(1e4, "mg"), _sym(1e4, "mg"), _sym(1e4, "mg")] = (0.0, 0.0, 0.0)
+    #: calibration.toml of ``terranav calibrate`` (relative to this file): its biases and
+    #: scale/misalignment matrices compensate the raw IMU, in the sensor's axes, before the
+    #: axes are rotated into the body frame and before mechanization
+    calibration_file: str | None = None
+    #: imu_noise.toml of ``terranav allan`` (relative to this file): its per-axis angle and
+    #: velocity random walks replace ``arw_deg_sqrth`` / ``vrw_mps_sqrth`` (or the preset's);
+    #: the bias and scale-factor model stays this section's
+    noise_file: str | None = None
 
     @model_validator(mode="after")
     def _complete(self):
@@ -384,7 +412,9 @@ class OutagesSection(_Model):
 class OutputSection(_Model):
     """``[output]``: what to write into the output folder."""
 
-    formats: list[Literal["csv", "parquet", "kml", "geojson"]] = ["csv"]
+    #: tum: solution.tum, kitti: solution.kitti (+ .times.txt, .origin.txt): the pose files of
+    #: terranav.io.posefiles (ENU of the first epoch, body FLU), which evo reads as they are
+    formats: list[Literal["csv", "parquet", "kml", "geojson", "tum", "kitti"]] = ["csv"]
     report: bool = True
     smoothed: bool = True   #: write solution_smoothed.csv when the smoother ran
 
@@ -438,6 +468,10 @@ class RunConfig(_Model):
             if spec.format not in FORMATS[stream]:
                 raise ValueError(f"inputs.{stream}.format: expected one of {', '.join(FORMATS[stream])}, "
                                  f"got {spec.format!r}")
+            nmea_keys = [k for k in ("date", "uere_m", "accept_quality", "on_error", "require_checksum")
+                         if getattr(spec, k) is not None]
+            if nmea_keys and spec.format != "nmea":
+                raise ValueError(f"inputs.{stream}.{nmea_keys[0]}: only for format 'nmea'")
             if spec.velocity_clock is not None and stream != "reference":
                 raise ValueError(f"inputs.{stream}.velocity_clock: only [inputs.reference] has a velocity clock")
             if spec.format == "simulate":
@@ -447,6 +481,8 @@ class RunConfig(_Model):
                 raise ValueError(f"inputs.{stream}.path is required for format '{spec.format}'")
             if spec.format == "table" and spec.table is None:
                 raise ValueError(f"inputs.{stream}.table (the column mapping) is required for format 'table'")
+            if spec.format == "table":
+                table_spec(stream, spec.table)      # keys, fields and units now, not when the file is read
             if spec.format == "rosbag" and spec.topic is None:
                 raise ValueError(f"inputs.{stream}.topic is required for format 'rosbag'")
         if self.run.init == "reference" and mode != "gnss" and inp.reference is None:
@@ -467,6 +503,21 @@ class RunConfig(_Model):
         p = Path(spec.path).expanduser()
         return p if p.is_absolute() else (Path(self.base_dir) / p)
 
+    def imu_calibration_path(self) -> Path | None:
+        """Absolute path of ``[imu] calibration_file`` (relative to the config file), or None."""
+        return self._imu_file("calibration_file")
+
+    def imu_noise_path(self) -> Path | None:
+        """Absolute path of ``[imu] noise_file`` (relative to the config file), or None."""
+        return self._imu_file("noise_file")
+
+    def _imu_file(self, key: str) -> Path | None:
+        name = None if self.imu is None else getattr(self.imu, key)
+        if name is None:
+            return None
+        p = Path(name).expanduser()
+        return p if p.is_absolute() else (Path(self.base_dir) / p)
+
     def imu_noise(self):
         """:class:`terranav.core.filter_config.ImuNoise` in SI from the [imu] section."""
         from .core.filter_config import ImuNoise
@@ -484,6 +535,11 @@ class RunConfig(_Model):
                                             corr_time_s=s.corr_time)
         if s.accel_corr_time_s is not None:
             noise = dataclasses.replace(noise, accel_bias_tau=float(s.accel_corr_time_s))
+        if s.noise_file is not None:          # terranav allan's white-noise terms, per axis
+            from .estimation.allan import load_noise_config
+
+            nf = load_noise_config(self.imu_noise_path())
+            noise = dataclasses.replace(noise, **{k: nf[k] for k in ("gyro_arw", "accel_vrw") if k in nf})
         return noise
 
     def value_of(self, key: str):
@@ -539,6 +595,18 @@ class RunConfig(_Model):
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
             estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),
             zupt=f.zupt, **si)
+
+
+def table_spec(stream: str, table: dict):
+    """The :class:`terranav.io.table.TableSpec` of ``[inputs.<stream>.table]`` (its kind
+    defaults to the stream); ConfigError naming ``inputs.<stream>.table.<key>``."""
+    from .io.table import TableSpec
+
+    d = dict(table)
+    d.setdefault("kind", stream)
+    if d["kind"] != stream:
+        raise ConfigError(f"inputs.{stream}.table.kind: must be {stream!r} for this input, got {d['kind']!r}")
+    return TableSpec.from_dict(d, where=f"inputs.{stream}.table")
 
 
 # ---------------------------------------------------------------------- loading
@@ -666,19 +734,31 @@ def load_config(path) -> RunConfig:
     return parse_config(data, base_dir=p.resolve().parent, source=str(p))
 
 
+#: the text of ``terranav config --example``: :func:`example_config` fills ``{data}`` with
+#: the folder of the comma2k19 sample packaged with terranav, so the printed file runs as
+#: written wherever it is saved
 EXAMPLE = '''\
 # terranav run configuration (TOML). Every key is optional unless marked "required".
 # Units are in the key names: _deg, _m, _mps, _s, _hz, _dph (deg/h), _mg (milli-g),
 # _ppm, arw_deg_sqrth (deg/sqrt(h)), vrw_mps_sqrth (m/s/sqrt(h)).
 # Body frame: x forward, y right, z down (FRD). Relative paths are relative to this file.
-# Check a file without running it:  terranav run --check this.toml
+# The inputs are the real comma2k19 sample packaged with terranav (phone IMU, u-blox GNSS,
+# CAN speed; the data of `terranav demo`), so this file runs as it is:
+#   terranav run --check this.toml        (the keys, the files and the mapped columns)
+#   terranav run this.toml --out out/
 
 [run]
-name = "kitti-0042"                 # label of the run
-title = "KITTI 2011_10_03_drive_0042: GNSS/INS/odometry"
+name = "comma2k19-example"          # label of the run
+title = "comma2k19 sample: GNSS/INS/odometry (phone IMU, u-blox, CAN speed), 30 s outage"
 mode = "gnss-ins-odo"               # ins | odo | gnss | ins-odo | gnss-ins | gnss-ins-odo
-init = "reference"                  # reference (state of the reference at the first IMU
-                                    # epoch) | gnss (GNSS position/course, levelled IMU) | self
+init = "gnss"                       # reference (state of the reference at the first IMU
+                                    # epoch) | gnss (GNSS position/course, levelled IMU) | self |
+                                    # given | local
+init_min_speed_mps = 2.0            # init = "gnss": speed above which the GNSS course is the heading
+# align = "bank"                    # init = self, moving start: bank (heading hypotheses) | fit
+# align_yaw0_deg = 0.0              # bank: heading of the first hypothesis [deg]
+# align_headings = 12               # bank: number of heading hypotheses
+# align_window_s = 20.0             # bank: seconds over which the hypotheses are compared
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
 baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,
@@ -689,47 +769,57 @@ seed = 0                            # seed of simulated measurements
 # end_s = 120.0
 
 [inputs.imu]                        # required unless mode = "gnss"
-format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | rosbag
-path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
+format = "comma2k19"                # kitti | comma2k19 | cpet | kfgins | table | rosbag
+path = "{data}/imu.csv"
 # rotation_deg = [0, 0, 0]          # sensor axes -> body: roll, pitch, yaw of the sensor [deg]
+# A KITTI raw drive instead (IMU and reference from one folder):
+#   format = "kitti"
+#   path = "/data/kitti/2011_10_03_drive_0042_extract"
 
 [inputs.reference]                  # optional: enables metrics.json and the error figures
-format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | solution
-path = "../../shared/data/kitti_raw_2011_10_03_drive_0042_extract"
-velocity_clock = "imu"              # reference | imu: the reference velocity runs on the IMU's clock
-                                    # (OXTS), so init = "reference" re-times it with time_offset
+format = "comma2k19"                # kitti | comma2k19 | cpet | kfgins | table | solution
+path = "{data}/ground_truth_pose.csv"
+# velocity_clock = "imu"            # reference | imu: the reference velocity runs on the IMU's clock
+                                    # (KITTI's OXTS), so init = "reference" re-times it with time_offset
 
 [inputs.gnss]
-format = "simulate"                 # simulate (from the reference) | comma2k19 | cpet | kfgins |
+format = "comma2k19"                # simulate (from the reference) | comma2k19 | cpet | kfgins |
                                     # nmea | table | rosbag
-rate_hz = 1.0                       # simulate: fix rate
-sigma_h_m = 3.0                     # simulate: 1 sigma per horizontal axis
-sigma_v_m = 5.0                     # simulate: 1 sigma vertical
+path = "{data}/gnss_ublox_fix.csv"
+# format = "simulate"               # instead: fixes simulated from the reference
+# rate_hz = 1.0                     # simulate: fix rate
+# sigma_h_m = 3.0                   # simulate: 1 sigma per horizontal axis
+# sigma_v_m = 5.0                   # simulate: 1 sigma vertical
 
 [inputs.odometer]
-format = "simulate"                 # simulate | comma2k19 | table | rosbag
-rate_hz = 10.0
-scale_error = 0.005                 # +0.5 %
-noise_mps = 0.05
+format = "comma2k19"                # simulate | comma2k19 | table | rosbag
+path = "{data}/can_speed.csv"
+speed = "can"                       # comma2k19: can | wheels
+# format = "simulate"               # instead, from the reference:
+# rate_hz = 10.0
+# scale_error = 0.005               # +0.5 %
+# noise_mps = 0.05
 
-[imu]                               # sensor model: a preset or all four noise values
-arw_deg_sqrth = 0.3                 # angle random walk
-vrw_mps_sqrth = 0.05                # velocity random walk
-gyro_bias_dph = 5.0                 # gyro bias (1 sigma, Gauss-Markov)
-accel_bias_mg = 2.0                 # accelerometer bias (1 sigma)
-corr_time_s = 3600.0                # bias correlation time (corr_time_h: the deprecated key in hours)
+[imu]                               # sensor model: a preset or all four noise values (a phone MEMS)
+arw_deg_sqrth = 0.5                 # angle random walk
+vrw_mps_sqrth = 0.2                 # velocity random walk
+gyro_bias_dph = 200.0               # gyro bias (1 sigma, Gauss-Markov)
+accel_bias_mg = 20.0                # accelerometer bias (1 sigma)
+corr_time_s = 1800.0                # bias correlation time (corr_time_h: the deprecated key in hours)
 # preset = "mems"                   # instead: navigation | tactical | mems | crossbow_imu440ca |
                                     # oxts_rt3003 | l3g4200d_lsm303dlm
 scale_factors = false               # 21-state filter with gyro/accel scale factors
 # gyro_scale_ppm = 1000.0
 # accel_scale_ppm = 1000.0
+# calibration_file = "calibration.toml"  # of `terranav calibrate`: applied to the raw IMU first
+# noise_file = "imu_noise.toml"     # of `terranav allan`: its ARW and VRW replace the two above
 
 [gnss]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> antenna, body frame (FRD) [m]
-sigma_h_m = 3.0                     # used when the input has no accuracy
-sigma_v_m = 5.0
+sigma_h_m = 1.5                     # used when the input has no accuracy (the u-blox files have none)
+sigma_v_m = 3.0
 use_velocity = true                 # use GNSS velocity when the input has it
-vel_sigma_mps = 0.1
+vel_sigma_mps = 0.3
 # max_rate_hz = 1.0                 # use at most this many fixes per second (correlated fix errors)
 # bias_sigma_h_m = 1.0              # time-correlated fix error (Gauss-Markov state): sigma per
 # bias_sigma_v_m = 2.0              #   horizontal axis and vertical [m]; sigma_h_m / sigma_v_m are
@@ -739,34 +829,42 @@ vel_sigma_mps = 0.1
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> measuring wheel, body frame [m]
 sigma_mps = 0.1                     # odometer speed noise (1 sigma)
 nhc = true                          # non-holonomic constraints (no lateral/vertical velocity)
-nhc_sigma_lateral_mps = 0.5
-nhc_sigma_vertical_mps = 0.2
-# max_rate_hz = 10.0                # average the odometer into blocks of at most this rate
+nhc_sigma_lateral_mps = 0.3
+nhc_sigma_vertical_mps = 0.3
+max_rate_hz = 10.0                  # average the odometer into blocks of at most this rate (CAN: 83 Hz)
 nhc_without_odometer = false        # also constrain in modes without an odometer (ins, gnss-ins)
 estimate_scale = true               # odometer scale-factor state
 scale_sigma = 0.02
-estimate_mounting = true            # IMU-to-vehicle mounting pitch/yaw states
+estimate_mounting = true            # IMU-to-vehicle mounting pitch/yaw states (the phone is pitched)
 mounting_pitch_yaw_deg = [0.0, 0.0]
-mounting_sigma_deg = 2.0
+mounting_sigma_deg = 5.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
-init_pos_std_m = [0.1, 0.1, 0.1]
-init_vel_std_mps = [0.05, 0.05, 0.05]
-init_att_std_deg = [0.1, 0.1, 0.3]
-estimate_time_offset = false        # filter state for the aiding-vs-IMU time offset
+init_pos_std_m = [2.0, 2.0, 3.0]
+init_vel_std_mps = [0.3, 0.3, 0.3]
+init_att_std_deg = [2.0, 2.0, 3.0]
+estimate_time_offset = true         # filter state for the aiding-vs-IMU time offset (u-blox stamps on arrival)
 zupt = true                         # zero-velocity updates at standstill (odometer)
 
 [outages]                           # GNSS outages, seconds after the first IMU sample
-every_s = 180.0                     # periodic: every_s, length_s, first_s
-length_s = 60.0
-first_s = 30.0
-# intervals = [[30.0, 60.0]]        # or explicit [start_s, length_s] pairs
+intervals = [[25.0, 30.0]]          # explicit [start_s, length_s] pairs
+# every_s = 180.0                   # or periodic: every_s, length_s, first_s
+# length_s = 60.0
+# first_s = 30.0
 
 [output]
-formats = ["csv", "kml"]            # csv (solution.csv) | parquet | kml | geojson
+formats = ["csv", "geojson"]        # csv (solution.csv) | parquet | kml | geojson | tum | kitti (poses)
 report = true                       # report.html and the figures as PNG
 smoothed = true                     # also solution_smoothed.csv when the smoother ran
 '''
+
+
+def example_config() -> str:
+    """:data:`EXAMPLE` with the absolute folder of the packaged comma2k19 sample in its
+    paths (what ``terranav config --example`` prints)."""
+    from .io.comma2k19 import demo_files
+
+    return EXAMPLE.replace("{data}", str(demo_files()).replace("\\", "/"))

@@ -14,20 +14,22 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 import typer
 
 from .. import __version__
-from ._common import fail, progress_bar, user_errors
+from ._common import JSON, QUIET, TerranavGroup, apply_conventions, fail, progress_bar, user_errors
+from ._trajectories import TRAJECTORY_FORMATS
 from ..core.exceptions import TerranavError
 
 # rich_markup_mode=None: click's plain help; typer's rich help imports rich.markdown and
 # markdown_it (0.3-0.4 s), most of what `terranav --help` would cost
-app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False,
+app = typer.Typer(add_completion=False, no_args_is_help=True, pretty_exceptions_enable=False, cls=TerranavGroup,
                   rich_markup_mode=None, help="terranav: GNSS/INS/odometry navigation for land vehicles.")
 
-from .._modes import MODES as KITTI_MODES  # noqa: E402  (= terranav.config.MODES, without importing pydantic)
+from .._modes import IMU_PRESET_NAMES, MODES as KITTI_MODES  # noqa: E402  (= terranav.config.MODES, core.imu's
+#                                                                  presets, without importing pydantic or numpy)
 
 
 def _print_version(value: bool):
@@ -99,16 +101,50 @@ def _summary_lines(s: dict):
     if s.get("reinit_gnss") is not None:
         out.append(f"  re-initializations from GNSS: {s['reinit_gnss']}; untrusted epochs: "
                    f"{s.get('untrusted_epochs', 0)} of {s.get('imu_samples', 0)}")
+    for w in s.get("warnings") or []:
+        out.append(f"  warning: {w}")
     if "output" in s:
         out.append(f"  output: {s['output']} ({', '.join(s.get('files', []))})")
     return out
 
 
+def _check_inputs(cfg) -> list[str]:
+    """What ``--check`` verifies beyond the configuration's keys: every input file or folder
+    exists, and a table's mapped columns are in its header (InputError, one line). Returns
+    one line per input checked."""
+    from ..config import table_spec
+    from ..core.exceptions import InputError
+    from ..io.table import check_columns
+
+    done = []
+    for stream in ("imu", "gnss", "odometer", "reference"):
+        spec = getattr(cfg.inputs, stream)
+        if spec is None or spec.format == "simulate":
+            continue
+        path = cfg.path_of(stream)
+        if path is None or not path.exists():
+            raise InputError(f"inputs.{stream}.path: file or folder not found", str(path))
+        if spec.format == "table":
+            check_columns(path, table_spec(stream, spec.table))
+        done.append(f"  inputs.{stream}: {spec.format} {path}")
+    cal = cfg.imu_calibration_path()
+    if cal is not None:
+        from ..estimation.calibration import load_calibration
+
+        load_calibration(cal)
+        done.append(f"  imu.calibration_file: {cal}")
+    noise = cfg.imu_noise_path()
+    if noise is not None:
+        cfg.imu_noise()                      # reads and checks the file
+        done.append(f"  imu.noise_file: {noise}")
+    return done
+
+
 # ------------------------------------------------------------------------------ commands
 @app.command()
-def version():
+def version(quiet: bool = QUIET, as_json: bool = JSON):
     """Print the terranav version."""
-    typer.echo(__version__)
+    _print_summary({"version": __version__}, as_json, quiet, [__version__])
 
 
 @app.command()
@@ -127,8 +163,9 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
     with _user_errors():
         cfg = load_config(config)
         if check:
+            inputs = _check_inputs(cfg)
             _print_summary({"config": str(config), "valid": True, "mode": cfg.run.mode}, as_json, quiet,
-                           [f"{config}: valid ({cfg.run.mode})"])
+                           [f"{config}: valid ({cfg.run.mode})"] + inputs)
             return
         from ..pipeline import run_config
 
@@ -144,7 +181,7 @@ def run(config: Path = typer.Argument(..., help="TOML run configuration (see `te
 @app.command()
 def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (with oxts/), its oxts folder or zip"),
           out: Path = typer.Option(..., "--out", "-o", help="output folder"),
-          mode: str = typer.Option("gnss-ins-odo", "--mode", help="|".join(KITTI_MODES)),
+          mode: Literal[KITTI_MODES] = typer.Option("gnss-ins-odo", "--mode", help="what is fused"),
           gnss_rate: float = typer.Option(1.0, "--gnss-rate", help="simulated GNSS rate [Hz]"),
           gnss_sigma: float = typer.Option(3.0, "--gnss-sigma",
                                            help="simulated GNSS noise, 1 sigma per horizontal axis [m]; "
@@ -154,7 +191,8 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
           outages: str = typer.Option("", "--outages",
                                       help="GNSS outages: every=180,length=60,first=30 or start:length,... "
                                            "(seconds after the first sample); empty: none"),
-          init: str = typer.Option("reference", "--init", help="reference|self"),
+          init: Literal["reference", "self"] = typer.Option("reference", "--init",
+                                                            help="initial state: the reference's, or self-aligned"),
           seed: int = typer.Option(0, "--seed", help="seed of the simulated measurements"),
           smoother: bool = typer.Option(False, "--smoother", help="also run the RTS smoother"),
           time_offset: str = typer.Option("estimate", "--time-offset",
@@ -207,41 +245,9 @@ def kitti(drive_dir: Path = typer.Argument(..., help="KITTI raw drive folder (wi
 
 def _read_trajectory(path: Path, fmt: str):
     """A solution or reference trajectory from a file in one of the known formats."""
-    from ..core.exceptions import InputError
-    from ..io import comma2k19, cpet, kfgins
-    from ..io.kitti import read_oxts
-    from ..io.writers import read_csv
+    from ._trajectories import read_trajectory
 
-    p = Path(path)
-    if fmt == "auto":
-        if p.is_dir() or p.suffix.lower() == ".zip":
-            fmt = "kitti"
-        elif p.suffix.lower() == ".nav":
-            fmt = "kfgins"
-        elif p.suffix.lower() == ".csv" and p.is_file():
-            with p.open("rb") as fh:                  # a bounded look at the header line
-                head = fh.readline(256).decode("utf-8", "replace").lstrip("\ufeff")
-            if head.startswith("time_s,lat_deg"):
-                fmt = "solution"
-            elif head.startswith("t_boot_s,gps_week"):
-                fmt = "comma2k19"
-            elif head.startswith("t_unix_s,utm18t"):
-                fmt = "cpet"
-        if fmt == "auto":
-            raise InputError("cannot tell the format of this file; give --format "
-                             "(solution, kitti, comma2k19, cpet, kfgins)", str(p))
-    if fmt == "solution":
-        return read_csv(p)
-    if fmt == "kitti":
-        return read_oxts(p).reference
-    if fmt == "comma2k19":
-        return comma2k19.read_ground_truth(p)[0]
-    if fmt == "cpet":
-        return cpet.read_ground_truth(p)[0]
-    if fmt == "kfgins":
-        return kfgins.read_nav(p)[0]
-    raise InputError(f"unknown format {fmt!r} (expected auto, solution, kitti, comma2k19, cpet, kfgins)", str(p),
-                     field="format")
+    return read_trajectory(path, fmt)
 
 
 @app.command()
@@ -249,9 +255,10 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
              reference: Path = typer.Argument(..., help="reference trajectory"),
              out: Optional[Path] = typer.Option(None, "--out", "-o",
                                                 help="also write metrics.json and report.html here"),
-             solution_format: str = typer.Option("auto", "--solution-format", help="auto|solution|kitti|comma2k19|cpet|kfgins"),
-             reference_format: str = typer.Option("auto", "--reference-format",
-                                                  help="auto|solution|kitti|comma2k19|cpet|kfgins"),
+             solution_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--solution-format",
+                                                                          help="format of SOLUTION"),
+             reference_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--reference-format",
+                                                                           help="format of REFERENCE"),
              outages: str = typer.Option("", "--outages", help="outages to score (as for `terranav kitti`)"),
              lever_arm: str = typer.Option("", "--lever-arm",
                                            help="reference point relative to the solution's, body x,y,z [m]"),
@@ -268,8 +275,11 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
             from ..io.publish import check_out_folder
 
             check_out_folder(out)
-        sol = _read_trajectory(solution, solution_format)
-        ref = _read_trajectory(reference, reference_format)
+        from ._trajectories import on_common_clock
+
+        # a .nav (GPS week + seconds of week) against UNIX time: compared in UNIX time
+        sol, ref = on_common_clock(_read_trajectory(solution, solution_format),
+                                   _read_trajectory(reference, reference_format))
         la = None
         if lever_arm:
             try:
@@ -310,27 +320,36 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
 @app.command()
 def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KITTI drive, comma2k19/CPET pose, "
                                                    "KF-GINS .nav"),
-            output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson or .nav (KF-GINS)"),
-            input_format: str = typer.Option("auto", "--format", help="auto|solution|kitti|comma2k19|cpet|kfgins"),
-            quiet: bool = typer.Option(False, "--quiet", "-q", help="print nothing but errors")):
+            output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson, .nav (KF-GINS), "
+                                                    ".tum or .kitti (poses in ENU of the first epoch)"),
+            input_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--format", help="format of INPUT"),
+            quiet: bool = QUIET, as_json: bool = JSON):
     """Convert a trajectory between formats (the output format from OUTPUT's suffix)."""
     from ..io import kfgins
     from ..io.writers import write_solution
 
     with _user_errors():
         traj = _read_trajectory(input, input_format)
-        if output.suffix.lower() == ".nav":
+        from ..io.publish import make_out_folder
+
+        make_out_folder(output.parent)      # a missing folder is created; a file in the way: one line
+        suffix = output.suffix.lower()
+        if suffix == ".nav":
             kfgins.write_nav(output, traj)
+        elif suffix in (".tum", ".kitti"):
+            from ..io import posefiles
+
+            (posefiles.write_tum if suffix == ".tum" else posefiles.write_kitti_poses)(output, traj)
         else:
             write_solution(output, traj)
-    if not quiet:
-        typer.echo(f"{input} -> {output} ({len(traj)} epochs)")
+    _print_summary({"input": str(input), "output": str(output), "epochs": len(traj)}, as_json, quiet,
+                   [f"{input} -> {output} ({len(traj)} epochs)"])
 
 
 @app.command()
 def simulate(out: Path = typer.Option(..., "--out", "-o", help="output folder"),
              duration: float = typer.Option(600.0, "--duration", help="length of the drive [s]"),
-             imu_grade: str = typer.Option("mems", "--imu", help="IMU preset (navigation, tactical, mems, ...)"),
+             imu_grade: Literal[IMU_PRESET_NAMES] = typer.Option("mems", "--imu", help="IMU preset"),
              imu_rate: float = typer.Option(100.0, "--imu-rate", help="IMU rate [Hz]"),
              gnss_rate: float = typer.Option(1.0, "--gnss-rate", help="GNSS rate [Hz]"),
              gnss_sigma: float = typer.Option(1.0, "--gnss-sigma", help="GNSS noise per axis, 1 sigma [m]"),
@@ -351,20 +370,27 @@ def simulate(out: Path = typer.Option(..., "--out", "-o", help="output folder"),
 
 @app.command("config")
 def config_cmd(example: bool = typer.Option(False, "--example", help="print a complete, commented example"),
-               check: Optional[Path] = typer.Option(None, "--check", help="validate a configuration file")):
-    """Print an example run configuration, or validate one."""
-    from ..config import EXAMPLE, load_config
+               check: Optional[Path] = typer.Option(None, "--check", help="validate a configuration file"),
+               quiet: bool = QUIET, as_json: bool = JSON):
+    """Print an example run configuration (it runs as printed: its inputs are the packaged
+    comma2k19 sample), or validate one (the keys, the input files and a table's columns)."""
+    from ..config import example_config, load_config
 
     if example:
-        typer.echo(EXAMPLE, nl=False)
+        text = example_config()
+        if as_json:
+            typer.echo(json.dumps({"example": text}))
+        else:
+            typer.echo(text, nl=False)      # the file itself: --quiet does not silence it
         return
     if check is not None:
         with _user_errors():
             cfg = load_config(check)
-        typer.echo(f"{check}: valid ({cfg.run.mode})")
+            inputs = _check_inputs(cfg)
+        _print_summary({"config": str(check), "valid": True, "mode": cfg.run.mode}, as_json, quiet,
+                       [f"{check}: valid ({cfg.run.mode})"] + inputs)
         return
-    typer.echo("give --example or --check FILE", err=True)
-    raise typer.Exit(code=2)
+    _fail("terranav config: give --example or --check FILE")
 
 
 @app.command()
@@ -427,6 +453,7 @@ def _tidy_help(typer_app: typer.Typer) -> None:
 
 _mount_subcommands()
 _tidy_help(app)
+apply_conventions(app)
 
 
 def main():  # pragma: no cover
