@@ -105,7 +105,7 @@ def test_to_si_from_si():
 BASE = {
     "run": {"mode": "gnss-ins-odo"},
     "inputs": {"imu": {"format": "kfgins", "path": "imu.txt"}, "gnss": {"format": "kfgins", "path": "gnss.txt"},
-               "odometer": {"format": "table", "path": "odo.csv", "table": {"columns": {}}},
+               "odometer": {"format": "table", "path": "odo.csv", "table": {"columns": {"t": "time", "speed": "speed"}}},
                "reference": {"format": "kfgins", "path": "truth.nav"}},
     "imu": {"arw_deg_sqrth": 0.3, "vrw_mps_sqrth": 0.06, "gyro_bias_dph": 6.0, "accel_bias_mg": 0.5},
 }
