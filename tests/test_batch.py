@@ -8,6 +8,7 @@ shared by the module. The KITTI tests use the 2011_10_03_drive_0042 extract in f
 
 from __future__ import annotations
 
+import collections
 import json
 import math
 import os
@@ -32,8 +33,13 @@ TIMING_KEYS = ("wall_time_s", "filter_wall_time_s")
 # user callables (imported by name on the workers: "test_batch:...")
 # --------------------------------------------------------------------------------------
 def noisy_estimate(seed: int, n: int = 2000, bias: float = 0.0, fail: bool = False, crash: bool = False,
-                   out_dir=None) -> dict:
-    """Sample mean/percentile of N(bias, 1) draws: a deterministic function of the seed."""
+                   out_dir=None, sleep_s: float = 0.0) -> dict:
+    """Sample mean/percentile of N(bias, 1) draws: a deterministic function of the seed
+    (``sleep_s``: the run lasts at least that long)."""
+    if sleep_s:
+        import time
+
+        time.sleep(sleep_s)
     if crash:
         os._exit(3)  # the worker process dies (not an exception)
     if fail:
@@ -198,7 +204,7 @@ def _toy_specs():
 
 def test_sequential_batch_reports_failures_and_resumes(tmp_path):
     specs = _toy_specs()
-    res = run_sequential(specs, tmp_path)
+    res = run_sequential(specs, tmp_path, run_outputs=True)
     assert res.n_ok == 4 and res.n_failed == 3 and res.n_duplicates == 1 and res.n_skipped == 0
     errs = {r["name"]: r["error"] for r in res.failed}
     assert errs["bad"].startswith("ValueError: requested failure for seed 99")
@@ -423,3 +429,114 @@ def test_batch_progress_bar_goes_to_stderr(capsys):
     cap = capsys.readouterr()
     assert cap.out == ""
     assert "3/3" in cap.err
+
+
+# --------------------------------------------------------------------------------------
+# a real cluster: scheduler and workers started with the Dask command line
+# --------------------------------------------------------------------------------------
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_cli_batch_on_a_dask_cli_cluster_loses_and_duplicates_nothing_when_a_worker_is_killed(tmp_path):
+    """``dask scheduler`` and two ``dask worker`` processes on localhost, ``terranav batch
+    --scheduler ADDRESS`` as a third process; one worker is killed (SIGKILL) while the batch
+    runs. Every run is in the metrics dataset exactly once, with the value its seed gives,
+    and the killed worker's finished parts are kept."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    import pyarrow.dataset as pds
+
+    bindir = Path(sys.executable).parent
+    src = Path(__file__).resolve().parents[1] / "src"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), os.path.dirname(os.path.abspath(__file__))]))
+    port = _free_port()
+    addr = f"tcp://127.0.0.1:{port}"
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    procs = []
+
+    def start(name, args):
+        log = open(logs / f"{name}.log", "wb")
+        p = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, cwd=tmp_path)
+        procs.append(p)
+        return p
+
+    n_runs, sleep_s = 40, 0.25
+    bf = tmp_path / "toy.toml"
+    bf.write_text('[batch]\nkind = "test_batch:noisy_estimate"\nname = "toy"\n[batch.params]\nn = 200\n'
+                  f'sleep_s = {sleep_s}\n')
+    out = tmp_path / "out"
+    try:
+        start("scheduler", [str(bindir / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                            "--no-dashboard"])
+        workers = [start(f"worker{k}", [str(bindir / "dask"), "worker", addr, "--nthreads", "1", "--no-nanny",
+                                        "--host", "127.0.0.1", "--no-dashboard", "--name", f"w{k}"])
+                   for k in range(2)]
+        from distributed import Client
+
+        with Client(addr, timeout=60, set_as_default=False) as c:
+            c.wait_for_workers(2, timeout=90)
+        terranav = [sys.executable, "-c", "import sys; from terranav.cli import app; sys.argv[0] = 'terranav'; app()"]
+        batch = start("batch", terranav + ["batch", str(bf), "--out", str(out),
+                                "--seeds", str(n_runs), "--allow-code", "--scheduler", addr, "--runs-per-task", "3",
+                                "--quiet", "--json"])
+        # kill a worker (a process of its own: --no-nanny) once it has stored a part, while runs go on
+        victim = workers[0]
+        deadline = time.monotonic() + 90
+        victim_runs = 0
+        while time.monotonic() < deadline and batch.poll() is None and not victim_runs:
+            time.sleep(0.05)
+            victim_runs = sum(w.endswith(f":{victim.pid}") for w in _stored_workers(out / "metrics"))
+        assert batch.poll() is None and victim_runs, "the batch ended before the worker could be killed"
+        victim.send_signal(signal.SIGKILL)
+        victim.wait(timeout=10)
+        stored_at_kill = len(_stored_workers(out / "metrics"))
+        assert stored_at_kill < n_runs
+        assert batch.wait(timeout=120) == 0, (logs / "batch.log").read_text()[-3000:]
+        summary = json.loads((logs / "batch.log").read_text()[(logs / "batch.log").read_text().index("{"):])
+        assert summary["ok"] == n_runs and summary["failed"] == 0 and summary["scheduler"] == addr
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    # the dataset, read in one call: every run once, each with its seed's value
+    table = pds.dataset(str(out / "metrics"), format="parquet").to_table()
+    ids = table.column("run_id").to_pylist()
+    base = RunSpec("test_batch:noisy_estimate", {"n": 200, "sleep_s": sleep_s}, name="toy", allow_code=True)
+    specs = montecarlo_specs(base, n_runs, seed0=0)
+    assert sorted(ids) == sorted(run_id(s) for s in specs) and len(set(ids)) == n_runs
+    by_id = dict(zip(ids, table.column("metric.mean").to_pylist()))
+    for s in specs:
+        assert by_id[run_id(s)] == noisy_estimate(s.params["seed"], 200)["mean"]
+    assert set(table.column("status").to_pylist()) == {"ok"}
+    # the killed worker's stored runs were kept, not redone; the other worker did the rest
+    by_worker = collections.Counter(table.column("worker").to_pylist())
+    assert len(by_worker) == 2
+    assert by_worker[next(w for w in by_worker if w.endswith(f":{victim.pid}"))] >= victim_runs >= 1
+
+
+def _stored_workers(metrics_dir) -> list:
+    """The ``worker`` of every row stored so far (parts being renamed into place are skipped)."""
+    import pyarrow.parquet as pq
+
+    out = []
+    for p in sorted(metrics_dir.glob("part-*.parquet")) if metrics_dir.is_dir() else []:
+        try:
+            out += pq.read_table(p, columns=["worker"]).column("worker").to_pylist()
+        except (OSError, ValueError):
+            pass
+    return out

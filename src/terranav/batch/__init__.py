@@ -9,17 +9,19 @@ parameter sweeps (issue 8; docs/batch.md).
 """
 
 from .report import plot_metric_cdf, write_summary
-from .runner import (BatchResult, flatten, load_results, local_cluster, read_runs_parquet, rows_to_table,
-                     run_batch, run_sequential, write_runs_parquet)
+from .runner import (BatchResult, flatten, group_size, load_results, local_cluster, read_runs_parquet,
+                     rows_to_table, run_batch, run_sequential, write_runs_parquet)
+from .store import read_dataset, rows_from_table
 from .spec import RunSpec, canonical_json, fingerprint_path, input_paths, run_id
 from .studies import (Distribution, distribution_summary, grid_specs, montecarlo_specs, parse_distribution,
                       random_specs, rank, toml_dumps, write_best_config)
 from .study_runs import run_montecarlo, run_sweep
 from .items import expand_items, parse_assignment, specs_from_batch_file
-from .tasks import execute, filter_config_with, warm_up
+from .tasks import execute, filter_config_with, run_group, warm_up
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "BatchResult", "run_batch",
-           "run_sequential", "load_results", "flatten", "rows_to_table", "write_runs_parquet", "read_runs_parquet",
+           "run_sequential", "load_results", "read_dataset", "rows_from_table", "group_size", "run_group",
+           "flatten", "rows_to_table", "write_runs_parquet", "read_runs_parquet",
            "local_cluster", "execute", "warm_up", "filter_config_with", "Distribution", "parse_distribution",
            "montecarlo_specs", "grid_specs", "random_specs", "distribution_summary", "rank", "write_best_config",
            "toml_dumps", "run_montecarlo", "run_sweep", "write_summary", "plot_metric_cdf", "expand_items",

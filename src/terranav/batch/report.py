@@ -198,6 +198,6 @@ def write_summary(res, *, title: str | None = None, focus_metrics=None, rank_met
                              "</details>")
     else:
         parts.append("<p>None.</p>")
-    parts.append(f"<p class='note'>Table of every run: <code>{html.escape(out.name)}/runs.parquet</code>; "
+    parts.append(f"<p class='note'>Table of every run: <code>{html.escape(out.name)}/metrics/</code> (a Parquet dataset: <code>pandas.read_parquet</code> reads the folder); "
                  f"{len(ok)} successful runs.</p></body></html>")
     return atomic_write(out / "summary.html", "\n".join(parts))

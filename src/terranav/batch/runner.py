@@ -1,24 +1,28 @@
 """Running many :class:`~terranav.batch.spec.RunSpec` on dask.distributed.
 
-:func:`run_batch` submits every run that has no finished result yet to a Dask cluster
-(a :class:`distributed.LocalCluster` of worker *processes* by default, or the scheduler at
-``scheduler=``), shows a progress bar (rich), stores each result as it arrives
-(``results/<run_id>.json``, atomic) and finally writes ``runs.parquet`` (one row per run,
-atomic) and the summary report. :func:`run_sequential` runs the same specs in this
-process (the reference for the Dask results and the in-process baseline of the benchmark).
+:func:`run_batch` groups the runs that have no stored result yet into tasks of about
+``task_seconds`` of work each and hands them to a Dask cluster (a
+:class:`distributed.LocalCluster` of worker *processes* by default, or the scheduler at
+``scheduler=``). Each task runs its runs one after the other in a long-lived worker
+process (kernels warm, the drive read once per process) and writes their rows itself as
+one part of the batch's metrics dataset (:mod:`terranav.batch.store`); only a few status
+fields per run travel back through the scheduler. :func:`run_sequential` runs the same
+specs in this process (the reference for the Dask results), storing them the same way.
 
 Output folder layout::
 
-    OUT/results/<run_id>.json   one result row per run (the restart cache)
-    OUT/runs/<run_id>/           each run's own output (metrics.json, solution.csv, ...)
-    OUT/runs.parquet             the table of every run of this batch
+    OUT/metrics/part-*.parquet   the metrics rows of every run: one Parquet dataset
+                                 (pandas.read_parquet("OUT/metrics")); the restart cache
+    OUT/runs/<run_id>/           each run's own output (solution, metrics.json; only with
+                                 run_outputs=True)
     OUT/summary.html, OUT/cdf_*.png
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
-import json
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -26,19 +30,20 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.evaluate import atomic_write, to_jsonable
 from ..core.exceptions import ConfigError
 from .report import write_summary
 from .spec import RunSpec, flatten  # noqa: F401  (flatten: also terranav.batch.runner.flatten)
 from .spec import run_id as compute_run_id
-from .tasks import execute, numba_cache_dir, warm_up
+from .store import METRICS_DIR, drop_runs, load_rows, normalize_dataset, part_name, read_dataset, rows_to_table, \
+    write_part
+from .tasks import STATUS_KEYS, execute, numba_cache_dir, run_group, warm_up_info
 
 __all__ = ["BatchResult", "run_batch", "run_sequential", "load_results", "flatten", "rows_to_table",
-           "write_runs_parquet", "read_runs_parquet", "local_cluster"]
+           "write_runs_parquet", "read_runs_parquet", "local_cluster", "group_size"]
 
-RESULTS_DIR = "results"
 RUNS_DIR = "runs"
-TABLE_NAME = "runs.parquet"
+#: the runs' wall time aimed at per task (a task of 0.1 s runs pays Dask's per-task cost for each)
+TASK_SECONDS = 1.0
 
 
 @dataclass
@@ -52,12 +57,14 @@ class BatchResult:
         plus ``"skipped"`` (True when taken from an earlier run of the batch).
     out_dir : Path
     table_path : Path or None
-        ``runs.parquet``.
+        The metrics dataset, ``OUT/metrics`` (a folder of Parquet parts).
     summary_path : Path or None
         ``summary.html``.
     wall_time_s : float
         Wall time of the whole batch (cluster start included).
     n_ok, n_failed, n_skipped, n_duplicates : int
+    n_tasks : int
+        Tasks the runs were grouped into (0: in process).
     workers : int
         Workers that ran the batch (0: in process).
     scheduler : str
@@ -77,6 +84,7 @@ class BatchResult:
     n_failed: int = 0
     n_skipped: int = 0
     n_duplicates: int = 0
+    n_tasks: int = 0
     workers: int = 0
     scheduler: str = ""
     warm_up: list = field(default_factory=list)
@@ -101,104 +109,43 @@ def _num(v) -> float:
 
 
 # --------------------------------------------------------------------------------------
-# result store
+# the stored results (terranav.batch.store)
 # --------------------------------------------------------------------------------------
-def _result_path(out_dir: Path, rid: str) -> Path:
-    return out_dir / RESULTS_DIR / f"{rid}.json"
-
-
-def _store(out_dir: Path, row: dict) -> None:
-    atomic_write(_result_path(out_dir, row["run_id"]),
-                 json.dumps(to_jsonable(row), allow_nan=False, sort_keys=True) + "\n")
-
-
 def load_results(out_dir) -> dict:
-    """All stored result rows of a batch folder, by run id (unreadable files are ignored
-    and reported by :func:`run_batch` as runs to redo)."""
-    d = Path(out_dir) / RESULTS_DIR
-    out = {}
-    if not d.is_dir():
-        return out
-    for p in sorted(d.glob("*.json")):
-        try:
-            row = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError):
-            continue
-        if isinstance(row, dict) and row.get("run_id") == p.stem:
-            out[p.stem] = row
-    return out
-
-
-# --------------------------------------------------------------------------------------
-# table
-# --------------------------------------------------------------------------------------
-_FIXED = ("run_id", "name", "kind", "status", "error", "wall_time_s", "cpu_time_s", "worker", "started_unix_s",
-          "skipped")
-
-
-def rows_to_table(rows):
-    """Result rows -> a :class:`pyarrow.Table`: the fixed columns (``run_id``, ``name``,
-    ``kind``, ``status``, ``error``, ``wall_time_s``, ``cpu_time_s``, ``worker``, ``started_unix_s``,
-    ``skipped``), then ``param.<name>`` and ``metric.<name>`` (flattened). A column whose
-    values are all numbers (or missing) is float64 (int64 if all integers), all booleans
-    is bool, anything else string (lists and tables as JSON)."""
-    import pyarrow as pa
-
-    flat = []
-    for r in rows:
-        f = {k: r.get(k) for k in _FIXED}
-        f.update({f"param.{k}": v for k, v in flatten(r.get("params", {})).items()})
-        f.update({f"metric.{k}": v for k, v in flatten(r.get("metrics", {})).items()})
-        flat.append(f)
-    cols = list(_FIXED)
-    seen = set(cols)
-    for f in flat:
-        for k in f:
-            if k not in seen:
-                seen.add(k)
-                cols.append(k)
-    arrays = {}
-    for c in cols:
-        vals = [f.get(c) for f in flat]
-        present = [v for v in vals if v is not None]
-        if present and all(isinstance(v, bool) for v in present):
-            arrays[c] = pa.array(vals, type=pa.bool_())
-        elif present and all(isinstance(v, int) and not isinstance(v, bool) for v in present) \
-                and all(abs(v) < 2**63 for v in present):
-            arrays[c] = pa.array(vals, type=pa.int64())
-        elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
-            arrays[c] = pa.array([float("nan") if v is None else float(v) for v in vals], type=pa.float64())
-        else:
-            arrays[c] = pa.array([None if v is None else (v if isinstance(v, str) else json.dumps(v, sort_keys=True))
-                                  for v in vals], type=pa.string())
-    return pa.table(arrays)
+    """All stored result rows of a batch folder, by run id (from ``OUT/metrics``; a damaged
+    part is ignored, so its runs are run again)."""
+    return load_rows(Path(out_dir) / METRICS_DIR)
 
 
 def write_runs_parquet(path, rows) -> Path:
-    """Write the table of ``rows`` (:func:`rows_to_table`) to ``path`` atomically."""
+    """Write the table of ``rows`` (:func:`~terranav.batch.store.rows_to_table`) to one
+    Parquet file ``path`` (atomically)."""
     import pyarrow.parquet as pq
 
     from ..io._common import atomic_path
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    table = rows_to_table(rows)
     with atomic_path(path) as tmp:
-        pq.write_table(table, tmp)
+        pq.write_table(rows_to_table(rows), tmp)
     return path
 
 
 def read_runs_parquet(path):
-    """The ``runs.parquet`` table as a :class:`pyarrow.Table`."""
+    """A batch's table as a :class:`pyarrow.Table`: ``path`` is the metrics dataset folder
+    (``OUT/metrics``), a batch folder, or one Parquet file."""
     import pyarrow.parquet as pq
 
-    return pq.read_table(path)
+    p = Path(path)
+    if p.is_dir():
+        return read_dataset(p / METRICS_DIR if (p / METRICS_DIR).is_dir() else p)
+    return pq.read_table(p)
 
 
 # --------------------------------------------------------------------------------------
 # execution
 # --------------------------------------------------------------------------------------
-def _prepare(specs, out_dir: Path):
+def _prepare(specs):
     """Run ids, de-duplication and the cache lookup."""
     specs = [s if isinstance(s, RunSpec) else RunSpec.from_dict(s) for s in specs]
     if not specs:
@@ -250,7 +197,7 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
 
 
 def _finish(specs, ids, first, rows_by_id, out_dir, t_start, *, report, workers, scheduler, warm, skipped,
-            report_options):
+            report_options, n_tasks=0):
     rows = []
     for i, (s, rid) in enumerate(zip(specs, ids)):
         if first[rid] != i:
@@ -261,75 +208,153 @@ def _finish(specs, ids, first, rows_by_id, out_dir, t_start, *, report, workers,
         rows.append(row)
     res = BatchResult(rows=rows, out_dir=out_dir, workers=workers, scheduler=scheduler, warm_up=warm,
                       n_ok=sum(r["status"] == "ok" for r in rows), n_failed=sum(r["status"] != "ok" for r in rows),
-                      n_skipped=len(skipped), n_duplicates=len(specs) - len(rows))
-    res.table_path = write_runs_parquet(out_dir / TABLE_NAME, rows)
+                      n_skipped=len(skipped), n_duplicates=len(specs) - len(rows), n_tasks=n_tasks)
+    res.table_path = out_dir / METRICS_DIR
     res.wall_time_s = time.perf_counter() - t_start
     if report:
-
         res.summary_path = write_summary(res, **(report_options or {}))
     return res
 
 
+def _collect(out_dir: Path, ids, todo, rows_by_id) -> None:
+    """After the runs: every part to one schema, and the rows of this batch's runs read back
+    from the dataset (what the summary is computed from). A run whose row is missing (its
+    part was deleted meanwhile) becomes a failed row."""
+    metrics_dir = out_dir / METRICS_DIR
+    normalize_dataset(metrics_dir)
+    stored = load_rows(metrics_dir)
+    for i in todo:
+        rid = ids[i]
+        if rid in stored:
+            rows_by_id[rid] = stored[rid]
+        else:
+            rows_by_id[rid] = {**rows_by_id.get(rid, {}), "run_id": rid, "status": "failed", "metrics": {},
+                               "error": "ResultMissing: the run's row is not in the metrics dataset"}
+
+
 def run_sequential(specs, out_dir, *, resume: bool = True, retry_failed: bool = True, report: bool = True,
-                   progress: bool = False, report_options: dict | None = None) -> BatchResult:
+                   progress: bool = False, report_options: dict | None = None, run_outputs: bool = False,
+                   task_seconds: float = TASK_SECONDS) -> BatchResult:
     """Run the specs one after the other in this process (same storage and table as
-    :func:`run_batch`)."""
+    :func:`run_batch`: the rows are written as a part of the dataset every
+    ``task_seconds`` of runs, and at the end or on an interruption)."""
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
     specs, ids, first, rows_by_id, skipped, todo = _plan(specs, out_dir, resume, retry_failed)
-    with _progress(progress, len(todo), "runs") as bar:
-        task = bar.add_task("runs (in process)", total=len(todo), status="") if bar else None
-        for i in todo:
-            rid = ids[i]
-            row = execute(specs[i].to_dict(), rid, str(out_dir / RUNS_DIR / rid))
-            _store(out_dir, row)
-            rows_by_id[rid] = row
-            if bar:
-                bar.advance(task)
+    metrics_dir = out_dir / METRICS_DIR
+    pending: list = []
+    t_part = 0.0
+    try:
+        with _progress(progress, len(todo), "runs") as bar:
+            task = bar.add_task("runs (in process)", total=len(todo), status="") if bar else None
+            for i in todo:
+                rid = ids[i]
+                row = execute(specs[i].to_dict(), rid, str(out_dir / RUNS_DIR / rid) if run_outputs else None)
+                pending.append(row)
+                rows_by_id[rid] = row
+                t_part += row["wall_time_s"] if math.isfinite(row["wall_time_s"]) else 0.0
+                if t_part >= task_seconds:
+                    write_part(metrics_dir, pending)
+                    pending, t_part = [], 0.0
+                if bar:
+                    bar.advance(task)
+    finally:
+        if pending:
+            write_part(metrics_dir, pending)
+    _collect(out_dir, ids, todo, rows_by_id)
     return _finish(specs, ids, first, rows_by_id, out_dir, t_start, report=report, workers=0,
                    scheduler="in-process", warm=[], skipped=skipped, report_options=report_options)
 
 
-def _cached(out_dir: Path, resume: bool, retry_failed: bool) -> dict:
-    if not resume:
-        return {}
-    done = load_results(out_dir)
-    if retry_failed:
-        done = {k: v for k, v in done.items() if v.get("status") == "ok"}
-    return done
-
-
-
 def _plan(specs, out_dir: Path, resume: bool, retry_failed: bool):
     """Runs to do: unique specs (first occurrence of each run id) not finished before.
+    Stored failures that are run again are first removed from the dataset (a run is never
+    stored twice).
 
     Returns (specs, ids, first index of each id, rows of the finished runs re-used, their
     ids, indices of the runs to do).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
-    specs, ids, first = _prepare(specs, out_dir)
-    done = _cached(out_dir, resume, retry_failed)
-    rows_by_id, skipped, todo = {}, set(), []
+    specs, ids, first = _prepare(specs)
+    stored = load_results(out_dir) if resume else {}
+    rows_by_id, skipped, todo, redo = {}, set(), [], []
     for i, rid in enumerate(ids):
         if first[rid] != i:
             continue
-        if rid in done:
-            rows_by_id[rid] = done[rid]
+        row = stored.get(rid)
+        if row is not None and (row.get("status") == "ok" or not retry_failed):
+            rows_by_id[rid] = row
             skipped.add(rid)
         else:
             todo.append(i)
+    if resume:
+        redo = [ids[i] for i in todo if ids[i] in stored]
+    elif (out_dir / METRICS_DIR).is_dir():
+        redo = [ids[i] for i in todo]
+    drop_runs(out_dir / METRICS_DIR, redo)
     return specs, ids, first, rows_by_id, skipped, todo
+
+
+def group_size(pending: int, workers: int, run_wall_s: float | None, *, task_seconds: float = TASK_SECONDS,
+               runs_per_task: int | None = None) -> int:
+    """Runs in the next task: ``runs_per_task`` when given; else 1 until a run's wall time is
+    known, then enough runs for ``task_seconds`` of work, but no more than a share of the
+    ``pending`` runs that leaves two tasks per worker (so the last tasks stay balanced)."""
+    if runs_per_task:
+        return max(1, min(int(runs_per_task), pending))
+    if run_wall_s is None or not run_wall_s > 0:
+        return 1
+    by_time = math.ceil(task_seconds / run_wall_s)
+    by_share = math.ceil(pending / (2 * max(1, workers)))
+    return max(1, min(by_time, by_share, pending))
+
+
+def _failed_row(spec, rid, exc) -> dict:
+    return {"run_id": rid, "name": spec.name, "kind": spec.kind, "params": spec.params, "status": "failed",
+            "error": f"{type(exc).__name__}: {exc}", "traceback": "", "worker": "", "started_unix_s": float("nan"),
+            "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "metrics": {}}
+
+
+def _stored_part(metrics_dir: Path, group_ids) -> list | None:
+    """Status rows of a group whose part is complete on disk (its worker died after writing
+    it), else None."""
+    p = metrics_dir / part_name(group_ids)
+    if not p.exists():
+        return None
+    try:
+        import pyarrow.parquet as pq
+
+        t = pq.read_table(p, columns=[k for k in STATUS_KEYS])
+    except Exception:  # noqa: BLE001 - unreadable: run the group again
+        return None
+    rows = t.to_pylist()
+    return rows if sorted(r["run_id"] for r in rows) == sorted(group_ids) else None
+
+
+def _register_warm_up(client) -> list:
+    """Register :class:`~terranav.batch.worker_plugin.WarmUpPlugin` (every current worker
+    warms up now, every later one when it joins) and return what each worker's warm-up
+    reported."""
+    from .worker_plugin import WarmUpPlugin
+
+    client.register_plugin(WarmUpPlugin(numba_cache_dir()))
+    return [v for v in client.run(warm_up_info).values() if v]
+
 
 def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | None = None, client=None,
               threads_per_worker: int = 1, resume: bool = True, retry_failed: bool = True, report: bool = True,
-              progress: bool = True, warm: bool = True, report_options: dict | None = None) -> BatchResult:
+              progress: bool = True, warm: bool = True, report_options: dict | None = None,
+              runs_per_task: int | None = None, task_seconds: float = TASK_SECONDS,
+              run_outputs: bool = False) -> BatchResult:
     """Run many specs in parallel on dask.distributed.
 
     Parameters
     ----------
     specs : sequence of RunSpec (or their dicts)
     out_dir : path
-        Batch folder (module docstring). Created if missing.
+        Batch folder (module docstring). Created if missing. On a cluster of several
+        machines it must be on storage that every worker and the client share (the workers
+        write the dataset's parts into it).
     scheduler : str, optional
         Address of a running scheduler (``tcp://host:8786``); default: a new
         :func:`local_cluster` with ``workers`` processes, closed at the end.
@@ -347,22 +372,40 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
     progress : bool
         Show a rich progress bar.
     warm : bool
-        Run :func:`~terranav.batch.tasks.warm_up` on every worker before the runs.
+        Register the warm-up worker plugin (:mod:`terranav.batch.worker_plugin`) before the
+        runs.
+    runs_per_task : int, optional
+        Runs per task; default: :func:`group_size` (about ``task_seconds`` of work per task,
+        from the wall time of the runs finished so far).
+    task_seconds : float
+        Work per task aimed at by the default grouping.
+    run_outputs : bool
+        Also write each run's own output folder ``OUT/runs/<run_id>/`` (the solution at IMU
+        rate, metrics.json), on the worker. Off by default: it costs more than a short run.
 
     Returns
     -------
     BatchResult
         A failing run is in ``rows`` with ``status="failed"`` and its error; it never stops
-        the batch. A worker that dies while running a run (after Dask's retries) is a failed
-        run with the scheduler's error.
+        the batch. A task whose worker dies is re-run by Dask on another worker
+        (``distributed.scheduler.allowed-failures``); when it still fails, its runs are run
+        again one per task, so that only a run that kills its worker fails (with the
+        scheduler's ``KilledWorker`` error).
     """
     t_start = time.perf_counter()
     out_dir = Path(out_dir)
+    if not (isinstance(task_seconds, (int, float)) and task_seconds > 0):
+        raise ConfigError(f"task_seconds must be > 0, got {task_seconds!r}")
+    if runs_per_task is not None and not (isinstance(runs_per_task, int) and runs_per_task >= 1):
+        raise ConfigError(f"runs_per_task must be a positive integer, got {runs_per_task!r}")
     specs, ids, first, rows_by_id, skipped, todo = _plan(specs, out_dir, resume, retry_failed)
+    metrics_dir = out_dir / METRICS_DIR
+    out_abs = str(out_dir.resolve())
 
     from distributed import Client, as_completed
 
     stack = contextlib.ExitStack()
+    n_tasks = 0
     with stack:
         if client is None:
             if scheduler:
@@ -375,41 +418,67 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
         else:
             sched_label = str(getattr(client, "scheduler", None) and client.scheduler.address or "client")
         n_workers = len(client.scheduler_info().get("workers", {}))
-        warm_info = []
-        if warm and todo:
-            warm_info = list(client.run(warm_up, numba_cache_dir()).values())
-        futures = {}
-        for i in todo:
-            rid = ids[i]
-            fut = client.submit(execute, specs[i].to_dict(), rid, str(out_dir.resolve() / RUNS_DIR / rid),
-                                key=f"terranav-run-{rid}", pure=False)
-            futures[fut] = i
+        warm_info = _register_warm_up(client) if warm and todo else []
+        walls = [r["wall_time_s"] for r in rows_by_id.values()
+                 if isinstance(r.get("wall_time_s"), float) and math.isfinite(r["wall_time_s"])]
+        pending = collections.deque(todo)
+        solo: collections.deque = collections.deque()   # runs of a group whose worker died: one per task
+        in_flight: dict = {}
+        ac = as_completed(loop=client.loop)
+
+        def submit_more():
+            nonlocal n_tasks
+            live = max(1, n_workers)
+            while (pending or solo) and len(in_flight) < 2 * live:
+                if solo:
+                    group = [solo.popleft()]
+                else:
+                    est = float(np.median(walls)) if walls else None
+                    k = group_size(len(pending), live, est, task_seconds=task_seconds, runs_per_task=runs_per_task)
+                    group = [pending.popleft() for _ in range(k)]
+                gids = [ids[i] for i in group]
+                fut = client.submit(run_group, [specs[i].to_dict() for i in group], gids, out_abs, run_outputs,
+                                    key=f"terranav-{part_name(gids)[5:-8]}-{len(gids)}", pure=False)
+                in_flight[fut] = group
+                ac.add(fut)
+                n_tasks += 1
+
         n_ok = n_fail = 0
         with _progress(progress, len(todo), "runs") as bar:
             task = bar.add_task(f"runs on {n_workers} worker(s)", total=len(todo), status="") if bar else None
-            for fut in as_completed(list(futures), loop=client.loop):
-                i = futures.pop(fut)
-                rid = ids[i]
+            submit_more()
+            for fut in ac:
+                group = in_flight.pop(fut)
+                gids = [ids[i] for i in group]
                 # result() rather than the status: a finished result can be lost with a dying
                 # worker between as_completed and here; result() then waits for its recomputation
                 try:
-                    row = fut.result()
+                    status = fut.result()
                     exc = None
-                except BaseException as e:  # noqa: BLE001 - KilledWorker, CancelledError, ...: a failed run
-                    exc = e
-                if exc is not None:
-                    row = {"run_id": rid, "name": specs[i].name, "kind": specs[i].kind, "params": specs[i].params,
-                           "status": "failed", "error": f"{type(exc).__name__}: {exc}",
-                           "traceback": "", "worker": "", "started_unix_s": float("nan"),
-                           "wall_time_s": float("nan"), "cpu_time_s": float("nan"), "metrics": {}}
+                except BaseException as e:  # noqa: BLE001 - KilledWorker, CancelledError, ...
+                    exc, status = e, _stored_part(metrics_dir, gids)
                 fut.release()
-                _store(out_dir, row)
-                rows_by_id[rid] = row
-                if row["status"] == "ok":
-                    n_ok += 1
-                else:
-                    n_fail += 1
+                if status is None:
+                    if len(group) > 1:
+                        solo.extend(group)          # find the run that kills its worker
+                        submit_more()
+                        continue
+                    row = _failed_row(specs[group[0]], gids[0], exc)
+                    write_part(metrics_dir, [row])
+                    status = [{k: row[k] for k in STATUS_KEYS}]
+                for st in status:
+                    rows_by_id[st["run_id"]] = st
+                    if st["status"] == "ok":
+                        n_ok += 1
+                        if isinstance(st.get("wall_time_s"), float) and math.isfinite(st["wall_time_s"]):
+                            walls.append(st["wall_time_s"])
+                    else:
+                        n_fail += 1
                 if bar:
-                    bar.update(task, advance=1, status=f"ok {n_ok} failed {n_fail}")
+                    bar.update(task, advance=len(status), status=f"ok {n_ok} failed {n_fail}")
+                submit_more()
+        n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
+    _collect(out_dir, ids, todo, rows_by_id)
     return _finish(specs, ids, first, rows_by_id, out_dir, t_start, report=report, workers=n_workers,
-                   scheduler=sched_label, warm=warm_info, skipped=skipped, report_options=report_options)
+                   scheduler=sched_label, warm=warm_info, skipped=skipped, report_options=report_options,
+                   n_tasks=n_tasks)

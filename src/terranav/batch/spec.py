@@ -295,19 +295,47 @@ def fingerprint_path(path) -> str:
         raise ConfigError(f"input not found: {p}") from None
     if not os.path.isdir(p):
         return _file_fingerprint(p, st)
+    entries = _tree_files(p)
+    # the folder's stat signature (every file's relative name, size, times, inode): when it
+    # is unchanged so is every file's cached fingerprint, so the folder's is too
+    sig = hashlib.sha256(repr([(rel, s.st_size, s.st_mtime_ns, s.st_ctime_ns, s.st_ino)
+                               for rel, _, s in entries]).encode("utf-8", "surrogateescape")).hexdigest()
+    hit = _DIR_CACHE.get(p)
+    if hit is not None and hit[0] == sig:
+        return hit[1]
     h = hashlib.sha256(b"dir:")
-    entries = []
-    for root, dirs, files in os.walk(p, followlinks=True):
-        dirs[:] = sorted(d for d in dirs if not d.startswith(".") and d != "__pycache__")
-        for name in files:
-            if name.startswith("."):
-                continue
-            full = os.path.join(root, name)
-            entries.append((os.path.relpath(full, p), full))
-    for rel, full in sorted(entries):
+    for rel, full, fst in entries:
         h.update(rel.encode("utf-8", "surrogateescape") + b"\0")
-        h.update(_file_fingerprint(full, os.stat(full)).encode() + b"\n")
-    return h.hexdigest()
+        h.update(_file_fingerprint(full, fst).encode() + b"\n")
+    fp = h.hexdigest()
+    _DIR_CACHE[p] = (sig, fp)
+    return fp
+
+
+#: folder -> (stat signature, fingerprint) of the last fingerprint taken in this process
+_DIR_CACHE: dict = {}
+
+
+def _tree_files(root: str) -> list:
+    """``(relative path, full path, stat)`` of every file under ``root``, sorted by relative
+    path (symbolic links followed; names starting with ``.`` and ``__pycache__`` skipped)."""
+    out = []
+    stack = [("", root)]
+    while stack:
+        rel_dir, d = stack.pop()
+        with os.scandir(d) as it:
+            for e in it:
+                name = e.name
+                if name.startswith("."):
+                    continue
+                rel = f"{rel_dir}{os.sep}{name}" if rel_dir else name
+                if e.is_dir(follow_symlinks=True):
+                    if name != "__pycache__":
+                        stack.append((rel, e.path))
+                else:
+                    out.append((rel, e.path, e.stat(follow_symlinks=True)))
+    out.sort(key=lambda t: t[0])
+    return out
 
 
 def _config_inputs(spec: RunSpec) -> list[str]:

@@ -24,7 +24,7 @@ import numpy as np
 from ..core.exceptions import ConfigError
 from .spec import RunSpec, set_dotted
 
-__all__ = ["execute", "warm_up", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
+__all__ = ["execute", "run_group", "warm_up", "warm_up_info", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
            "settings_overrides", "numba_cache_dir"]
 
 
@@ -64,8 +64,11 @@ def warm_up(cache_dir: str | None = None) -> dict:
     odo = OdometerData(np.arange(1, 10) * 0.1, np.zeros(9), np.full(9, 0.05), source="warm-up")
     cfg = FilterConfig(use_nhc=True, estimate_odometer_scale=True, estimate_mounting=True, smoother=True)
     Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo)
-    return {"pid": os.getpid(), "host": socket.gethostname(), "numba_cache_dir": numba_cache_dir(),
+    info = {"pid": os.getpid(), "host": socket.gethostname(), "numba_cache_dir": numba_cache_dir(),
             "seconds": time.perf_counter() - t0}
+    _WARM_INFO.clear()
+    _WARM_INFO.update(info)
+    return info
 
 
 def resolve_callable(path: str, allow_code: bool = False):
@@ -320,3 +323,41 @@ def execute(spec: dict | RunSpec, run_id: str, out_dir: str | None = None) -> di
     if not math.isfinite(row["wall_time_s"]):  # pragma: no cover - defensive
         row["wall_time_s"] = float("nan")
     return row
+
+
+#: what :func:`warm_up` returned in this process (read back by :func:`warm_up_info`)
+_WARM_INFO: dict = {}
+
+
+def warm_up_info() -> dict:
+    """The result of the last :func:`warm_up` in this process (``{}`` if none)."""
+    return dict(_WARM_INFO)
+
+
+#: the status fields a group task sends back (the full rows are in the dataset)
+STATUS_KEYS = ("run_id", "status", "error", "worker", "wall_time_s", "cpu_time_s")
+
+
+def run_group(specs: list, run_ids: list, out_dir: str, run_outputs: bool = False) -> list:
+    """Run a group of runs one after the other in this (worker) process and store them.
+
+    The rows go into one part of the batch's metrics dataset,
+    ``out_dir/metrics/part-<key>.parquet`` (:func:`terranav.batch.store.write_part`, atomic,
+    named by the group's run ids: a re-executed group overwrites its own part). Each run's
+    own output folder ``out_dir/runs/<run_id>/`` (solution, metrics.json) is written only
+    with ``run_outputs``.
+
+    Returns
+    -------
+    list of dict
+        Per run only :data:`STATUS_KEYS`: the compact result that travels back through the
+        scheduler.
+    """
+    from .store import METRICS_DIR, write_part
+
+    rows = []
+    for spec, rid in zip(specs, run_ids):
+        run_dir = os.path.join(out_dir, "runs", rid) if run_outputs else None
+        rows.append(execute(spec, rid, run_dir))
+    write_part(os.path.join(out_dir, METRICS_DIR), rows)
+    return [{k: r[k] for k in STATUS_KEYS} for r in rows]

@@ -17,7 +17,9 @@ from ..core.exceptions import TerranavError
 
 __all__ = ["register", "batch_command", "montecarlo_command", "sweep_command"]
 
-_OUT = typer.Option(..., "--out", help="output folder (results/, runs/, runs.parquet, summary.html)")
+_OUT = typer.Option(..., "--out", help="output folder (metrics/: the Parquet dataset of every run's "
+                                            "metrics; summary.html; runs/ with --run-outputs); on a cluster of "
+                                            "several machines, on storage every worker shares")
 _SCHED = typer.Option(None, "--scheduler", help="address of a running Dask scheduler, e.g. tcp://10.0.0.5:8786 "
                                                 "(default: a LocalCluster on this machine)")
 _WORKERS = typer.Option(None, "--workers", min=1, help="LocalCluster worker processes (default: the cores)")
@@ -28,6 +30,10 @@ _FRESH = typer.Option(False, "--no-resume", help="run everything again even if a
 _KEEP = typer.Option(False, "--keep-failed", help="on resume, keep stored failures instead of retrying them")
 _QUIET = typer.Option(False, "--quiet", help="no progress bar, print only the summary line")
 _JSON = typer.Option(False, "--json", help="print a JSON summary")
+_RUN_OUT = typer.Option(False, "--run-outputs", help="also write each run's own output folder OUT/runs/<run_id>/ "
+                                                       "(solution at IMU rate, metrics.json), on the worker")
+_PER_TASK = typer.Option(None, "--runs-per-task", min=1, help="runs grouped into one Dask task (default: about one "
+                                                              "second of work per task, from the runs' wall time)")
 _CODE = typer.Option(False, "--allow-code", help="allow run kinds 'package.module:function' in batch files: they "
                                                  "import and run that Python code (only for files you trust; "
                                                  "without this flag only the built-in kinds kitti and config run)")
@@ -64,15 +70,20 @@ def _one_spec(item, sets):
     return specs[0]
 
 
-def _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet):
-    kw = {"resume": not no_resume, "retry_failed": not keep_failed, "progress": not quiet}
+def _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet, run_outputs=False,
+              runs_per_task=None):
+    kw = {"resume": not no_resume, "retry_failed": not keep_failed, "progress": not quiet,
+          "run_outputs": run_outputs}
     if in_process:
-        if scheduler or workers:
-            raise TerranavError("--in-process cannot be combined with --scheduler or --workers")
+        if scheduler or workers or runs_per_task:
+            raise TerranavError("--in-process cannot be combined with --scheduler, --workers or --runs-per-task")
         kw["in_process"] = True
     else:
+        if scheduler and workers:
+            raise TerranavError("--workers starts a LocalCluster; with --scheduler the cluster's workers run")
         kw["scheduler"] = scheduler
         kw["workers"] = workers
+        kw["runs_per_task"] = runs_per_task
     return kw
 
 
@@ -82,6 +93,7 @@ def _run_plain(specs, out, kw):
     if kw.pop("in_process", False):
         kw.pop("scheduler", None)
         kw.pop("workers", None)
+        kw.pop("runs_per_task", None)
         return run_sequential(specs, out, **kw)
     return run_batch(specs, out, **kw)
 
@@ -122,9 +134,10 @@ def batch_command(
         vary: list[str] = typer.Option(None, "--vary", help="with --seeds: KEY=DISTRIBUTION drawn per seed, e.g. "
                                                             "odometer_scale_error='normal(0, 0.005)'"),
         in_process: bool = _INPROC, no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET,
-        as_json: bool = _JSON, allow_code: bool = _CODE):
+        as_json: bool = _JSON, allow_code: bool = _CODE, run_outputs: bool = _RUN_OUT,
+        runs_per_task: int = _PER_TASK):
     """Run many configurations, logs or seeds in parallel on Dask; gather every run's metrics
-    into OUT/runs.parquet and OUT/summary.html (CDFs, per-run table, failed runs)."""
+    into the Parquet dataset OUT/metrics/ and OUT/summary.html (CDFs, per-run table, failed runs)."""
     from ..batch import montecarlo_specs
     from ..batch.spec import allow_code as code_allowed
 
@@ -138,7 +151,8 @@ def batch_command(
             dist = _assignments(vary)
             with code_allowed(allow_code):
                 specs = [m for s in specs for m in montecarlo_specs(s, seeds, seed0=seed0, vary=dist)]
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json, run_outputs,
+                       runs_per_task)
         res = _run_plain(specs, out, kw)
     except TerranavError as exc:
         _fail(exc)
@@ -157,7 +171,7 @@ def montecarlo_command(
                                                                 "accuracy metrics)"),
         scheduler: str = _SCHED, workers: int = _WORKERS, sets: list[str] = _SET, in_process: bool = _INPROC,
         no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON,
-        allow_code: bool = _CODE):
+        allow_code: bool = _CODE, run_outputs: bool = _RUN_OUT, runs_per_task: int = _PER_TASK):
     """Monte Carlo error budget: one dataset with N seeds of simulated GNSS noise, outages and
     odometer errors; prints the median and 95th percentile of the outage metrics and writes
     OUT/montecarlo.json besides the batch outputs."""
@@ -169,7 +183,8 @@ def montecarlo_command(
         _check_out_folder(out)
         with code_allowed(allow_code):
             base = _one_spec(item, sets)
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json, run_outputs,
+                       runs_per_task)
         res = run_montecarlo(base, runs, out, seed0=seed0, vary=_assignments(vary), metrics=metric or None, **kw)
     except TerranavError as exc:
         _fail(exc)
@@ -197,7 +212,7 @@ def sweep_command(
         maximize: bool = typer.Option(False, "--maximize", help="higher metric is better"),
         scheduler: str = _SCHED, workers: int = _WORKERS, sets: list[str] = _SET, in_process: bool = _INPROC,
         no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET, as_json: bool = _JSON,
-        allow_code: bool = _CODE):
+        allow_code: bool = _CODE, run_outputs: bool = _RUN_OUT, runs_per_task: int = _PER_TASK):
     """Parameter sweep (grid or random search) over tuning parameters -- noise densities
     (filter.noise.*), gating (filter.gate_probability), NHC noise (filter.nhc_sigma_*),
     covariance interval (filter.cov_every) -- ranked by METRIC; writes OUT/best_config.toml."""
@@ -210,7 +225,8 @@ def sweep_command(
             raise TerranavError("give --grid KEY=V1,V2,... or --random KEY=DISTRIBUTION (not both)")
         with code_allowed(allow_code):
             base = _one_spec(item, sets)
-        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json, run_outputs,
+                       runs_per_task)
         if grid:
             axes = {}
             for g in grid:
