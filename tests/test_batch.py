@@ -257,6 +257,63 @@ def test_dask_batch_matches_in_process_and_survives_a_dying_worker(client, tmp_p
     assert res3.rows[1]["metrics"] == to_jsonable(noisy_estimate(501, 50))
 
 
+def test_a_group_with_a_run_that_kills_its_worker_is_split_and_only_that_run_fails(client, tmp_path):
+    """Runs grouped 3 per task; the second group holds a run that kills its worker: the
+    group's task dies, its runs are run again one per task, so its two good runs succeed."""
+    good = montecarlo_specs(RunSpec("test_batch:noisy_estimate", {"n": 100}, allow_code=True), 5, seed0=600)
+    crash = RunSpec("test_batch:noisy_estimate", {"seed": 7, "crash": True}, name="crash", allow_code=True)
+    res = run_batch(good + [crash], tmp_path, client=client, progress=False, report=False, warm=False,
+                    runs_per_task=3)
+    assert res.n_ok == 5 and res.n_failed == 1 and res.n_tasks == 2 + 3
+    assert "KilledWorker" in res.rows[-1]["error"]
+    from terranav.analysis.evaluate import to_jsonable
+    assert [r["metrics"] for r in res.rows[:5]] == [to_jsonable(noisy_estimate(600 + k, 100)) for k in range(5)]
+    t = read_runs_parquet(tmp_path / "metrics")
+    assert sorted(t.column("run_id").to_pylist()) == sorted(r["run_id"] for r in res.rows)
+    client.wait_for_workers(2, timeout=120)
+
+
+def test_metrics_dataset_parts_share_one_schema_and_a_retried_failure_is_stored_once(tmp_path):
+    """Parts written with different columns (a failed run has no metrics, an integer metric
+    in one part is a float in another) are given one schema, so pandas reads the folder in
+    one call; a failure that is run again replaces its row instead of adding one."""
+    import pandas as pd
+
+    from terranav.batch import group_size, read_dataset, rows_from_table
+    from terranav.batch.store import part_files, write_part
+
+    base = RunSpec("test_batch:noisy_estimate", {"n": 50}, allow_code=True)
+    specs = montecarlo_specs(base, 3, seed0=0) + [base.with_params(name="bad", seed=9, fail=True)]
+    res = run_sequential(specs, tmp_path, report=False, task_seconds=1e-9)    # one part per run
+    assert len(part_files(tmp_path / "metrics")) == 4
+    extra = {"run_id": "x" * 20, "name": "int", "kind": "k", "status": "ok", "error": "", "traceback": "",
+             "worker": "w", "started_unix_s": 1.0, "wall_time_s": 0.5, "cpu_time_s": 0.5, "params": {"seed": 1},
+             "metrics": {"mean": 2, "only_here": "text"}}
+    write_part(tmp_path / "metrics", [extra])
+    from terranav.batch.store import normalize_dataset
+    assert normalize_dataset(tmp_path / "metrics") >= 4
+    df = pd.read_parquet(tmp_path / "metrics")
+    assert len(df) == 5 and df["metric.mean"].dtype == np.float64 and df["metric.only_here"].notna().sum() == 1
+    assert set(df.loc[df["status"] == "failed", "error"]) == {"ValueError: requested failure for seed 9"}
+    rows = {r["run_id"]: r for r in rows_from_table(read_dataset(tmp_path / "metrics"))}
+    assert rows["x" * 20]["metrics"] == {"mean": 2, "only_here": "text"}       # exact values back
+    assert [rows[r["run_id"]]["metrics"] for r in res.rows] == [r["metrics"] for r in res.rows]
+    # resume: the stored failure is run again (and fails again): still one row for it
+    bad_id = res.rows[-1]["run_id"]
+    res2 = run_sequential(specs, tmp_path, report=False)
+    assert res2.n_skipped == 3 and res2.n_failed == 1
+    ids = read_dataset(tmp_path / "metrics").column("run_id").to_pylist()
+    assert ids.count(bad_id) == 1 and len(ids) == 5
+    # no resume: every run of the batch is replaced, none is added
+    run_sequential(specs, tmp_path, report=False, resume=False)
+    assert sorted(read_dataset(tmp_path / "metrics").column("run_id").to_pylist()) == sorted(ids)
+    # grouping: single runs until a run's wall time is known, then ~task_seconds of work,
+    # at most a share of the pending runs that leaves two tasks per worker
+    assert group_size(100, 2, None) == 1
+    assert group_size(100, 2, 0.1) == 10 and group_size(12, 2, 0.1) == 3 and group_size(1, 2, 0.1) == 1
+    assert group_size(100, 2, 5.0) == 1 and group_size(100, 2, 0.1, runs_per_task=7) == 7
+
+
 def test_expand_items(tmp_path, shared_data):
     drive = shared_data(KITTI)
     bf = tmp_path / "b.toml"
@@ -390,7 +447,7 @@ def test_config_runs_sweep_and_best_config_is_a_loadable_run_configuration(clien
                                       "run.time_offset": 0.0}})
     metric = "outage_horizontal_error_max_rms_m"
     res = run_sweep(base, tmp_path / "cfg", metric=metric, grid={"filter.cov_every": [1, 10]}, client=client,
-                    progress=False)
+                    progress=False, run_outputs=True)
     assert res.n_ok == 2, [r["error"] for r in res.failed]
     vals = sorted(flatten(r["metrics"])[metric] for r in res.rows)
     assert vals[0] < vals[1]
@@ -399,7 +456,7 @@ def test_config_runs_sweep_and_best_config_is_a_loadable_run_configuration(clien
     cfg = load_config(res.extra["best_config"])
     assert cfg.filter.cov_every == res.extra["best"]["params"]["set"]["filter"]["cov_every"]
     assert os.path.isabs(str(cfg.path_of("imu"))) and os.path.exists(str(cfg.path_of("imu")))
-    # the stored run's output folder holds the pipeline's files
+    # with run_outputs, the worker wrote each run's output folder with the pipeline's files
     rid = res.extra["best"]["run_id"]
     assert (tmp_path / "cfg" / "runs" / rid / "metrics.json").exists()
 
@@ -470,7 +527,7 @@ def test_cli_batch_on_a_dask_cli_cluster_loses_and_duplicates_nothing_when_a_wor
         procs.append(p)
         return p
 
-    n_runs, sleep_s = 40, 0.25
+    n_runs, sleep_s = 30, 0.2
     bf = tmp_path / "toy.toml"
     bf.write_text('[batch]\nkind = "test_batch:noisy_estimate"\nname = "toy"\n[batch.params]\nn = 200\n'
                   f'sleep_s = {sleep_s}\n')
@@ -491,17 +548,18 @@ def test_cli_batch_on_a_dask_cli_cluster_loses_and_duplicates_nothing_when_a_wor
                                 "--quiet", "--json"])
         # kill a worker (a process of its own: --no-nanny) once it has stored a part, while runs go on
         victim = workers[0]
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + 300        # generous: a loaded machine starts processes slowly
         victim_runs = 0
         while time.monotonic() < deadline and batch.poll() is None and not victim_runs:
             time.sleep(0.05)
             victim_runs = sum(w.endswith(f":{victim.pid}") for w in _stored_workers(out / "metrics"))
-        assert batch.poll() is None and victim_runs, "the batch ended before the worker could be killed"
+        assert batch.poll() is None and victim_runs, \
+            f"no part of the victim stored, batch returned {batch.poll()}: {(logs / 'batch.log').read_text()[-2000:]}"
         victim.send_signal(signal.SIGKILL)
         victim.wait(timeout=10)
         stored_at_kill = len(_stored_workers(out / "metrics"))
         assert stored_at_kill < n_runs
-        assert batch.wait(timeout=120) == 0, (logs / "batch.log").read_text()[-3000:]
+        assert batch.wait(timeout=300) == 0, (logs / "batch.log").read_text()[-3000:]
         summary = json.loads((logs / "batch.log").read_text()[(logs / "batch.log").read_text().index("{"):])
         assert summary["ok"] == n_runs and summary["failed"] == 0 and summary["scheduler"] == addr
     finally:

@@ -44,6 +44,9 @@ __all__ = ["BatchResult", "run_batch", "run_sequential", "load_results", "flatte
 RUNS_DIR = "runs"
 #: the runs' wall time aimed at per task (a task of 0.1 s runs pays Dask's per-task cost for each)
 TASK_SECONDS = 1.0
+#: median run wall time of the last batch of each run kind in this process: the first tasks
+#: of the next batch of that kind are sized with it instead of starting with single runs
+_RUN_WALL_S: dict = {}
 
 
 @dataclass
@@ -189,7 +192,11 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
     kwargs.setdefault("silence_logs", 40)
     import warnings
 
-    with warnings.catch_warnings():
+    import dask
+
+    # the workers' statistical profiler samples the running thread every 10 ms: CPU and GIL
+    # taken from the runs, for a dashboard nobody looks at in a batch
+    with warnings.catch_warnings(), dask.config.set({"distributed.worker.profile.enabled": False}):
         # without a dashboard the scheduler still serves /health and /metrics; when the default
         # port 8787 is taken (another cluster on this machine) it picks a free port and warns
         warnings.filterwarnings("ignore", message="Port 8787 is already in use")
@@ -221,6 +228,8 @@ def _collect(out_dir: Path, ids, todo, rows_by_id) -> None:
     from the dataset (what the summary is computed from). A run whose row is missing (its
     part was deleted meanwhile) becomes a failed row."""
     metrics_dir = out_dir / METRICS_DIR
+    if not todo:
+        return
     normalize_dataset(metrics_dir)
     stored = load_rows(metrics_dir)
     for i in todo:
@@ -421,13 +430,22 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
         warm_info = _register_warm_up(client) if warm and todo else []
         walls = [r["wall_time_s"] for r in rows_by_id.values()
                  if isinstance(r.get("wall_time_s"), float) and math.isfinite(r["wall_time_s"])]
+        kinds = {specs[i].kind for i in todo}
+        prior = [_RUN_WALL_S[k] for k in kinds if k in _RUN_WALL_S]
+        if not walls and len(prior) == len(kinds) and prior:
+            walls = [max(prior)]
         pending = collections.deque(todo)
         solo: collections.deque = collections.deque()   # runs of a group whose worker died: one per task
         in_flight: dict = {}
         ac = as_completed(loop=client.loop)
 
+        checked = [time.monotonic()]
+
         def submit_more():
-            nonlocal n_tasks
+            nonlocal n_tasks, n_workers
+            if time.monotonic() - checked[0] > 5.0:      # workers that joined (an adaptive cluster) get work
+                checked[0] = time.monotonic()
+                n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
             live = max(1, n_workers)
             while (pending or solo) and len(in_flight) < 2 * live:
                 if solo:
@@ -477,8 +495,12 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                 if bar:
                     bar.update(task, advance=len(status), status=f"ok {n_ok} failed {n_fail}")
                 submit_more()
-        n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
     _collect(out_dir, ids, todo, rows_by_id)
+    for kind in {specs[i].kind for i in todo}:
+        w = [rows_by_id[ids[i]]["wall_time_s"] for i in todo if specs[i].kind == kind
+             and rows_by_id[ids[i]].get("status") == "ok" and math.isfinite(rows_by_id[ids[i]]["wall_time_s"])]
+        if w:
+            _RUN_WALL_S[kind] = float(np.median(w))
     return _finish(specs, ids, first, rows_by_id, out_dir, t_start, report=report, workers=n_workers,
                    scheduler=sched_label, warm=warm_info, skipped=skipped, report_options=report_options,
                    n_tasks=n_tasks)

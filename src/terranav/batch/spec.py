@@ -298,8 +298,7 @@ def fingerprint_path(path) -> str:
     entries = _tree_files(p)
     # the folder's stat signature (every file's relative name, size, times, inode): when it
     # is unchanged so is every file's cached fingerprint, so the folder's is too
-    sig = hashlib.sha256(repr([(rel, s.st_size, s.st_mtime_ns, s.st_ctime_ns, s.st_ino)
-                               for rel, _, s in entries]).encode("utf-8", "surrogateescape")).hexdigest()
+    sig = [(rel, s.st_size, s.st_mtime_ns, s.st_ctime_ns, s.st_ino) for rel, _, s in entries]
     hit = _DIR_CACHE.get(p)
     if hit is not None and hit[0] == sig:
         return hit[1]

@@ -106,7 +106,7 @@ def write_part(dataset_dir, rows, name: str | None = None) -> Path:
     d.mkdir(parents=True, exist_ok=True)
     path = d / (name or part_name([r["run_id"] for r in rows]))
     with atomic_path(path) as tmp:
-        pq.write_table(rows_to_table(rows), tmp, compression="zstd")
+        pq.write_table(rows_to_table(rows), tmp, compression="none")
     return path
 
 
@@ -150,9 +150,12 @@ def _conform(table, schema):
     import pyarrow as pa
     import pyarrow.compute as pc
 
+    if table.schema.equals(schema, check_metadata=False):
+        return table
+    have = set(table.column_names)
     cols = []
     for f in schema:
-        if f.name not in table.column_names:
+        if f.name not in have:
             cols.append(pa.nulls(table.num_rows, f.type))
             continue
         col = table.column(f.name)
@@ -167,41 +170,69 @@ def _conform(table, schema):
     return pa.Table.from_arrays(cols, schema=schema)
 
 
-def read_dataset(dataset_dir, *, columns=None):
-    """The whole dataset as one :class:`pyarrow.Table` (parts of different schemas unified
-    as :func:`normalize_dataset` does; an empty table when there is no part)."""
+def _read_parts(dataset_dir, columns=None):
+    """``[(path, table)]`` of the readable parts (a damaged part is left out: its runs are
+    run again); ``columns``: only those (the ones a part lacks are left out)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    tables = []
+    out = []
     for p in part_files(dataset_dir):
         try:
-            tables.append(pq.read_table(p))
+            if columns is None:
+                out.append((p, pq.read_table(p, use_threads=False)))
+            else:
+                names = set(pq.read_schema(p).names)
+                out.append((p, pq.read_table(p, columns=[c for c in columns if c in names], use_threads=False)))
         except (OSError, pa.ArrowInvalid):
-            continue        # a damaged part: its runs are run again
-    if not tables:
+            continue
+    return out
+
+
+def _combine(parts):
+    import pyarrow as pa
+
+    if not parts:
         return pa.table({c: pa.array([], pa.string()) for c in ("run_id", "status")})
-    schema = _unified_schema([t.schema for t in tables])
-    table = pa.concat_tables([_conform(t, schema) for t in tables])
-    return table.select(columns) if columns else table
+    schema = _unified_schema([t.schema for _, t in parts])
+    return pa.concat_tables([_conform(t, schema) for _, t in parts])
+
+
+#: the columns :func:`rows_from_table` needs
+ROW_COLUMNS = _FIXED + _JSON_COLS
+
+
+def read_dataset(dataset_dir, *, columns=None):
+    """The dataset (or its ``columns``) as one :class:`pyarrow.Table`, the parts' schemas
+    unified as :func:`normalize_dataset` does; an empty table when there is no part."""
+    return _combine(_read_parts(dataset_dir, columns))
 
 
 def normalize_dataset(dataset_dir) -> int:
     """Give every part of the dataset the same schema (rewriting, atomically, the parts that
-    differ); returns the number of parts rewritten."""
+    differ; the footers are read first, so parts that agree cost little). Returns the
+    number of parts rewritten."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
     from ..io._common import atomic_path
 
-    parts = part_files(dataset_dir)
-    schemas = [pq.read_schema(p) for p in parts]
+    parts, schemas = [], []
+    for p in part_files(dataset_dir):
+        try:
+            schemas.append(pq.read_schema(p).remove_metadata())
+            parts.append(p)
+        except (OSError, pa.ArrowInvalid):
+            continue
+    if not schemas:
+        return 0
     target = _unified_schema(schemas)
     n = 0
-    for p, s in zip(parts, schemas):
-        if s.remove_metadata() != target:
-            t = _conform(pq.read_table(p), target)
+    for p, sch in zip(parts, schemas):
+        if not sch.equals(target):
+            t = _conform(pq.read_table(p, use_threads=False), target)
             with atomic_path(p) as tmp:
-                pq.write_table(t, tmp, compression="zstd")
+                pq.write_table(t, tmp, compression="none")
             n += 1
     return n
 
@@ -226,11 +257,12 @@ def rows_from_table(table) -> list[dict]:
     return rows
 
 
-def load_rows(dataset_dir) -> dict:
-    """Every stored row of a batch by run id. Should a run id be stored twice (it is not,
-    by construction), a successful row wins over a failed one, then the later one."""
+def load_rows(dataset_dir, table=None) -> dict:
+    """Every stored row of a batch (or of ``table``, read from it) by run id. Should a run id
+    be stored twice (it is not, by construction), a successful row wins over a failed one,
+    then the later one."""
     out: dict = {}
-    for r in rows_from_table(read_dataset(dataset_dir)):
+    for r in rows_from_table(read_dataset(dataset_dir, columns=ROW_COLUMNS) if table is None else table):
         old = out.get(r["run_id"])
         if old is None or _rank(r) >= _rank(old):
             out[r["run_id"]] = r
@@ -268,6 +300,6 @@ def drop_runs(dataset_dir, run_ids) -> int:
             t = pq.read_table(p)
             keep = pc.invert(pc.is_in(t.column("run_id"), value_set=pa.array(sorted(drop))))
             with atomic_path(p) as tmp:
-                pq.write_table(t.filter(keep), tmp, compression="zstd")
+                pq.write_table(t.filter(keep), tmp, compression="none")
         n += hit
     return n
