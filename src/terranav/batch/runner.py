@@ -44,7 +44,7 @@ __all__ = ["BatchResult", "run_batch", "run_sequential", "load_results", "flatte
 RUNS_DIR = "runs"
 #: the runs' wall time aimed at per task (a task of 0.1 s runs pays Dask's per-task cost for each)
 TASK_SECONDS = 1.0
-#: median run wall time of the last batch of each run kind in this process: the first tasks
+#: median run CPU time of the last batch of each run kind in this process: the first tasks
 #: of the next batch of that kind are sized with it instead of starting with single runs
 _RUN_WALL_S: dict = {}
 
@@ -306,8 +306,9 @@ def _plan(specs, out_dir: Path, resume: bool, retry_failed: bool):
 
 def group_size(pending: int, workers: int, run_wall_s: float | None, *, task_seconds: float = TASK_SECONDS,
                runs_per_task: int | None = None) -> int:
-    """Runs in the next task: ``runs_per_task`` when given; else 1 until a run's wall time is
-    known, then enough runs for ``task_seconds`` of work, but no more than a share of the
+    """Runs in the next task: ``runs_per_task`` when given; else 1 until a run's duration
+    (``run_wall_s``; the batch passes the runs' median CPU time) is known, then enough runs
+    for ``task_seconds`` of work, but no more than a share of the
     ``pending`` runs that leaves two tasks per worker (so the last tasks stay balanced)."""
     if runs_per_task:
         return max(1, min(int(runs_per_task), pending))
@@ -385,7 +386,7 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
         runs.
     runs_per_task : int, optional
         Runs per task; default: :func:`group_size` (about ``task_seconds`` of work per task,
-        from the wall time of the runs finished so far).
+        from the CPU time of the runs finished so far).
     task_seconds : float
         Work per task aimed at by the default grouping.
     run_outputs : bool
@@ -428,8 +429,10 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
             sched_label = str(getattr(client, "scheduler", None) and client.scheduler.address or "client")
         n_workers = len(client.scheduler_info().get("workers", {}))
         warm_info = _register_warm_up(client) if warm and todo else []
-        walls = [r["wall_time_s"] for r in rows_by_id.values()
-                 if isinstance(r.get("wall_time_s"), float) and math.isfinite(r["wall_time_s"])]
+        # a run's CPU time sizes the tasks: on a loaded machine its wall time is several times
+        # longer and would make tasks of single runs, each paying the per-task cost
+        walls = [r["cpu_time_s"] for r in rows_by_id.values()
+                 if isinstance(r.get("cpu_time_s"), float) and math.isfinite(r["cpu_time_s"])]
         kinds = {specs[i].kind for i in todo}
         prior = [_RUN_WALL_S[k] for k in kinds if k in _RUN_WALL_S]
         if not walls and len(prior) == len(kinds) and prior:
@@ -488,8 +491,8 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                     rows_by_id[st["run_id"]] = st
                     if st["status"] == "ok":
                         n_ok += 1
-                        if isinstance(st.get("wall_time_s"), float) and math.isfinite(st["wall_time_s"]):
-                            walls.append(st["wall_time_s"])
+                        if isinstance(st.get("cpu_time_s"), float) and math.isfinite(st["cpu_time_s"]):
+                            walls.append(st["cpu_time_s"])
                     else:
                         n_fail += 1
                 if bar:
@@ -497,8 +500,8 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                 submit_more()
     _collect(out_dir, ids, todo, rows_by_id)
     for kind in {specs[i].kind for i in todo}:
-        w = [rows_by_id[ids[i]]["wall_time_s"] for i in todo if specs[i].kind == kind
-             and rows_by_id[ids[i]].get("status") == "ok" and math.isfinite(rows_by_id[ids[i]]["wall_time_s"])]
+        w = [rows_by_id[ids[i]]["cpu_time_s"] for i in todo if specs[i].kind == kind
+             and rows_by_id[ids[i]].get("status") == "ok" and math.isfinite(rows_by_id[ids[i]]["cpu_time_s"])]
         if w:
             _RUN_WALL_S[kind] = float(np.median(w))
     return _finish(specs, ids, first, rows_by_id, out_dir, t_start, report=report, workers=n_workers,
