@@ -91,3 +91,74 @@ def horizontal_error(nav, truth_lla):
 
     ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
     return np.hypot(ne[:, 0], ne[:, 1])
+
+
+#: a robot-grade MEMS IMU (consumer-class gyro, uncalibrated turn-on bias), datasheet units
+INDOOR_IMU = dict(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.1, gyro_bias_dph=20.0, accel_bias_mg=5.0,
+                  gyro_bias_instability_dph=5.0, accel_bias_instability_mg=0.5, corr_time_s=600.0)
+
+
+def indoor_imu_model():
+    from terranav.core.imu import ImuErrorModel
+
+    return ImuErrorModel.from_datasheet("indoor_mems", **INDOOR_IMU)
+
+
+def indoor_robot(duration_s: float = 600.0, seed: int = 0):
+    """An indoor robot (issue #19): 1 m/s legs of 8 s, a 90 deg turn (radius 1.5 m, left and
+    right in turn) between them, a stop of 6 s after every second leg, for ``duration_s``; a
+    MEMS IMU (:data:`INDOOR_IMU`, 100 Hz) and wheel encoders (10 Hz, 0.5 % scale error, 0.02 m/s
+    noise). Returns ``(traj, imu, imu_errors, odometer, truth)`` (``truth`` sampled at 10 Hz)."""
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+
+    lla0 = np.array([48.1 * D2R, 11.6 * D2R, 520.0])
+    b = TrajectoryBuilder(lla0, yaw0=0.4, speed0=0.0).stand(5.0)
+    t, k = 5.0, 0
+    while t < duration_s - 40.0:
+        b = b.accelerate(1.0, duration=1.0).cruise(8.0).turn((1 if k % 2 == 0 else -1) * np.pi / 2, radius=1.5)
+        b = b.cruise(8.0)
+        t += 1.0 + 8.0 + 2.4 + 8.0
+        if k % 2 == 1:
+            b = b.stop(duration=1.0, hold=6.0)
+            t += 7.0
+        k += 1
+    traj = b.stop(duration=1.0, hold=5.0).build()
+    imu0, _ = ideal_imu(traj, 100.0)
+    imu, err = corrupt_imu(imu0, indoor_imu_model(), seed=seed)
+    odo = simulate_odometer(traj, 10.0, scale_error=0.005, speed_noise_std=0.02, seed=1000 + seed).data
+    return traj, imu, err, odo, traj.sample(10.0)
+
+
+def indoor_runs(seed: int = 0) -> dict:
+    """:func:`indoor_robot` navigated without GNSS (INS + wheel odometer + NHC, started from
+    the truth), with and without ZUPT/ZARU at the stops: ``{True/False: dict}`` with the drift
+    figures (:func:`terranav.estimation.local_start.drift_metrics` against the truth) and
+    the z-gyro bias: estimate, truth and filter sigma at the end [deg/h]. The ZARU sigma is
+    the gyro's white noise per 100 Hz sample (ARW x sqrt(100 Hz))."""
+    import math
+
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import drift_metrics
+
+    traj, imu, err, odo, truth = indoor_robot(seed=seed)
+    dph = 180.0 / math.pi * 3600.0
+    out = {}
+    for zupt in (True, False):
+        cfg = FilterConfig(noise=filter_noise(indoor_imu_model(), scale_factors=False),
+                           init_pos_std=np.full(3, 0.01), init_vel_std=np.full(3, 0.02),
+                           init_att_std=np.full(3, 0.5 * D2R), use_nhc=True, nhc_sigma_lateral=0.05,
+                           nhc_sigma_vertical=0.05, odometer_sigma=0.05, estimate_odometer_scale=True,
+                           odometer_scale_sigma=0.01, zupt=zupt,
+                           zaru_sigma=INDOOR_IMU["arw_deg_sqrth"] * D2R / 60.0 * 10.0)
+        sol = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], truth.v_n[0], rpy=truth.rpy[0]), odometer=odo)
+        u = sol.updates
+        j = u.names.index("bg_z")
+        d = drift_metrics(sol.trajectory(), truth)
+        d.update({"bg_z_est_dph": float(u.estimates[-1, j] * dph), "bg_z_true_dph": float(err.gyro_bias[-1, 2] * dph),
+                  "bg_z_sigma_dph": float(u.std[-1, j] * dph), "updates": u.counts()})
+        out[zupt] = d
+    return out

@@ -123,6 +123,14 @@ class RunSection(_Model):
     #: unset: unknown (sigma of a uniform heading, 104 deg; "local": the frame's x axis)
     init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
     init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
+    #: init = "given" / "local": take the initial heading (and its sigma) from the GNSS course
+    #: over the first init_heading_window_s seconds; the filter still uses no GNSS unless the
+    #: mode does (terranav.estimation.local_start.heading_from_course)
+    init_heading_from: Literal["gnss", "reference"] | None = None
+    #: init = "given": the initial position (and with init_heading_from = "reference" the
+    #: heading) from the reference at the first IMU sample, for a drive scored against it
+    init_position_from: Literal["reference"] | None = None
+    init_heading_window_s: _pos(3600.0, "s") = 10.0
     #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
@@ -156,9 +164,16 @@ class RunSection(_Model):
     def _span(self):
         if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
             raise ValueError("run.end_s must be greater than run.start_s")
-        if self.init == "given" and (self.init_lat_deg is None or self.init_lon_deg is None):
+        if self.init_position_from is not None and self.init != "given":
+            raise ValueError("run.init_position_from is for init = 'given'")
+        if (self.init == "given" and self.init_position_from is None
+                and (self.init_lat_deg is None or self.init_lon_deg is None)):
             raise ValueError("run.init = 'given' needs init_lat_deg and init_lon_deg (init = 'local' when the "
                              "absolute position is unknown)")
+        if self.init_heading_from is not None and self.init not in ("given", "local"):
+            raise ValueError("run.init_heading_from is for init = 'given' or 'local'")
+        if self.init_heading_from is not None and self.init_heading_deg is not None:
+            raise ValueError("give run.init_heading_deg or run.init_heading_from, not both")
         a, b = self.time_offset_search_s
         if not a < b:
             raise ValueError(f"run.time_offset_search_s: expected [low, high] with low < high, got [{a}, {b}]")
@@ -438,6 +453,10 @@ class RunConfig(_Model):
             raise ValueError("run.init = 'reference' needs [inputs.reference] (or use init = 'gnss')")
         if self.run.init == "gnss" and mode != "gnss" and inp.gnss is None:
             raise ValueError("run.init = 'gnss' needs [inputs.gnss]")
+        if "reference" in (self.run.init_heading_from, self.run.init_position_from) and inp.reference is None:
+            raise ValueError("run.init_heading_from / init_position_from = 'reference' needs [inputs.reference]")
+        if self.run.init_heading_from == "gnss" and (inp.gnss is None or inp.odometer is None):
+            raise ValueError("run.init_heading_from = 'gnss' needs [inputs.gnss] and [inputs.odometer]")
         if self.run.time_offset == "estimate" and inp.gnss is None and inp.odometer is None:
             raise ValueError("run.time_offset = 'estimate' needs an aiding stream ([inputs.gnss] or "
                              "[inputs.odometer])")

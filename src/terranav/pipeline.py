@@ -411,18 +411,35 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
         elif r.init in ("given", "local"):
             from .estimation import local_start
 
-            lla0, note = local_start.origin_from_config(r.init_lat_deg, r.init_lon_deg, r.init_height_m,
-                                                        local=r.init == "local")
+            if r.init_position_from == "reference" or r.init_heading_from == "reference":
+                ref_lla0, ref_yaw0 = local_start.reference_at(inp.reference, float(imu.t[0]))
+            if r.init_position_from == "reference":
+                lla0, note = ref_lla0, "origin from the reference at the first IMU sample"
+            else:
+                lla0, note = local_start.origin_from_config(r.init_lat_deg, r.init_lon_deg, r.init_height_m,
+                                                            local=r.init == "local")
             heading = (np.radians(r.init_heading_deg) if r.init_heading_deg is not None
                        else (0.0 if r.init == "local" else None))
             hstd = np.radians(r.init_heading_std_deg) if r.init_heading_std_deg is not None else None
-            if r.init == "local" and r.init_heading_deg is None and hstd is None:
+            if r.init == "local" and r.init_heading_deg is None and hstd is None and r.init_heading_from is None:
                 hstd = np.radians(1e-3)        # the local frame is defined by the start heading
             bias = float(np.max(np.atleast_1d(fcfg.noise.accel_bias_sigma)))
+            if r.init_heading_from == "reference":
+                heading = ref_yaw0
+                info["init_heading_from"] = "heading from the reference at the first IMU sample"
+            if r.init_heading_from == "gnss":
+                lev = local_start.level_at_start(imu, inp.odometer, level_s=r.init_level_s, accel_bias_sigma=bias,
+                                                 standstill_speed=fcfg.standstill_speed)
+                heading, hstd_c, info["init_heading_from"] = local_start.heading_from_course(
+                    imu, inp.odometer, inp.gnss, window_s=r.init_heading_window_s, roll=lev["roll"],
+                    pitch=lev["pitch"])
+                hstd = hstd if hstd is not None else hstd_c
             nav0, att_std, info0 = local_start.initial_state(
                 imu, inp.odometer, lla0, heading_rad=heading, heading_std_rad=hstd, level_s=r.init_level_s,
                 accel_bias_sigma=bias, standstill_speed=fcfg.standstill_speed)
-            fcfg = replace(fcfg, init_att_std=np.maximum(att_std, np.radians(0.05)))
+            fcfg = replace(fcfg, init_att_std=np.maximum(att_std, np.radians(0.05)),
+                           init_vel_std=local_start.velocity_std(fcfg.init_vel_std, info0["init_speed_mps"],
+                                                                 att_std[2]))
             info.update(info0)
             info.update({"init": r.init, "origin": note, "origin_lla_deg": [float(np.degrees(lla0[0])),
                          float(np.degrees(lla0[1])), float(lla0[2])],
@@ -597,6 +614,13 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         head0 = np.radians(info.get("local_heading0_deg") or 0.0)
         for tr in solutions.values():
             tr.extra.update(local_frame_columns(tr, origin, head0))
+        if info["init"] == "local" and inp.reference is not None:
+            # scored (and drawn) with the start on the reference's: the absolute position of a
+            # local run is unknown; solution.csv keeps the local origin
+            from .estimation.local_start import anchor_to_reference
+
+            solutions = {k: anchor_to_reference(tr, origin, inp.reference) for k, tr in solutions.items()}
+            info["scored_from"] = "start put on the reference's position at the first sample"
 
     step("evaluating", 0.7)
     if out is not None:
@@ -638,6 +662,14 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         for name, tr in solutions.items():
             e = compare(tr, ref, lever_ref, name=name)
             mets[name] = _metrics(e, outages=outages or None, gnss=gnss_for_metrics, reference=ref)
+    if ref is not None and mode in ("ins", "ins-odo") and primary in mets:
+        # drift without GNSS in the filter (terranav.estimation.local_start.drift_metrics); a
+        # local run is scored with its start put on the reference's (see above)
+        from .estimation.local_start import drift_metrics
+
+        for name, tr in solutions.items():
+            if name in mets:
+                mets[name]["drift"] = drift_metrics(tr, ref)
 
     step("writing outputs", 0.9)
     for fmt in (cfg.output.formats if out is not None else ()):

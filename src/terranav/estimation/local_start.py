@@ -160,6 +160,35 @@ def initial_state(imu: ImuData, odometer: OdometerData | None, lla0, *, heading_
     return nav0, att_std, info
 
 
+def reference_at(reference: Trajectory, t_s: float) -> tuple[np.ndarray, float]:
+    """Position (rad, rad, m) and heading [rad] of ``reference`` at ``t_s`` (linear
+    interpolation; the heading through its sine and cosine), for ``init = "given"`` from a
+    reference (``run.init_position_from`` / ``init_heading_from = "reference"``)."""
+    t = reference.t
+    if not (t[0] <= t_s <= t[-1]):
+        raise InputError(f"the reference does not cover the first IMU sample (t = {t_s:.3f} s)", reference.source,
+                         field="time")
+    lla = np.array([np.interp(t_s, t, reference.lla[:, i]) for i in range(3)])
+    yaw = reference.rpy[:, 2]
+    if not np.all(np.isfinite(yaw)):
+        raise InputError("init_heading_from = 'reference': the reference has no heading", reference.source,
+                         field="yaw")
+    psi = math.atan2(np.interp(t_s, t, np.sin(yaw)), np.interp(t_s, t, np.cos(yaw)))
+    return lla, psi
+
+
+def velocity_std(vel_std, speed, heading_std_rad) -> np.ndarray:
+    """Initial NED velocity 1-sigma of a start whose velocity is the odometer speed along an
+    uncertain heading: the heading error rotates the velocity, ``|dv_h| = speed * dpsi``, so
+    the horizontal sigma is at least ``speed * min(heading_std, 1 rad)`` (the filter's initial
+    covariance has no velocity-attitude correlation: a smaller velocity sigma would let the
+    odometer "observe" the heading from the start velocity alone)."""
+    out = np.array(vel_std, float).copy()
+    h = float(speed) * min(float(heading_std_rad), 1.0)
+    out[:2] = np.maximum(out[:2], h)
+    return out
+
+
 def origin_from_config(lat_deg, lon_deg, height_m, *, local: bool) -> tuple[np.ndarray, str]:
     """The origin (rad, rad, m) and a note on what it is."""
     if lat_deg is None or lon_deg is None:
@@ -191,3 +220,120 @@ def local_frame_columns(traj: Trajectory, origin_lla, heading0_rad: float = 0.0)
     yaw_odom = np.where(yaw_odom == -np.pi, np.pi, yaw_odom)
     return {"x_enu_m": e, "y_enu_m": n, "z_enu_m": u, "x_odom_m": x_odom, "y_odom_m": y_odom, "z_odom_m": u,
             "yaw_odom_deg": np.degrees(yaw_odom)}
+
+
+def heading_from_course(imu: ImuData, odometer: OdometerData, gnss, *, window_s: float, roll: float,
+                        pitch: float) -> tuple[float, float, str]:
+    """Heading at ``imu.t[0]`` from the GNSS course over the first ``window_s`` seconds.
+
+    The chord between the first and the last fix of the window, ``D_n``, is compared with the
+    same chord dead-reckoned in the start frame from the odometer speed and the IMU's
+    rate about the levelled vertical, ``D_0 = sum s [cos dpsi, sin dpsi] dt``: the heading at
+    the start is ``course(D_n) - course(D_0)``, so turning inside the window does not bias it.
+    Its 1-sigma is that of a chord between two fixes, ``sqrt(s_a^2 + s_b^2) / |D_n|`` with
+    ``s`` the fixes' stated horizontal sigma across the chord (GNSS errors are correlated over
+    seconds, so averaging the fixes in between would claim too much).
+
+    Only the fixes inside the window are used: the run is still one without GNSS in the filter
+    (``run.init_heading_from = "gnss"``, ``run.init_heading_window_s``).
+
+    Returns ``(heading_rad, std_rad, note)``.
+    """
+    from ..core.rotation import euler_to_dcm
+
+    t0 = float(imu.t[0])
+    m = (gnss.t >= t0) & (gnss.t <= t0 + window_s)
+    if m.sum() < 2:
+        raise ConfigError(f"run.init_heading_from = 'gnss': fewer than 2 fixes in the first {window_s:g} s")
+    ia, ib = np.flatnonzero(m)[[0, -1]]
+    ned = earth.lla_to_ned(gnss.lla[[ia, ib]], gnss.lla[ia])
+    d_n = ned[1, :2] - ned[0, :2]
+    length = float(np.hypot(*d_n))
+    # rate about the levelled vertical (down) and the odometer speed on the IMU's epochs
+    w, _ = _rates(imu)
+    C_bn = euler_to_dcm(np.array([roll, pitch, 0.0]))
+    w_down = w @ C_bn[2, :]
+    ta, tb = float(gnss.t[ia]), float(gnss.t[ib])
+    k = (imu.t >= t0) & (imu.t <= tb)
+    t = imu.t[k]
+    dt = np.diff(t, append=t[-1])
+    dpsi = np.cumsum(w_down[k] * dt) - w_down[k][0] * dt[0]
+    s = np.interp(t, odometer.t, odometer.speed)
+    j = t >= ta
+    d_0 = np.array([np.sum((s * np.cos(dpsi) * dt)[j]), np.sum((s * np.sin(dpsi) * dt)[j])])
+    if gnss.std_ned is not None:
+        sig2 = 0.5 * (gnss.std_ned[[ia, ib], 0] ** 2 + gnss.std_ned[[ia, ib], 1] ** 2)
+        sig_chord = float(np.sqrt(np.sum(sig2)))
+    else:
+        raise ConfigError("run.init_heading_from = 'gnss' needs fixes with a stated sigma "
+                          "(or give run.init_heading_deg and run.init_heading_std_deg)")
+    if length < 3.0 * sig_chord or np.hypot(*d_0) < 0.5 * length:
+        raise ConfigError(f"run.init_heading_from = 'gnss': the first {window_s:g} s move {length:.1f} m by GNSS "
+                          f"(chord sigma {sig_chord:.1f} m): too little for a heading; lengthen "
+                          "run.init_heading_window_s")
+    heading = math.atan2(d_n[1], d_n[0]) - math.atan2(d_0[1], d_0[0])
+    heading = (heading + math.pi) % (2 * math.pi) - math.pi
+    std = math.atan2(sig_chord, length)
+    note = (f"heading from the GNSS course of the first {window_s:g} s ({m.sum()} fixes over {length:.1f} m, "
+            f"chord sigma {sig_chord:.2f} m; turn in the window {math.degrees(dpsi[-1]):.1f} deg removed); "
+            "no GNSS in the filter")
+    return heading, std, note
+
+
+def anchor_to_reference(traj: Trajectory, origin_lla, reference: Trajectory) -> Trajectory:
+    """``traj`` (a local run about ``origin_lla``) moved so that its start lies on the
+    reference's position at ``traj.t[0]`` (interpolated): for scoring only, the local frame's
+    ENU offsets are kept. Sigmas and extra columns are carried over."""
+    import dataclasses
+
+    ref_ned = earth.lla_to_ned(reference.lla, reference.lla[0])
+    p0 = np.array([np.interp(traj.t[0], reference.t, ref_ned[:, i]) for i in range(3)])
+    start = earth.ned_to_lla(p0[None, :], reference.lla[0])[0]
+    ned = earth.lla_to_ned(traj.lla, np.asarray(origin_lla, float))
+    return dataclasses.replace(traj, lla=earth.ned_to_lla(ned, start))
+
+
+def drift_metrics(solution: Trajectory, reference: Trajectory) -> dict:
+    """Drift of a run without GNSS against a reference (the start is shared).
+
+    Uses :func:`terranav.analysis.compare.compare` (METRICS.md epochs and horizontal error).
+
+    Returns
+    -------
+    dict
+        ``distance_m`` (reference path length over the solution's span, horizontal),
+        ``end_error_m`` (horizontal error at the last reference epoch), ``end_error_pct``
+        (of the distance), ``end_sigma_m`` (the filter's stated horizontal 1-sigma there,
+        ``sqrt(s_N^2 + s_E^2)``), ``end_error_over_sigma``, ``shape_rms_m`` (horizontal RMS
+        after aligning the start point and the initial heading: the solution rotated about
+        the start by the angle that minimises the RMS, ``shape_rotation_deg``), and
+        ``end_x_odom_m``, ``end_y_odom_m`` when the solution carries odom columns.
+    """
+    from ..analysis.compare import compare
+
+    e = compare(solution, reference)
+    ref_h, sol_h = e.ref_ned[:, :2], e.sol_ned[:, :2]
+    distance = float(np.sum(np.hypot(*np.diff(ref_h, axis=0).T)))
+    end_error = float(e.e_h[-1])
+    out = {"distance_m": distance, "end_error_m": end_error,
+           "end_error_pct": 100.0 * end_error / distance if distance > 0 else None,
+           "duration_s": float(e.t[-1] - e.t[0])}
+    pos_std = e.std.get("pos") if e.std else None
+    if pos_std is not None:
+        sig = float(np.hypot(pos_std[-1, 0], pos_std[-1, 1]))
+        out.update({"end_sigma_m": sig, "end_error_over_sigma": end_error / sig if sig > 0 else None})
+    # shape: both paths relative to the solution's start (shared with the reference), the
+    # solution rotated about it by the least-squares angle
+    p_r = ref_h - ref_h[0]
+    p_s = sol_h - sol_h[0]
+    zr, zs = p_r[:, 0] + 1j * p_r[:, 1], p_s[:, 0] + 1j * p_s[:, 1]
+    theta = float(np.angle(np.sum(zr * np.conj(zs))))
+    resid = np.abs(zs * np.exp(1j * theta) - zr)
+    out.update({"shape_rms_m": float(np.sqrt(np.mean(resid ** 2))), "shape_rotation_deg": math.degrees(theta),
+                "horizontal_rmse_m": float(np.sqrt(np.mean(e.e_h ** 2)))})
+    for k in ("x_odom_m", "y_odom_m", "x_enu_m", "y_enu_m"):
+        if k in solution.extra:
+            out[f"end_{k}"] = float(solution.extra[k][-1])
+    # the reference's end relative to its first epoch in the span, east/north
+    out.update({"ref_end_x_enu_m": float(p_r[-1, 1]), "ref_end_y_enu_m": float(p_r[-1, 0])})
+    return out

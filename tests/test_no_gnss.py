@@ -1,0 +1,200 @@
+"""Navigating without GNSS (issue #19): the initial heading from the first seconds of GNSS
+course, the drift figures of a run without GNSS (terranav.estimation.local_start), and the
+shipped Husky example run through the pipeline with the GPS only scoring it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from terranav.core import earth
+from terranav.core.imu import IMU_PRESETS
+from terranav.core.types import Trajectory
+from terranav.estimation.local_start import (anchor_to_reference, drift_metrics, heading_from_course,
+                                             level_at_start, velocity_std)
+from terranav.sim.gnss import simulate_gnss
+from terranav.sim.imu import corrupt_imu, ideal_imu
+from terranav.sim.odometer import simulate_odometer
+from terranav.sim.trajectory import TrajectoryBuilder
+
+from conftest import REPO
+
+D2R = math.pi / 180.0
+LLA0 = np.array([42.37 * D2R, -71.15 * D2R, 10.0])
+
+
+def _loop(n=200, radius=20.0):
+    a = np.linspace(0.0, 1.9 * np.pi, n)
+    ned = np.c_[radius * np.sin(a), radius * (1 - np.cos(a)), np.zeros(n)]
+    return a, ned
+
+
+def _traj(t, ned, yaw=None, std_h=None):
+    lla = earth.ned_to_lla(ned, LLA0)
+    rpy = np.zeros((len(t), 3))
+    if yaw is not None:
+        rpy[:, 2] = yaw
+    tr = Trajectory(np.asarray(t, float), lla, np.zeros((len(t), 3)), rpy)
+    if std_h is not None:
+        tr.std = {"pos_ned": np.tile([std_h, std_h, 1.0], (len(t), 1))}
+    return tr
+
+
+def test_drift_metrics_of_a_rotated_loop():
+    """A loop and the same loop rotated by 10 deg about its start: the shape error (after
+    aligning start and heading) is 0 with the rotation found, the end error is the chord
+    between the two end points, the distance the loop's length."""
+    a, ned = _loop()
+    t = np.arange(len(a)) * 1.0
+    ref = _traj(t, ned)
+    th = 10 * D2R
+    R = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1]])
+    sol = _traj(t, ned @ R.T, std_h=2.0)
+    d = drift_metrics(sol, ref)
+    end = ned[-1, :2]
+    assert d["end_error_m"] == pytest.approx(2 * np.linalg.norm(end) * math.sin(th / 2), rel=1e-3)
+    assert d["distance_m"] == pytest.approx(np.sum(np.hypot(*np.diff(ned[:, :2], axis=0).T)), rel=1e-3)
+    assert d["shape_rms_m"] < 1e-3
+    assert abs(d["shape_rotation_deg"]) == pytest.approx(10.0, abs=1e-3)
+    assert d["end_sigma_m"] == pytest.approx(2.0 * math.sqrt(2.0))
+    assert d["end_error_pct"] == pytest.approx(100 * d["end_error_m"] / d["distance_m"])
+
+
+def test_anchor_to_reference_keeps_the_local_offsets():
+    """A local run about an arbitrary origin (lat 45, lon 0) put on the reference's start: its
+    offsets from the start are kept (to mm over 40 m) and its start is the reference's."""
+    a, ned = _loop()
+    t = np.arange(len(a)) * 1.0
+    ref = _traj(t, ned)
+    origin = np.array([45 * D2R, 0.0, 0.0])
+    local = Trajectory(t, earth.ned_to_lla(ned, origin), np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+    moved = anchor_to_reference(local, origin, ref)
+    np.testing.assert_allclose(earth.lla_to_ned(moved.lla, ref.lla[0]), ned, atol=2e-3)
+
+
+def test_velocity_std_carries_the_heading_sigma():
+    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 2.0, 0.1), [0.2, 0.2, 0.05])
+    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 0.0, 1.8), [0.05, 0.05, 0.05])
+    # an unknown heading: at most the speed itself
+    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 1.0, 1.8), [1.0, 1.0, 0.05])
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.6])
+def test_heading_from_course_within_its_sigma(turn):
+    """A robot at 1 m/s (turning 0 or 0.6 rad in the 10 s window): the heading at the start
+    from the GNSS chord and the dead-reckoned chord is within 3 of its stated sigmas over 20
+    noise draws, and the sigmas are those of a chord between two fixes."""
+    yaw0 = 0.7
+    b = TrajectoryBuilder(LLA0, yaw0=yaw0, speed0=1.0)
+    b = b.turn(turn, radius=10.0 / max(turn, 1e-9)) if turn else b.cruise(10.0)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    z = []
+    for seed in range(20):
+        imu, _ = corrupt_imu(imu0, IMU_PRESETS["mems"], seed=seed)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=100 + seed).data
+        g = simulate_gnss(traj, 2.5, sigma_ned=(1.0, 1.0, 2.0), seed=200 + seed).data
+        lev = level_at_start(imu, odo)
+        h, s, note = heading_from_course(imu, odo, g, window_s=10.0, roll=lev["roll"], pitch=lev["pitch"])
+        err = (h - truth.rpy[0, 2] + math.pi) % (2 * math.pi) - math.pi
+        z.append(err / s)
+        assert "no GNSS in the filter" in note
+    z = np.array(z)
+    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg
+    assert 6 * D2R < s < 10 * D2R
+    assert np.all(np.abs(z) < 3.0), z
+    assert 0.4 < np.sqrt(np.mean(z ** 2)) < 1.6, z
+
+
+def test_heading_from_course_refuses_a_robot_that_barely_moves():
+    traj = TrajectoryBuilder(LLA0, yaw0=0.0, speed0=0.0).cruise(4.0).accelerate(0.3, accel=0.1).cruise(4).build()
+    imu, _ = ideal_imu(traj, 100.0)
+    odo = simulate_odometer(traj, 10.0, seed=1).data
+    g = simulate_gnss(traj, 2.5, sigma_ned=(1.0, 1.0, 2.0), seed=2).data
+    from terranav.core.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="too little for a heading"):
+        heading_from_course(imu, odo, g, window_s=10.0, roll=0.0, pitch=0.0)
+
+
+# ----------------------------------------------------------------------------- the Husky
+@pytest.fixture(scope="module")
+def husky_runs(tmp_path_factory):
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    out = {}
+    for name in ("husky_no_gps", "husky_no_gps_unknown_heading"):
+        cfg = load_config(REPO / "examples" / f"{name}.toml")
+        cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False})})
+        out[name] = run_config(cfg, tmp_path_factory.mktemp(name))
+    return out
+
+
+@pytest.mark.slow
+def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
+    """The shipped example: GPS withheld from the filter from the first sample, heading from its
+    first 10 s of course; the end point within 5 % of the loop's length (measured 4.4 %)."""
+    res = husky_runs["husky_no_gps"]
+    m = res.metrics
+    assert m["updates"].get("gnss_pos") is None and m["gnss_fixes_used"] == 0
+    assert "no GNSS in the filter" in m["init_heading_from"]
+    d = m["drift"]
+    assert 380.0 < d["distance_m"] < 410.0
+    assert d["end_error_pct"] <= 5.0
+    # the loop's shape after aligning start and heading (RMS) is a finite, reported figure
+    assert 0.0 < d["shape_rms_m"] < 0.1 * d["distance_m"]
+    # the local and odom columns start at 0 and the solution.csv keeps the local origin
+    tr = res.solution
+    assert abs(tr.extra["x_odom_m"][0]) < 0.05 and abs(tr.extra["y_odom_m"][0]) < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
+                   "(measured 17.2 m against 0.9 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.0 deg in "
+                   "the first 10 s) although the heading is not observable; see docs/no-gnss.md")
+def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
+    d = husky_runs["husky_no_gps"].metrics["drift"]
+    assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
+
+
+@pytest.mark.slow
+def test_husky_unknown_heading_is_reported(husky_runs):
+    """Heading unknown (0 with the sigma of a uniform heading): the run is scored in the GPS's
+    east-north frame; its figures are reported (docs/no-gnss.md), the start heading sigma is
+    the uniform one."""
+    m = husky_runs["husky_no_gps_unknown_heading"].metrics
+    assert m["init_heading_std_deg"] == pytest.approx(104.0)
+    d = m["drift"]
+    assert np.isfinite(d["end_error_m"]) and np.isfinite(d["end_sigma_m"]) and d["end_sigma_m"] > 0
+
+
+# ----------------------------------------------------------------------------- indoor robot
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_indoor_robot_zupt_zaru_help_and_bias_within_3_sigma(seed):
+    """A simulated indoor robot (10 min at 1 m/s, a 90 deg turn between 8 s legs, a 6 s stop
+    after every second leg; MEMS IMU with a 20 deg/h turn-on gyro bias; wheel encoders): ZUPT/ZARU at the stops lower the drift and the
+    z-gyro bias sigma, and the bias estimate is within 3 sigma of the truth (measured by
+    benchmarks/no_gnss_table.py, seed 0: end error 0.49 m with against 5.46 m without; bias
+    18.4 against 10.2 deg/h true, sigma 11.3)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_runs
+
+    r = indoor_runs(seed)
+    on, off = r[True], r[False]
+    assert on["updates"]["zupt"]["accepted"] > 100 and on["updates"]["zaru"]["accepted"] > 100
+    assert "zupt" not in off["updates"]
+    assert on["end_error_m"] < off["end_error_m"]
+    assert on["horizontal_rmse_m"] < off["horizontal_rmse_m"]
+    assert on["bg_z_sigma_dph"] < 0.7 * off["bg_z_sigma_dph"]
+    assert abs(on["bg_z_est_dph"] - on["bg_z_true_dph"]) < 3.0 * on["bg_z_sigma_dph"]
+    # the stated position sigma covers the end error (3 sigma) with the stops used
+    assert on["end_error_m"] < 3.0 * on["end_sigma_m"]
