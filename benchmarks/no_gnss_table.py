@@ -23,9 +23,10 @@ horizontal error):
 4. (unless --no-sim) The simulated indoor robot of tests/_sim_drives.indoor_runs (10 min at
    1 m/s, turns and stops, MEMS IMU, wheel encoders) with and without ZUPT/ZARU: drift per
    distance and the z-gyro bias estimate against the truth, seeds 0-2.
-5. (unless --no-sim) The heading sigma of the INS/odometer filter on a simulated 1 m/s drive
-   with an ideal IMU and a 10 deg initial heading error (sigma 10 deg): the error stays, the
-   stated sigma shrinks.
+5. (unless --no-sim) The heading sigma of the INS/odometer filter on a simulated drive with an
+   ideal IMU and a 10 deg initial heading error (sigma 10 deg): the error stays, the stated
+   sigma shrinks (closed and open loop with the non-holonomic constraints; open loop without
+   them it does not).
 """
 
 from __future__ import annotations
@@ -44,12 +45,14 @@ HUSKY = ("husky_no_gps", "husky_no_gps_unknown_heading")
 DRIVES = ("kitti_0042_no_gnss", "comma2k19_no_gnss")
 
 
-def run_example(name: str, out: Path):
+def run_example(name: str, out: Path, **filter_keys):
+    """The shipped example ``name`` (report off; ``filter_keys`` replace [filter] keys)."""
     from terranav.config import load_config
     from terranav.pipeline import run_config
 
     cfg = load_config(REPO / "examples" / f"{name}.toml")
-    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False})})
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False}),
+                                 "filter": cfg.filter.model_copy(update=filter_keys)})
     return run_config(cfg, out / name)
 
 
@@ -75,8 +78,14 @@ def husky_tables(work: Path) -> None:
         print(f"| {n} | {head} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | "
               f"{d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | "
               f"{d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+    gated = run_example("husky_no_gps", work / "gated", gate_probability=0.9999).metrics
+    d = gated["drift"]
+    print(f"| husky_no_gps with the default innovation gate (0.9999) | as above | {d['distance_m']:.1f} | "
+          f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
+          f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | |")
+    print(f"\nwith the gate: odometer updates {gated['updates'].get('odometer')}")
     m = runs["husky_no_gps"].metrics
-    print(f"\nheading source: {m['init_heading_from']}")
+    print(f"heading source: {m['init_heading_from']}")
     print(f"levelling: {m['levelling']}")
     print(f"odometer updates: {m['updates'].get('odometer')}, zupt: {m['updates'].get('zupt')}")
 
@@ -151,10 +160,12 @@ def sim_heading_sigma() -> None:
     lla0 = np.array([42.4 * d2r, -71.1 * d2r, 10.0])
     print("\n## Heading sigma without heading information (simulation, ideal IMU and odometer)\n")
     print("A 2 s cruise, 0.3 m/s^2 to +1 m/s, 20 s cruise, a 90 deg turn (radius 10 m), 20 s cruise; NHC and")
-    print("odometer sigmas 0.1 / 0.05 m/s, no gate, the start velocity along the wrong heading.\n")
+    print("odometer sigmas 0.1 / 0.05 m/s, no gate, the start velocity along the wrong heading; ZUPT/ZARU only for")
+    print("the start at rest (a simulated encoder's first interval reads 0, which would be a ZUPT at 1 m/s).\n")
     print("| start | time [s] | heading error [deg] | stated heading sigma [deg] |")
     print("|---|---|---|---|")
-    for speed0 in (0.0, 1.0):
+    for speed0, closed, nhc in ((0.0, True, True), (0.0, False, True), (0.0, False, False), (1.0, True, True),
+                                (1.0, False, True)):
         b = TrajectoryBuilder(lla0, yaw0=0.3, speed0=speed0).cruise(2.0).accelerate(speed0 + 1.0, accel=0.3)
         traj = b.cruise(20.0).turn(np.pi / 2, radius=10.0).cruise(20.0).build()
         imu, truth = ideal_imu(traj, 100.0)
@@ -162,23 +173,33 @@ def sim_heading_sigma() -> None:
         # the initial velocity sigma carries the heading's (local_start.velocity_std)
         vel_std = velocity_std(np.full(3, 0.05), speed0, 10 * d2r)
         cfg = FilterConfig(init_att_std=np.array([0.5, 0.5, 10.0]) * d2r, init_pos_std=np.full(3, 0.01),
-                           init_vel_std=vel_std, use_nhc=True, nhc_sigma_lateral=0.1,
-                           nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0)
+                           init_vel_std=vel_std, use_nhc=nhc, nhc_sigma_lateral=0.1,
+                           nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0,
+                           closed_loop=closed, zupt=speed0 == 0.0)
         rpy0 = truth.rpy[0].copy()
         rpy0[2] += 10 * d2r
         v0 = euler_to_dcm(rpy0) @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])
         tr = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], v0, rpy=rpy0), odometer=odo).trajectory()
+        if speed0 > 0 and closed:
+            sv, sp = vel_std[0], 10 * d2r
+            bound = sv * sp / math.hypot(sv, speed0 * sp)
+            print(f"| (linear-model floor at {speed0:.0f} m/s cruise: velocity sigma {sv:.3f} m/s, "
+                  f"s_v s_psi / sqrt(s_v^2 + v^2 s_psi^2)) | | | {math.degrees(bound):.2f} |")
         for ts in (0.0, 2.0, 5.0, 10.0, 20.0, 40.0):
             i = int(np.searchsorted(tr.t - tr.t[0], ts))
             err = (tr.rpy[i, 2] - truth.rpy[i, 2] + math.pi) % (2 * math.pi) - math.pi
-            print(f"| {speed0:.0f} m/s | {ts:.0f} | {math.degrees(err):.2f} | {math.degrees(tr.std['att'][i, 2]):.2f} |")
+            print(f"| {speed0:.0f} m/s, {'closed' if closed else 'open'} loop, {'NHC' if nhc else 'no NHC'} | {ts:.0f} | {math.degrees(err):.2f} | {math.degrees(tr.std['att'][i, 2]):.2f} |")
 
 
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--work", type=Path, default=None, help="keep the output folders here")
-    ap.add_argument("--no-sim", action="store_true", help="skip the simulated heading-sigma table")
+    ap.add_argument("--no-sim", action="store_true", help="skip the simulated tables")
+    ap.add_argument("--sim-only", action="store_true", help="only the simulated heading-sigma table")
     a = ap.parse_args(argv)
+    if a.sim_only:
+        sim_heading_sigma()
+        return
     with tempfile.TemporaryDirectory() as tmp:
         husky_tables(a.work or Path(tmp))
         drive_table(a.work or Path(tmp))
