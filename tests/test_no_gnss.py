@@ -198,3 +198,20 @@ def test_indoor_robot_zupt_zaru_help_and_bias_within_3_sigma(seed):
     assert abs(on["bg_z_est_dph"] - on["bg_z_true_dph"]) < 3.0 * on["bg_z_sigma_dph"]
     # the stated position sigma covers the end error (3 sigma) with the stops used
     assert on["end_error_m"] < 3.0 * on["end_sigma_m"]
+
+
+def test_config_refuses_inconsistent_start_keys(tmp_path):
+    from terranav.config import parse_config
+    from terranav.core.exceptions import ConfigError
+
+    base = {"run": {"mode": "ins-odo", "init": "local"}, "imu": {"preset": "mems"},
+            "inputs": {"imu": {"format": "table", "path": "imu.csv", "table": {"columns": {}}},
+                       "odometer": {"format": "table", "path": "odo.csv", "table": {"columns": {}}}}}
+    for run, msg in (({"init": "reference", "init_heading_from": "gnss"}, "init_heading_from is for init"),
+                     ({"init_heading_from": "gnss", "init_heading_deg": 10.0}, "not both"),
+                     ({"init_heading_from": "gnss"}, "needs \\[inputs.gnss\\]"),
+                     ({"init": "given", "init_position_from": "reference"}, "needs \\[inputs.reference\\]"),
+                     ({"init_position_from": "reference"}, "init_position_from is for init = 'given'")):
+        d = {**base, "run": {**base["run"], **run}}
+        with pytest.raises(ConfigError, match=msg):
+            parse_config(d, base_dir=tmp_path)

@@ -124,13 +124,13 @@ class RunSection(_Model):
     init_heading_deg: float | None = Field(None, ge=-360.0, le=360.0)
     init_heading_std_deg: float | None = Field(None, gt=0.0, le=180.0)
     #: init = "given" / "local": take the initial heading (and its sigma) from the GNSS course
-    #: over the first init_heading_window_s seconds; the filter still uses no GNSS unless the
-    #: mode does (terranav.estimation.local_start.heading_from_course)
+    #: over the first init_heading_window_s seconds (the filter still uses no GNSS unless the
+    #: mode does; terranav.estimation.local_start.heading_from_course), or from the reference
     init_heading_from: Literal["gnss", "reference"] | None = None
+    init_heading_window_s: _pos(3600.0, "s") = 10.0
     #: init = "given": the initial position (and with init_heading_from = "reference" the
     #: heading) from the reference at the first IMU sample, for a drive scored against it
     init_position_from: Literal["reference"] | None = None
-    init_heading_window_s: _pos(3600.0, "s") = 10.0
     #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
