@@ -83,7 +83,16 @@ def husky_tables(work: Path) -> None:
     print(f"| husky_no_gps with the default innovation gate (0.9999) | as above | {d['distance_m']:.1f} | "
           f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
           f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | |")
-    print(f"\nwith the gate: odometer updates {gated['updates'].get('odometer')}")
+    ol = run_example("husky_no_gps", work / "open_loop", closed_loop=False)
+    d = ol.metrics["drift"]
+    hs = heading_sigma_at(ol, [0.0, 10.0, d["duration_s"]])
+    print(f"| husky_no_gps in the open loop (filter.closed_loop = false) | as above | {d['distance_m']:.1f} | "
+          f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
+          f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | "
+          f"{hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+    print(f"\nopen loop: horizontal RMSE {d['horizontal_rmse_m']:.1f} m (closed loop "
+          f"{runs['husky_no_gps'].metrics['drift']['horizontal_rmse_m']:.1f} m)")
+    print(f"with the gate: odometer updates {gated['updates'].get('odometer')}")
     m = runs["husky_no_gps"].metrics
     print(f"heading source: {m['init_heading_from']}")
     print(f"levelling: {m['levelling']}")
@@ -160,12 +169,12 @@ def sim_heading_sigma() -> None:
     lla0 = np.array([42.4 * d2r, -71.1 * d2r, 10.0])
     print("\n## Heading sigma without heading information (simulation, ideal IMU and odometer)\n")
     print("A 2 s cruise, 0.3 m/s^2 to +1 m/s, 20 s cruise, a 90 deg turn (radius 10 m), 20 s cruise; NHC and")
-    print("odometer sigmas 0.1 / 0.05 m/s, no gate, the start velocity along the wrong heading; ZUPT/ZARU only for")
-    print("the start at rest (a simulated encoder's first interval reads 0, which would be a ZUPT at 1 m/s).\n")
+    print("odometer sigmas 0.1 / 0.05 m/s, no gate, the start velocity along the wrong heading (a simulated encoder's")
+    print("first interval reads 0, which would be a ZUPT at 1 m/s: the starts in motion run without ZUPT).\n")
     print("| start | time [s] | heading error [deg] | stated heading sigma [deg] |")
     print("|---|---|---|---|")
-    for speed0, closed, nhc in ((0.0, True, True), (0.0, False, True), (0.0, False, False), (1.0, True, True),
-                                (1.0, False, True)):
+    for speed0, closed, nhc, zupt in ((0.0, True, True, True), (0.0, False, True, True), (0.0, False, False, True),
+                                      (0.0, False, False, False), (1.0, True, True, False), (1.0, False, True, False)):
         b = TrajectoryBuilder(lla0, yaw0=0.3, speed0=speed0).cruise(2.0).accelerate(speed0 + 1.0, accel=0.3)
         traj = b.cruise(20.0).turn(np.pi / 2, radius=10.0).cruise(20.0).build()
         imu, truth = ideal_imu(traj, 100.0)
@@ -175,7 +184,7 @@ def sim_heading_sigma() -> None:
         cfg = FilterConfig(init_att_std=np.array([0.5, 0.5, 10.0]) * d2r, init_pos_std=np.full(3, 0.01),
                            init_vel_std=vel_std, use_nhc=nhc, nhc_sigma_lateral=0.1,
                            nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0,
-                           closed_loop=closed, zupt=speed0 == 0.0)
+                           closed_loop=closed, zupt=zupt)
         rpy0 = truth.rpy[0].copy()
         rpy0[2] += 10 * d2r
         v0 = euler_to_dcm(rpy0) @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])
@@ -188,7 +197,8 @@ def sim_heading_sigma() -> None:
         for ts in (0.0, 2.0, 5.0, 10.0, 20.0, 40.0):
             i = int(np.searchsorted(tr.t - tr.t[0], ts))
             err = (tr.rpy[i, 2] - truth.rpy[i, 2] + math.pi) % (2 * math.pi) - math.pi
-            print(f"| {speed0:.0f} m/s, {'closed' if closed else 'open'} loop, {'NHC' if nhc else 'no NHC'} | {ts:.0f} | {math.degrees(err):.2f} | {math.degrees(tr.std['att'][i, 2]):.2f} |")
+            print(f"| {speed0:.0f} m/s, {'closed' if closed else 'open'} loop, {'NHC' if nhc else 'no NHC'}, "
+                  f"{'ZUPT' if zupt else 'no ZUPT'} | {ts:.0f} | {math.degrees(err):.2f} | {math.degrees(tr.std['att'][i, 2]):.2f} |")
 
 
 def main(argv=None) -> None:

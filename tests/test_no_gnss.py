@@ -157,7 +157,8 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
                    "(measured 17.2 m against 0.9 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.2 deg in "
-                   "the first 10 s) although the heading is not observable; see docs/no-gnss.md")
+                   "the first 10 s) although the heading is not observable: closed-loop velocity corrections move the "
+                   "linearisation point (EKF inconsistency; the open loop holds it over the first 10 s); see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
