@@ -216,3 +216,26 @@ def test_config_refuses_inconsistent_start_keys(tmp_path):
         d = {**base, "run": {**base["run"], **run}}
         with pytest.raises(ConfigError, match=msg):
             parse_config(d, base_dir=tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, data, max_pct", [("kitti_0042_no_gnss", "kitti_raw_2011_10_03_drive_0042_extract", 1.0),
+                                                 ("comma2k19_no_gnss", "comma2k19_example_segment", 5.0)])
+def test_cars_without_gnss_drift_within_the_stated_sigma(name, data, max_pct, tmp_path):
+    """KITTI 0042 (simulated odometer) and comma2k19 (CAN speed) with no GNSS at all, started
+    from the reference's first sample: the end error within 3 stated sigmas and the drift per
+    distance within a bound (measured by benchmarks/no_gnss_table.py: 0.066 % and 3.64 %)."""
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / data)
+    res = run_config(load_config(REPO / "examples" / f"{name}.toml"), tmp_path)
+    m = res.metrics
+    assert m["gnss_fixes_used"] == 0 and "gnss_pos" not in m["updates"]
+    d = m["drift"]
+    assert d["distance_m"] > 500.0
+    assert d["end_error_m"] < 3.0 * d["end_sigma_m"]
+    assert d["end_error_pct"] < max_pct
+    if name.startswith("comma"):
+        assert m["init"] == "given" and "reference" in m["init_heading_from"] and "levelling in motion" in m["levelling"]
