@@ -162,3 +162,65 @@ def indoor_runs(seed: int = 0) -> dict:
                   "bg_z_sigma_dph": float(u.std[-1, j] * dph), "updates": u.counts()})
         out[zupt] = d
     return out
+
+
+def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mps: float = 2.0,
+                          duration_s: float = 60.0, heading_std_deg: float = 10.0, tilt_std_deg: float = 0.5,
+                          seed: int = 0, **filter_keys) -> dict:
+    """Monte Carlo of the heading without heading information (issue #19): a straight drive at
+    constant ``speed_mps`` (indoor MEMS IMU, :data:`INDOOR_IMU`, 100 Hz; wheel encoders 10 Hz,
+    0.02 m/s noise), navigated INS + odometer + NHC (no ZUPT, no GNSS) from the true position
+    with a heading error drawn from N(0, ``heading_std_deg``) and the initial velocity the true
+    body-frame speed rotated by the wrong heading (as a start from the odometer does). The
+    initial velocity-attitude covariance is :func:`terranav.estimation.local_start.
+    velocity_attitude_cov` (``correlated``) or the diagonal one without the cross term
+    (horizontal velocity sigma ``speed x heading sigma``, the earlier initialisation);
+    ``filter_keys`` replace FilterConfig fields (e.g. ``yaw_nullspace_reset=True``).
+
+    Returns ``{"t": (T,) s, "err": (n_runs, T) heading error [rad], "std": (n_runs, T) stated
+    heading sigma [rad]}`` at 0, 1, 2, 5, 10, 20, 40, 60 s (those within the drive)."""
+    import math
+
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.core.rotation import euler_to_dcm
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import velocity_attitude_cov
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+
+    lla0 = np.array([48.1 * D2R, 11.6 * D2R, 520.0])
+    traj = TrajectoryBuilder(lla0, yaw0=0.4, speed0=speed_mps).cruise(duration_s).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    ts = np.array([x for x in (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0) if x <= duration_s - 0.5])
+    rng = np.random.default_rng(seed)
+    s_psi = heading_std_deg * D2R
+    att_std = np.array([tilt_std_deg * D2R, tilt_std_deg * D2R, s_psi])
+    vel_std_b = np.full(3, 0.05)
+    err = np.empty((n_runs, len(ts)))
+    std = np.empty((n_runs, len(ts)))
+    for r in range(n_runs):
+        imu, _ = corrupt_imu(imu0, indoor_imu_model(), seed=seed + 1 + r)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=seed + 1001 + r).data
+        rpy0 = truth.rpy[0] + rng.standard_normal(3) * att_std
+        C_bn = euler_to_dcm(rpy0)
+        v_n0 = C_bn @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])
+        if correlated:
+            cov = velocity_attitude_cov(v_n0, C_bn, att_std, vel_std_b)
+            extra = dict(init_vel_att_cov=cov, init_vel_std=np.sqrt(np.diag(cov)[:3]))
+        else:
+            v_std = vel_std_b.copy()
+            v_std[:2] = np.maximum(v_std[:2], speed_mps * s_psi)
+            extra = dict(init_vel_std=v_std)
+        keys = dict(noise=filter_noise(indoor_imu_model(), scale_factors=False), init_pos_std=np.full(3, 0.01),
+                    init_att_std=att_std, use_nhc=True, nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1,
+                    odometer_sigma=0.05, gate_probability=1.0, zupt=False, **extra)
+        cfg = FilterConfig(**{**keys, **filter_keys})
+        tr = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], v_n0, rpy=rpy0), odometer=odo).trajectory()
+        i = np.searchsorted(tr.t - tr.t[0], ts)
+        j = np.searchsorted(truth.t, tr.t[i])
+        e = tr.rpy[i, 2] - truth.rpy[np.minimum(j, len(truth.t) - 1), 2]
+        err[r] = (e + math.pi) % (2 * math.pi) - math.pi
+        std[r] = tr.std["att"][i, 2]
+    return {"t": ts, "err": err, "std": std}

@@ -14,7 +14,7 @@ from terranav.core import earth
 from terranav.core.imu import IMU_PRESETS
 from terranav.core.types import Trajectory
 from terranav.estimation.local_start import (anchor_to_reference, drift_metrics, heading_from_course,
-                                             level_at_start, velocity_std)
+                                             level_at_start, velocity_attitude_cov)
 from terranav.sim.gnss import simulate_gnss
 from terranav.sim.imu import corrupt_imu, ideal_imu
 from terranav.sim.odometer import simulate_odometer
@@ -75,11 +75,51 @@ def test_anchor_to_reference_keeps_the_local_offsets():
     np.testing.assert_allclose(earth.lla_to_ned(moved.lla, ref.lla[0]), ned, atol=2e-3)
 
 
-def test_velocity_std_carries_the_heading_sigma():
-    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 2.0, 0.1), [0.2, 0.2, 0.05])
-    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 0.0, 1.8), [0.05, 0.05, 0.05])
-    # an unknown heading: at most the speed itself
-    np.testing.assert_allclose(velocity_std([0.05, 0.05, 0.05], 1.0, 1.8), [1.0, 1.0, 0.05])
+def test_velocity_attitude_cov_is_that_of_the_rotated_velocity():
+    """The initial [dv_n, phi] covariance of v_n = C_bn v_b against sampling: draw phi and dv_b,
+    form the INS velocity with C_bn_ins = (I - [phi x]) C_bn (core/errors.py), and compare the
+    sample covariance of (v_ins - v_true, phi) with the linearised one."""
+    from terranav.core.rotation import euler_to_dcm, rotvec_to_dcm
+
+    rng = np.random.default_rng(4)
+    C = euler_to_dcm(np.array([0.02, -0.03, 0.7]))
+    v_b = np.array([2.0, 0.0, 0.0])
+    att = np.array([0.01, 0.01, 0.05])
+    vb_std = np.array([0.05, 0.02, 0.02])
+    P = velocity_attitude_cov(C @ v_b, C, att, vb_std)
+    phi = rng.standard_normal((20000, 3)) * att
+    dvb = rng.standard_normal((20000, 3)) * vb_std
+    dv = np.array([rotvec_to_dcm(-p) @ C @ (v_b + d) for p, d in zip(phi, dvb)]) - C @ v_b
+    S = np.cov(np.c_[dv, phi].T)
+    sig = np.sqrt(np.diag(P))
+    np.testing.assert_allclose(S / np.outer(sig, sig), P / np.outer(sig, sig), atol=0.03)
+    # the heading sigma rotates the horizontal velocity: speed x heading sigma across it
+    assert np.sqrt(P[0, 0] + P[1, 1]) == pytest.approx(np.hypot(2.0 * 0.05, 0.05), rel=0.05)
+
+
+@pytest.mark.slow
+def test_heading_sigma_holds_without_heading_information():
+    """50 Monte Carlo runs of a straight 2 m/s drive (MEMS IMU, odometer + NHC, no GNSS) with a
+    heading error drawn from its 10 deg sigma: with the correlated initial velocity-attitude
+    covariance and the heading nullspace kept through the closed-loop corrections, the stated
+    heading sigma stays at 10 deg and the heading NEES stays at that of the draws (measured
+    9.97 deg and 0.81 at 40 s, benchmarks/no_gnss_table.py); without the cross term the sigma
+    drops at once to the linear floor (7.2 deg) and the NEES is too high (1.6)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
+
+    ok = straight_heading_runs(50, correlated=True, yaw_nullspace_reset=True)
+    nees = np.mean((ok["err"] / ok["std"]) ** 2, axis=0)
+    nees0 = nees[0]
+    assert np.all(ok["std"] > 0.97 * 10.0 * D2R)
+    # chi-square with 50 dof: 0.63 .. 1.43 at 99 %; and no drift from the draws' own value
+    assert np.all((nees > 0.63) & (nees < 1.43)), nees
+    assert np.all(np.abs(nees - nees0) < 0.1), nees
+    diag = straight_heading_runs(50, correlated=False)
+    assert np.all(diag["std"][:, 1:] < 0.75 * 10.0 * D2R)
+    assert np.mean((diag["err"][:, -1] / diag["std"][:, -1]) ** 2) > 1.4
 
 
 @pytest.mark.parametrize("turn", [0.0, 0.6])

@@ -324,6 +324,7 @@ class FilterSection(_Model):
     """``[filter]``: the estimator."""
 
     closed_loop: bool = True
+    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction through closed-loop corrections
     cov_every: int = Field(1, ge=1, le=10_000)
     gate_probability: _ranged(0.5, 1.0, lo_open=True) = 0.9999
     force_first: int = Field(3, ge=0, le=10**9)
@@ -535,7 +536,7 @@ class RunConfig(_Model):
             noise=self.imu_noise(),
             scale_factors=bool(s_imu.scale_factors) if s_imu else False,
             estimate_time_offset=f.estimate_time_offset,
-            closed_loop=f.closed_loop, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
+            closed_loop=f.closed_loop, yaw_nullspace_reset=f.yaw_nullspace_reset, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
             gnss_sigma_ned=np.array([sh, sh, sv], float), use_gnss_velocity=g.use_velocity,
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
             estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),

@@ -437,9 +437,15 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             nav0, att_std, info0 = local_start.initial_state(
                 imu, inp.odometer, lla0, heading_rad=heading, heading_std_rad=hstd, level_s=r.init_level_s,
                 accel_bias_sigma=bias, standstill_speed=fcfg.standstill_speed)
-            fcfg = replace(fcfg, init_att_std=np.maximum(att_std, np.radians(0.05)),
-                           init_vel_std=local_start.velocity_std(fcfg.init_vel_std, info0["init_speed_mps"],
-                                                                 att_std[2]))
+            # the initial velocity is the odometer's speed rotated by the uncertain attitude: its
+            # error is correlated with the attitude's (local_start.velocity_attitude_cov)
+            from .core.ins import QW, VN
+
+            att_std = np.maximum(att_std, np.radians(0.05))
+            cov_va = local_start.velocity_attitude_cov(nav0[VN:VN + 3], rotation.quat_to_dcm(nav0[QW:QW + 4]),
+                                                       att_std, fcfg.init_vel_std)
+            fcfg = replace(fcfg, init_att_std=att_std, init_vel_std=np.sqrt(np.diag(cov_va)[:3]),
+                           init_vel_att_cov=cov_va)
             info.update(info0)
             info.update({"init": r.init, "origin": note, "origin_lla_deg": [float(np.degrees(lla0[0])),
                          float(np.degrees(lla0[1])), float(lla0[2])],

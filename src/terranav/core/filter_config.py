@@ -160,8 +160,8 @@ _LIMITS = {
     "zupt_imu_gyro_std": (0.0, 1e3, False, None), "zaru_max_rate": (0.0, 1e3, False, None),
 }
 #: the on/off fields and the fields with a fixed set of values
-_FLAGS = ("scale_factors", "estimate_time_offset", "closed_loop", "smoother", "output_cov_blocks", "use_gnss_velocity",
-          "use_nhc", "estimate_odometer_scale", "estimate_mounting", "zupt")
+_FLAGS = ("scale_factors", "estimate_time_offset", "closed_loop", "yaw_nullspace_reset", "smoother", "output_cov_blocks",
+          "use_gnss_velocity", "use_nhc", "estimate_odometer_scale", "estimate_mounting", "zupt")
 _CHOICES = {"nhc_form": ("body", "navigation"), "zupt_source": ("odometer", "imu", "both")}
 _OPTIONAL = {"init_gyro_bias_std", "init_accel_bias_std", "init_gyro_scale_std", "init_accel_scale_std",
              "odometer_max_rate"}
@@ -182,6 +182,10 @@ class FilterConfig:
     #: applied at ``stamp - time_offset``, and the state (if any) estimates the latency beyond it, so
     #: the total latency is ``time_offset + estimate`` (the same sign as ``odometer_time_offset``)
     closed_loop: bool = True
+    #: move the covariance's unobservable heading direction with every closed-loop velocity
+    #: correction (:func:`terranav.engine.filter_kernel.yaw_nullspace_reset_s`): keeps the
+    #: heading sigma of a run without heading information from shrinking (docs/no-gnss.md)
+    yaw_nullspace_reset: bool = False
     cov_every: int = 1                     #: propagate the covariance every N IMU samples
     smoother: bool = False
     #: also output the full 3x3 covariance blocks of position (NED m^2), velocity (NED
@@ -197,6 +201,11 @@ class FilterConfig:
     init_pos_std: np.ndarray = field(default_factory=lambda: np.full(3, 0.1))
     init_vel_std: np.ndarray = field(default_factory=lambda: np.full(3, 0.01))
     init_att_std: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05, 0.2]) * D2R)
+    #: optional 6x6 initial covariance of ``[dv_n, phi]`` (NED (m/s)^2, rad^2, and their
+    #: cross terms) replacing the diagonal ``init_vel_std`` / ``init_att_std`` blocks: a start
+    #: whose velocity is a body-frame speed rotated by the uncertain attitude has correlated
+    #: velocity and attitude errors (:func:`terranav.estimation.local_start.velocity_attitude_cov`)
+    init_vel_att_cov: np.ndarray | None = None
     init_gyro_bias_std: np.ndarray | None = None   #: default: the steady-state sigma
     init_accel_bias_std: np.ndarray | None = None
     init_gyro_scale_std: np.ndarray | None = None
@@ -258,6 +267,16 @@ class FilterConfig:
             if getattr(self, name) not in allowed:
                 raise ConfigError(f"filter.{name}: expected one of {', '.join(map(repr, allowed))}, "
                                   f"got {getattr(self, name)!r}")
+        if self.init_vel_att_cov is not None:
+            c = np.asarray(self.init_vel_att_cov, dtype=float)
+            ok = c.shape == (6, 6) and bool(np.isfinite(c).all())
+            if ok:
+                scale = max(float(np.max(np.abs(np.diag(c)))), 1e-300)
+                ok = (float(np.max(np.abs(c - c.T))) <= 1e-9 * scale
+                      and float(np.linalg.eigvalsh(0.5 * (c + c.T)).min()) >= -1e-9 * scale)
+            if not ok:
+                raise ConfigError("filter.init_vel_att_cov: expected a finite symmetric positive semi-definite "
+                                  f"6x6 matrix, got shape {c.shape}")
         if not isinstance(self.noise, ImuNoise):
             raise ConfigError(f"filter.noise: expected an ImuNoise, got {type(self.noise).__name__}")
         self.noise.validate("filter.noise")

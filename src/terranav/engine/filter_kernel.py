@@ -49,7 +49,7 @@ from ..core.ins import H as H_NAV
 from ..core.ins import LAT, LON, NAV_SIZE, QW, QX, QY, QZ, VD, VE, VN, compensate_s, ins_step_s
 from ..core.kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_s
 from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PREV, G_T_UNTIL, HL_COLS,  # noqa: F401
-                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, SI_CONFIRM, SI_DEGRADED,
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IO_YAW_RESET, SI_CONFIRM, SI_DEGRADED,
                             SI_FIRST, SI_GNSS_HAVE, SI_GNSS_JUMP, SI_HL_COUNT, SI_HL_DROPPED, SI_K, SI_N_EV_INVALID,
                             SI_N_GAP, SI_N_INFLATE, SI_N_JUMP, SI_N_NIS_HIGH, SI_N_REFUSED, SI_N_REINIT,
                             SI_N_REPAIR, SI_N_RESTORE, SI_N_SAT, SI_N_STUCK, SI_N_UPD_NONFINITE, SI_NEED_REINIT,
@@ -84,6 +84,52 @@ def apply_correction_s(nav, x, lay):
     # C_true = (I + [phi x]) C_ins  <=>  q_true = q(phi) * q_ins
     pw, px, py, pz = rotvec_to_quat_t(x[A], x[A + 1], x[A + 2])
     nav[QW], nav[QX], nav[QY], nav[QZ] = quat_mult_unit_t(pw, px, py, pz, nav[QW], nav[QX], nav[QY], nav[QZ])
+
+
+@njit(cache=True)
+def yaw_nullspace_reset_s(P, x, lay, Phi, smooth):
+    """Move the covariance's unobservable heading direction with a closed-loop velocity
+    correction (before :func:`apply_correction_s`; ``x`` the error state about to be fed back).
+
+    Without a heading measurement, rotating the velocity with the heading is unobservable: the
+    direction ``N = (dv = [v_n x] e_D, phi = e_D)`` (errors INS minus truth, ``C_bn_ins =
+    (I - [phi x]) C_bn``) is annihilated by the odometer/NHC Jacobian at ``v_n`` and carried by
+    the propagation. The covariance's ``N`` refers to the velocity before the correction; the
+    next Jacobians to the corrected one, so every correction ``dv_c = -x_V`` of the velocity
+    would add heading information that no measurement holds (the EKF inconsistency of
+    unobservable directions [1]_ [2]_). The reset ``dv' = dv + [dv_c x] e_D psi``, i.e.
+    ``P <- T P T^T`` with ``T = I + u e_psi^T`` and ``u_V = dv_c x e_D = (dv_c,E, -dv_c,N, 0)``,
+    maps ``N`` at the old velocity onto ``N`` at the new one (the observability-constrained
+    EKF's condition on the propagated nullspace [2]_); with the smoother the same ``T`` is the
+    transition of the correction (``Phi``, identity after an update).
+
+    References
+    ----------
+    .. [1] G. P. Huang, A. I. Mourikis, S. I. Roumeliotis, "Observability-based rules for
+           designing consistent EKF SLAM estimators", IJRR 29(5), 2010.
+    .. [2] J. A. Hesch, D. G. Kottas, S. L. Bowman, S. I. Roumeliotis, "Consistency analysis
+           and improvement of vision-aided inertial navigation", IEEE T-RO 30(1), 2014.
+    """
+    V = lay[L_V]
+    a = lay[L_PHI] + 2
+    n = P.shape[0]
+    u_n = -x[V + 1]      # dv_c = -x_V: u = (dv_c,E, -dv_c,N, 0) = (-x_E, x_N, 0)
+    u_e = x[V]
+    if u_n == 0.0 and u_e == 0.0:
+        return
+    row = np.empty(n)
+    for j in range(n):
+        row[j] = P[a, j]
+    paa = row[a]
+    u = np.zeros(n)
+    u[V] = u_n
+    u[V + 1] = u_e
+    for i in range(n):
+        for j in range(n):
+            P[i, j] += u[i] * row[j] + row[i] * u[j] + u[i] * u[j] * paa
+    if smooth:
+        Phi[V, a] += u_n
+        Phi[V + 1, a] += u_e
 
 
 # ---- robustness options (float vector ``ropts``) ------------------------------------------------
@@ -458,6 +504,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
     closed = iopts[IO_CLOSED_LOOP] != 0
     cov_every = iopts[IO_COV_EVERY]
     smooth = iopts[IO_SMOOTH] != 0
+    yaw_reset = iopts[IO_YAW_RESET] != 0
     # contiguous working copies of the state (written back at the end)
     nav = sv[SV_NAV:SV_NAV + NAV_SIZE].copy()
     est = sv[SV_EST:SV_EST + n].copy()
@@ -716,6 +763,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                             Phi[i, j] = 0.0
                         Phi[i, i] = 1.0
                 if closed and ok:
+                    if yaw_reset:
+                        yaw_nullspace_reset_s(P, x, lay, Phi, smooth)
                     apply_correction_s(nav, x, lay)
                     for j in range(BG, n):
                         est[j] += x[j]

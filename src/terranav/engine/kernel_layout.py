@@ -143,6 +143,7 @@ IO_CLOSED_LOOP = _IO.add("closed_loop")
 IO_COV_EVERY = _IO.add("cov_every")
 IO_SMOOTH = _IO.add("smooth")
 IO_FORCE_FIRST = _IO.add("force_first")
+IO_YAW_RESET = _IO.add("yaw_nullspace_reset")
 IOPTS_SIZE = _IO.size
 
 # ---- float options ``fopts`` --------------------------------------------------------------------

@@ -20,7 +20,7 @@ from ..core.errors import StateLayout, sparsity_pattern
 from ..core.exceptions import InputError
 from .filter_kernel import FL_UNTRUSTED, FilterState, apply_correction_s, run_filter
 from .kernel_layout import (FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS, IO_CLOSED_LOOP, IO_COV_EVERY,
-                            IO_FORCE_FIRST, IO_SMOOTH, IOPTS_SIZE, U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y,
+                            IO_FORCE_FIRST, IO_SMOOTH, IO_YAW_RESET, IOPTS_SIZE, U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y,
                             upd_cols)
 from ..sensors import EVENT_NAMES
 from .health import HealthConfig, HealthLog, flag_counts, hold_increments_over_gaps
@@ -126,6 +126,11 @@ def _initial_covariance(cfg: FilterConfig, lay: StateLayout):
     put(lay.P_ID, cfg.init_pos_std)
     put(lay.V_ID, cfg.init_vel_std)
     put(lay.PHI_ID, cfg.init_att_std)
+    if cfg.init_vel_att_cov is not None:
+        # the velocity-attitude block with its correlation (a start whose velocity is rotated
+        # by the uncertain attitude: terranav.estimation.local_start.velocity_attitude_cov)
+        idx = np.r_[lay.V_ID:lay.V_ID + 3, lay.PHI_ID:lay.PHI_ID + 3]
+        P0[np.ix_(idx, idx)] = np.asarray(cfg.init_vel_att_cov, float)
     q[lay.V_ID:lay.V_ID + 3] = _vec3(nz.accel_vrw, "accel_vrw") ** 2
     q[lay.PHI_ID:lay.PHI_ID + 3] = _vec3(nz.gyro_arw, "gyro_arw") ** 2
 
@@ -234,6 +239,7 @@ class KernelInputs:
         iopts[IO_COV_EVERY] = int(cfg.cov_every)
         iopts[IO_SMOOTH] = int(cfg.smoother)
         iopts[IO_FORCE_FIRST] = int(cfg.force_first)
+        iopts[IO_YAW_RESET] = int(cfg.yaw_nullspace_reset)
         fopts = np.zeros(FOPTS_SIZE)
         fopts[FO_LEVER_GNSS:FO_LEVER_GNSS + 3] = _vec3(cfg.lever_arm_gnss_b, "lever_arm_gnss_b")
         fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3] = _vec3(cfg.lever_arm_odo_b, "lever_arm_odo_b")

@@ -136,7 +136,8 @@ def initial_state(imu: ImuData, odometer: OdometerData | None, lla0, *, heading_
     """Initial navigation state at ``imu.t[0]`` for ``init = "given"`` / ``"local"``.
 
     The velocity is the odometer's forward speed along the levelled body x axis (zero at
-    rest or without an odometer). Returns ``(nav0, att_std_rad (3,), info)``: the attitude
+    rest or without an odometer; its error covariance, correlated with the attitude's, is
+    :func:`velocity_attitude_cov`). Returns ``(nav0, att_std_rad (3,), info)``: the attitude
     sigmas are the levelling bound for roll and pitch and ``heading_std_rad`` for yaw
     (:data:`UNKNOWN_HEADING_STD_DEG` when the heading is not given).
     """
@@ -177,16 +178,48 @@ def reference_at(reference: Trajectory, t_s: float) -> tuple[np.ndarray, float]:
     return lla, psi
 
 
-def velocity_std(vel_std, speed, heading_std_rad) -> np.ndarray:
-    """Initial NED velocity 1-sigma of a start whose velocity is the odometer speed along an
-    uncertain heading: the heading error rotates the velocity, ``|dv_h| = speed * dpsi``, so
-    the horizontal sigma is at least ``speed * min(heading_std, 1 rad)`` (the filter's initial
-    covariance has no velocity-attitude correlation: a smaller velocity sigma would let the
-    odometer "observe" the heading from the start velocity alone)."""
-    out = np.array(vel_std, float).copy()
-    h = float(speed) * min(float(heading_std_rad), 1.0)
-    out[:2] = np.maximum(out[:2], h)
-    return out
+def velocity_attitude_cov(v_n, C_bn, att_std_rad, vel_std_b) -> np.ndarray:
+    """Initial covariance of ``[dv_n, phi]`` of a start whose velocity is a body-frame
+    velocity rotated by the uncertain attitude, ``v_n = C_bn v_b``.
+
+    With the attitude error ``phi`` of :mod:`terranav.core.errors` (``C_bn_ins = (I - [phi x])
+    C_bn``, errors INS minus truth) and ``dv_b`` the error of the body-frame velocity (the
+    odometer's speed, no lateral or vertical motion), the first-order error of the initial
+    NED velocity is ``dv_n = [v_n x] phi + C_bn dv_b``, so
+
+    ``P_vv = [v_n x] P_pp [v_n x]^T + C_bn R_b C_bn^T``,  ``P_vp = [v_n x] P_pp``,
+
+    with ``P_pp = diag(att_std^2)`` and ``R_b = diag(vel_std_b^2)``. Without the cross term
+    the filter would treat the velocity prior and the heading prior as independent: a body-
+    frame velocity measurement (odometer, non-holonomic constraints) then "observes" the
+    heading, which nothing measures (docs/no-gnss.md, section 5) [1]_.
+
+    Parameters
+    ----------
+    v_n : (3,) initial NED velocity [m/s]
+    C_bn : (3, 3) initial body-to-NED rotation
+    att_std_rad : (3,) attitude 1-sigma (roll, pitch, heading) [rad]
+    vel_std_b : (3,) 1-sigma of the body-frame velocity [m/s]
+
+    Returns
+    -------
+    (6, 6) ndarray
+        ``FilterConfig.init_vel_att_cov``.
+
+    References
+    ----------
+    .. [1] P. D. Groves, *Principles of GNSS, Inertial, and Multisensor Integrated Navigation
+           Systems*, 2nd ed., 2013, ch. 14 (the attitude error and the velocity error it induces).
+    """
+    from ..core.rotation import skew
+
+    V = skew(np.asarray(v_n, float))
+    P_pp = np.diag(np.asarray(att_std_rad, float) ** 2)
+    C = np.asarray(C_bn, float)
+    P_vv = V @ P_pp @ V.T + C @ np.diag(np.asarray(vel_std_b, float) ** 2) @ C.T
+    P_vp = V @ P_pp
+    out = np.block([[P_vv, P_vp], [P_vp.T, P_pp]])
+    return 0.5 * (out + out.T)
 
 
 def origin_from_config(lat_deg, lon_deg, height_m, *, local: bool) -> tuple[np.ndarray, str]:
