@@ -23,10 +23,10 @@ horizontal error):
 4. (unless --no-sim) The simulated indoor robot of tests/_sim_drives.indoor_runs (10 min at
    1 m/s, turns and stops, MEMS IMU, wheel encoders) with and without ZUPT/ZARU: drift per
    distance and the z-gyro bias estimate against the truth, seeds 0-2.
-5. (unless --no-sim) The heading sigma of the INS/odometer filter on a simulated drive with an
-   ideal IMU and a 10 deg initial heading error (sigma 10 deg): the error stays, the stated
-   sigma shrinks (closed and open loop with the non-holonomic constraints; open loop without
-   them it does not).
+5. (unless --no-sim) The heading sigma and NEES of the INS/odometer filter over 50 simulated
+   straight drives with a heading error drawn from its 10 deg sigma: the diagonal initial
+   covariance, the correlated one (local_start.velocity_attitude_cov), and that with
+   filter.yaw_nullspace_reset.
 """
 
 from __future__ import annotations
@@ -83,6 +83,14 @@ def husky_tables(work: Path) -> None:
     print(f"| husky_no_gps with the default innovation gate (0.9999) | as above | {d['distance_m']:.1f} | "
           f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
           f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | |")
+    for keys, label in (({"yaw_nullspace_reset": True}, "with filter.yaw_nullspace_reset = true"),
+                        ({"yaw_nullspace_reset": True, "zupt": False}, "with yaw_nullspace_reset, no ZUPT")):
+        rr = run_example("husky_no_gps", work / "_".join(keys), **keys)
+        d = rr.metrics["drift"]
+        hs = heading_sigma_at(rr, [0.0, 10.0, d["duration_s"]])
+        print(f"| husky_no_gps {label} | as above | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
+              f"{d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | "
+              f"{d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
     ol = run_example("husky_no_gps", work / "open_loop", closed_loop=False)
     d = ol.metrics["drift"]
     hs = heading_sigma_at(ol, [0.0, 10.0, d["duration_s"]])
@@ -151,54 +159,32 @@ def indoor_table(seeds=(0, 1, 2)) -> None:
                   f"{d['bg_z_est_dph']:.1f} / {d['bg_z_true_dph']:.1f} | {d['bg_z_sigma_dph']:.1f} | {e:.2f} |")
 
 
-def sim_heading_sigma() -> None:
-    """An ideal IMU and odometer, a 10 deg heading error (consistent velocity), the filter's
-    INS/odometer configuration with NHC: the heading error and its stated sigma over time."""
-    from dataclasses import replace
+def sim_heading_sigma(n_runs: int = 50) -> None:
+    """Monte Carlo of the heading without heading information (tests/_sim_drives.
+    straight_heading_runs): the stated heading sigma and the heading NEES over time for the
+    diagonal initial covariance, the correlated one, and the correlated one with the heading
+    nullspace kept through the closed-loop corrections (filter.yaw_nullspace_reset)."""
+    import sys
 
-    from terranav.core import ins
-    from terranav.core.filter_config import FilterConfig
-    from terranav.core.rotation import euler_to_dcm
-    from terranav.engine.navigator import Navigator
-    from terranav.estimation.local_start import velocity_std
-    from terranav.sim.imu import ideal_imu
-    from terranav.sim.odometer import simulate_odometer
-    from terranav.sim.trajectory import TrajectoryBuilder
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
 
-    d2r = math.pi / 180
-    lla0 = np.array([42.4 * d2r, -71.1 * d2r, 10.0])
-    print("\n## Heading sigma without heading information (simulation, ideal IMU and odometer)\n")
-    print("A 2 s cruise, 0.3 m/s^2 to +1 m/s, 20 s cruise, a 90 deg turn (radius 10 m), 20 s cruise; NHC and")
-    print("odometer sigmas 0.1 / 0.05 m/s, no gate, the start velocity along the wrong heading (a simulated encoder's")
-    print("first interval reads 0, which would be a ZUPT at 1 m/s: the starts in motion run without ZUPT).\n")
-    print("| start | time [s] | heading error [deg] | stated heading sigma [deg] |")
-    print("|---|---|---|---|")
-    for speed0, closed, nhc, zupt in ((0.0, True, True, True), (0.0, False, True, True), (0.0, False, False, True),
-                                      (0.0, False, False, False), (1.0, True, True, False), (1.0, False, True, False)):
-        b = TrajectoryBuilder(lla0, yaw0=0.3, speed0=speed0).cruise(2.0).accelerate(speed0 + 1.0, accel=0.3)
-        traj = b.cruise(20.0).turn(np.pi / 2, radius=10.0).cruise(20.0).build()
-        imu, truth = ideal_imu(traj, 100.0)
-        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=3).data
-        # the initial velocity sigma carries the heading's (local_start.velocity_std)
-        vel_std = velocity_std(np.full(3, 0.05), speed0, 10 * d2r)
-        cfg = FilterConfig(init_att_std=np.array([0.5, 0.5, 10.0]) * d2r, init_pos_std=np.full(3, 0.01),
-                           init_vel_std=vel_std, use_nhc=nhc, nhc_sigma_lateral=0.1,
-                           nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0,
-                           closed_loop=closed, zupt=zupt)
-        rpy0 = truth.rpy[0].copy()
-        rpy0[2] += 10 * d2r
-        v0 = euler_to_dcm(rpy0) @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])
-        tr = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], v0, rpy=rpy0), odometer=odo).trajectory()
-        if speed0 > 0 and closed:
-            sv, sp = vel_std[0], 10 * d2r
-            bound = sv * sp / math.hypot(sv, speed0 * sp)
-            print(f"| (linear-model floor at {speed0:.0f} m/s cruise: velocity sigma {sv:.3f} m/s, "
-                  f"s_v s_psi / sqrt(s_v^2 + v^2 s_psi^2)) | | | {math.degrees(bound):.2f} |")
-        for ts in (0.0, 2.0, 5.0, 10.0, 20.0, 40.0):
-            i = int(np.searchsorted(tr.t - tr.t[0], ts))
-            err = (tr.rpy[i, 2] - truth.rpy[i, 2] + math.pi) % (2 * math.pi) - math.pi
-            print(f"| {speed0:.0f} m/s, {'closed' if closed else 'open'} loop, {'NHC' if nhc else 'no NHC'}, "
-                  f"{'ZUPT' if zupt else 'no ZUPT'} | {ts:.0f} | {math.degrees(err):.2f} | {math.degrees(tr.std['att'][i, 2]):.2f} |")
+    print("\n## Heading sigma without heading information (simulation, Monte Carlo)\n")
+    print(f"{n_runs} runs of a straight 60 s drive at 2 m/s (MEMS IMU of section 4, wheel encoders 10 Hz, "
+          "odometer + NHC, no ZUPT, no GNSS), heading error drawn from N(0, 10 deg), tilt from N(0, 0.5 deg), "
+          "the initial velocity the odometer's speed along the wrong heading.\n")
+    print("| initial covariance | kernel | time [s] | mean stated heading sigma [deg] | RMS heading error [deg] "
+          "| RMS heading change since 0 s [deg] | heading NEES |")
+    print("|---|---|---|---|---|---|---|")
+    for corr, reset in ((False, False), (True, False), (True, True)):
+        r = straight_heading_runs(n_runs, correlated=corr, yaw_nullspace_reset=reset)
+        e, s = r["err"], r["std"]
+        for k, t in enumerate(r["t"]):
+            print(f"| {'correlated (velocity_attitude_cov)' if corr else 'diagonal, speed x heading sigma'} | "
+                  f"{'yaw_nullspace_reset' if reset else 'plain'} | {t:.0f} | {np.degrees(s[:, k].mean()):.2f} | "
+                  f"{np.degrees(np.sqrt(np.mean(e[:, k] ** 2))):.2f} | "
+                  f"{np.degrees(np.sqrt(np.mean((e[:, k] - e[:, 0]) ** 2))):.2f} | "
+                  f"{np.mean((e[:, k] / s[:, k]) ** 2):.2f} |")
 
 
 def main(argv=None) -> None:

@@ -179,7 +179,7 @@ def husky_runs(tmp_path_factory):
 @pytest.mark.slow
 def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
     """The shipped example: GPS withheld from the filter from the first sample, heading from its
-    first 10 s of course; the end point within 5 % of the loop's length (measured 4.4 %)."""
+    first 10 s of course; the end point within 5 % of the loop's length (measured 4.37 %)."""
     res = husky_runs["husky_no_gps"]
     m = res.metrics
     assert m["updates"].get("gnss_pos") is None and m["gnss_fixes_used"] == 0
@@ -196,9 +196,10 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
-                   "(measured 17.2 m against 0.9 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.2 deg in "
+                   "(measured 17.3 m against 0.91 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.1 deg in "
                    "the first 10 s) although the heading is not observable: closed-loop velocity corrections move the "
-                   "linearisation point (EKF inconsistency; the open loop holds it over the first 10 s); see docs/no-gnss.md")
+                   "linearisation point (EKF inconsistency); filter.yaw_nullspace_reset holds it over 10 s but the end "
+                   "error grows to 91.9 m against 5.9 m; see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
@@ -264,7 +265,7 @@ def test_config_refuses_inconsistent_start_keys(tmp_path):
 def test_cars_without_gnss_drift_within_the_stated_sigma(name, data, max_pct, tmp_path):
     """KITTI 0042 (simulated odometer) and comma2k19 (CAN speed) with no GNSS at all, started
     from the reference's first sample: the end error within 3 stated sigmas and the drift per
-    distance within a bound (measured by benchmarks/no_gnss_table.py: 0.066 % and 3.64 %)."""
+    distance within a bound (measured by benchmarks/no_gnss_table.py: 0.066 % and 3.81 %)."""
     from conftest import DATA, require_path
     from terranav.config import load_config
     from terranav.pipeline import run_config
