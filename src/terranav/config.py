@@ -749,6 +749,8 @@ mounting_sigma_deg = 2.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
+yaw_nullspace_reset = false         # keep the heading's unobservable direction through closed-loop
+                                    # velocity corrections (no heading aiding; docs/no-gnss.md section 5)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
 init_pos_std_m = [0.1, 0.1, 0.1]
