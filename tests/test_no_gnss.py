@@ -280,3 +280,26 @@ def test_cars_without_gnss_drift_within_the_stated_sigma(name, data, max_pct, tm
     assert d["end_error_pct"] < max_pct
     if name.startswith("comma"):
         assert m["init"] == "given" and "reference" in m["init_heading_from"] and "levelling in motion" in m["levelling"]
+
+
+def test_init_vel_att_cov_enters_the_initial_covariance_and_is_checked():
+    """FilterConfig.init_vel_att_cov is the [dv_n, phi] block of the filter's P0 (cross terms
+    included); a matrix that is not symmetric positive semi-definite 6x6 is refused."""
+    from terranav.core.exceptions import ConfigError
+    from terranav.core.filter_config import FilterConfig
+    from terranav.engine.navigator import _initial_covariance
+
+    C = np.eye(3)
+    cov = velocity_attitude_cov(np.array([1.5, 0.0, 0.0]), C, np.array([0.01, 0.01, 0.1]), np.full(3, 0.05))
+    cfg = FilterConfig(init_vel_att_cov=cov)
+    lay = cfg.layout()
+    P0, _, _ = _initial_covariance(cfg, lay)
+    idx = np.r_[lay.V_ID:lay.V_ID + 3, lay.PHI_ID:lay.PHI_ID + 3]
+    np.testing.assert_allclose(P0[np.ix_(idx, idx)], cov)
+    # the east velocity error and the heading error: [v x] e_D = (v_E, -v_N, 0) -> -1.5 * 0.1^2
+    assert P0[lay.V_ID + 1, lay.PHI_ID + 2] == pytest.approx(-1.5 * 0.01)
+    bad = cov.copy()
+    bad[1, 8 - 3] = bad[5, 1] = 1.0
+    for m in (bad, np.eye(5)):
+        with pytest.raises(ConfigError, match="init_vel_att_cov"):
+            FilterConfig(init_vel_att_cov=m)
