@@ -91,3 +91,136 @@ def horizontal_error(nav, truth_lla):
 
     ne = earth.lla_to_local_ne(nav[:, :3], truth_lla[0]) - earth.lla_to_local_ne(truth_lla, truth_lla[0])
     return np.hypot(ne[:, 0], ne[:, 1])
+
+
+#: a robot-grade MEMS IMU (consumer-class gyro, uncalibrated turn-on bias), datasheet units
+INDOOR_IMU = dict(arw_deg_sqrth=0.3, vrw_mps_sqrth=0.1, gyro_bias_dph=20.0, accel_bias_mg=5.0,
+                  gyro_bias_instability_dph=5.0, accel_bias_instability_mg=0.5, corr_time_s=600.0)
+
+
+def indoor_imu_model():
+    from terranav.core.imu import ImuErrorModel
+
+    return ImuErrorModel.from_datasheet("indoor_mems", **INDOOR_IMU)
+
+
+def indoor_robot(duration_s: float = 600.0, seed: int = 0):
+    """An indoor robot (issue #19): 1 m/s legs of 8 s, a 90 deg turn (radius 1.5 m, left and
+    right in turn) between them, a stop of 6 s after every second leg, for ``duration_s``; a
+    MEMS IMU (:data:`INDOOR_IMU`, 100 Hz) and wheel encoders (10 Hz, 0.5 % scale error, 0.02 m/s
+    noise). Returns ``(traj, imu, imu_errors, odometer, truth)`` (``truth`` sampled at 10 Hz)."""
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+
+    lla0 = np.array([48.1 * D2R, 11.6 * D2R, 520.0])
+    b = TrajectoryBuilder(lla0, yaw0=0.4, speed0=0.0).stand(5.0)
+    t, k = 5.0, 0
+    while t < duration_s - 40.0:
+        b = b.accelerate(1.0, duration=1.0).cruise(8.0).turn((1 if k % 2 == 0 else -1) * np.pi / 2, radius=1.5)
+        b = b.cruise(8.0)
+        t += 1.0 + 8.0 + 2.4 + 8.0
+        if k % 2 == 1:
+            b = b.stop(duration=1.0, hold=6.0)
+            t += 7.0
+        k += 1
+    traj = b.stop(duration=1.0, hold=5.0).build()
+    imu0, _ = ideal_imu(traj, 100.0)
+    imu, err = corrupt_imu(imu0, indoor_imu_model(), seed=seed)
+    odo = simulate_odometer(traj, 10.0, scale_error=0.005, speed_noise_std=0.02, seed=1000 + seed).data
+    return traj, imu, err, odo, traj.sample(10.0)
+
+
+def indoor_runs(seed: int = 0) -> dict:
+    """:func:`indoor_robot` navigated without GNSS (INS + wheel odometer + NHC, started from
+    the truth), with and without ZUPT/ZARU at the stops: ``{True/False: dict}`` with the drift
+    figures (:func:`terranav.estimation.local_start.drift_metrics` against the truth) and
+    the z-gyro bias: estimate, truth and filter sigma at the end [deg/h]. The ZARU sigma is
+    the gyro's white noise per 100 Hz sample (ARW x sqrt(100 Hz))."""
+    import math
+
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import drift_metrics
+
+    traj, imu, err, odo, truth = indoor_robot(seed=seed)
+    dph = 180.0 / math.pi * 3600.0
+    out = {}
+    for zupt in (True, False):
+        cfg = FilterConfig(noise=filter_noise(indoor_imu_model(), scale_factors=False),
+                           init_pos_std=np.full(3, 0.01), init_vel_std=np.full(3, 0.02),
+                           init_att_std=np.full(3, 0.5 * D2R), use_nhc=True, nhc_sigma_lateral=0.05,
+                           nhc_sigma_vertical=0.05, odometer_sigma=0.05, estimate_odometer_scale=True,
+                           odometer_scale_sigma=0.01, zupt=zupt,
+                           zaru_sigma=INDOOR_IMU["arw_deg_sqrth"] * D2R / 60.0 * 10.0)
+        sol = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], truth.v_n[0], rpy=truth.rpy[0]), odometer=odo)
+        u = sol.updates
+        j = u.names.index("bg_z")
+        d = drift_metrics(sol.trajectory(), truth)
+        d.update({"bg_z_est_dph": float(u.estimates[-1, j] * dph), "bg_z_true_dph": float(err.gyro_bias[-1, 2] * dph),
+                  "bg_z_sigma_dph": float(u.std[-1, j] * dph), "updates": u.counts()})
+        out[zupt] = d
+    return out
+
+
+def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mps: float = 2.0,
+                          duration_s: float = 60.0, heading_std_deg: float = 10.0, tilt_std_deg: float = 0.5,
+                          seed: int = 0, **filter_keys) -> dict:
+    """Monte Carlo of the heading without heading information (issue #19): a straight drive at
+    constant ``speed_mps`` (indoor MEMS IMU, :data:`INDOOR_IMU`, 100 Hz; wheel encoders 10 Hz,
+    0.02 m/s noise), navigated INS + odometer + NHC (no ZUPT, no GNSS) from the true position
+    with a heading error drawn from N(0, ``heading_std_deg``) and the initial velocity the true
+    body-frame speed rotated by the wrong heading (as a start from the odometer does). The
+    initial velocity-attitude covariance is :func:`terranav.estimation.local_start.
+    velocity_attitude_cov` (``correlated``) or the diagonal one without the cross term
+    (horizontal velocity sigma ``speed x heading sigma``, the earlier initialisation);
+    ``filter_keys`` replace FilterConfig fields (e.g. ``yaw_nullspace_reset=True``).
+
+    Returns ``{"t": (T,) s, "err": (n_runs, T) heading error [rad], "std": (n_runs, T) stated
+    heading sigma [rad]}`` at 0, 1, 2, 5, 10, 20, 40, 60 s (those within the drive)."""
+    import math
+
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.core.rotation import euler_to_dcm
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import velocity_attitude_cov
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+
+    lla0 = np.array([48.1 * D2R, 11.6 * D2R, 520.0])
+    traj = TrajectoryBuilder(lla0, yaw0=0.4, speed0=speed_mps).cruise(duration_s).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    ts = np.array([x for x in (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0) if x <= duration_s - 0.5])
+    rng = np.random.default_rng(seed)
+    s_psi = heading_std_deg * D2R
+    att_std = np.array([tilt_std_deg * D2R, tilt_std_deg * D2R, s_psi])
+    vel_std_b = np.full(3, 0.05)
+    err = np.empty((n_runs, len(ts)))
+    std = np.empty((n_runs, len(ts)))
+    for r in range(n_runs):
+        imu, _ = corrupt_imu(imu0, indoor_imu_model(), seed=seed + 1 + r)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=seed + 1001 + r).data
+        rpy0 = truth.rpy[0] + rng.standard_normal(3) * att_std
+        C_bn = euler_to_dcm(rpy0)
+        v_n0 = C_bn @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])
+        if correlated:
+            cov = velocity_attitude_cov(v_n0, C_bn, att_std, vel_std_b)
+            extra = dict(init_vel_att_cov=cov, init_vel_std=np.sqrt(np.diag(cov)[:3]))
+        else:
+            v_std = vel_std_b.copy()
+            v_std[:2] = np.maximum(v_std[:2], speed_mps * s_psi)
+            extra = dict(init_vel_std=v_std)
+        keys = dict(noise=filter_noise(indoor_imu_model(), scale_factors=False), init_pos_std=np.full(3, 0.01),
+                    init_att_std=att_std, use_nhc=True, nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1,
+                    odometer_sigma=0.05, gate_probability=1.0, zupt=False, **extra)
+        cfg = FilterConfig(**{**keys, **filter_keys})
+        tr = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], v_n0, rpy=rpy0), odometer=odo).trajectory()
+        i = np.searchsorted(tr.t - tr.t[0], ts)
+        j = np.searchsorted(truth.t, tr.t[i])
+        e = tr.rpy[i, 2] - truth.rpy[np.minimum(j, len(truth.t) - 1), 2]
+        err[r] = (e + math.pi) % (2 * math.pi) - math.pi
+        std[r] = tr.std["att"][i, 2]
+    return {"t": ts, "err": err, "std": std}

@@ -133,6 +133,14 @@ class RunSection(_Model):
     align_yaw0_deg: float = Field(0.0, ge=-360.0, le=360.0)
     align_headings: int = Field(12, ge=3, le=72)
     align_window_s: _pos(600.0, "s") = 20.0
+    #: init = "given" / "local": take the initial heading (and its sigma) from the GNSS course
+    #: over the first init_heading_window_s seconds (the filter still uses no GNSS unless the
+    #: mode does; terranav.estimation.local_start.heading_from_course), or from the reference
+    init_heading_from: Literal["gnss", "reference"] | None = None
+    init_heading_window_s: _pos(3600.0, "s") = 10.0
+    #: init = "given": the initial position (and with init_heading_from = "reference" the
+    #: heading) from the reference at the first IMU sample, for a drive scored against it
+    init_position_from: Literal["reference"] | None = None
     #: IMU latency [s] applied before the run, or "estimate" (terranav.estimation.timecal)
     time_offset: Union[Annotated[float, Field(allow_inf_nan=True)], Literal["estimate"]] = 0.0
     time_offset_search_s: tuple[_sym(10.0, "s"), _sym(10.0, "s")] = (-0.2, 0.2)
@@ -166,9 +174,16 @@ class RunSection(_Model):
     def _span(self):
         if self.start_s is not None and self.end_s is not None and self.end_s <= self.start_s:
             raise ValueError("run.end_s must be greater than run.start_s")
-        if self.init == "given" and (self.init_lat_deg is None or self.init_lon_deg is None):
+        if self.init_position_from is not None and self.init != "given":
+            raise ValueError("run.init_position_from is for init = 'given'")
+        if (self.init == "given" and self.init_position_from is None
+                and (self.init_lat_deg is None or self.init_lon_deg is None)):
             raise ValueError("run.init = 'given' needs init_lat_deg and init_lon_deg (init = 'local' when the "
                              "absolute position is unknown)")
+        if self.init_heading_from is not None and self.init not in ("given", "local"):
+            raise ValueError("run.init_heading_from is for init = 'given' or 'local'")
+        if self.init_heading_from is not None and self.init_heading_deg is not None:
+            raise ValueError("give run.init_heading_deg or run.init_heading_from, not both")
         a, b = self.time_offset_search_s
         if not a < b:
             raise ValueError(f"run.time_offset_search_s: expected [low, high] with low < high, got [{a}, {b}]")
@@ -351,6 +366,7 @@ class FilterSection(_Model):
     """``[filter]``: the estimator."""
 
     closed_loop: bool = True
+    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction through closed-loop corrections
     cov_every: int = Field(1, ge=1, le=10_000)
     gate_probability: _ranged(0.5, 1.0, lo_open=True) = 0.9999
     force_first: int = Field(3, ge=0, le=10**9)
@@ -492,6 +508,10 @@ class RunConfig(_Model):
         if self.run.init == "local" and maps:
             raise ValueError(f"output.formats: {maps[0]!r} needs absolute positions; run.init = 'local' has none "
                              "(csv, tum and kitti hold the local frame)")
+        if "reference" in (self.run.init_heading_from, self.run.init_position_from) and inp.reference is None:
+            raise ValueError("run.init_heading_from / init_position_from = 'reference' needs [inputs.reference]")
+        if self.run.init_heading_from == "gnss" and (inp.gnss is None or inp.odometer is None):
+            raise ValueError("run.init_heading_from = 'gnss' needs [inputs.gnss] and [inputs.odometer]")
         if self.run.time_offset == "estimate" and inp.gnss is None and inp.odometer is None:
             raise ValueError("run.time_offset = 'estimate' needs an aiding stream ([inputs.gnss] or "
                              "[inputs.odometer])")
@@ -594,7 +614,7 @@ class RunConfig(_Model):
             noise=self.imu_noise(),
             scale_factors=bool(s_imu.scale_factors) if s_imu else False,
             estimate_time_offset=f.estimate_time_offset,
-            closed_loop=f.closed_loop, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
+            closed_loop=f.closed_loop, yaw_nullspace_reset=f.yaw_nullspace_reset, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,
             gnss_sigma_ned=np.array([sh, sh, sv], float), use_gnss_velocity=g.use_velocity,
             gnss_bias_sigma=(None if g.bias_sigma_h_m is None else
                              np.array([g.bias_sigma_h_m, g.bias_sigma_h_m, g.bias_sigma_v_m], float)),
@@ -848,6 +868,8 @@ mounting_sigma_deg = 5.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
+yaw_nullspace_reset = false         # keep the heading's unobservable direction through closed-loop
+                                    # velocity corrections (no heading aiding; docs/no-gnss.md section 5)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
 init_pos_std_m = [2.0, 2.0, 3.0]

@@ -1,0 +1,208 @@
+"""Every measured figure of docs/no-gnss.md: runs without GNSS (issue #19).
+
+    python benchmarks/no_gnss_table.py [--work DIR] [--no-sim]
+
+Runs the shipped examples through the one run path (``terranav.pipeline.run_config``, as
+``terranav run`` does; the HTML report switched off) and prints, from each run's metrics
+(``drift``: :func:`terranav.estimation.local_start.drift_metrics`, METRICS.md epochs and
+horizontal error):
+
+1. The Husky loop without GNSS (examples/husky_no_gps.toml, heading from the first 10 s of
+   GPS course; examples/husky_no_gps_unknown_heading.toml): distance, end-point error and its
+   percentage, the filter's stated horizontal 1-sigma at the end and the ratio, the shape
+   error (RMS after aligning the start point and the initial heading) and the rotation that
+   aligns them, the stated heading sigma at the start, after 10 s and at the end.
+2. The end point against robot_localization's regression result on the same bag (its EKF,
+   IMU + wheel odometry, ends at x = -40.0454, y = -76.9988 m in its odom frame, per
+   ../shared/data/robot_localization_husky_test1/PROVENANCE.md; it uses the IMU's absolute
+   yaw, so its odom frame is east-north by that IMU's yaw).
+3. KITTI 0042 (simulated odometer) and the comma2k19 segment (CAN speed) with no GNSS at all,
+   started from the reference's first sample (examples/kitti_0042_no_gnss.toml,
+   examples/comma2k19_no_gnss.toml): drift per distance over the whole drive, with the stated
+   sigma.
+4. (unless --no-sim) The simulated indoor robot of tests/_sim_drives.indoor_runs (10 min at
+   1 m/s, turns and stops, MEMS IMU, wheel encoders) with and without ZUPT/ZARU: drift per
+   distance and the z-gyro bias estimate against the truth, seeds 0-2.
+5. (unless --no-sim) The heading sigma and NEES of the INS/odometer filter over 50 simulated
+   straight drives with a heading error drawn from its 10 deg sigma: the diagonal initial
+   covariance, the correlated one (local_start.velocity_attitude_cov), and that with
+   filter.yaw_nullspace_reset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+#: robot_localization's EKF regression end point on test1.bag, odom frame [m] (PROVENANCE.md)
+RL_EKF_END_XY = (-40.0454, -76.9988)
+HUSKY = ("husky_no_gps", "husky_no_gps_unknown_heading")
+DRIVES = ("kitti_0042_no_gnss", "comma2k19_no_gnss")
+
+
+def run_example(name: str, out: Path, **filter_keys):
+    """The shipped example ``name`` (report off; ``filter_keys`` replace [filter] keys)."""
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    cfg = load_config(REPO / "examples" / f"{name}.toml")
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False}),
+                                 "filter": cfg.filter.model_copy(update=filter_keys)})
+    return run_config(cfg, out / name)
+
+
+def heading_sigma_at(res, seconds) -> list[float]:
+    tr = res.solution
+    t = tr.t - tr.t[0]
+    s = np.degrees(tr.std["att"][:, 2])
+    return [float(np.interp(x, t, s)) for x in seconds]
+
+
+def husky_tables(work: Path) -> None:
+    runs = {n: run_example(n, work) for n in HUSKY}
+    print("## Husky test1 without GNSS (GPS only scores)\n")
+    print("| example | initial heading | distance [m] | end error [m] | end error [%] | stated 1-sigma at end [m] "
+          "| error / sigma | shape RMS [m] | aligning rotation [deg] | heading sigma 0 s / 10 s / end [deg] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n, res in runs.items():
+        m = res.metrics
+        d = m["drift"]
+        head = (f"{m['init_yaw_deg']:.1f} deg from the first 10 s of GPS course" if m.get("init_heading_from")
+                else "unknown (0 deg, sigma 104 deg)")
+        hs = heading_sigma_at(res, [0.0, 10.0, d["duration_s"]])
+        print(f"| {n} | {head} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | "
+              f"{d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | "
+              f"{d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+    gated = run_example("husky_no_gps", work / "gated", gate_probability=0.9999).metrics
+    d = gated["drift"]
+    print(f"| husky_no_gps with the default innovation gate (0.9999) | as above | {d['distance_m']:.1f} | "
+          f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
+          f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | |")
+    for keys, label in (({"yaw_nullspace_reset": True}, "with filter.yaw_nullspace_reset = true"),
+                        ({"yaw_nullspace_reset": True, "zupt": False}, "with yaw_nullspace_reset, no ZUPT")):
+        rr = run_example("husky_no_gps", work / "_".join(keys), **keys)
+        d = rr.metrics["drift"]
+        hs = heading_sigma_at(rr, [0.0, 10.0, d["duration_s"]])
+        print(f"| husky_no_gps {label} | as above | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
+              f"{d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | "
+              f"{d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+    ol = run_example("husky_no_gps", work / "open_loop", closed_loop=False)
+    d = ol.metrics["drift"]
+    hs = heading_sigma_at(ol, [0.0, 10.0, d["duration_s"]])
+    print(f"| husky_no_gps in the open loop (filter.closed_loop = false) | as above | {d['distance_m']:.1f} | "
+          f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
+          f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | "
+          f"{hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+    print(f"\nopen loop: horizontal RMSE {d['horizontal_rmse_m']:.1f} m (closed loop "
+          f"{runs['husky_no_gps'].metrics['drift']['horizontal_rmse_m']:.1f} m)")
+    print(f"with the gate: odometer updates {gated['updates'].get('odometer')}")
+    m = runs["husky_no_gps"].metrics
+    print(f"heading source: {m['init_heading_from']}")
+    print(f"levelling: {m['levelling']}")
+    print(f"odometer updates: {m['updates'].get('odometer')}, zupt: {m['updates'].get('zupt')}")
+
+    print("\n## End point against robot_localization's regression result (odom frame, m)\n")
+    d = m["drift"]
+    gx, gy = d["ref_end_x_enu_m"], d["ref_end_y_enu_m"]
+    print("| end point | x (east) | y (north) | from the GPS end [m] |")
+    print("|---|---|---|---|")
+    print(f"| GPS (scoring only), from its first fix | {gx:.2f} | {gy:.2f} | 0 |")
+    for n, res in runs.items():
+        e = res.metrics["drift"]
+        print(f"| terranav {n} (local ENU) | {e['end_x_enu_m']:.2f} | {e['end_y_enu_m']:.2f} | "
+              f"{math.hypot(e['end_x_enu_m'] - gx, e['end_y_enu_m'] - gy):.2f} |")
+    rx, ry = RL_EKF_END_XY
+    print(f"| robot_localization EKF (IMU yaw + odometry), its odom frame | {rx:.2f} | {ry:.2f} | "
+          f"{math.hypot(rx - gx, ry - gy):.2f} |")
+    e = m["drift"]
+    print(f"\nterranav husky_no_gps in its REP-103 odom frame (x along the start heading): "
+          f"x = {e['end_x_odom_m']:.2f}, y = {e['end_y_odom_m']:.2f} m; its distance to the robot_localization end "
+          f"point: {math.hypot(e['end_x_enu_m'] - rx, e['end_y_enu_m'] - ry):.2f} m")
+
+
+def drive_table(work: Path) -> None:
+    print("\n## Cars without GNSS, from the reference's first sample\n")
+    print("| example | odometer | duration [s] | distance [m] | end error [m] | drift [% of distance] "
+          "| stated 1-sigma at end [m] | error / sigma | horizontal RMSE [m] | shape RMS [m] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n in DRIVES:
+        d = run_example(n, work).metrics["drift"]
+        odo = "simulated from the reference" if n.startswith("kitti") else "CAN speed (real)"
+        print(f"| {n} | {odo} | {d['duration_s']:.1f} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
+              f"{d['end_error_pct']:.3f} | {d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.2f} | "
+              f"{d['horizontal_rmse_m']:.2f} | {d['shape_rms_m']:.2f} |")
+
+
+def indoor_table(seeds=(0, 1, 2)) -> None:
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import INDOOR_IMU, indoor_runs
+
+    print("\n## Simulated indoor robot, no GNSS, with and without ZUPT/ZARU at the stops\n")
+    print(f"IMU (datasheet): {INDOOR_IMU}; wheel encoders 10 Hz, 0.5 % scale error, 0.02 m/s noise.\n")
+    print("| seed | ZUPT/ZARU | distance [m] | end error [m] | drift [%] | stated 1-sigma [m] | horizontal RMSE [m] "
+          "| gyro z bias est / true [deg/h] | its 1-sigma [deg/h] | error / sigma |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for seed in seeds:
+        r = indoor_runs(seed)
+        for zupt in (True, False):
+            d = r[zupt]
+            e = abs(d["bg_z_est_dph"] - d["bg_z_true_dph"]) / d["bg_z_sigma_dph"]
+            print(f"| {seed} | {'yes' if zupt else 'no'} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
+                  f"{d['end_error_pct']:.3f} | {d['end_sigma_m']:.2f} | {d['horizontal_rmse_m']:.2f} | "
+                  f"{d['bg_z_est_dph']:.1f} / {d['bg_z_true_dph']:.1f} | {d['bg_z_sigma_dph']:.1f} | {e:.2f} |")
+
+
+def sim_heading_sigma(n_runs: int = 50) -> None:
+    """Monte Carlo of the heading without heading information (tests/_sim_drives.
+    straight_heading_runs): the stated heading sigma and the heading NEES over time for the
+    diagonal initial covariance, the correlated one, and the correlated one with the heading
+    nullspace kept through the closed-loop corrections (filter.yaw_nullspace_reset)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
+
+    print("\n## Heading sigma without heading information (simulation, Monte Carlo)\n")
+    print(f"{n_runs} runs of a straight 60 s drive at 2 m/s (MEMS IMU of section 4, wheel encoders 10 Hz, "
+          "odometer + NHC, no ZUPT, no GNSS), heading error drawn from N(0, 10 deg), tilt from N(0, 0.5 deg), "
+          "the initial velocity the odometer's speed along the wrong heading.\n")
+    print("| initial covariance | kernel | time [s] | mean stated heading sigma [deg] | RMS heading error [deg] "
+          "| RMS heading change since 0 s [deg] | heading NEES |")
+    print("|---|---|---|---|---|---|---|")
+    for corr, reset in ((False, False), (True, False), (True, True)):
+        r = straight_heading_runs(n_runs, correlated=corr, yaw_nullspace_reset=reset)
+        e, s = r["err"], r["std"]
+        for k, t in enumerate(r["t"]):
+            print(f"| {'correlated (velocity_attitude_cov)' if corr else 'diagonal, speed x heading sigma'} | "
+                  f"{'yaw_nullspace_reset' if reset else 'plain'} | {t:.0f} | {np.degrees(s[:, k].mean()):.2f} | "
+                  f"{np.degrees(np.sqrt(np.mean(e[:, k] ** 2))):.2f} | "
+                  f"{np.degrees(np.sqrt(np.mean((e[:, k] - e[:, 0]) ** 2))):.2f} | "
+                  f"{np.mean((e[:, k] / s[:, k]) ** 2):.2f} |")
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--work", type=Path, default=None, help="keep the output folders here")
+    ap.add_argument("--no-sim", action="store_true", help="skip the simulated tables")
+    ap.add_argument("--sim-only", action="store_true", help="only the simulated heading-sigma table")
+    a = ap.parse_args(argv)
+    if a.sim_only:
+        sim_heading_sigma()
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        husky_tables(a.work or Path(tmp))
+        drive_table(a.work or Path(tmp))
+    if not a.no_sim:
+        indoor_table()
+        sim_heading_sigma()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,305 @@
+"""Navigating without GNSS (issue #19): the initial heading from the first seconds of GNSS
+course, the drift figures of a run without GNSS (terranav.estimation.local_start), and the
+shipped Husky example run through the pipeline with the GPS only scoring it."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from terranav.core import earth
+from terranav.core.imu import IMU_PRESETS
+from terranav.core.types import Trajectory
+from terranav.estimation.local_start import (anchor_to_reference, drift_metrics, heading_from_course,
+                                             level_at_start, velocity_attitude_cov)
+from terranav.sim.gnss import simulate_gnss
+from terranav.sim.imu import corrupt_imu, ideal_imu
+from terranav.sim.odometer import simulate_odometer
+from terranav.sim.trajectory import TrajectoryBuilder
+
+from conftest import REPO
+
+D2R = math.pi / 180.0
+LLA0 = np.array([42.37 * D2R, -71.15 * D2R, 10.0])
+
+
+def _loop(n=200, radius=20.0):
+    a = np.linspace(0.0, 1.9 * np.pi, n)
+    ned = np.c_[radius * np.sin(a), radius * (1 - np.cos(a)), np.zeros(n)]
+    return a, ned
+
+
+def _traj(t, ned, yaw=None, std_h=None):
+    lla = earth.ned_to_lla(ned, LLA0)
+    rpy = np.zeros((len(t), 3))
+    if yaw is not None:
+        rpy[:, 2] = yaw
+    tr = Trajectory(np.asarray(t, float), lla, np.zeros((len(t), 3)), rpy)
+    if std_h is not None:
+        tr.std = {"pos_ned": np.tile([std_h, std_h, 1.0], (len(t), 1))}
+    return tr
+
+
+def test_drift_metrics_of_a_rotated_loop():
+    """A loop and the same loop rotated by 10 deg about its start: the shape error (after
+    aligning start and heading) is 0 with the rotation found, the end error is the chord
+    between the two end points, the distance the loop's length."""
+    a, ned = _loop()
+    t = np.arange(len(a)) * 1.0
+    ref = _traj(t, ned)
+    th = 10 * D2R
+    R = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1]])
+    sol = _traj(t, ned @ R.T, std_h=2.0)
+    d = drift_metrics(sol, ref)
+    end = ned[-1, :2]
+    assert d["end_error_m"] == pytest.approx(2 * np.linalg.norm(end) * math.sin(th / 2), rel=1e-3)
+    assert d["distance_m"] == pytest.approx(np.sum(np.hypot(*np.diff(ned[:, :2], axis=0).T)), rel=1e-3)
+    assert d["shape_rms_m"] < 1e-3
+    assert abs(d["shape_rotation_deg"]) == pytest.approx(10.0, abs=1e-3)
+    assert d["end_sigma_m"] == pytest.approx(2.0 * math.sqrt(2.0))
+    assert d["end_error_pct"] == pytest.approx(100 * d["end_error_m"] / d["distance_m"])
+
+
+def test_anchor_to_reference_keeps_the_local_offsets():
+    """A local run about an arbitrary origin (lat 45, lon 0) put on the reference's start: its
+    offsets from the start are kept (to mm over 40 m) and its start is the reference's."""
+    a, ned = _loop()
+    t = np.arange(len(a)) * 1.0
+    ref = _traj(t, ned)
+    origin = np.array([45 * D2R, 0.0, 0.0])
+    local = Trajectory(t, earth.ned_to_lla(ned, origin), np.zeros((len(t), 3)), np.zeros((len(t), 3)))
+    moved = anchor_to_reference(local, origin, ref)
+    np.testing.assert_allclose(earth.lla_to_ned(moved.lla, ref.lla[0]), ned, atol=2e-3)
+
+
+def test_velocity_attitude_cov_is_that_of_the_rotated_velocity():
+    """The initial [dv_n, phi] covariance of v_n = C_bn v_b against sampling: draw phi and dv_b,
+    form the INS velocity with C_bn_ins = (I - [phi x]) C_bn (core/errors.py), and compare the
+    sample covariance of (v_ins - v_true, phi) with the linearised one."""
+    from terranav.core.rotation import euler_to_dcm, rotvec_to_dcm
+
+    rng = np.random.default_rng(4)
+    C = euler_to_dcm(np.array([0.02, -0.03, 0.7]))
+    v_b = np.array([2.0, 0.0, 0.0])
+    att = np.array([0.01, 0.01, 0.05])
+    vb_std = np.array([0.05, 0.02, 0.02])
+    P = velocity_attitude_cov(C @ v_b, C, att, vb_std)
+    phi = rng.standard_normal((20000, 3)) * att
+    dvb = rng.standard_normal((20000, 3)) * vb_std
+    dv = np.array([rotvec_to_dcm(-p) @ C @ (v_b + d) for p, d in zip(phi, dvb)]) - C @ v_b
+    S = np.cov(np.c_[dv, phi].T)
+    sig = np.sqrt(np.diag(P))
+    np.testing.assert_allclose(S / np.outer(sig, sig), P / np.outer(sig, sig), atol=0.03)
+    # the heading sigma rotates the horizontal velocity: speed x heading sigma across it
+    assert np.sqrt(P[0, 0] + P[1, 1]) == pytest.approx(np.hypot(2.0 * 0.05, 0.05), rel=0.05)
+
+
+@pytest.mark.slow
+def test_heading_sigma_holds_without_heading_information():
+    """50 Monte Carlo runs of a straight 2 m/s drive (MEMS IMU, odometer + NHC, no GNSS) with a
+    heading error drawn from its 10 deg sigma: with the correlated initial velocity-attitude
+    covariance and the heading nullspace kept through the closed-loop corrections, the stated
+    heading sigma stays at 10 deg and the heading NEES stays at that of the draws (measured
+    9.97 deg and 0.81 at 40 s, benchmarks/no_gnss_table.py); without the cross term the sigma
+    drops at once to the linear floor (7.2 deg) and the NEES is too high (1.6)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
+
+    ok = straight_heading_runs(50, correlated=True, yaw_nullspace_reset=True)
+    nees = np.mean((ok["err"] / ok["std"]) ** 2, axis=0)
+    nees0 = nees[0]
+    assert np.all(ok["std"] > 0.97 * 10.0 * D2R)
+    # chi-square with 50 dof: 0.63 .. 1.43 at 99 %; and no drift from the draws' own value
+    assert np.all((nees > 0.63) & (nees < 1.43)), nees
+    assert np.all(np.abs(nees - nees0) < 0.1), nees
+    diag = straight_heading_runs(50, correlated=False)
+    assert np.all(diag["std"][:, 1:] < 0.75 * 10.0 * D2R)
+    assert np.mean((diag["err"][:, -1] / diag["std"][:, -1]) ** 2) > 1.4
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.6])
+def test_heading_from_course_within_its_sigma(turn):
+    """A robot at 1 m/s (turning 0 or 0.6 rad in the 10 s window): the heading at the start
+    from the GNSS chord and the dead-reckoned chord is within 3 of its stated sigmas over 20
+    noise draws, and the sigmas are those of a chord between two fixes."""
+    yaw0 = 0.7
+    b = TrajectoryBuilder(LLA0, yaw0=yaw0, speed0=1.0)
+    b = b.turn(turn, radius=10.0 / max(turn, 1e-9)) if turn else b.cruise(10.0)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    z = []
+    for seed in range(20):
+        imu, _ = corrupt_imu(imu0, IMU_PRESETS["mems"], seed=seed)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=100 + seed).data
+        g = simulate_gnss(traj, 2.5, sigma_ned=(1.0, 1.0, 2.0), seed=200 + seed).data
+        lev = level_at_start(imu, odo)
+        h, s, note = heading_from_course(imu, odo, g, window_s=10.0, roll=lev["roll"], pitch=lev["pitch"])
+        err = (h - truth.rpy[0, 2] + math.pi) % (2 * math.pi) - math.pi
+        z.append(err / s)
+        assert "no GNSS in the filter" in note
+    z = np.array(z)
+    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg
+    assert 6 * D2R < s < 10 * D2R
+    assert np.all(np.abs(z) < 3.0), z
+    assert 0.4 < np.sqrt(np.mean(z ** 2)) < 1.6, z
+
+
+def test_heading_from_course_refuses_a_robot_that_barely_moves():
+    traj = TrajectoryBuilder(LLA0, yaw0=0.0, speed0=0.0).cruise(4.0).accelerate(0.3, accel=0.1).cruise(4).build()
+    imu, _ = ideal_imu(traj, 100.0)
+    odo = simulate_odometer(traj, 10.0, seed=1).data
+    g = simulate_gnss(traj, 2.5, sigma_ned=(1.0, 1.0, 2.0), seed=2).data
+    from terranav.core.exceptions import ConfigError
+
+    with pytest.raises(ConfigError, match="too little for a heading"):
+        heading_from_course(imu, odo, g, window_s=10.0, roll=0.0, pitch=0.0)
+
+
+# ----------------------------------------------------------------------------- the Husky
+@pytest.fixture(scope="module")
+def husky_runs(tmp_path_factory):
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    out = {}
+    for name in ("husky_no_gps", "husky_no_gps_unknown_heading"):
+        cfg = load_config(REPO / "examples" / f"{name}.toml")
+        cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False})})
+        out[name] = run_config(cfg, tmp_path_factory.mktemp(name))
+    return out
+
+
+@pytest.mark.slow
+def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
+    """The shipped example: GPS withheld from the filter from the first sample, heading from its
+    first 10 s of course; the end point within 5 % of the loop's length (measured 4.37 %)."""
+    res = husky_runs["husky_no_gps"]
+    m = res.metrics
+    assert m["updates"].get("gnss_pos") is None and m["gnss_fixes_used"] == 0
+    assert "no GNSS in the filter" in m["init_heading_from"]
+    d = m["drift"]
+    assert 380.0 < d["distance_m"] < 410.0
+    assert d["end_error_pct"] <= 5.0
+    # the loop's shape after aligning start and heading (RMS) is a finite, reported figure
+    assert 0.0 < d["shape_rms_m"] < 0.1 * d["distance_m"]
+    # the local and odom columns start at 0 and the solution.csv keeps the local origin
+    tr = res.solution
+    assert abs(tr.extra["x_odom_m"][0]) < 0.05 and abs(tr.extra["y_odom_m"][0]) < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
+                   "(measured 17.3 m against 0.91 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.1 deg in "
+                   "the first 10 s) although the heading is not observable: closed-loop velocity corrections move the "
+                   "linearisation point (EKF inconsistency); filter.yaw_nullspace_reset holds it over 10 s but the end "
+                   "error grows to 91.9 m against 5.9 m; see docs/no-gnss.md")
+def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
+    d = husky_runs["husky_no_gps"].metrics["drift"]
+    assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
+
+
+@pytest.mark.slow
+def test_husky_unknown_heading_is_reported(husky_runs):
+    """Heading unknown (0 with the sigma of a uniform heading): the run is scored in the GPS's
+    east-north frame; its figures are reported (docs/no-gnss.md), the start heading sigma is
+    the uniform one."""
+    m = husky_runs["husky_no_gps_unknown_heading"].metrics
+    assert m["init_heading_std_deg"] == pytest.approx(104.0)
+    d = m["drift"]
+    assert np.isfinite(d["end_error_m"]) and np.isfinite(d["end_sigma_m"]) and d["end_sigma_m"] > 0
+
+
+# ----------------------------------------------------------------------------- indoor robot
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_indoor_robot_zupt_zaru_help_and_bias_within_3_sigma(seed):
+    """A simulated indoor robot (10 min at 1 m/s, a 90 deg turn between 8 s legs, a 6 s stop
+    after every second leg; MEMS IMU with a 20 deg/h turn-on gyro bias; wheel encoders): ZUPT/ZARU at the stops lower the drift and the
+    z-gyro bias sigma, and the bias estimate is within 3 sigma of the truth (measured by
+    benchmarks/no_gnss_table.py, seed 0: end error 0.49 m with against 5.46 m without; bias
+    18.4 against 10.2 deg/h true, sigma 11.3)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_runs
+
+    r = indoor_runs(seed)
+    on, off = r[True], r[False]
+    assert on["updates"]["zupt"]["accepted"] > 100 and on["updates"]["zaru"]["accepted"] > 100
+    assert "zupt" not in off["updates"]
+    assert on["end_error_m"] < off["end_error_m"]
+    assert on["horizontal_rmse_m"] < off["horizontal_rmse_m"]
+    assert on["bg_z_sigma_dph"] < 0.7 * off["bg_z_sigma_dph"]
+    assert abs(on["bg_z_est_dph"] - on["bg_z_true_dph"]) < 3.0 * on["bg_z_sigma_dph"]
+    # the stated position sigma covers the end error (3 sigma) with the stops used
+    assert on["end_error_m"] < 3.0 * on["end_sigma_m"]
+
+
+def test_config_refuses_inconsistent_start_keys(tmp_path):
+    from terranav.config import parse_config
+    from terranav.core.exceptions import ConfigError
+
+    base = {"run": {"mode": "ins-odo", "init": "local"}, "imu": {"preset": "mems"},
+            "inputs": {"imu": {"format": "table", "path": "imu.csv", "table": {"columns": {}}},
+                       "odometer": {"format": "table", "path": "odo.csv", "table": {"columns": {}}}}}
+    for run, msg in (({"init": "reference", "init_heading_from": "gnss"}, "init_heading_from is for init"),
+                     ({"init_heading_from": "gnss", "init_heading_deg": 10.0}, "not both"),
+                     ({"init_heading_from": "gnss"}, "needs \\[inputs.gnss\\]"),
+                     ({"init": "given", "init_position_from": "reference"}, "needs \\[inputs.reference\\]"),
+                     ({"init_position_from": "reference"}, "init_position_from is for init = 'given'")):
+        d = {**base, "run": {**base["run"], **run}}
+        with pytest.raises(ConfigError, match=msg):
+            parse_config(d, base_dir=tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, data, max_pct", [("kitti_0042_no_gnss", "kitti_raw_2011_10_03_drive_0042_extract", 1.0),
+                                                 ("comma2k19_no_gnss", "comma2k19_example_segment", 5.0)])
+def test_cars_without_gnss_drift_within_the_stated_sigma(name, data, max_pct, tmp_path):
+    """KITTI 0042 (simulated odometer) and comma2k19 (CAN speed) with no GNSS at all, started
+    from the reference's first sample: the end error within 3 stated sigmas and the drift per
+    distance within a bound (measured by benchmarks/no_gnss_table.py: 0.066 % and 3.81 %)."""
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / data)
+    res = run_config(load_config(REPO / "examples" / f"{name}.toml"), tmp_path)
+    m = res.metrics
+    assert m["gnss_fixes_used"] == 0 and "gnss_pos" not in m["updates"]
+    d = m["drift"]
+    assert d["distance_m"] > 500.0
+    assert d["end_error_m"] < 3.0 * d["end_sigma_m"]
+    assert d["end_error_pct"] < max_pct
+    if name.startswith("comma"):
+        assert m["init"] == "given" and "reference" in m["init_heading_from"] and "levelling in motion" in m["levelling"]
+
+
+def test_init_vel_att_cov_enters_the_initial_covariance_and_is_checked():
+    """FilterConfig.init_vel_att_cov is the [dv_n, phi] block of the filter's P0 (cross terms
+    included); a matrix that is not symmetric positive semi-definite 6x6 is refused."""
+    from terranav.core.exceptions import ConfigError
+    from terranav.core.filter_config import FilterConfig
+    from terranav.engine.navigator import _initial_covariance
+
+    C = np.eye(3)
+    cov = velocity_attitude_cov(np.array([1.5, 0.0, 0.0]), C, np.array([0.01, 0.01, 0.1]), np.full(3, 0.05))
+    cfg = FilterConfig(init_vel_att_cov=cov)
+    lay = cfg.layout()
+    P0, _, _ = _initial_covariance(cfg, lay)
+    idx = np.r_[lay.V_ID:lay.V_ID + 3, lay.PHI_ID:lay.PHI_ID + 3]
+    np.testing.assert_allclose(P0[np.ix_(idx, idx)], cov)
+    # the east velocity error and the heading error: [v x] e_D = (v_E, -v_N, 0) -> -1.5 * 0.1^2
+    assert P0[lay.V_ID + 1, lay.PHI_ID + 2] == pytest.approx(-1.5 * 0.01)
+    bad = cov.copy()
+    bad[1, 8 - 3] = bad[5, 1] = 1.0
+    for m in (bad, np.eye(5)):
+        with pytest.raises(ConfigError, match="init_vel_att_cov"):
+            FilterConfig(init_vel_att_cov=m)
