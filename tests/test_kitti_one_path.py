@@ -76,11 +76,21 @@ def test_shipped_example_and_kitti_command_one_answer_on_0042(shared_data, tmp_p
 
 
 def test_kitti_examples_share_the_template_settings():
-    """The filter side of every KITTI example is the template's (one set of settings)."""
+    """The filter side of every KITTI example is the template's (one set of settings).
+
+    Except the odometer of a run without GNSS: the template's 0.5 Hz odometer blocks (and NHC
+    vertical 0.5 m/s) were chosen on the GNSS innovations' likelihood, which such a run does not
+    have; dead reckoning keeps the 10 Hz odometer (kitti_0042_no_gnss: end error 1.72 m = 0.066 %
+    of 2601 m at 10 Hz, 21.4 m = 0.82 % with the template's blocks, 2026-12-21)."""
     ref = tomllib.loads(TEMPLATE.read_text())
     for p in sorted(EXAMPLES.glob("kitti_*.toml")):
         d = tomllib.loads(p.read_text())
+        no_gnss = "gnss" not in d["inputs"]
         for table in ("imu", "gnss", "odometer", "filter"):
+            if table == "odometer" and no_gnss:
+                other = {k: v for k, v in ref[table].items() if k not in ("max_rate_hz", "nhc_sigma_vertical_mps")}
+                assert d[table] == other, (p.name, table)
+                continue
             assert d[table] == ref[table], (p.name, table)
 
 

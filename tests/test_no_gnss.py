@@ -242,13 +242,17 @@ def test_indoor_robot_zupt_zaru_help_and_bias_within_3_sigma(seed):
     assert on["end_error_m"] < 3.0 * on["end_sigma_m"]
 
 
+IMU_COLUMNS = {"t": "time", **{f"{q}_{a}": f"{q}{a}" for q in ("gyro", "accel") for a in "xyz"}}
+
+
 def test_config_refuses_inconsistent_start_keys(tmp_path):
     from terranav.config import parse_config
     from terranav.core.exceptions import ConfigError
 
     base = {"run": {"mode": "ins-odo", "init": "local"}, "imu": {"preset": "mems"},
-            "inputs": {"imu": {"format": "table", "path": "imu.csv", "table": {"columns": {}}},
-                       "odometer": {"format": "table", "path": "odo.csv", "table": {"columns": {}}}}}
+            "inputs": {"imu": {"format": "table", "path": "imu.csv", "table": {"columns": IMU_COLUMNS}},
+                       "odometer": {"format": "table", "path": "odo.csv",
+                                    "table": {"columns": {"t": "time", "speed": "speed"}}}}}
     for run, msg in (({"init": "reference", "init_heading_from": "gnss"}, "init_heading_from is for init"),
                      ({"init_heading_from": "gnss", "init_heading_deg": 10.0}, "not both"),
                      ({"init_heading_from": "gnss"}, "needs \\[inputs.gnss\\]"),
