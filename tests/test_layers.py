@@ -12,7 +12,7 @@ lower rank; imports inside functions, which defer a heavy dependency, are not co
     4  analysis/ (metrics, consistency, plots, report)
     5  estimation/ (alignment, time calibration, tuning, budget, calibration, Allan)
     6  config (the run configuration)
-    7  pipeline (the one run path)
+    7  pipeline (the one run path; pipeline_chunked, its path for long logs)
     8  experiments/, cli/, batch/
 """
 
@@ -33,7 +33,7 @@ RANKS = {
     "terranav.io": 1, "terranav.sim": 1,
     "terranav.sensors": 2, "terranav.measurements": 2.5,
     "terranav.engine": 3, "terranav.analysis": 4, "terranav.estimation": 5,
-    "terranav.config": 6, "terranav.pipeline": 7,
+    "terranav.config": 6, "terranav.pipeline": 7, "terranav.pipeline_chunked": 7,
     "terranav.experiments": 8, "terranav.cli": 8, "terranav.batch": 8,
 }
 

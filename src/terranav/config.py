@@ -3,7 +3,7 @@
 A file has these tables (every key is optional unless marked; :data:`EXAMPLE` is a
 complete, commented example, printed by ``terranav config --example``)::
 
-    [run]              name, title, mode, init, time_offset, smoother, seed, start_s, end_s
+    [run]              name, title, mode, init, time_offset, smoother, seed, start_s, end_s, chunk_s
     [inputs.imu]       format, path, ...      (required unless mode = "gnss")
     [inputs.gnss]      format, path, ...      (or format = "simulate": from the reference)
     [inputs.odometer]  format, path, ...      (or format = "simulate")
@@ -144,6 +144,10 @@ class RunSection(_Model):
     #: GNSS only (raw, smoothed), INS only, odometry only, INS/odometry, INS/GNSS,
     #: INS/GNSS/odometry centralized and decentralized (those the inputs allow)
     baselines: bool = False
+    #: long logs in bounded memory (terranav.pipeline_chunked): seconds of IMU data per block;
+    #: 0: always in memory; unset: in blocks of 60 s when the IMU file exceeds 32 MB and the
+    #: configuration allows it (docs/user-guide.md, "Long logs")
+    chunk_s: float | None = Field(None, ge=0.0, le=86400.0)
 
     @field_validator("time_offset")
     @classmethod
@@ -669,6 +673,8 @@ baselines = false                   # also run the thesis' baselines (GNSS only 
 seed = 0                            # seed of simulated measurements
 # start_s = 0.0                     # crop: seconds after the first IMU sample
 # end_s = 120.0
+# chunk_s = 60.0                    # long logs: run in blocks of this many seconds, bounded memory
+                                    # (0: in memory; unset: automatic above 32 MB of IMU input)
 
 [inputs.imu]                        # required unless mode = "gnss"
 format = "kitti"                    # kitti | comma2k19 | cpet | kfgins | table | rosbag

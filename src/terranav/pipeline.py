@@ -528,7 +528,7 @@ def run_config(cfg: RunConfig, out_dir, progress=None, *, filter_config: FilterC
 def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> RunResult:
     """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder; None:
     nothing is written)."""
-    from .analysis.evaluate import FilterLog, compare, innovation_summary, metrics as _metrics, to_jsonable, write_metrics_json
+    from .analysis.evaluate import FilterLog, compare, metrics as _metrics
     from .io import writers
     from .experiments.kitti import gnss_only_solution, odometry_dead_reckoning
     from .engine.navigator import Navigator
@@ -537,6 +537,11 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         if progress is not None:
             progress(name, frac)
 
+    from . import pipeline_chunked
+
+    if pipeline_chunked.wanted(cfg, filter_config):
+        # a long log: in blocks, in bounded memory (the same outputs)
+        return pipeline_chunked.run_into(cfg, out_dir, progress, filter_config)
     wall0 = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else None
     r = cfg.run
@@ -649,18 +654,39 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
             p2 = out / "solution_smoothed.csv"
             writers.write_csv(p2, smoothed)
             files["solution_smoothed_csv"] = p2
+    return _finish_run(cfg, out, wall0, mets=mets, primary=primary, n_imu=int(len(imu)) if imu is not None else 0,
+                       run_time=run_time, time_base=traj.time_base, outages=outages, gnss_used=gnss_used,
+                       uses_gnss=uses_gnss, health=health, repairs=repairs, info=info, sol=sol, fhealth=fhealth,
+                       logs=logs, files=files, traj=traj, smoothed=smoothed, inp=inp, progress=progress,
+                       has_reference=ref is not None)
+
+
+def _finish_run(cfg, out, wall0, *, mets, primary, n_imu, run_time, time_base, outages, gnss_used, uses_gnss, health,
+                repairs, info, sol, fhealth, logs, files, traj, smoothed, inp, progress=None,
+                has_reference=False) -> RunResult:
+    """metrics.json, the summary and the :class:`RunResult` of a run (in memory or chunked,
+    :mod:`terranav.pipeline_chunked`) from its metrics per solution (``mets``)."""
+    from .analysis.evaluate import innovation_summary, to_jsonable, write_metrics_json
+
+    r = cfg.run
+    mode = r.mode
+
+    def step(name, frac):
+        if progress is not None:
+            progress(name, frac)
+
     wall = time.perf_counter() - wall0
     metrics_out = None
-    if ref is not None and primary in mets:
+    if has_reference and primary in mets:
         metrics_out = dict(mets[primary])
         metrics_out.setdefault("gnss_horizontal_rmse_m", None)
         metrics_out.setdefault("outages", [])
         for name, m in mets.items():
             if name != primary:
                 metrics_out["smoothed" if name.endswith("smoothed") else name] = m
-    run_info = {"run": r.name, "mode": mode, "imu_samples": int(len(imu)) if imu is not None else 0,
+    run_info = {"run": r.name, "mode": mode, "imu_samples": n_imu,
                 "wall_time_s": float(wall), "filter_wall_time_s": float(run_time),
-                "time_base": traj.time_base, "outage_intervals_s": [[a, b] for a, b in outages],
+                "time_base": time_base, "outage_intervals_s": [[a, b] for a, b in outages],
                 "gnss_fixes_used": int(len(gnss_used)) if (gnss_used is not None and uses_gnss) else 0,
                 "events": health, "input_repairs": repairs, "seed": int(r.seed),
                 "terranav_version": __version__}

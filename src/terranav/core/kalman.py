@@ -105,7 +105,7 @@ def update(x, P, z, H, R, gate: float = np.inf):
     return (xx, PP, float(nis), bool(ok)) if ok else (x, P, float(nis), False)
 
 
-def rts_error_state(P_minus, P_plus, dx_plus, Phi):
+def rts_error_state(P_minus, P_plus, dx_plus, Phi, carry=None):
     """RTS smoother over the update epochs of a closed-loop error-state filter.
 
     Epoch ``k`` stores the covariance before (``P_minus[k]``) and after
@@ -121,6 +121,10 @@ def rts_error_state(P_minus, P_plus, dx_plus, Phi):
     where ``e_k`` is the smoothed error of the nominal state *before* the update at
     ``k`` (the quantity to subtract from the stored pre-update nominal).
 
+    ``carry`` = ``(P_minus, Phi, e_minus, Ps)`` of the epoch after the last one given
+    continues a backward pass run a block of epochs at a time (the last block first):
+    the result is that of one call over all epochs (:mod:`terranav.engine.chunked`).
+
     Returns
     -------
     e_minus : (K, n)  smoothed errors relative to the pre-update nominal at each epoch.
@@ -131,20 +135,26 @@ def rts_error_state(P_minus, P_plus, dx_plus, Phi):
     e_minus = np.zeros((K, n))
     e_plus = np.zeros((K, n))
     Ps = np.zeros((K, n, n))
-    e_minus[-1] = dx_plus[-1]
-    Ps[-1] = P_plus[-1]
-    for k in range(K - 2, -1, -1):
-        Pm = P_minus[k + 1]
+
+    def step(k, Pm, Phi_next, e_next, Ps_next):
         # C = P+ Phi^T Pm^-1, computed with a solve (Pm symmetric positive definite)
         try:
             L = np.linalg.cholesky(Pm)
-            C = np.linalg.solve(L.T, np.linalg.solve(L, Phi[k + 1] @ P_plus[k])).T
+            C = np.linalg.solve(L.T, np.linalg.solve(L, Phi_next @ P_plus[k])).T
         except np.linalg.LinAlgError:
-            C = P_plus[k] @ Phi[k + 1].T @ np.linalg.pinv(Pm)
-        e_plus[k] = C @ e_minus[k + 1]
+            C = P_plus[k] @ Phi_next.T @ np.linalg.pinv(Pm)
+        e_plus[k] = C @ e_next
         e_minus[k] = dx_plus[k] + e_plus[k]
-        Pk = P_plus[k] + C @ (Ps[k + 1] - Pm) @ C.T
+        Pk = P_plus[k] + C @ (Ps_next - Pm) @ C.T
         Ps[k] = 0.5 * (Pk + Pk.T)
+
+    if carry is None:
+        e_minus[-1] = dx_plus[-1]
+        Ps[-1] = P_plus[-1]
+    else:
+        step(K - 1, *carry)
+    for k in range(K - 2, -1, -1):
+        step(k, P_minus[k + 1], Phi[k + 1], e_minus[k + 1], Ps[k + 1])
     return e_minus, e_plus, Ps
 
 

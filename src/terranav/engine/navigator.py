@@ -296,6 +296,38 @@ class KernelInputs:
         return sol
 
 
+def smooth_rows(t, nav, std, tu, e_minus, e_plus, std_nodes, lay_arr):
+    """The smoothed navigation state and sigmas at IMU epochs ``t`` from the smoothed
+    errors of the update nodes (times ``tu``; :func:`terranav.core.kalman.rts_error_state`).
+
+    Node u is the last update with ``tu <= t``; the correction is interpolated linearly
+    between ``e_plus[u]`` and ``e_minus[u+1]`` (before the first update: ``e_minus[0]``;
+    after the last one: none, the forward solution) and applied to the forward ``nav``;
+    the sigmas likewise between the nodes' ``std_nodes`` (forward sigmas outside).
+    Row-wise, so a block of epochs gives the rows of the whole record.
+
+    Returns
+    -------
+    nav_s, std_s, (inside, ui, w) : the smoothed rows, and the interpolation used.
+    """
+    n = e_minus.shape[1]
+    u = np.searchsorted(tu, t, side="right") - 1
+    corr = np.zeros((len(t), n))
+    before = u < 0
+    corr[before] = e_minus[0]
+    inside = (u >= 0) & (u < len(tu) - 1)
+    ui = u[inside]
+    t0, t1 = tu[ui], tu[ui + 1]
+    w = np.where(t1 > t0, (t[inside] - t0) / np.where(t1 > t0, t1 - t0, 1.0), 1.0)[:, None]
+    corr[inside] = (1.0 - w) * e_plus[ui] + w * e_minus[ui + 1]
+    nav_s = nav.copy()
+    _apply_corrections(nav_s, np.ascontiguousarray(corr), lay_arr)
+    std_s = std.copy()
+    if inside.any():
+        std_s[inside] = (1.0 - w) * std_nodes[ui] + w * std_nodes[ui + 1]
+    return nav_s, std_s, (inside, ui, w)
+
+
 class Navigator:
     """GNSS/INS(/odometry) integration filter.
 
@@ -368,25 +400,9 @@ class Navigator:
         """Backward RTS pass over the update epochs; corrections interpolated to IMU rate."""
         lay = sol.layout
         e_minus, e_plus, Ps = rts_error_state(Pm, Pp, dx, Phi)
-        tu = sol.updates.t
-        t = sol.t
-        # node u: last update with tu <= t; interpolate between e_plus[u] and e_minus[u+1]
-        u = np.searchsorted(tu, t, side="right") - 1
-        corr = np.zeros((len(t), lay.n))
-        before = u < 0
-        corr[before] = e_minus[0]
-        inside = (u >= 0) & (u < len(tu) - 1)
-        ui = u[inside]
-        t0, t1 = tu[ui], tu[ui + 1]
-        w = np.where(t1 > t0, (t[inside] - t0) / np.where(t1 > t0, t1 - t0, 1.0), 1.0)[:, None]
-        corr[inside] = (1.0 - w) * e_plus[ui] + w * e_minus[ui + 1]
-        # after the last update: the forward solution (its correction is zero)
-        nav_s = sol.nav.copy()
-        _apply_corrections(nav_s, np.ascontiguousarray(corr), lay.to_array())
         std_nodes = np.sqrt(np.maximum(np.einsum("kii->ki", Ps[:, :9, :9]), 0.0))
-        std_s = sol.std.copy()
-        if inside.any():
-            std_s[inside] = (1.0 - w) * std_nodes[ui] + w * std_nodes[ui + 1]
+        nav_s, std_s, (inside, ui, w) = smooth_rows(sol.t, sol.nav, sol.std, sol.updates.t, e_minus, e_plus,
+                                                    std_nodes, lay.to_array())
         sol.smoothed_nav = nav_s
         sol.smoothed_std = std_s
         if sol.cov_blocks is not None:

@@ -1,0 +1,194 @@
+"""Block-wise reading of long text logs (issue #16: bounded memory): a file is read a block
+of ``rows`` lines at a time and every block goes through the format's own reader, so the
+validation and the error messages (file, line, field) are those of a whole-file read.
+
+:class:`BlockReader` yields ``(data, first_line)`` per block; its ``report`` collects the
+counts of the whole stream when the iteration ends. What differs from a whole-file read:
+
+* time stamps must also increase across block boundaries (checked here, naming the line);
+* gaps are reported against the median step of their own block (not of the whole file);
+* the increment plausibility check of a block's first IMU row uses the row's own interval
+  (the whole-file reader uses the next interval for row 0 of the file only).
+
+The terranav run uses it for ``[run] chunk_s`` (:mod:`terranav.chunked_run`).
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Iterator
+
+import numpy as np
+
+from ..core.exceptions import InputError
+from ._common import CHUNK_BYTES, MAX_LINE_BYTES, MAX_TEXT_BYTES, ReadReport, _TextCheck, open_regular, report_gaps
+
+__all__ = ["iter_line_blocks", "BlockReader", "kfgins_imu_blocks", "kfgins_nav_blocks", "peek_last_time", "CsvBlockWriter"]
+
+
+def iter_line_blocks(path, rows: int, *, max_bytes: int | None = MAX_TEXT_BYTES
+                     ) -> Iterator[tuple[list[str], int, bool]]:
+    """Yield ``(lines, first_line, last)`` for blocks of ``rows`` lines of a text file.
+
+    The file is opened with :func:`terranav.io._common.open_regular` and checked as
+    :func:`terranav.io._common.read_text` checks it (NUL bytes, line length, UTF-8, BOM),
+    a chunk of bytes at a time. Every block but the last has exactly ``rows`` lines and the
+    last at least two (when the file has two), so a reader's minimum row count holds.
+    Trailing blank lines of the file are dropped; a blank line anywhere else is an error
+    naming its line (as the whole-file reader says).
+    """
+    if rows < 2:
+        raise ValueError("rows must be >= 2")
+    f, _ = open_regular(path, max_bytes=max_bytes)
+    src = str(path)
+    chk = _TextCheck(src, MAX_LINE_BYTES)
+    pending = ""
+    lines: list[str] = []
+    first = 1
+    try:
+        while True:
+            b = f.read(CHUNK_BYTES)
+            chk.feed(b, final=not b)
+            s = pending + "".join(chk.parts)
+            chk.parts.clear()
+            parts = s.split("\n")
+            pending = parts.pop()
+            lines.extend(parts)
+            while len(lines) >= rows + 2:
+                blk = lines[:rows]
+                if not blk[-1].strip():
+                    raise InputError("empty line inside the data", src, line=first + rows - 1)
+                yield blk, first, False
+                first += rows
+                del lines[:rows]
+            if not b:
+                break
+    finally:
+        f.close()
+    if pending:
+        lines.append(pending)
+    while lines and not lines[-1].strip():
+        lines.pop()
+    yield lines, first, True
+
+
+class BlockReader:
+    """Iterate over a text log a block at a time through a whole-file reader.
+
+    Parameters
+    ----------
+    path : str or Path
+    reader : callable
+        ``reader(path, text=block_text) -> (data, ReadReport)``, e.g.
+        :func:`terranav.io.kfgins.read_imu`; its errors are re-raised with the line
+        numbers of the file.
+    rows : int
+        Lines per block.
+    time_of : callable
+        ``time_of(data) -> (M,) time stamps`` of a block (checked to increase across blocks).
+
+    Attributes
+    ----------
+    report : ReadReport
+        Rows read and returned, gaps, and the reader's notes (complete after the iteration).
+    """
+
+    def __init__(self, path, reader: Callable, rows: int, time_of: Callable):
+        self.path = path
+        self.src = str(path)
+        self.reader = reader
+        self.rows = int(rows)
+        self.time_of = time_of
+        self.report = ReadReport(self.src)
+
+    def __iter__(self):
+        t_last = None
+        for lines, first, _last in iter_line_blocks(self.path, self.rows):
+            try:
+                data, rep = self.reader(self.src, text="\n".join(lines))
+            except InputError as e:
+                if e.line is None or (e.source is not None and e.source != self.src):
+                    raise
+                raise InputError(e.message, e.source, e.line + first - 1, e.field) from None
+            t = np.asarray(self.time_of(data), float)
+            if t_last is not None:
+                if not t[0] > t_last:
+                    what = "duplicate time stamp" if t[0] == t_last else "time stamp goes backwards"
+                    raise InputError(f"{what}: {t_last!r} then {t[0]!r} (step {t[0] - t_last:+.6g} s)", self.src,
+                                     line=first, field="time")
+                report_gaps(np.r_[t_last, t], self.report, first_line=first - 1)
+            else:
+                report_gaps(t, self.report, first_line=first)
+                for s in getattr(rep, "notes", []):
+                    self.report.note(s)
+            self.report.n_read += len(t)
+            self.report.n_returned += len(t)
+            t_last = float(t[-1])
+            yield data, first
+
+
+def kfgins_imu_blocks(path, rows: int) -> BlockReader:
+    """KF-GINS IMU increments (:func:`terranav.io.kfgins.read_imu`) a block at a time."""
+    from . import kfgins
+
+    return BlockReader(path, kfgins.read_imu, rows, lambda d: d.t)
+
+
+def kfgins_nav_blocks(path, rows: int) -> BlockReader:
+    """KF-GINS navigation file (:func:`terranav.io.kfgins.read_nav`) a block at a time."""
+    from . import kfgins
+
+    return BlockReader(path, kfgins.read_nav, rows, lambda d: d.t)
+
+
+def peek_last_time(path, max_tail: int = 1 << 16) -> float | None:
+    """The first field of the last non-blank line of a text table (its time stamp), read
+    from the file's tail; ``None`` when it cannot be read as a number (the block reader
+    then reports the real problem at its line). Used to know a log's end before reading it."""
+    f, size = open_regular(path)
+    try:
+        f.seek(max(0, size - max_tail))
+        tail = f.read()
+    finally:
+        f.close()
+    for raw in reversed(tail.split(b"\n")):
+        s = raw.strip()
+        if s:
+            try:
+                return float(s.split()[0].split(b",")[0])
+            except (ValueError, IndexError):
+                return None
+    return None
+
+
+class CsvBlockWriter:
+    """``solution.csv`` a block of rows at a time: the text of
+    :func:`terranav.io.writers.write_csv` for the whole trajectory (same header, formats).
+    The file is written in place: the run writes it into its staging folder, which is
+    published whole (:mod:`terranav.io.publish`)."""
+
+    def __init__(self, path, precision: int = 10):
+        self.path = path
+        self.precision = precision
+        self.f = open(path, "wb")
+        self.names = None
+        self.rows = 0
+
+    def write(self, traj) -> None:
+        from . import writers
+        from ._numfmt import write_rows
+
+        writers._check_core_finite(traj)
+        cols = writers.solution_columns(traj)
+        names = [nm for nm, _ in cols]
+        if self.names is None:
+            self.names = names
+            self.f.write((",".join(names) + "\n").encode("utf-8"))
+        elif names != self.names:
+            raise InputError(f"the columns changed between blocks: {names} after {self.names}", str(self.path))
+        fmt = {"time_s": "%.9f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}
+        write_rows(self.f, [c[1] for c in cols], [fmt.get(nm, f"%.{self.precision}g") for nm in names], ",")
+        self.rows += len(traj.t)
+
+    def close(self) -> None:
+        if not self.f.closed:
+            self.f.close()
