@@ -145,7 +145,7 @@ class RunSection(_Model):
     #: INS/GNSS/odometry centralized and decentralized (those the inputs allow)
     baselines: bool = False
     #: long logs in bounded memory (terranav.pipeline_chunked): seconds of IMU data per block;
-    #: 0: always in memory; unset: in blocks of 60 s when the IMU file exceeds 32 MB and the
+    #: 0: always in memory; unset: in blocks of 10 s when the IMU file exceeds 32 MB and the
     #: configuration allows it (docs/user-guide.md, "Long logs")
     chunk_s: float | None = Field(None, ge=0.0, le=86400.0)
 

@@ -528,6 +528,11 @@ def run_config(cfg: RunConfig, out_dir, progress=None, *, filter_config: FilterC
 def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> RunResult:
     """:func:`run_config`'s work, writing into ``out_dir`` (the staging folder; None:
     nothing is written)."""
+    from . import pipeline_chunked
+
+    if pipeline_chunked.wanted(cfg, filter_config):
+        # a long log: in blocks, in bounded memory (the same outputs)
+        return pipeline_chunked.run_into(cfg, out_dir, progress, filter_config)
     from .analysis.evaluate import FilterLog, compare, metrics as _metrics
     from .io import writers
     from .experiments.kitti import gnss_only_solution, odometry_dead_reckoning
@@ -537,11 +542,6 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         if progress is not None:
             progress(name, frac)
 
-    from . import pipeline_chunked
-
-    if pipeline_chunked.wanted(cfg, filter_config):
-        # a long log: in blocks, in bounded memory (the same outputs)
-        return pipeline_chunked.run_into(cfg, out_dir, progress, filter_config)
     wall0 = time.perf_counter()
     out = Path(out_dir) if out_dir is not None else None
     r = cfg.run

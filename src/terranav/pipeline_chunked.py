@@ -34,7 +34,7 @@ __all__ = ["AUTO_BYTES", "AUTO_CHUNK_S", "unsupported", "wanted", "run_into"]
 #: IMU files larger than this run in blocks unless ``run.chunk_s = 0`` [bytes]
 AUTO_BYTES = 32 << 20
 #: block length of the automatic chunked run [s]
-AUTO_CHUNK_S = 60.0
+AUTO_CHUNK_S = 10.0
 
 
 def unsupported(cfg, filter_config=None) -> str | None:

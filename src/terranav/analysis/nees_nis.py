@@ -5,8 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from scipy import stats
-
+from ..core.kalman import chi2_ppf
 from .compare import ErrorSeries
 
 
@@ -19,7 +18,7 @@ def chi2_bounds(dof: int, n: int = 1, alpha: float = 0.05) -> tuple[float, float
     ``n * mean ~ chi2(n * dof)``, so the bounds are ``chi2.ppf([alpha/2, 1-alpha/2], n*dof) / n``.
     Use ``n`` = number of Monte Carlo runs for an ensemble-averaged NEES at one epoch.
     """
-    lo, hi = stats.chi2.ppf([alpha / 2.0, 1.0 - alpha / 2.0], int(n) * int(dof))
+    lo, hi = chi2_ppf([alpha / 2.0, 1.0 - alpha / 2.0], int(n) * int(dof))
     return float(lo) / n, float(hi) / n
 
 

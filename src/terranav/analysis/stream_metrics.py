@@ -73,12 +73,9 @@ def spill_percentile(path, n: int, qs, bins: int = 1 << 16) -> list[float]:
     Pass 1 counts the values per bin of [min, max]; pass 2 keeps only those in the bins that
     hold the needed order statistics, which are then sorted."""
     def blocks():
-        m = np.memmap(path, dtype=np.float64, mode="r", shape=(n,))
-        try:
+        with open(path, "rb") as f:
             for a in range(0, n, _READ):
-                yield np.array(m[a:a + _READ])
-        finally:
-            del m
+                yield np.fromfile(f, dtype=np.float64, count=min(_READ, n - a))
 
     lo = math.inf
     hi = -math.inf

@@ -18,7 +18,15 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.stats import chi2
+from scipy.special import gammaincinv
+
+
+def chi2_ppf(p, dof):
+    """Quantile of the chi-square distribution with ``dof`` degrees of freedom at ``p`` in
+    (0, 1): ``2 P^-1(dof/2, p)`` (inverse regularized lower incomplete gamma function), the
+    value ``scipy.stats.chi2.ppf`` computes, without importing ``scipy.stats`` (57 MB of
+    resident memory, issue #16)."""
+    return 2.0 * gammaincinv(np.asarray(dof, float) / 2.0, np.asarray(p, float))
 
 
 def chi2_thresholds(probability: float, max_dim: int = 6) -> np.ndarray:
@@ -30,7 +38,7 @@ def chi2_thresholds(probability: float, max_dim: int = 6) -> np.ndarray:
     thr = np.full(max_dim + 1, np.inf)
     if probability < 1.0:
         for m in range(1, max_dim + 1):
-            thr[m] = chi2.ppf(probability, m)
+            thr[m] = chi2_ppf(probability, m)
     return thr
 
 

@@ -4,7 +4,7 @@
 (:func:`terranav.engine.filter_kernel.run_filter`) on one block of IMU samples at a time
 with the aiding events up to the block's end, and returns that block's solution rows; the
 caller writes them and drops them. Only the update log (one row per measurement), the
-health rows and, for the smoother, a spill of the forward pass to disk (numpy memmaps in a
+health rows and, for the smoother, a spill of the forward pass to disk (raw arrays in a
 folder the caller names, usually the output's staging folder) grow with the drive.
 
 The smoother (:meth:`ChunkedNavigator.smoothed_blocks`) runs the RTS recursion over the
@@ -58,7 +58,7 @@ class Block:
 
 
 class _Spill:
-    """Append-only arrays on disk (raw little-endian files, read back through memmaps)."""
+    """Append-only arrays on disk (raw files in the spill folder, read back a block at a time)."""
 
     def __init__(self, path: Path, row_shape: tuple, dtype=np.float64):
         self.path = Path(path)
@@ -78,14 +78,13 @@ class _Spill:
             self.f.close()
 
     def read(self, a: int, b: int) -> np.ndarray:
-        """Rows [a, b) as an in-memory copy (the map is closed again: no resident pages stay)."""
+        """Rows [a, b) read into memory (a read, not a map: no pages of the file stay resident)."""
         self.close()
         if b <= a:
             return np.zeros((0,) + self.row_shape, self.dtype)
-        m = np.memmap(self.path, dtype=self.dtype, mode="r", shape=(self.n,) + self.row_shape)
-        out = np.array(m[a:b])
-        del m
-        return out
+        per = int(np.prod(self.row_shape, dtype=np.int64))
+        out = np.fromfile(self.path, dtype=self.dtype, count=(b - a) * per, offset=a * per * self.dtype.itemsize)
+        return out.reshape((b - a,) + self.row_shape)
 
     def remove(self) -> None:
         self.close()
