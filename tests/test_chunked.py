@@ -235,3 +235,22 @@ def test_engine_blocks_equal_the_batch_run(kind, tmp_path):
     np.testing.assert_allclose(np.vstack([r.std for r in sm]), ref.smoothed_std, rtol=1e-12)
     nav.close()
     assert not list(tmp_path.iterdir())                  # the spill is removed
+
+
+def test_block_reader_checks_of_the_format(drive, tmp_path):
+    """A plausibility failure found after fast parsing (increments in degrees) names the
+    same line and field as the whole-file reader."""
+    lines = (drive / "imu.txt").read_text().splitlines()
+    tok = lines[3456].split()
+    tok[2] = "35.0"                                  # dtheta_y of 35 rad in 10 ms
+    bad = list(lines)
+    bad[3456] = " ".join(tok)
+    p = tmp_path / "imu.txt"
+    p.write_text("\n".join(bad) + "\n")
+    with pytest.raises(InputError) as whole:
+        kfgins.read_imu(p)
+    with pytest.raises(InputError) as blocks:
+        for _ in kfgins_imu_blocks(p, 1000):
+            pass
+    assert (blocks.value.line, blocks.value.field) == (whole.value.line, whole.value.field) == (3457, "dtheta_y")
+    assert blocks.value.message == whole.value.message

@@ -239,8 +239,18 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
     nav = None
     try:
         step("reading inputs", 0.0)
-        small = cfg.model_copy(update={"inputs": cfg.inputs.model_copy(update={"imu": None, "reference": None})})
+        gspec = cfg.inputs.gnss
+        kf_gnss = gspec is not None and gspec.format == "kfgins"
+        drop = {"imu": None, "reference": None} | ({"gnss": None} if kf_gnss else {})
+        small = cfg.model_copy(update={"inputs": cfg.inputs.model_copy(update=drop)})
         inp = P.load_inputs(small)
+        if kf_gnss:
+            # read by blocks, parsed with numpy (no pandas import: 75 MB resident)
+            from .io.blocks import read_kfgins_gnss
+
+            g_rep = inp.reports
+            inp.gnss, rep = read_kfgins_gnss(cfg.path_of("gnss"))
+            inp.reports = {"gnss": rep, **g_rep}
         imu_path = cfg.path_of("imu")
         ref_path = cfg.path_of("reference")
         imu_reader = kfgins_imu_blocks(imu_path, _rows_for(imu_path, chunk_s))

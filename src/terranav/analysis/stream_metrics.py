@@ -38,7 +38,7 @@ from .nees_nis import chi2_bounds, nees
 
 __all__ = ["StreamingMetrics", "spill_percentile", "take_rows", "concat_rows"]
 
-_READ = 1 << 20
+_READ = 1 << 18
 
 
 def take_rows(tr: Trajectory, sl) -> Trajectory:
@@ -162,7 +162,8 @@ class StreamingMetrics:
         self.nees = {b: [0.0, 0, 0] for b in ("pos", "vel", "att")}
         self.has_att = self.has_vel = True
         # relative error window
-        self._win = None              # dict of arrays: d, ref_ned, sol_ned, Mf (global index g0)
+        self._win = None              # dict of arrays: d, ref_ned, sol_ned, M (global index g0)
+        self._win_parts = []          # blocks not yet joined to the window
         self._g0 = 0
         self._next_start = 0
         self._te = {L: [] for L in self.lengths}
@@ -272,11 +273,28 @@ class StreamingMetrics:
             M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
                           + C_sol[:, a, 2:3] * C_ref[:, :, 2])
         blk = {"d": d, "ref": e.ref_ned, "sol": e.sol_ned, "M": M}
-        if self._win is None:
-            self._win = blk
-        else:
-            self._win = {k: np.concatenate([self._win[k], blk[k]]) for k in blk}
+        self._win_parts.append(blk)
+        if not self._resolvable():
+            return                    # no segment can end yet (a standstill): no copy
+        self._join_window()
         self._relative_segments(final=False)
+
+    def _resolvable(self) -> bool:
+        """Whether the next start's longest segment ends inside the window."""
+        parts = self._win_parts
+        if self._win is not None:
+            parts = [self._win] + parts
+        first = parts[0]["d"]
+        i = self._next_start - self._g0
+        if i >= len(first):
+            return True
+        return parts[-1]["d"][-1] > first[i] + max(self.lengths)
+
+    def _join_window(self) -> None:
+        parts = ([self._win] if self._win is not None else []) + self._win_parts
+        self._win_parts = []
+        if parts:
+            self._win = parts[0] if len(parts) == 1 else {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     def _relative_segments(self, final: bool) -> None:
         w = self._win
@@ -379,6 +397,7 @@ class StreamingMetrics:
             for i, ax in enumerate(("roll", "pitch", "yaw")):
                 out[f"{ax}_max_deg"] = self.mx[f"att{i}"]
         if self.relative and self.has_att:
+            self._join_window()
             self._relative_segments(final=True)
             te_l = [np.concatenate(self._te[L]) for L in self.lengths if self._te[L]]
             re_l = [np.concatenate(self._re[L]) for L in self.lengths if self._re[L]]

@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
-import pandas as pd
 
 from ..core.exceptions import InputError
 
@@ -426,6 +425,8 @@ def read_table(path, names: Sequence[str], *, sep: str | None = ",", header: boo
     if len(data_lines) < min_rows:
         raise InputError(f"empty file: {len(data_lines)} data rows, need at least {min_rows}", src,
                          line=first if data_lines else max(first - 1, 1))
+    import pandas as pd               # here: a module-level import costs 75 MB of resident memory (issue #16)
+
     allow_nan = set(allow_nan)
     body = "\n".join(data_lines)
     vals = None

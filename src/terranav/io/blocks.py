@@ -22,7 +22,8 @@ import numpy as np
 from ..core.exceptions import InputError
 from ._common import CHUNK_BYTES, MAX_LINE_BYTES, MAX_TEXT_BYTES, ReadReport, _TextCheck, open_regular, report_gaps
 
-__all__ = ["iter_line_blocks", "BlockReader", "kfgins_imu_blocks", "kfgins_nav_blocks", "peek_last_time", "CsvBlockWriter"]
+__all__ = ["iter_line_blocks", "BlockReader", "kfgins_imu_blocks", "kfgins_nav_blocks", "kfgins_gnss_blocks",
+           "read_kfgins_gnss", "peek_last_time", "CsvBlockWriter"]
 
 
 def iter_line_blocks(path, rows: int, *, max_bytes: int | None = MAX_TEXT_BYTES
@@ -92,23 +93,35 @@ class BlockReader:
         Rows read and returned, gaps, and the reader's notes (complete after the iteration).
     """
 
-    def __init__(self, path, reader: Callable, rows: int, time_of: Callable):
+    def __init__(self, path, reader: Callable, rows: int, time_of: Callable, fields: int | None = None,
+                 from_table: Callable | None = None):
         self.path = path
         self.src = str(path)
         self.reader = reader
         self.rows = int(rows)
         self.time_of = time_of
+        self.fields = fields
+        self.from_table = from_table
         self.report = ReadReport(self.src)
+
+    def _read(self, lines: list[str], first: int):
+        """The block through ``from_table`` when every line is ``fields`` plain finite
+        numbers (numpy parses them), else through the whole reader (its error message)."""
+        if self.from_table is not None and len(lines) >= 2:
+            v = _parse_plain(lines, self.fields)
+            if v is not None:
+                return self.from_table(v, first, self.src)      # its errors name the file's lines
+        try:
+            return self.reader(self.src, text="\n".join(lines))
+        except InputError as e:
+            if e.line is None or (e.source is not None and e.source != self.src):
+                raise
+            raise InputError(e.message, e.source, e.line + first - 1, e.field) from None
 
     def __iter__(self):
         t_last = None
         for lines, first, _last in iter_line_blocks(self.path, self.rows):
-            try:
-                data, rep = self.reader(self.src, text="\n".join(lines))
-            except InputError as e:
-                if e.line is None or (e.source is not None and e.source != self.src):
-                    raise
-                raise InputError(e.message, e.source, e.line + first - 1, e.field) from None
+            data, rep = self._read(lines, first)
             t = np.asarray(self.time_of(data), float)
             if t_last is not None:
                 if not t[0] > t_last:
@@ -126,18 +139,56 @@ class BlockReader:
             yield data, first
 
 
+def _parse_plain(lines: list[str], fields: int):
+    """``(len(lines), fields)`` float64 values when every line holds exactly ``fields``
+    finite numbers in the plain notation both parsers read alike; else None."""
+    parts = [ln.split() for ln in lines]
+    if any(len(p) != fields for p in parts):
+        return None
+    try:
+        v = np.array(parts, dtype=np.float64)
+    except ValueError:
+        return None
+    if not np.isfinite(v).all():
+        return None
+    if any("_" in ln for ln in lines):       # Python's float reads 1_000; the table reader refuses it
+        return None
+    return v
+
+
 def kfgins_imu_blocks(path, rows: int) -> BlockReader:
     """KF-GINS IMU increments (:func:`terranav.io.kfgins.read_imu`) a block at a time."""
     from . import kfgins
 
-    return BlockReader(path, kfgins.read_imu, rows, lambda d: d.t)
+    return BlockReader(path, kfgins.read_imu, rows, lambda d: d.t, len(kfgins.IMU_FIELDS), kfgins.imu_from_table)
+
+
+def kfgins_gnss_blocks(path, rows: int) -> BlockReader:
+    """KF-GINS GNSS positions (:func:`terranav.io.kfgins.read_gnss`) a block at a time."""
+    from . import kfgins
+
+    return BlockReader(path, kfgins.read_gnss, rows, lambda d: d.t, len(kfgins.GNSS_FIELDS), kfgins.gnss_from_table)
+
+
+def read_kfgins_gnss(path, rows: int = 100_000):
+    """The whole KF-GINS GNSS file through :func:`kfgins_gnss_blocks` (numpy parsing: no
+    pandas import for a run that needs none). Returns ``(GnssData, ReadReport)``."""
+    from ..core.types import GnssData
+
+    reader = kfgins_gnss_blocks(path, rows)
+    parts = [d for d, _ in reader]
+    g = parts[0]
+    if len(parts) > 1:
+        cat = lambda name: np.concatenate([getattr(p, name) for p in parts])  # noqa: E731
+        g = GnssData(cat("t"), cat("lla"), cat("std_ned"), source=g.source, time_base=g.time_base)
+    return g, reader.report
 
 
 def kfgins_nav_blocks(path, rows: int) -> BlockReader:
     """KF-GINS navigation file (:func:`terranav.io.kfgins.read_nav`) a block at a time."""
     from . import kfgins
 
-    return BlockReader(path, kfgins.read_nav, rows, lambda d: d.t)
+    return BlockReader(path, kfgins.read_nav, rows, lambda d: d.t, len(kfgins.NAV_FIELDS), kfgins.nav_from_table)
 
 
 def peek_last_time(path, max_tail: int = 1 << 16) -> float | None:

@@ -53,6 +53,12 @@ def read_imu(path, *, text=None) -> tuple[ImuData, ReadReport]:
     Row 0's increments cover the interval before the first time stamp (FORMAT.md).
     """
     v, first, src = read_table(path, IMU_FIELDS, sep=None, header=False, text=text, min_rows=2)
+    return imu_from_table(v, first, src)
+
+
+def imu_from_table(v, first: int, src: str) -> tuple[ImuData, ReadReport]:
+    """:func:`read_imu` after parsing: the checks and the conversion of the values ``v``
+    (N, 7) whose row 0 is line ``first`` of ``src`` (:mod:`terranav.io.blocks`)."""
     t = v[:, 0]
     _check_tow(t, src, first)
     dt = np.diff(t)
@@ -80,6 +86,12 @@ def read_gnss(path, *, text=None) -> tuple[GnssData, ReadReport]:
     [-90, 90] and lon in [-180, 360] degrees; height in [-1000, 1e5] m; std > 0 and < 1e5 m.
     """
     v, first, src = read_table(path, GNSS_FIELDS, sep=None, header=False, text=text, min_rows=1)
+    return gnss_from_table(v, first, src)
+
+
+def gnss_from_table(v, first: int, src: str) -> tuple[GnssData, ReadReport]:
+    """:func:`read_gnss` after parsing: the checks and the conversion of the values ``v``
+    (N, 7) whose row 0 is line ``first`` of ``src`` (:mod:`terranav.io.blocks`)."""
     _check_tow(v[:, 0], src, first)
     check_range(v[:, 1], -90.0, 90.0, "lat", src, first, "degrees")
     check_range(v[:, 2], -180.0, 360.0, "lon", src, first, "degrees")
@@ -105,6 +117,12 @@ def read_nav(path, *, text=None) -> tuple[Trajectory, ReadReport]:
     [-90, 90], yaw in [-180, 360] degrees. ``extra["week"]`` keeps the week column.
     """
     v, first, src = read_table(path, NAV_FIELDS, sep=None, header=False, text=text, min_rows=1)
+    return nav_from_table(v, first, src)
+
+
+def nav_from_table(v, first: int, src: str) -> tuple[Trajectory, ReadReport]:
+    """:func:`read_nav` after parsing: the checks and the conversion of the values ``v``
+    (N, 11) whose row 0 is line ``first`` of ``src`` (:mod:`terranav.io.blocks`)."""
     check_range(v[:, 0], 0.0, 1e5, "week", src, first)
     if np.any(v[:, 0] != np.round(v[:, 0])):
         r = int(np.argmax(v[:, 0] != np.round(v[:, 0])))
