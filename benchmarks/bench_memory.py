@@ -27,6 +27,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import math
 import json
 import os
 import shutil
@@ -93,6 +94,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--hours", type=float, nargs="+", default=[1, 3, 10])
     ap.add_argument("--smoother", action="store_true", help="also forward + RTS smoother on every drive")
+    ap.add_argument("--smoother-only", action="store_true", help="only forward + RTS smoother")
     ap.add_argument("--in-memory", action="store_true", help="also the 1 h run with chunk_s = 0")
     ap.add_argument("--data", type=Path, help="folder for the generated long drives (kept)")
     ap.add_argument("--src", type=Path, help="terranav source folder for the children (default: PYTHONPATH)")
@@ -111,7 +113,7 @@ def main(argv=None) -> int:
         if not a.no_warmup:
             # warm the numba cache (not timed)
             run(config_for(folders[a.hours[0]], tmp, chunk_s=None), tmp / "warm", env)
-        for sm in ((False, True) if a.smoother else (False,)):
+        for sm in ((True,) if a.smoother_only else (False, True) if a.smoother else (False,)):
             for h in a.hours:
                 r = run(config_for(folders[h], tmp, smoother=sm), tmp / "out", env)
                 rows.append({"hours": h, "smoother": sm, "in_memory": False, **r})
@@ -145,7 +147,7 @@ def main(argv=None) -> int:
         if r["peak_rss_mb"] > lim:
             missed.append(f"{r['hours']:g} h {'smoothed ' if r['smoother'] else ''}peak RSS "
                           f"{r['peak_rss_mb']:.1f} MB > {lim:g} MB")
-        if r["wall_s"] / r["hours"] > LINEAR_TOLERANCE * base[r["smoother"]]:
+        if r["wall_s"] / r["hours"] > LINEAR_TOLERANCE * base.get(r["smoother"], math.inf):
             missed.append(f"{r['hours']:g} h wall {r['wall_s'] / r['hours']:.1f} s per hour of drive > "
                           f"{LINEAR_TOLERANCE} x {base[r['smoother']]:.1f}")
     print("targets: <= 250 MB (1 h), <= 300 MB (10 h, forward and smoothed), wall linear in the drive: "

@@ -67,6 +67,9 @@ def unsupported(cfg, filter_config=None) -> str | None:
         return "run.baselines"
     if cfg.sensors:
         return "[sensors.*] streams"
+    cal = getattr(cfg, "imu_calibration_path", None)          # [imu] calibration_file (0.2 on main)
+    if callable(cal) and cal() is not None:
+        return "[imu] calibration_file (applied by the whole-record reader)"
     f = cfg.filter_config() if filter_config is None else filter_config
     if f.output_cov_blocks:
         return "filter output_cov_blocks"

@@ -12,12 +12,13 @@ boundaries is that of one call). What the figures need is kept:
   means and the shares inside the bounds;
 * the horizontal errors in a spill file (float64, in ``spill_dir``) for the CEP percentiles, found exactly in two passes over it (:func:`spill_percentile`);
 * a window of the last epochs for the KITTI relative error (as long as the longest segment,
-  800 m of reference path), whose segments are evaluated once their end is known;
+  800 m of reference path), whose segments are evaluated once their end is known (their
+  errors summed per segment length);
 * the reference rows around every GNSS fix for the GNSS input figures.
 
 :meth:`StreamingMetrics.result` returns the dict of :func:`terranav.analysis.metrics.metrics`
 with the same keys and values (sums in another order: equal to about 1e-12 relative; the
-maxima, percentiles, relative errors and counts exactly). Not supported: outages and the
+maxima, percentiles and counts exactly). Not supported: outages and the
 constant-offset window (their figures need the errors around each window: use the in-memory
 run).
 """
@@ -166,8 +167,8 @@ class StreamingMetrics:
         self._win_parts = []          # blocks not yet joined to the window
         self._g0 = 0
         self._next_start = 0
-        self._te = {L: [] for L in self.lengths}
-        self._re = {L: [] for L in self.lengths}
+        # per segment length: sum of the translation errors, of the rotation errors, count
+        self._seg = {L: [0.0, 0.0, 0] for L in self.lengths}
         # reference rows around the GNSS fixes
         self._gnss_rows = []
         self._gnss_next = 0
@@ -336,8 +337,10 @@ class StreamingMetrics:
                 cos_a = (np.sum(Mf[i] * Mf[j], axis=1) - 1.0) / 2.0
                 sx, sy, sz = F(2, 1) - F(1, 2), F(0, 2) - F(2, 0), F(1, 0) - F(0, 1)
                 sin_a = 0.5 * np.sqrt(sx * sx + sy * sy + sz * sz)
-                self._te[L].append(te)
-                self._re[L].append(np.arctan2(sin_a, cos_a) / L)
+                acc = self._seg[L]
+                acc[0] += float(np.sum(te))
+                acc[1] += float(np.sum(np.arctan2(sin_a, cos_a) / L))
+                acc[2] += len(te)
         n_done = int(done.sum())
         self._next_start = int(starts[n_done]) if n_done < len(starts) else int(starts[-1]) + self.step
         cut = min(self._next_start, g_end) - self._g0
@@ -399,21 +402,19 @@ class StreamingMetrics:
         if self.relative and self.has_att:
             self._join_window()
             self._relative_segments(final=True)
-            te_l = [np.concatenate(self._te[L]) for L in self.lengths if self._te[L]]
-            re_l = [np.concatenate(self._re[L]) for L in self.lengths if self._re[L]]
-            if not te_l:
+            n_seg = sum(acc[2] for acc in self._seg.values())
+            if not n_seg:
                 out.update({"relative_translation_error_percent": float("nan"),
                             "relative_rotation_error_deg_per_m": float("nan"), "relative_segments": 0,
                             "relative_translation_error_percent_by_length": {}})
             else:
-                te = np.concatenate(te_l)
-                re = np.concatenate(re_l)
-                out.update({"relative_translation_error_percent": float(np.mean(te) * 100.0),
-                            "relative_rotation_error_deg_per_m": float(np.mean(re) * RAD2DEG),
-                            "relative_segments": int(len(te)),
+                out.update({"relative_translation_error_percent":
+                            sum(acc[0] for acc in self._seg.values()) / n_seg * 100.0,
+                            "relative_rotation_error_deg_per_m":
+                            sum(acc[1] for acc in self._seg.values()) / n_seg * RAD2DEG,
+                            "relative_segments": int(n_seg),
                             "relative_translation_error_percent_by_length": {
-                                L: float(np.mean(np.concatenate(self._te[L])) * 100.0)
-                                for L in self.lengths if self._te[L]}})
+                                L: acc[0] / acc[2] * 100.0 for L, acc in self._seg.items() if acc[2]}})
         if self.consistency:
             lo, hi = chi2_bounds(3, 1, 0.05)
             for b, (s, c, inside) in self.nees.items():
