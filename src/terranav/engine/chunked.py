@@ -40,7 +40,7 @@ from ..core.filter_config import FilterConfig
 __all__ = ["ChunkedNavigator", "Block"]
 
 #: update epochs per block of the backward RTS pass
-RTS_BLOCK = 2048
+RTS_BLOCK = 256
 
 
 @dataclass
