@@ -511,6 +511,7 @@ def _fast_table(path, names, sep, header, comment, min_rows, allow_nan, require_
             return None
         parts = _parts(sc, pos, k, n_lines)
         vals = np.empty((n_lines, len(names)))
+        import pandas as pd           # here: a module-level import costs 75 MB of resident memory (issue #16)
 
         def parse(part):
             offset, length, row0, nrows = part
