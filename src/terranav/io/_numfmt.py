@@ -259,16 +259,18 @@ CHUNK_ROWS = 65536
 FORMAT_THREADS = min(2, os.cpu_count() or 1)
 
 
-def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int | None = None) -> None:
+def write_rows(f, columns, specs, sep: str = ",", chunk_rows: int | None = None, *,
+               compiled: bool = False) -> None:
     """Write the lines of :func:`format_rows` to the binary file ``f``, ``chunk_rows``
     (default :data:`CHUNK_ROWS`) at a time, :data:`FORMAT_THREADS` blocks being formatted
     at once and written in order (the working buffers stay a few blocks whatever the
     length); small tables (fewer than :data:`PY_BELOW_VALUES` values) through Python's
-    ``%``, row by row."""
+    ``%``, row by row, unless ``compiled`` (a file written a block at a time: small blocks,
+    a large file)."""
     chunk_rows = CHUNK_ROWS if chunk_rows is None else int(chunk_rows)
     cols = [np.asarray(c, dtype=np.float64) for c in columns]
     n = len(cols[0]) if cols else 0
-    if n * len(cols) < PY_BELOW_VALUES and not _kernel_ready():
+    if not compiled and n * len(cols) < PY_BELOW_VALUES and not _kernel_ready():
         line = sep.join(specs) + "\n"
         mat = np.column_stack(cols) if cols else np.zeros((0, 0))
         f.write("".join(line % row for row in map(tuple, mat.tolist())).encode("ascii"))

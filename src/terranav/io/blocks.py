@@ -237,7 +237,8 @@ class CsvBlockWriter:
         elif names != self.names:
             raise InputError(f"the columns changed between blocks: {names} after {self.names}", str(self.path))
         fmt = {"time_s": "%.9f", "lat_deg": "%.11f", "lon_deg": "%.11f", "height_m": "%.4f"}
-        write_rows(self.f, [c[1] for c in cols], [fmt.get(nm, f"%.{self.precision}g") for nm in names], ",")
+        write_rows(self.f, [c[1] for c in cols], [fmt.get(nm, f"%.{self.precision}g") for nm in names], ",",
+                   compiled=True)
         self.rows += len(traj.t)
 
     def close(self) -> None:
