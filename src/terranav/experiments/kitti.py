@@ -213,6 +213,13 @@ def kitti_run_config(drive_dir, *, mode: str = "gnss-ins-odo", gnss_rate: float 
     inp.setdefault("odometer", {}).update(format="simulate", rate_hz=odometer_rate, scale_error=odometer_scale_error,
                                           noise_mps=odometer_noise)
     d.setdefault("gnss", {}).update(sigma_h_m=gnss_sigma, sigma_v_m=sig_v)
+    if "gnss" not in mode:
+        # the template's 0.5 Hz odometer blocks and NHC vertical sigma were chosen on the GNSS
+        # innovations' likelihood (issue #15); dead reckoning without GNSS keeps every 10 Hz
+        # odometer update (as examples/kitti_0042_no_gnss.toml; measured on 0042, ins-odo:
+        # 14.03 m RMSE with the blocks, 6.15 m without, 2026-12-21)
+        for key in ("max_rate_hz", "nhc_sigma_vertical_mps"):
+            d.setdefault("odometer", {}).pop(key, None)
     d["outages"] = _outages_table(outages)
     d.setdefault("output", {})["report"] = bool(write_report)
     return parse_config(d, base_dir=Path(drive).parent, source=f"terranav kitti {drive_dir}")
