@@ -93,6 +93,36 @@ def gnss_metrics(gnss: GnssData, reference: Trajectory, lever_arm_b=None, lla0=N
 # --------------------------------------------------------------------------------------
 # KITTI-style relative error
 # --------------------------------------------------------------------------------------
+def attitude_products(C_sol: np.ndarray, C_ref: np.ndarray) -> np.ndarray:
+    """``M_k = C_sol,k C_ref,k^T`` per epoch (C = C_bn, (n, 3, 3)), written out (the relative
+    errors of :func:`relative_translation_error` need only these, see there)."""
+    M = np.empty_like(C_sol)
+    for a in range(3):          # M[:, a, b] = sum_c C_sol[:, a, c] C_ref[:, b, c]
+        M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
+                      + C_sol[:, a, 2:3] * C_ref[:, :, 2])
+    return M
+
+
+def segment_errors(ref_ned, sol_ned, M, Mf, i, j, L: float):
+    """Translation error per metre and rotation error per metre [rad/m] of the segments
+    ``(i, j)`` of length ``L`` from the positions and :func:`attitude_products` ``M``
+    (``Mf``: ``M`` as (n, 9)); the method is explained in :func:`relative_translation_error`."""
+    dr_ref = ref_ned[j] - ref_ned[i]
+    dr_sol = sol_ned[j] - sol_ned[i]
+    Mi = M[i]
+    diff = dr_ref - (Mi[:, 0, :] * dr_sol[:, 0:1] + Mi[:, 1, :] * dr_sol[:, 1:2] + Mi[:, 2, :] * dr_sol[:, 2:3])
+    te = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + diff[:, 2] ** 2) / L
+    Mj = M[j]
+
+    def F(a, b):
+        return Mi[:, a, 0] * Mj[:, b, 0] + Mi[:, a, 1] * Mj[:, b, 1] + Mi[:, a, 2] * Mj[:, b, 2]
+
+    cos_a = (np.sum(Mf[i] * Mf[j], axis=1) - 1.0) / 2.0
+    sx, sy, sz = F(2, 1) - F(1, 2), F(0, 2) - F(2, 0), F(1, 0) - F(0, 1)
+    sin_a = 0.5 * np.sqrt(sx * sx + sy * sy + sz * sz)
+    return te, np.arctan2(sin_a, cos_a) / L
+
+
 def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, step: int = 10) -> dict:
     """KITTI odometry-benchmark style relative translation (and rotation) error.
 
@@ -135,11 +165,7 @@ def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, ste
     # error rotation dC_sol^T dC_ref = C_sol,j^T (M_i M_j^T) C_sol,j is a conjugate of
     # F = M_i M_j^T: same angle (trace and |vee(F - F^T)| are invariant). One 3x3 product
     # per epoch and one per segment instead of five per segment.
-    C_sol, C_ref = errors.C_bn_sol, errors.C_bn_ref
-    M = np.empty_like(C_sol)
-    for a in range(3):          # M[:, a, b] = sum_c C_sol[:, a, c] C_ref[:, b, c], written out
-        M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
-                      + C_sol[:, a, 2:3] * C_ref[:, :, 2])
+    M = attitude_products(errors.C_bn_sol, errors.C_bn_ref)
     Mf = M.reshape(n, 9)
     t_err_all, r_err_all, by_len = [], [], {}
     for L in lengths:
@@ -149,18 +175,7 @@ def relative_translation_error(errors: ErrorSeries, lengths=KITTI_LENGTHS_M, ste
         j = j[ok]
         if len(i) == 0:
             continue
-        dr_ref = errors.ref_ned[j] - errors.ref_ned[i]
-        dr_sol = errors.sol_ned[j] - errors.sol_ned[i]
-        Mi = M[i]
-        diff = dr_ref - (Mi[:, 0, :] * dr_sol[:, 0:1] + Mi[:, 1, :] * dr_sol[:, 1:2] + Mi[:, 2, :] * dr_sol[:, 2:3])
-        te = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + diff[:, 2] ** 2) / L
-        Mj = M[j]
-        F = lambda a, b: (Mi[:, a, 0] * Mj[:, b, 0] + Mi[:, a, 1] * Mj[:, b, 1]  # noqa: E731
-                          + Mi[:, a, 2] * Mj[:, b, 2])
-        cos_a = (np.sum(Mf[i] * Mf[j], axis=1) - 1.0) / 2.0
-        sx, sy, sz = F(2, 1) - F(1, 2), F(0, 2) - F(2, 0), F(1, 0) - F(0, 1)
-        sin_a = 0.5 * np.sqrt(sx * sx + sy * sy + sz * sz)
-        re = np.arctan2(sin_a, cos_a) / L
+        te, re = segment_errors(errors.ref_ned, errors.sol_ned, M, Mf, i, j, L)
         t_err_all.append(te)
         r_err_all.append(re)
         by_len[float(L)] = float(np.mean(te) * 100.0)

@@ -34,7 +34,7 @@ from ..core.rotation import quat_to_dcm
 from ..core.types import GnssData, Trajectory
 from ..core.units import RAD2DEG
 from .compare import compare
-from .metrics import KITTI_LENGTHS_M, gnss_metrics
+from .metrics import KITTI_LENGTHS_M, attitude_products, gnss_metrics, segment_errors
 from .nees_nis import chi2_bounds, nees
 
 __all__ = ["StreamingMetrics", "spill_percentile", "take_rows", "concat_rows"]
@@ -268,11 +268,7 @@ class StreamingMetrics:
 
     # ------------------------------------------------------------------ relative error
     def _relative_add(self, d, e) -> None:
-        C_sol, C_ref = quat_to_dcm(e.q_sol), quat_to_dcm(e.q_ref)
-        M = np.empty_like(C_sol)
-        for a in range(3):
-            M[:, a, :] = (C_sol[:, a, 0:1] * C_ref[:, :, 0] + C_sol[:, a, 1:2] * C_ref[:, :, 1]
-                          + C_sol[:, a, 2:3] * C_ref[:, :, 2])
+        M = attitude_products(quat_to_dcm(e.q_sol), quat_to_dcm(e.q_ref))
         blk = {"d": d, "ref": e.ref_ned, "sol": e.sol_ned, "M": M}
         self._win_parts.append(blk)
         if not self._resolvable():
@@ -325,21 +321,10 @@ class StreamingMetrics:
                 j = j[ok]
                 if len(i) == 0:
                     continue
-                dr_ref = w["ref"][j] - w["ref"][i]
-                dr_sol = w["sol"][j] - w["sol"][i]
-                Mi = M[i]
-                diff = dr_ref - (Mi[:, 0, :] * dr_sol[:, 0:1] + Mi[:, 1, :] * dr_sol[:, 1:2]
-                                 + Mi[:, 2, :] * dr_sol[:, 2:3])
-                te = np.sqrt(diff[:, 0] ** 2 + diff[:, 1] ** 2 + diff[:, 2] ** 2) / L
-                Mj = M[j]
-                F = lambda a, b: (Mi[:, a, 0] * Mj[:, b, 0] + Mi[:, a, 1] * Mj[:, b, 1]  # noqa: E731
-                                  + Mi[:, a, 2] * Mj[:, b, 2])
-                cos_a = (np.sum(Mf[i] * Mf[j], axis=1) - 1.0) / 2.0
-                sx, sy, sz = F(2, 1) - F(1, 2), F(0, 2) - F(2, 0), F(1, 0) - F(0, 1)
-                sin_a = 0.5 * np.sqrt(sx * sx + sy * sy + sz * sz)
+                te, re = segment_errors(w["ref"], w["sol"], M, Mf, i, j, L)
                 acc = self._seg[L]
                 acc[0] += float(np.sum(te))
-                acc[1] += float(np.sum(np.arctan2(sin_a, cos_a) / L))
+                acc[1] += float(np.sum(re))
                 acc[2] += len(te)
         n_done = int(done.sum())
         self._next_start = int(starts[n_done]) if n_done < len(starts) else int(starts[-1]) + self.step
