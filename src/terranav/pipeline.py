@@ -523,6 +523,10 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             if vel_on_imu_clock:
                 nav0, info0 = _init_from_reference(imu_at_start, inp.reference, offset)
                 info.update(info0)
+            if spec is not None and spec.velocity_clock == "imu" and offset != 0.0:
+                # the reference velocity is scored on the clock of its position and attitude,
+                # which the re-timed IMU now runs on (core.ins.velocity_on_position_clock)
+                info["reference_velocity_offset_s"] = offset
 
     if imu is not None and mode != "gnss":
         # aiding before the (possibly later) start epoch is not used: the filter starts at imu.t[0]
@@ -683,6 +687,10 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     files = {}
     rep_errors = None
     ref = inp.reference
+    if ref is not None and info.get("reference_velocity_offset_s"):
+        from .core.ins import velocity_on_position_clock
+
+        ref = velocity_on_position_clock(ref, info["reference_velocity_offset_s"])
     lever_ref = None
     logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
     logs.update({k: v for k, v in baseline_logs.items() if k in solutions})
@@ -710,7 +718,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     if cfg.output.report and out is not None:
         from .analysis.report import RunInfo, write_report
 
-        rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref), simulated=_simulated_text(cfg, inp),
+        rinfo = RunInfo(title=title, reference=_reference_text(cfg, ref, info.get("reference_velocity_offset_s")),
+                        simulated=_simulated_text(cfg, inp),
                         description=_description(cfg, inp), details=details, events=health,
                         warnings=[w.line() for w in plausibility],
                         untrusted_spans=[[a - float(sol.t[0]), b - float(sol.t[0])]
@@ -945,7 +954,7 @@ def _health(inp: Inputs, sol) -> list[str]:
     return lines
 
 
-def _reference_text(cfg, ref):
+def _reference_text(cfg, ref, velocity_offset_s=None):
     if ref is None:
         return "none: no reference was given, so no accuracy figure can be computed (the report shows the filter's " \
                "own uncertainty and its innovations only)."
@@ -954,7 +963,11 @@ def _reference_text(cfg, ref):
              "comma2k19": "comma's post-processed camera pose (not the IMU: decimetre offset, camera attitude)",
              "cpet": "CPET ground-truth pose of base_link (post-processed, ~2 Hz)",
              "kfgins": "the reference navigation file in KF-GINS format"}
-    return f"{known.get(spec.format, 'the file ' + str(cfg.path_of('reference')))} ({ref.source})."
+    text = f"{known.get(spec.format, 'the file ' + str(cfg.path_of('reference')))} ({ref.source})."
+    if velocity_offset_s:
+        text += (f" Its velocity runs on the IMU's clock (velocity_clock = \"imu\"): it is scored "
+                 f"{1e3 * velocity_offset_s:+.1f} ms later, with the IMU's time offset.")
+    return text
 
 
 def _simulated_text(cfg, inp):

@@ -156,6 +156,41 @@ def nav_from_reference(ref: Trajectory, t0: float, velocity_offset_s: float = 0.
     return nav_from(lla, v, q_bn=q)
 
 
+def velocity_on_position_clock(ref: Trajectory, offset_s: float) -> Trajectory:
+    """The reference with its velocity moved onto the clock of its position and attitude.
+
+    A reference whose velocity runs on the IMU's clock (``[inputs.reference] velocity_clock
+    = "imu"``: KITTI's OXTS RT3003, whose velocity agrees with its accelerations at zero lag
+    and lags the derivative of its own position by 47-55 ms) describes at stamp ``t`` the
+    velocity of ``t - offset_s`` once the IMU is re-timed by its latency ``offset_s``
+    (:func:`terranav.estimation.timecal.apply_offset`). The velocity of the returned
+    trajectory at ``t`` is the input's at ``t + offset_s`` (linear interpolation; held at the
+    ends), the same re-timing :func:`nav_from_reference` gives the initial velocity, so the
+    solution's velocity is compared with the reference velocity of the same instant
+    (METRICS.md: errors of the same point at the same epoch). Position, attitude, sigmas
+    and extra columns are unchanged.
+
+    Parameters
+    ----------
+    ref : Trajectory
+    offset_s : float
+        The IMU latency the run applied [s], within +-1 s.
+
+    Returns
+    -------
+    Trajectory
+    """
+    offset_s = float(offset_s)
+    if not (np.isfinite(offset_s) and abs(offset_s) <= 1.0):
+        raise InputError(f"velocity offset must be finite and within +-1 s, got {offset_s!r}",
+                         ref.source, field="velocity_offset_s")
+    if offset_s == 0.0:
+        return ref
+    tv = np.clip(ref.t + offset_s, ref.t[0], ref.t[-1])
+    v = np.column_stack([np.interp(tv, ref.t, ref.v_n[:, j]) for j in range(3)])
+    return Trajectory(ref.t, ref.lla, v, ref.rpy, ref.source, ref.time_base, dict(ref.std), dict(ref.extra))
+
+
 def validate_nav(nav) -> np.ndarray:
     """Check a ``nav`` vector: shape, finite values, latitude in +-pi/2 and longitude
     in +-2 pi (radians, not degrees), unit quaternion. Returns it as float64."""
