@@ -50,8 +50,11 @@ def shared_data():
 @pytest.mark.slow
 def test_kitti_gnss_ins_default_is_consistent_and_accurate(kitti_gnss_ins):
     m = kitti_gnss_ins
-    # measured (seed 0): 1.126 m, yaw 0.253 deg, NEES 2.03 / 4.36 / 4.55
+    # measured (seed 0): 1.126 m, yaw 0.253 deg, NEES 2.03 / 2.16 / 4.55 (velocity 4.36 with the
+    # OXTS velocity scored as stamped, 52 ms off the clock of its position)
     assert m["horizontal_rmse_m"] <= 1.2 and m["yaw_rmse_deg"] <= 0.3
+    # velocity_clock = "imu": the reference velocity is scored with the IMU's estimated offset
+    assert m["reference_velocity_offset_s"] == pytest.approx(m["time_offset"]["offset_s"], abs=1e-12)
     for b in ("pos", "vel", "att"):
         assert m[f"nees_{b}_mean"] <= 6.0, b
     assert 1.0 <= m["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0
@@ -68,20 +71,37 @@ def test_kitti_gnss_ins_odo_default_position_and_attitude(kitti_gnss_ins_odo):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured 6.29 (was 16.7): the horizontal velocity errors 0.092 / 0.099 m/s "
-                   "against sigmas 0.086 / 0.072 (issue #15, open)")
 def test_kitti_gnss_ins_odo_default_velocity(kitti_gnss_ins_odo):
+    # measured 2.82: the horizontal velocity errors 0.085 / 0.064 m/s against sigmas 0.086 / 0.072
+    # (6.29 with the OXTS velocity as stamped: 0.092 / 0.099 m/s, its 52 ms lag is |a| x 52 ms in turns)
     assert kitti_gnss_ins_odo["nees_vel_mean"] <= 6.0
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured smoothed NEES 3.19 / 12.7 / 9.71 (gnss-ins) and 3.26 / 18.4 / 13.5 "
-                   "(gnss-ins-odo): the smoothed roll/pitch error against the OXTS is 0.026 deg with a sigma of "
-                   "0.014 deg, below the RT3003's own 0.03 deg (its datasheet): the reference cannot score it")
-def test_kitti_smoothed_nees(kitti_gnss_ins, kitti_gnss_ins_odo):
+def test_kitti_smoothed_position_and_velocity_nees(kitti_gnss_ins, kitti_gnss_ins_odo):
+    # measured smoothed NEES pos / vel: gnss-ins 3.19 / 4.84 (velocity 12.7 as stamped),
+    # gnss-ins-odo 3.26 / 6.18 (18.4): the gnss-ins-odo velocity is the xfail below
     for m in (kitti_gnss_ins, kitti_gnss_ins_odo):
-        for b in ("pos", "vel", "att"):
-            assert m["smoothed"][f"nees_{b}_mean"] <= 6.0, b
+        assert m["smoothed"]["nees_pos_mean"] <= 6.0
+    assert kitti_gnss_ins["smoothed"]["nees_vel_mean"] <= 6.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured 6.18 (18.4 with the OXTS velocity as stamped): the smoothed "
+                   "horizontal velocity errors 0.038 / 0.030 m/s against sigmas 0.024 / 0.022, slow (lag-3 s "
+                   "autocorrelation 0.8-0.9), so not the reference's noise (issue #15, open)")
+def test_kitti_gnss_ins_odo_smoothed_velocity_nees(kitti_gnss_ins_odo):
+    assert kitti_gnss_ins_odo["smoothed"]["nees_vel_mean"] <= 6.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured smoothed attitude NEES 9.71 (gnss-ins) and 13.5 (gnss-ins-odo): "
+                   "roll/pitch errors 0.025-0.029 deg against sigmas 0.015-0.017 deg, yaw 0.22 against "
+                   "0.11-0.14 deg, at the OXTS RT3003's own 0.03 / 0.1 deg (1 sigma); with that reference "
+                   "covariance added to P the NEES would be 2.9 / 3.5; the target stays (issue #15, open)")
+def test_kitti_smoothed_attitude_nees(kitti_gnss_ins, kitti_gnss_ins_odo):
+    for m in (kitti_gnss_ins, kitti_gnss_ins_odo):
+        assert m["smoothed"]["nees_att_mean"] <= 6.0
 
 
 @pytest.mark.slow

@@ -207,7 +207,8 @@ class InputSpec(_Model):
     # --- reference: the clock of its velocity. "imu": the velocity shares the IMU's clock
     # (OXTS: it agrees with the accelerations at zero lag while position and attitude lead
     # them), so with run.init = "reference" the initial velocity is re-timed by the same
-    # run.time_offset as the IMU (terranav.core.ins.nav_from_reference)
+    # run.time_offset as the IMU (terranav.core.ins.nav_from_reference), and the reference
+    # velocity is scored re-timed by it (terranav.core.ins.velocity_on_position_clock)
     velocity_clock: Literal["reference", "imu"] | None = None
     # --- gnss / odometer simulation from the reference
     #: simulated rate (at most MAX_SIM_GNSS_RATE_HZ for GNSS, MAX_SIM_ODOMETER_RATE_HZ for the odometer)
@@ -813,7 +814,8 @@ path = "{data}/imu.csv"
 format = "comma2k19"                # kitti | comma2k19 | cpet | kfgins | table | solution
 path = "{data}/ground_truth_pose.csv"
 # velocity_clock = "imu"            # reference | imu: the reference velocity runs on the IMU's clock
-                                    # (KITTI's OXTS), so init = "reference" re-times it with time_offset
+                                    # (KITTI's OXTS): the initial velocity and the scored velocity are
+                                    # re-timed with time_offset
 
 [inputs.gnss]
 format = "comma2k19"                # simulate (from the reference) | comma2k19 | cpet | kfgins |
