@@ -117,7 +117,7 @@ VALUES = {
     "gnss.lever_arm_m": [0.1, -0.2, -0.3], "gnss.vel_sigma_mps": 0.23,
     "odometer.lever_arm_m": [-1.0, 0.5, 0.3], "odometer.sigma_mps": 0.07,
     "odometer.nhc_sigma_lateral_mps": 0.41, "odometer.nhc_sigma_vertical_mps": 0.17, "odometer.nhc_rate_hz": 7.0,
-    "odometer.max_rate_hz": 12.5, "gnss.max_rate_hz": 2.5, "odometer.scale_sigma": 0.013, "odometer.mounting_sigma_deg": 3.3,
+    "odometer.max_rate_hz": 12.5, "gnss.max_rate_hz": 2.5, "gnss.time_offset_s": -0.35, "odometer.scale_sigma": 0.013, "odometer.mounting_sigma_deg": 3.3,
     "odometer.mounting_pitch_yaw_deg": [1.5, -2.5], "filter.gate_probability": 0.999,
     "filter.init_pos_std_m": [0.3, 0.4, 0.9], "filter.init_vel_std_mps": [0.02, 0.03, 0.04],
     "filter.init_att_std_deg": [0.2, 0.3, 1.7], "filter.time_offset_sigma_s": 0.05, "filter.zupt_sigma_mps": 0.03,

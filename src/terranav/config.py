@@ -338,6 +338,10 @@ class GnssSection(_Model):
     bias_sigma_h_m: Sigma_m | None = None
     bias_sigma_v_m: Sigma_m | None = None
     bias_corr_time_s: _pos(1e7, "s") = 60.0
+    #: GNSS latency [s]: fix stamp minus true (IMU) time; the fixes are applied at
+    #: ``stamp - time_offset_s`` (FilterConfig.time_offset); with filter.estimate_time_offset
+    #: the state estimates the latency beyond it
+    time_offset_s: _sym(10.0, "s") = 0.0
 
     @model_validator(mode="after")
     def _bias_pair(self):
@@ -859,6 +863,7 @@ vel_sigma_mps = 0.3
 # bias_sigma_h_m = 1.0              # time-correlated fix error (Gauss-Markov state): sigma per
 # bias_sigma_v_m = 2.0              #   horizontal axis and vertical [m]; sigma_h_m / sigma_v_m are
 # bias_corr_time_s = 60.0           #   then the white part only
+# time_offset_s = 0.0               # GNSS latency [s] (fix stamp minus true time) when it is known
 
 [odometer]
 lever_arm_m = [0.0, 0.0, 0.0]       # IMU -> measuring wheel, body frame [m]

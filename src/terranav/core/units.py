@@ -146,6 +146,7 @@ _TABLE = (
     Setting("gnss.lever_arm_m", ("lever_arm_gnss_b",), 1.0, "m", "m"),
     Setting("gnss.vel_sigma_mps", ("gnss_vel_sigma",), 1.0, "m/s", "m/s", True),
     Setting("gnss.max_rate_hz", ("gnss_max_rate",), 1.0, "Hz", "Hz"),
+    Setting("gnss.time_offset_s", ("time_offset",), 1.0, "s", "s"),
     # [odometer]
     Setting("odometer.lever_arm_m", ("lever_arm_odo_b",), 1.0, "m", "m"),
     Setting("odometer.sigma_mps", ("odometer_sigma",), 1.0, "m/s", "m/s", True),
