@@ -138,7 +138,8 @@ def test_cpet_imu_mounting(cpet):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured NEES pos 133, GPS NIS 0.19 with white 20 Hz fixes; the Gauss-Markov "
-                   "GPS state meets both (8.8, 2.19) but the yaw RMSE rises 3.2 -> 6.5 deg, so it is not shipped")
+                   "GPS state meets both only with a latency state (7.1, 1.82) that runs to -1.15 s against the "
+                   "likelihood's 0 s, with yaw 3.2 -> 5.9 deg; alone it gives NEES 14.1 and 1.08 m (> GPS 0.95 m)")
 def test_cpet_position_nees_and_gnss_nis(cpet):
     assert cpet["nees_pos_mean"] <= 9.0
     assert 1.0 <= cpet["innovations"]["by_type"]["gnss_pos"]["nis_mean"] <= 6.0
