@@ -21,7 +21,8 @@ SHIPPED_AS = "--outages every=180,length=60,first=30 --smoother".split()
 
 #: metrics that must agree between the two doors (everything but wall times and names)
 SAME = ("horizontal_rmse_m", "vertical_rmse_m", "horizontal_max_m", "cep50_m", "cep95_m", "yaw_rmse_deg",
-        "gnss_horizontal_rmse_m", "outages", "imu_samples", "time_offset", "init_velocity_offset_s", "innovations",
+        "gnss_horizontal_rmse_m", "outages", "imu_samples", "time_offset", "init_velocity_offset_s",
+        "reference_velocity_offset_s", "nees_vel_mean", "innovations",
         "consistency", "updates", "gnss_fixes_used", "gnss_rate_hz", "gnss_sigma_v_m", "odometer_scale_error")
 
 
