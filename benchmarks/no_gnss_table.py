@@ -26,7 +26,8 @@ horizontal error):
 5. (unless --no-sim) The heading sigma and NEES of the INS/odometer filter over 50 simulated
    straight drives with a heading error drawn from its 10 deg sigma: the diagonal initial
    covariance, the correlated one (local_start.velocity_attitude_cov), and that with
-   filter.yaw_nullspace_reset.
+   filter.yaw_nullspace_reset; then over 30 stop-and-go drives with turns and ZUPT/ZARU at
+   45 deg latitude, plain and with filter.yaw_nullspace_reset.
 """
 
 from __future__ import annotations
@@ -45,15 +46,44 @@ HUSKY = ("husky_no_gps", "husky_no_gps_unknown_heading")
 DRIVES = ("kitti_0042_no_gnss", "comma2k19_no_gnss")
 
 
-def run_example(name: str, out: Path, **filter_keys):
-    """The shipped example ``name`` (report off; ``filter_keys`` replace [filter] keys)."""
+def run_example(name: str, out: Path, odometer_keys: dict | None = None, **filter_keys):
+    """The shipped example ``name`` (report off; ``filter_keys`` replace [filter] keys,
+    ``odometer_keys`` [odometer] keys)."""
     from terranav.config import load_config
     from terranav.pipeline import run_config
 
     cfg = load_config(REPO / "examples" / f"{name}.toml")
-    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False}),
-                                 "filter": cfg.filter.model_copy(update=filter_keys)})
+    upd = {"output": cfg.output.model_copy(update={"report": False}),
+           "filter": cfg.filter.model_copy(update=filter_keys)}
+    if odometer_keys:
+        upd["odometer"] = cfg.odometer.model_copy(update=odometer_keys)
+    cfg = cfg.model_copy(update=upd)
     return run_config(cfg, out / name)
+
+
+def husky_row(label: str, res) -> str:
+    d = res.metrics["drift"]
+    hs = heading_sigma_at(res, [0.0, 10.0, d["duration_s"]])
+    return (f"| {label} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | "
+            f"{d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | "
+            f"{d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
+
+
+def odometer_scale_check(res) -> str:
+    """The filter's odometer-scale estimate and sigma at the end against the GPS: the GPS
+    path length over 2 s steps divided by the odometer's over the same steps, minus one."""
+    up = res.filter_solution.updates
+    j = up.names.index("odo_scale")
+    ref, odo = res.inputs.reference, res.inputs.odometer
+    ref_ned = __import__("terranav.core.earth", fromlist=["x"]).lla_to_ned(ref.lla, ref.lla[0])
+    t = np.arange(max(ref.t[0], odo.t[0]), min(ref.t[-1], odo.t[-1]), 2.0)
+    d_gps = np.sum(np.hypot(*np.diff(np.c_[np.interp(t, ref.t, ref_ned[:, 0]),
+                                          np.interp(t, ref.t, ref_ned[:, 1])], axis=0).T))
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (odo.speed[1:] + odo.speed[:-1]) * np.diff(odo.t))])
+    d_odo = float(np.interp(t[-1], odo.t, cum) - np.interp(t[0], odo.t, cum))
+    return (f"odometer scale: estimate {100 * up.estimates[-1, j]:+.1f} % with sigma {100 * up.std[-1, j]:.1f} % "
+            f"at the end (prior 10 %); GPS path over 2 s steps {d_gps:.1f} m against the odometer's {d_odo:.1f} m: "
+            f"{100 * (d_gps / d_odo - 1):+.1f} %")
 
 
 def heading_sigma_at(res, seconds) -> list[float]:
@@ -83,21 +113,22 @@ def husky_tables(work: Path) -> None:
     print(f"| husky_no_gps with the default innovation gate (0.9999) | as above | {d['distance_m']:.1f} | "
           f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
           f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | |")
-    for keys, label in (({"yaw_nullspace_reset": True}, "with filter.yaw_nullspace_reset = true"),
-                        ({"yaw_nullspace_reset": True, "zupt": False}, "with yaw_nullspace_reset, no ZUPT")):
-        rr = run_example("husky_no_gps", work / "_".join(keys), **keys)
-        d = rr.metrics["drift"]
-        hs = heading_sigma_at(rr, [0.0, 10.0, d["duration_s"]])
-        print(f"| husky_no_gps {label} | as above | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
-              f"{d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | {d['end_error_over_sigma']:.1f} | "
-              f"{d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | {hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
-    ol = run_example("husky_no_gps", work / "open_loop", closed_loop=False)
+    variants = {}
+    for name, keys, odo, label in (
+            ("husky_no_gps", {"yaw_nullspace_reset": False}, None,
+             "husky_no_gps without filter.yaw_nullspace_reset (the plain EKF) | as above"),
+            ("husky_no_gps_unknown_heading", {"yaw_nullspace_reset": False}, None,
+             "husky_no_gps_unknown_heading without filter.yaw_nullspace_reset | unknown"),
+            ("husky_no_gps", {"zupt": False}, None, "husky_no_gps without ZUPT/ZARU | as above"),
+            ("husky_no_gps", {}, {"estimate_scale": False}, "husky_no_gps, odometer scale not estimated | as above"),
+            ("husky_no_gps", {"closed_loop": False, "yaw_nullspace_reset": False}, None,
+             "husky_no_gps in the open loop (filter.closed_loop = false), plain EKF | as above")):
+        tag = name + "_" + "_".join([*keys, *(odo or {})])
+        rr = run_example(name, work / tag, odometer_keys=odo, **keys)
+        variants[tag] = rr
+        print(husky_row(label, rr))
+    ol = variants["husky_no_gps_closed_loop_yaw_nullspace_reset"]
     d = ol.metrics["drift"]
-    hs = heading_sigma_at(ol, [0.0, 10.0, d["duration_s"]])
-    print(f"| husky_no_gps in the open loop (filter.closed_loop = false) | as above | {d['distance_m']:.1f} | "
-          f"{d['end_error_m']:.2f} | {d['end_error_pct']:.2f} | {d['end_sigma_m']:.2f} | "
-          f"{d['end_error_over_sigma']:.1f} | {d['shape_rms_m']:.2f} | {d['shape_rotation_deg']:.1f} | "
-          f"{hs[0]:.1f} / {hs[1]:.1f} / {hs[2]:.1f} |")
     print(f"\nopen loop: horizontal RMSE {d['horizontal_rmse_m']:.1f} m (closed loop "
           f"{runs['husky_no_gps'].metrics['drift']['horizontal_rmse_m']:.1f} m)")
     print(f"with the gate: odometer updates {gated['updates'].get('odometer')}")
@@ -105,6 +136,8 @@ def husky_tables(work: Path) -> None:
     print(f"heading source: {m['init_heading_from']}")
     print(f"levelling: {m['levelling']}")
     print(f"odometer updates: {m['updates'].get('odometer')}, zupt: {m['updates'].get('zupt')}")
+    print(odometer_scale_check(runs["husky_no_gps"]))
+    print("without filter.yaw_nullspace_reset: " + odometer_scale_check(variants["husky_no_gps_yaw_nullspace_reset"]))
 
     print("\n## End point against robot_localization's regression result (odom frame, m)\n")
     d = m["drift"]
@@ -185,6 +218,19 @@ def sim_heading_sigma(n_runs: int = 50) -> None:
                   f"{np.degrees(np.sqrt(np.mean(e[:, k] ** 2))):.2f} | "
                   f"{np.degrees(np.sqrt(np.mean((e[:, k] - e[:, 0]) ** 2))):.2f} | "
                   f"{np.mean((e[:, k] / s[:, k]) ** 2):.2f} |")
+    n_sg = 30
+    print(f"\n{n_sg} runs of a 3-minute stop-and-go drive at 1 m/s at 45 deg latitude (5 s legs, 90 deg turns of "
+          "radius 3 m, a 6 s stop after every second leg, ZUPT/ZARU on; same IMU, odometer and draws), the correlated "
+          "initial covariance:\n")
+    print("| kernel | time [s] | mean stated heading sigma [deg] | RMS heading error [deg] | heading NEES |")
+    print("|---|---|---|---|---|")
+    for reset in (False, True):
+        r = straight_heading_runs(n_sg, stops=True, duration_s=181.0, speed_mps=1.0, zupt=True, lat_deg=45.0,
+                                  yaw_nullspace_reset=reset)
+        e, s = r["err"], r["std"]
+        for k, t in enumerate(r["t"]):
+            print(f"| {'yaw_nullspace_reset' if reset else 'plain'} | {t:.0f} | {np.degrees(s[:, k].mean()):.2f} | "
+                  f"{np.degrees(np.sqrt(np.mean(e[:, k] ** 2))):.2f} | {np.mean((e[:, k] / s[:, k]) ** 2):.2f} |")
 
 
 def main(argv=None) -> None:

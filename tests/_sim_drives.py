@@ -166,7 +166,7 @@ def indoor_runs(seed: int = 0) -> dict:
 
 def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mps: float = 2.0,
                           duration_s: float = 60.0, heading_std_deg: float = 10.0, tilt_std_deg: float = 0.5,
-                          seed: int = 0, **filter_keys) -> dict:
+                          seed: int = 0, stops: bool = False, lat_deg: float = 48.1, **filter_keys) -> dict:
     """Monte Carlo of the heading without heading information (issue #19): a straight drive at
     constant ``speed_mps`` (indoor MEMS IMU, :data:`INDOOR_IMU`, 100 Hz; wheel encoders 10 Hz,
     0.02 m/s noise), navigated INS + odometer + NHC (no ZUPT, no GNSS) from the true position
@@ -176,9 +176,14 @@ def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mp
     velocity_attitude_cov` (``correlated``) or the diagonal one without the cross term
     (horizontal velocity sigma ``speed x heading sigma``, the earlier initialisation);
     ``filter_keys`` replace FilterConfig fields (e.g. ``yaw_nullspace_reset=True``).
+    ``stops``: instead of the straight drive, a stop-and-go drive of the same length at
+    ``speed_mps`` with 90 deg turns (radius 3 m) and a 6 s stop (slow 0.5 m/s^2 stop)
+    after every second leg, so that a ZUPT (``zupt=True``) sees the INS velocity while the
+    vehicle creeps below the standstill speed; ``lat_deg``: the latitude of the drive.
 
     Returns ``{"t": (T,) s, "err": (n_runs, T) heading error [rad], "std": (n_runs, T) stated
-    heading sigma [rad]}`` at 0, 1, 2, 5, 10, 20, 40, 60 s (those within the drive)."""
+    heading sigma [rad]}`` at 0, 1, 2, 5, 10, 20, 40, 60, 120, 180 s (those within the drive)."""
+    import dataclasses
     import math
 
     from terranav.core import ins
@@ -190,10 +195,21 @@ def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mp
     from terranav.sim.imu import corrupt_imu, ideal_imu
     from terranav.sim.odometer import simulate_odometer
 
-    lla0 = np.array([48.1 * D2R, 11.6 * D2R, 520.0])
-    traj = TrajectoryBuilder(lla0, yaw0=0.4, speed0=speed_mps).cruise(duration_s).build()
+    lla0 = np.array([lat_deg * D2R, 11.6 * D2R, 520.0])
+    b = TrajectoryBuilder(lla0, yaw0=0.4, speed0=speed_mps)
+    if stops:
+        leg = 0
+        while sum(sg.duration for sg in b.segments) < duration_s - 20.0:
+            b = b.cruise(5.0).turn((-1) ** leg * np.pi / 2, radius=3.0)
+            if leg % 2:
+                b = b.stop(decel=0.5, hold=6.0).accelerate(speed_mps, accel=0.5)
+            leg += 1
+        b = b.cruise(max(duration_s - sum(sg.duration for sg in b.segments), 1.0))
+    else:
+        b = b.cruise(duration_s)
+    traj = b.build()
     imu0, truth = ideal_imu(traj, 100.0)
-    ts = np.array([x for x in (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0) if x <= duration_s - 0.5])
+    ts = np.array([x for x in (0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 60.0, 120.0, 180.0) if x <= duration_s - 0.5])
     rng = np.random.default_rng(seed)
     s_psi = heading_std_deg * D2R
     att_std = np.array([tilt_std_deg * D2R, tilt_std_deg * D2R, s_psi])
@@ -203,6 +219,9 @@ def straight_heading_runs(n_runs: int = 50, *, correlated: bool = True, speed_mp
     for r in range(n_runs):
         imu, _ = corrupt_imu(imu0, indoor_imu_model(), seed=seed + 1 + r)
         odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=seed + 1001 + r).data
+        # the simulated odometer's first sample has no interval (speed 0): not a standstill
+        odo = dataclasses.replace(odo, t=odo.t[1:], speed=odo.speed[1:],
+                                  std=None if odo.std is None else odo.std[1:])
         rpy0 = truth.rpy[0] + rng.standard_normal(3) * att_std
         C_bn = euler_to_dcm(rpy0)
         v_n0 = C_bn @ (euler_to_dcm(truth.rpy[0]).T @ truth.v_n[0])

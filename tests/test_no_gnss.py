@@ -122,6 +122,84 @@ def test_heading_sigma_holds_without_heading_information():
     assert np.mean((diag["err"][:, -1] / diag["std"][:, -1]) ** 2) > 1.4
 
 
+def test_yaw_nullspace_projection_removes_only_the_heading_direction():
+    """The measurement condition of the observability-constrained filter
+    (engine.filter_kernel.yaw_nullspace_project_s): after the projection ``H N = 0`` for the
+    heading direction ``N = (dv = [v_n x] e_D, phi = e_D)`` at the INS velocity; the
+    odometer/NHC rows (built by the sensor at that velocity) already satisfy it and are not
+    changed; a zero-velocity row gets the heading column ``-[v_n x] e_D / (1 + |v|^2)``."""
+    from terranav.core.errors import StateLayout
+    from terranav.engine.filter_kernel import yaw_nullspace_project_s
+    from terranav.engine.kernel_layout import FO_LEVER_ODO, FOPTS_SIZE
+    from terranav.sensors.odometer import example_row, vehicle_velocity_s
+    from terranav.core.rotation import euler_to_dcm
+
+    lay = StateLayout(odometer_scale=True, mounting=True)
+    la = lay.to_array()
+    n = lay.n
+    nav = np.zeros(10)
+    nav[0] = 0.7
+    nav[3:6] = [0.8, -0.5, 0.02]
+    nav[6] = 1.0
+    N = np.zeros(n)
+    N[lay.V_ID:lay.V_ID + 2] = [nav[4], -nav[3]]
+    N[lay.PHI_ID + 2] = 1.0
+    rng = np.random.default_rng(3)
+    H = rng.standard_normal((3, n))
+    Hp = H.copy()
+    yaw_nullspace_project_s(Hp, nav, la)
+    assert np.abs(Hp @ N).max() < 1e-12
+    # the change is along N only (minimal): H - Hp = (H N) N^T / |N|^2
+    assert np.allclose(H - Hp, np.outer(H @ N, N) / (N @ N), atol=1e-12)
+    # an odometer row with NHC at the same velocity: H N = 0 already, unchanged
+    C = euler_to_dcm(np.array([0.01, -0.02, math.atan2(nav[4], nav[3]) + 0.05]))
+    est = np.zeros(n)
+    fopts = np.zeros(FOPTS_SIZE)
+    fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3] = [0.0, -0.3, 0.52]
+    y, Ho, R = np.zeros(3), np.zeros((3, n)), np.zeros((3, 3))
+    m = vehicle_velocity_s(np.bool_(True), example_row(), nav, est, la, C, np.array([0.01, 0.0, 0.2]), fopts,
+                           y, Ho, R)
+    assert m == 3
+    Hq = Ho.copy()
+    yaw_nullspace_project_s(Hq, nav, la)
+    assert np.abs(Ho @ N).max() < 1e-12 and np.allclose(Hq, Ho, atol=1e-12)
+    # a ZUPT row (H = [0 I 0]) at a creeping INS velocity
+    Hz = np.zeros((3, n))
+    Hz[:, lay.V_ID:lay.V_ID + 3] = np.eye(3)
+    yaw_nullspace_project_s(Hz, nav, la)
+    nv = N[lay.V_ID:lay.V_ID + 3]
+    assert np.allclose(Hz[:, lay.PHI_ID + 2], -nv / (N @ N), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_heading_sigma_holds_in_a_stop_and_go_drive():
+    """30 Monte Carlo runs of a 3-minute stop-and-go drive at 1 m/s at 45 deg latitude (90 deg
+    turns, 6 s stops with ZUPT/ZARU, MEMS IMU, wheel encoders, no GNSS), heading error drawn
+    from its 10 deg sigma: the plain filter's heading sigma shrinks at the stops (measured 3.5
+    deg against an RMS error of 9.7 deg at 180 s, NEES 8.2: the Husky's failure with known
+    truth); with
+    filter.yaw_nullspace_reset (corrections, ZUPT/ZARU rows and the Earth-rate coupling kept
+    out of the heading) the sigma stays at 10 deg and the NEES at the draws' 0.81
+    (benchmarks/no_gnss_table.py)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
+
+    kw = dict(stops=True, duration_s=181.0, speed_mps=1.0, zupt=True, lat_deg=45.0)
+    oc = straight_heading_runs(30, yaw_nullspace_reset=True, **kw)
+    nees = np.mean((oc["err"] / oc["std"]) ** 2, axis=0)
+    assert oc["t"][-1] == 180.0
+    assert np.all(oc["std"] > 0.99 * 10.0 * D2R)
+    # chi-square with 30 dof, 99 %: 0.50 .. 1.70; and no drift from the draws' own value
+    assert np.all((nees > 0.50) & (nees < 1.70)), nees
+    assert np.all(np.abs(nees - nees[0]) < 0.05), nees
+    plain = straight_heading_runs(30, yaw_nullspace_reset=False, **kw)
+    nees_p = np.mean((plain["err"] / plain["std"]) ** 2, axis=0)
+    assert np.mean(plain["std"][:, -1]) < 0.5 * 10.0 * D2R
+    assert nees_p[-1] > 4.0, nees_p
+
+
 @pytest.mark.parametrize("turn", [0.0, 0.6])
 def test_heading_from_course_within_its_sigma(turn):
     """A robot at 1 m/s (turning 0 or 0.6 rad in the 10 s window): the heading at the start
@@ -179,7 +257,10 @@ def husky_runs(tmp_path_factory):
 @pytest.mark.slow
 def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
     """The shipped example: GPS withheld from the filter from the first sample, heading from its
-    first 10 s of course; the end point within 5 % of the loop's length (measured 4.37 %)."""
+    first 10 s of course; the end point within 5 % of the loop's length (measured 3.34 %), and
+    the heading sigma no longer collapses without heading information (held at its initial
+    8.9 deg; it fell to 2.1 deg in 10 s and 0.9 deg at the end before
+    filter.yaw_nullspace_reset)."""
     res = husky_runs["husky_no_gps"]
     m = res.metrics
     assert m["updates"].get("gnss_pos") is None and m["gnss_fixes_used"] == 0
@@ -187,6 +268,8 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
     d = m["drift"]
     assert 380.0 < d["distance_m"] < 410.0
     assert d["end_error_pct"] <= 5.0
+    s_yaw = res.solution.std["att"][:, 2]
+    assert s_yaw.min() > 0.99 * s_yaw[0] and s_yaw[0] > 5.0 * D2R
     # the loop's shape after aligning start and heading (RMS) is a finite, reported figure
     assert 0.0 < d["shape_rms_m"] < 0.1 * d["distance_m"]
     # the local and odom columns start at 0 and the solution.csv keeps the local origin
@@ -196,10 +279,10 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
-                   "(measured 17.3 m against 0.91 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.1 deg in "
-                   "the first 10 s) although the heading is not observable: closed-loop velocity corrections move the "
-                   "linearisation point (EKF inconsistency); filter.yaw_nullspace_reset holds it over 10 s but the end "
-                   "error grows to 91.9 m against 5.9 m; see docs/no-gnss.md")
+                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset; 17.28 m against 0.91 m without): "
+                   "the heading sigma now holds, but the odometer scale is 'observed' through the INS (estimate "
+                   "+26 %, sigma 0.7 %, against about 0 % from the GPS distance) and the heading from the first 10 s "
+                   "of course is about 18 deg off against its 8.9 deg sigma; see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
@@ -214,6 +297,12 @@ def test_husky_unknown_heading_is_reported(husky_runs):
     assert m["init_heading_std_deg"] == pytest.approx(104.0)
     d = m["drift"]
     assert np.isfinite(d["end_error_m"]) and np.isfinite(d["end_sigma_m"]) and d["end_sigma_m"] > 0
+    # a large sigma is the right answer: the heading sigma holds at that of a uniform heading and
+    # the stated end sigma covers the end error (measured 139.6 m against 272.0 m; without
+    # filter.yaw_nullspace_reset 19.7 m against a stated 0.87 m)
+    s_yaw = husky_runs["husky_no_gps_unknown_heading"].solution.std["att"][:, 2]
+    assert s_yaw.min() > 0.99 * 104.0 * D2R
+    assert d["end_error_m"] <= d["end_sigma_m"]
 
 
 # ----------------------------------------------------------------------------- indoor robot

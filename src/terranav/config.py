@@ -370,7 +370,7 @@ class FilterSection(_Model):
     """``[filter]``: the estimator."""
 
     closed_loop: bool = True
-    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction through closed-loop corrections
+    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction out of every update (no heading aiding)
     cov_every: int = Field(1, ge=1, le=10_000)
     gate_probability: _ranged(0.5, 1.0, lo_open=True) = 0.9999
     force_first: int = Field(3, ge=0, le=10**9)
@@ -874,8 +874,9 @@ mounting_sigma_deg = 5.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
-yaw_nullspace_reset = false         # keep the heading's unobservable direction through closed-loop
-                                    # velocity corrections (no heading aiding; docs/no-gnss.md section 5)
+yaw_nullspace_reset = false         # no heading aiding: keep the heading's unobservable direction out of
+                                    # the closed-loop corrections, the ZUPT/ZARU rows and the Earth-rate
+                                    # coupling of the propagation (docs/no-gnss.md section 5)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
 init_pos_std_m = [2.0, 2.0, 3.0]

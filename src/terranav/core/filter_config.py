@@ -184,9 +184,12 @@ class FilterConfig:
     #: applied at ``stamp - time_offset``, and the state (if any) estimates the latency beyond it, so
     #: the total latency is ``time_offset + estimate`` (the same sign as ``odometer_time_offset``)
     closed_loop: bool = True
-    #: move the covariance's unobservable heading direction with every closed-loop velocity
-    #: correction (:func:`terranav.engine.filter_kernel.yaw_nullspace_reset_s`): keeps the
-    #: heading sigma of a run without heading information from shrinking (docs/no-gnss.md)
+    #: observability-constrained heading for runs without heading information (docs/no-gnss.md):
+    #: the covariance's unobservable heading direction moved with every closed-loop velocity
+    #: correction (:func:`terranav.engine.filter_kernel.yaw_nullspace_reset_s`), removed from
+    #: every measurement row but GNSS and magnetometer (``yaw_nullspace_project_s``: ZUPT
+    #: while creeping, ZARU's Earth rate), and no tilt from a heading error through the Earth
+    #: and transport rates in the propagation (gyrocompassing a MEMS gyro cannot do)
     yaw_nullspace_reset: bool = False
     cov_every: int = 1                     #: propagate the covariance every N IMU samples
     smoother: bool = False

@@ -63,6 +63,7 @@ from ..sensors.registry import CODE
 
 GNSS_POS = CODE["gnss_pos"]
 GNSS_VEL = CODE["gnss_vel"]
+MAGNETOMETER = CODE["magnetometer"]
 from ..core.rotation import quat_mult_unit_t, quat_to_dcm_s, rotvec_to_quat_t
 
 
@@ -130,6 +131,38 @@ def yaw_nullspace_reset_s(P, x, lay, Phi, smooth):
     if smooth:
         Phi[V, a] += u_n
         Phi[V + 1, a] += u_e
+
+
+@njit(cache=True)
+def yaw_nullspace_project_s(Hm, nav, lay):
+    """Remove the heading's unobservable direction from a measurement Jacobian (in place):
+    ``H <- H - (H N) N^T / (N^T N)`` with ``N = (dv = [v_n x] e_D, phi = e_D)`` at the
+    current INS velocity (zero elsewhere), so that ``H N = 0``.
+
+    The odometer/NHC Jacobian already satisfies ``H N = 0`` at the point it is evaluated
+    (``dv - [v_n x] phi`` enters it); a zero-velocity update does not: it compares the INS
+    velocity with zero, and while the vehicle creeps (or the INS velocity has not yet
+    settled) along a wrong heading, ``H N = [v_n x] e_D`` attributes the velocity to the
+    heading. The zero angular-rate update's Earth-rate term (gyrocompassing, beyond a MEMS
+    gyro) is removed in the same way. This is the observability-constrained EKF's
+    measurement condition: the minimal change of ``H`` that leaves the unobservable
+    direction without information [1]_.
+
+    References
+    ----------
+    .. [1] J. A. Hesch, D. G. Kottas, S. L. Bowman, S. I. Roumeliotis, "Consistency analysis
+           and improvement of vision-aided inertial navigation", IEEE T-RO 30(1), 2014, eq. (39).
+    """
+    V = lay[L_V]
+    a = lay[L_PHI] + 2
+    n_e = nav[VE]      # N_V = [v_n x] e_D = (v_E, -v_N, 0)
+    n_n = -nav[VN]
+    nn = 1.0 + n_e * n_e + n_n * n_n
+    for r in range(Hm.shape[0]):
+        hn = (Hm[r, V] * n_e + Hm[r, V + 1] * n_n + Hm[r, a]) / nn
+        Hm[r, V] -= hn * n_e
+        Hm[r, V + 1] -= hn * n_n
+        Hm[r, a] -= hn
 
 
 # ---- robustness options (float vector ``ropts``) ------------------------------------------------
@@ -663,6 +696,11 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 a_n[2] = (nav[VD] - v_old2) / dtp
                 quat_to_dcm_s(nav[QW:QZ + 1], C)
                 fill_F_s(F, lay, nav, C, f_n, f_b, w_b, inv_tau)
+                if yaw_reset:
+                    # the propagation keeps the heading nullspace (Phi N = N): no tilt from a
+                    # heading error through the Earth and transport rates (gyrocompassing)
+                    F[AI, AI + 2] = 0.0
+                    F[AI + 1, AI + 2] = 0.0
                 if cov_every <= 1:
                     propagate_cov_s(P, F, rows, cols, dtp, tmp)
                     add_process_noise_s(P, lay, C, q_diag, dtp * qs)
@@ -722,6 +760,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                 ym = y[:m].copy()
                 Hm = H[:m, :].copy()
                 Rm = R[:m, :m].copy()
+                if yaw_reset and et != GNSS_POS and et != GNSS_VEL and et != MAGNETOMETER:
+                    yaw_nullspace_project_s(Hm, nav, lay)
                 force = iopts[IO_FORCE_FIRST] > si[SI_FIRST + et]
                 if smooth:
                     _copy_mat_s(sm_Pm[n_upd], P)
