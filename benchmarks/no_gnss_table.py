@@ -23,6 +23,9 @@ horizontal error):
 4. (unless --no-sim) The simulated indoor robot of tests/_sim_drives.indoor_runs (10 min at
    1 m/s, turns and stops, MEMS IMU, wheel encoders) with and without ZUPT/ZARU: drift per
    distance and the z-gyro bias estimate against the truth, seeds 0-2.
+6. The Husky cold start of issue #18 (examples/husky_gps_60s_cold.toml: heading bank from
+   several first hypotheses, GPS for the first 60 s only; against the same example started
+   from the GPS course): heading at 0/10/30 s and the end-of-outage error per distance.
 5. (unless --no-sim) The heading sigma and NEES of the INS/odometer filter over 50 simulated
    straight drives with a heading error drawn from its 10 deg sigma: the diagonal initial
    covariance, the correlated one (local_start.velocity_attitude_cov), and that with
@@ -46,9 +49,10 @@ HUSKY = ("husky_no_gps", "husky_no_gps_unknown_heading")
 DRIVES = ("kitti_0042_no_gnss", "comma2k19_no_gnss")
 
 
-def run_example(name: str, out: Path, odometer_keys: dict | None = None, **filter_keys):
+def run_example(name: str, out: Path, odometer_keys: dict | None = None, run_keys: dict | None = None,
+                **filter_keys):
     """The shipped example ``name`` (report off; ``filter_keys`` replace [filter] keys,
-    ``odometer_keys`` [odometer] keys)."""
+    ``odometer_keys`` [odometer] keys, ``run_keys`` [run] keys)."""
     from terranav.config import load_config
     from terranav.pipeline import run_config
 
@@ -57,6 +61,8 @@ def run_example(name: str, out: Path, odometer_keys: dict | None = None, **filte
            "filter": cfg.filter.model_copy(update=filter_keys)}
     if odometer_keys:
         upd["odometer"] = cfg.odometer.model_copy(update=odometer_keys)
+    if run_keys:
+        upd["run"] = cfg.run.model_copy(update=run_keys)
     cfg = cfg.model_copy(update=upd)
     return run_config(cfg, out / name)
 
@@ -158,6 +164,44 @@ def husky_tables(work: Path) -> None:
           f"point: {math.hypot(e['end_x_enu_m'] - rx, e['end_y_enu_m'] - ry):.2f} m")
 
 
+def husky_cold_table(work: Path, yaw0s=(0.0, 17.0, 43.0, -161.0)) -> None:
+    """Issue #18's Husky bullet: examples/husky_gps_60s_cold.toml (heading bank, GPS for the
+    first 60 s, then none to the end) from several first hypotheses, and the same example
+    started from the GPS course (run.init = "gnss") instead: the start heading, the heading
+    at 10 and 30 s, and the error at the end of the outage (horizontal, at the last GPS fix)
+    per GPS path length in the outage (2 s steps)."""
+    from terranav.analysis.compare import compare
+    from terranav.core import earth
+
+    print("\n## Husky cold start (issue #18): heading bank on GPS + wheels, GPS only for the first 60 s\n")
+    print("| start | first hypothesis [deg] | heading at 0 / 10 / 30 s [deg] | its sigma at 30 s [deg] "
+          "| GPS fixes used | error at the end of the outage [m] | distance in the outage [m] | [% of it] "
+          "| stated 1-sigma at the end [m] |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    yaw30 = []
+    runs = [("bank", y, {"align_yaw0_deg": y}) for y in yaw0s]
+    runs.append(("GPS course (init = gnss, 0.3 m/s)", None, {"init": "gnss", "init_min_speed_mps": 0.3}))
+    for label, y0, keys in runs:
+        res = run_example("husky_gps_60s_cold", work / f"cold_{label[:4]}_{y0}", run_keys=keys)
+        tr, ref = res.solution, res.inputs.reference
+        e = compare(tr, ref)
+        sh = np.hypot(e.std["pos"][-1, 0], e.std["pos"][-1, 1])
+        t = tr.t - tr.t[0]
+        yaw = np.degrees(np.unwrap(tr.rpy[:, 2]))
+        ys = [float(np.interp(x, t, yaw)) for x in (0.0, 10.0, 30.0)]
+        if y0 is not None:
+            yaw30.append(ys[2])
+        s30 = float(np.degrees(np.interp(30.0, t, tr.std["att"][:, 2])))
+        ned = earth.lla_to_ned(ref.lla, ref.lla[0])
+        t_out = res.metrics["outage_intervals_s"][0][0]
+        tt = np.arange(t_out, ref.t[-1], 2.0)
+        dist = float(np.sum(np.hypot(np.diff(np.interp(tt, ref.t, ned[:, 0])), np.diff(np.interp(tt, ref.t, ned[:, 1])))))
+        n_fix = res.metrics["updates"]["gnss_pos"]["accepted"]
+        print(f"| {label} | {'' if y0 is None else f'{y0:.0f}'} | {ys[0]:.1f} / {ys[1]:.1f} / {ys[2]:.1f} | {s30:.2f} | "
+              f"{n_fix} | {e.e_h[-1]:.2f} | {dist:.1f} | {100 * e.e_h[-1] / dist:.2f} | {sh:.2f} |")
+    print(f"\nbank: spread of the heading at 30 s over the first hypotheses {max(yaw30) - min(yaw30):.2f} deg")
+
+
 def drive_table(work: Path) -> None:
     print("\n## Cars without GNSS, from the reference's first sample\n")
     print("| example | odometer | duration [s] | distance [m] | end error [m] | drift [% of distance] "
@@ -244,6 +288,7 @@ def main(argv=None) -> None:
         return
     with tempfile.TemporaryDirectory() as tmp:
         husky_tables(a.work or Path(tmp))
+        husky_cold_table(a.work or Path(tmp))
         drive_table(a.work or Path(tmp))
     if not a.no_sim:
         indoor_table()

@@ -396,3 +396,66 @@ def test_init_vel_att_cov_enters_the_initial_covariance_and_is_checked():
     for m in (bad, np.eye(5)):
         with pytest.raises(ConfigError, match="init_vel_att_cov"):
             FilterConfig(init_vel_att_cov=m)
+
+
+# ----------------------------------------------------------------------------- Husky cold start (#18)
+def _cold(tmp_path, name, **run_keys):
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    cfg = load_config(REPO / "examples" / "husky_gps_60s_cold.toml")
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False}),
+                                 "run": cfg.run.model_copy(update=run_keys)})
+    return run_config(cfg, tmp_path / name)
+
+
+def _end_and_yaw30(res):
+    from terranav.analysis.compare import compare
+
+    e = compare(res.solution, res.inputs.reference)
+    t = res.solution.t - res.solution.t[0]
+    return float(e.e_h[-1]), float(np.interp(30.0, t, np.unwrap(res.solution.rpy[:, 2])))
+
+
+@pytest.fixture(scope="module")
+def husky_cold_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("husky_cold")
+    return {"bank0": _cold(tmp, "b0", align_yaw0_deg=0.0), "bank43": _cold(tmp, "b43", align_yaw0_deg=43.0),
+            "course": _cold(tmp, "course", init="gnss", init_min_speed_mps=0.3)}
+
+
+@pytest.mark.slow
+def test_husky_cold_start_is_no_worse_than_the_course_start(husky_cold_runs):
+    """examples/husky_gps_60s_cold.toml (issue #18): the heading bank with GPS for the first 60 s
+    uses exactly the first 60 s of fixes and ends the 335 s outage no worse than the same
+    example started from the GPS course, from either first hypothesis (measured 16.58 m and
+    18.48 m against 19.53 m; benchmarks/no_gnss_table.py)."""
+    r0, r43, rc = husky_cold_runs["bank0"], husky_cold_runs["bank43"], husky_cold_runs["course"]
+    assert r0.metrics["alignment"]["method"] == "heading-bank"
+    assert r0.metrics["updates"]["gnss_pos"]["accepted"] == 150
+    ec, _ = _end_and_yaw30(rc)
+    for r in (r0, r43):
+        e, _ = _end_and_yaw30(r)
+        assert e <= 1.0 * ec
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #18 Husky bullet: the bank's heading at 30 s depends on its first hypothesis "
+                   "(-29.5 deg from 0, -17.4 deg from 43; stated sigma 1.2 deg): at 0.2-1 m/s with 2 m GPS the 20 s "
+                   "window does not separate the hypotheses")
+def test_husky_cold_start_heading_independent_of_the_first_hypothesis(husky_cold_runs):
+    _, y0 = _end_and_yaw30(husky_cold_runs["bank0"])
+    _, y43 = _end_and_yaw30(husky_cold_runs["bank43"])
+    assert abs(math.remainder(y0 - y43, 2 * math.pi)) < 2.0 * D2R
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #18 Husky bullet: the end-of-outage error of the shipped cold-start example "
+                   "is 5.56 % of the 298 m driven without GPS (bound 5 %; the GPS-course start 6.55 %); the hand-built "
+                   "run of benchmarks/accuracy_outages.py reaches 3.45 %")
+def test_husky_cold_start_end_of_outage_within_5_percent(husky_cold_runs):
+    res = husky_cold_runs["bank0"]
+    e, _ = _end_and_yaw30(res)
+    assert e <= 0.05 * 298.0

@@ -133,6 +133,9 @@ class RunSection(_Model):
     align_yaw0_deg: float = Field(0.0, ge=-360.0, le=360.0)
     align_headings: int = Field(12, ge=3, le=72)
     align_window_s: _pos(600.0, "s") = 20.0
+    #: align = "bank": the start speed [m/s] below which the bank refuses (the heading is not
+    #: observable from the motion); a slow robot (the Husky starts at 0.2 m/s) lowers it
+    align_min_speed_mps: _pos(100.0, "m/s") = 1.0
     #: init = "given" / "local": take the initial heading (and its sigma) from the GNSS course
     #: over the first init_heading_window_s seconds (the filter still uses no GNSS unless the
     #: mode does; terranav.estimation.local_start.heading_from_course), or from the reference
@@ -790,6 +793,7 @@ init_min_speed_mps = 2.0            # init = "gnss": speed above which the GNSS 
 # align_yaw0_deg = 0.0              # bank: heading of the first hypothesis [deg]
 # align_headings = 12               # bank: number of heading hypotheses
 # align_window_s = 20.0             # bank: seconds over which the hypotheses are compared
+# align_min_speed_mps = 1.0         # bank: refuse below this start speed [m/s]
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
 baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,

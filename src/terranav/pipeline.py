@@ -483,7 +483,8 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             res = align.initialize(imu, gnss=gnss_used, odometer=inp.odometer if uses_odo else None, config=fcfg,
                                    moving=r.align, bank={"yaw0": np.radians(r.align_yaw0_deg),
                                                          "n_headings": r.align_headings,
-                                                         "window_s": r.align_window_s})
+                                                         "window_s": r.align_window_s,
+                                                         "speed_min": r.align_min_speed_mps})
             nav0 = res.nav0
             info.update({"init": "self", "alignment": res.to_dict()})
             imu = imu.slice_time(float(res.t0_s), np.inf)
