@@ -23,6 +23,8 @@ horizontal error):
 4. (unless --no-sim) The simulated indoor robot of tests/_sim_drives.indoor_runs (10 min at
    1 m/s, turns and stops, MEMS IMU, wheel encoders) with and without ZUPT/ZARU: drift per
    distance and the z-gyro bias estimate against the truth, seeds 0-2.
+7. The Husky with GNSS arriving after 120 s (examples/husky_gps_after_120s.toml, issue #19
+   point 5): errors and stated sigma before and after the first used fix, forward and smoothed.
 6. The Husky cold start of issue #18 (examples/husky_gps_60s_cold.toml: heading bank from
    several first hypotheses, GPS for the first 60 s only; against the same example started
    from the GPS course): heading at 0/10/30 s and the end-of-outage error per distance.
@@ -202,6 +204,28 @@ def husky_cold_table(work: Path, yaw0s=(0.0, 17.0, 43.0, -161.0)) -> None:
     print(f"\nbank: spread of the heading at 30 s over the first hypotheses {max(yaw30) - min(yaw30):.2f} deg")
 
 
+def husky_late_gnss_table(work: Path) -> None:
+    """Issue #19 point 5: examples/husky_gps_after_120s.toml (no GNSS in the filter for the
+    first 120 s, a local start tied to the first used fix; then GNSS/INS/odometry, smoothed):
+    the horizontal error (against the GPS) and the stated sigma before the first used fix, just
+    after it and over the rest, forward and smoothed."""
+    from terranav.analysis.compare import compare
+
+    res = run_example("husky_gps_after_120s", work)
+    t_fix = res.metrics["outage_intervals_s"][0][1]
+    print("\n## Husky, GNSS arriving after 120 s (local start tied to the first fix)\n")
+    print(f"start: {res.metrics['origin']}\n")
+    print("| solution | span | horizontal RMS [m] | max [m] | median stated 1-sigma [m] | max error / sigma |")
+    print("|---|---|---|---|---|---|")
+    for label, tr in (("forward", res.solution), ("smoothed", res.smoothed)):
+        e = compare(tr, res.inputs.reference)
+        sh = np.hypot(e.std["pos"][:, 0], e.std["pos"][:, 1])
+        for span, m in (("before the first fix", e.t < t_fix), ("first 10 s after it", (e.t >= t_fix) & (e.t < t_fix + 10)),
+                        ("from 10 s after it to the end", e.t >= t_fix + 10)):
+            print(f"| {label} | {span} | {np.sqrt(np.mean(e.e_h[m] ** 2)):.2f} | {e.e_h[m].max():.2f} | "
+                  f"{np.median(sh[m]):.2f} | {np.max(e.e_h[m] / sh[m]):.1f} |")
+
+
 def drive_table(work: Path) -> None:
     print("\n## Cars without GNSS, from the reference's first sample\n")
     print("| example | odometer | duration [s] | distance [m] | end error [m] | drift [% of distance] "
@@ -289,6 +313,7 @@ def main(argv=None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         husky_tables(a.work or Path(tmp))
         husky_cold_table(a.work or Path(tmp))
+        husky_late_gnss_table(a.work or Path(tmp))
         drive_table(a.work or Path(tmp))
     if not a.no_sim:
         indoor_table()

@@ -459,3 +459,105 @@ def test_husky_cold_start_end_of_outage_within_5_percent(husky_cold_runs):
     res = husky_cold_runs["bank0"]
     e, _ = _end_and_yaw30(res)
     assert e <= 0.05 * 298.0
+
+
+# ----------------------------------------------------------------------------- GNSS arriving later (#19 point 5)
+def _late_gnss_run(seed, t_gnss=60.0):
+    """A 3-minute stop-and-go robot drive (1 m/s, 90 deg turns, stops; MEMS IMU, wheel encoders)
+    navigated as a local start with GNSS (1 Hz, 1 m) from ``t_gnss`` on: the start placed at the
+    first used fix with the sigma of the distance driven before it
+    (local_start.origin_at_first_fix), the heading 10 deg off with a 10 deg sigma."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_imu_model
+    from terranav.analysis.compare import compare
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import origin_at_first_fix
+
+    b = TrajectoryBuilder(LLA0, yaw0=0.4, speed0=1.0)
+    for leg in range(12):
+        b = b.cruise(5.0).turn((-1) ** leg * np.pi / 2, radius=3.0)
+        if leg % 2:
+            b = b.stop(decel=0.5, hold=4.0).accelerate(1.0, accel=0.5)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    imu, _ = corrupt_imu(imu0, indoor_imu_model(), seed=seed)
+    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=seed + 100).data
+    odo = dataclasses.replace(odo, t=odo.t[1:], speed=odo.speed[1:], std=None if odo.std is None else odo.std[1:])
+    g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=seed + 200).data
+    used = g.t >= truth.t[0] + t_gnss
+    g_used = dataclasses.replace(g, t=g.t[used], lla=g.lla[used], std_ned=g.std_ned[used], vel_n=None, vel_std=None)
+    lla0, pos_std, _ = origin_at_first_fix(imu, odo, g_used)
+    rpy0 = truth.rpy[0] + np.array([0.0, 0.0, 10.0 * D2R])
+    v0 = euler_to_dcm_(rpy0) @ (euler_to_dcm_(truth.rpy[0]).T @ truth.v_n[0])
+    cfg = FilterConfig(noise=filter_noise(indoor_imu_model(), scale_factors=False), init_pos_std=pos_std,
+                       init_vel_std=np.full(3, 0.2), init_att_std=np.array([0.5, 0.5, 10.0]) * D2R, use_nhc=True,
+                       nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0,
+                       gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False, smoother=True,
+                       yaw_nullspace_reset=True)
+    sol = Navigator(cfg).run(imu, ins.nav_from(lla0, v0, rpy=rpy0), gnss=g, odometer=odo, gnss_mask=used)
+    out = {}
+    for name, tr in (("forward", sol.trajectory()), ("smoothed", sol.trajectory(smoothed=True))):
+        e = compare(tr, truth)
+        te = e.t - truth.t[0]
+        sh = np.hypot(e.std["pos"][:, 0], e.std["pos"][:, 1])
+        out[name] = (te, e.e_h, sh)
+    return out, float(np.sum(np.abs(odo.speed[odo.t < truth.t[0] + t_gnss])) * 0.1)
+
+
+def euler_to_dcm_(rpy):
+    from terranav.core.rotation import euler_to_dcm
+
+    return euler_to_dcm(np.asarray(rpy, float))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gnss_arriving_later_ties_the_local_start(seed):
+    """GNSS from 60 s on, a local start (simulation, known truth): before the first fix the
+    forward error (the start placed at the first fix, tens of metres off) is within the stated
+    sigma of the distance driven; from 5 s after it the forward error is that of a GNSS/INS run
+    (below 3 m); the smoother carries the tie back: before the first fix its error is a small
+    fraction of the forward one (measured: docs/no-gnss.md)."""
+    out, driven = _late_gnss_run(seed)
+    te, e_f, s_f = out["forward"]
+    before, after = te < 59.0, te > 65.0
+    assert 20.0 < driven < 80.0
+    assert np.all(e_f[before] < 3.0 * s_f[before])
+    assert e_f[before].max() > 5.0                    # the start is really unknown before the fix
+    assert np.sqrt(np.mean(e_f[after] ** 2)) < 3.0
+    te_s, e_s, s_s = out["smoothed"]
+    b_s = (te_s > 1.0) & (te_s < 59.0)
+    assert np.sqrt(np.mean(e_s[b_s] ** 2)) < 0.25 * np.sqrt(np.mean(e_f[before] ** 2))
+    assert np.sqrt(np.mean(e_s[b_s] ** 2)) < 5.0
+
+
+@pytest.mark.slow
+def test_husky_gnss_after_120s_is_tied_to_the_first_fix(tmp_path):
+    """examples/husky_gps_after_120s.toml: before the first used fix the forward error (the
+    start placed at that fix) is within the stated sigma of the distance driven; after it the
+    run is a GNSS/INS/odometry run (measured 1.90 m RMS from 10 s after the fix); the smoother
+    carries the tie back (measured 4.87 m RMS before the fix against 126.32 m forward)."""
+    from conftest import DATA, require_path
+    from terranav.analysis.compare import compare
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    cfg = load_config(REPO / "examples" / "husky_gps_after_120s.toml")
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False})})
+    res = run_config(cfg, tmp_path / "late")
+    t_fix = res.metrics["outage_intervals_s"][0][1]
+    assert "first used GNSS fix" in res.metrics["origin"]
+    ef = compare(res.solution, res.inputs.reference)
+    es = compare(res.smoothed, res.inputs.reference)
+    sf = np.hypot(ef.std["pos"][:, 0], ef.std["pos"][:, 1])
+    before, after = ef.t < t_fix, ef.t > t_fix + 10.0
+    assert np.all(ef.e_h[before] < 2.0 * sf[before]) and ef.e_h[before].max() > 50.0
+    assert np.sqrt(np.mean(ef.e_h[after] ** 2)) < 3.0
+    rms_s = np.sqrt(np.mean(es.e_h[es.t < t_fix] ** 2))
+    assert rms_s < 10.0 and rms_s < 0.1 * np.sqrt(np.mean(ef.e_h[before] ** 2))

@@ -441,6 +441,11 @@ def prepare_run(cfg: RunConfig, progress=None, filter_config: FilterConfig | Non
             else:
                 lla0, note = local_start.origin_from_config(r.init_lat_deg, r.init_lon_deg, r.init_height_m,
                                                             local=r.init == "local")
+                if r.init == "local" and uses_gnss and r.init_lat_deg is None:
+                    # GNSS arrives later (e.g. [outages] from the start): the start is tied to the
+                    # first used fix by a position sigma of the distance driven until then
+                    lla0, pos_std, note = local_start.origin_at_first_fix(imu, inp.odometer, gnss_used)
+                    fcfg = replace(fcfg, init_pos_std=np.maximum(np.asarray(fcfg.init_pos_std, float), pos_std))
             heading = (np.radians(r.init_heading_deg) if r.init_heading_deg is not None
                        else (0.0 if r.init == "local" else None))
             hstd = np.radians(r.init_heading_std_deg) if r.init_heading_std_deg is not None else None
@@ -670,7 +675,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
         head0 = np.radians(info.get("local_heading0_deg") or 0.0)
         for tr in solutions.values():
             tr.extra.update(local_frame_columns(tr, origin, head0))
-        if info["init"] == "local" and inp.reference is not None:
+        if info["init"] == "local" and inp.reference is not None and not uses_gnss:
             # scored (and drawn) with the start on the reference's: the absolute position of a
             # local run is unknown; solution.csv keeps the local origin
             from .estimation.local_start import anchor_to_reference

@@ -235,6 +235,39 @@ def origin_from_config(lat_deg, lon_deg, height_m, *, local: bool) -> tuple[np.n
             "given origin")
 
 
+def origin_at_first_fix(imu: ImuData, odometer: OdometerData | None, gnss) -> tuple[np.ndarray, np.ndarray, str]:
+    """The start of a local run whose GNSS arrives later (issue #19 point 5): placed at the first
+    fix the filter uses, with the horizontal 1-sigma of the distance driven until then.
+
+    The vehicle's absolute position at the first IMU sample is unknown; it lies within the
+    distance driven before the first fix (the odometer's ``sum |v| dt``) of that fix. Starting
+    there with that sigma (plus the fix's) makes the first fix a linear position update of at
+    most that size: the forward solution jumps to it consistently, the heading becomes
+    observable from the following fixes, and the smoother carries the tie back to the start.
+
+    Returns ``(lla0, std_ned_m, note)``: the origin (rad, rad, m), the initial position 1-sigma
+    (N, E, D) and a note.
+    """
+    t0 = float(imu.t[0])
+    k = np.flatnonzero(gnss.t >= t0)
+    if len(k) == 0:
+        raise ConfigError("run.init = 'local' with GNSS: no fix after the first IMU sample")
+    k = int(k[0])
+    t_fix = float(gnss.t[k])
+    if odometer is not None and len(odometer) > 1:
+        tt = np.linspace(t0, t_fix, max(2, int((t_fix - t0) * 50) + 1))
+        driven = float(np.sum(np.abs(np.interp(tt, odometer.t, odometer.speed))) * (tt[1] - tt[0]))
+    else:
+        raise ConfigError("run.init = 'local' with GNSS arriving later needs [inputs.odometer] (the distance "
+                          "driven before the first fix bounds the start)")
+    s_fix = np.asarray(gnss.std_ned[k], float) if gnss.std_ned is not None else np.array([3.0, 3.0, 5.0])
+    s_h = float(np.hypot(driven, max(s_fix[0], s_fix[1])))
+    std = np.array([s_h, s_h, float(np.hypot(0.1 * driven, s_fix[2]))])
+    note = (f"local start placed at the first used GNSS fix (+{t_fix - t0:.1f} s), absolute position unknown until "
+            f"then: horizontal sigma {s_h:.1f} m (the {driven:.1f} m driven before it)")
+    return np.asarray(gnss.lla[k], float).copy(), std, note
+
+
 def local_frame_columns(traj: Trajectory, origin_lla, heading0_rad: float = 0.0) -> dict:
     """Positions and heading of ``traj`` in the local ENU frame of ``origin_lla`` and in the
     REP-103 odom frame (x forward at the start heading ``heading0_rad``, y left, z up).
