@@ -166,6 +166,45 @@ def husky_tables(work: Path) -> None:
           f"point: {math.hypot(e['end_x_enu_m'] - rx, e['end_y_enu_m'] - ry):.2f} m")
 
 
+def husky_ablation_table(work: Path) -> None:
+    """Where the plain EKF's heading information came from on the Husky (filter.yaw_nullspace_reset
+    off): the states and constraints switched off one at a time, the heading sigma over time,
+    and the yaw-variance decrease at each update summed per measurement type over the first
+    10 s (the update log's posterior sigmas; the propagation between updates is not
+    subtracted, so this slightly understates the decrease)."""
+    print("\n## Husky, the plain EKF's heading information (filter.yaw_nullspace_reset = false)\n")
+    print("| switched off | heading sigma 0 / 5 / 10 s / end [deg] | yaw-variance decrease in 0-10 s, as a sigma "
+          "[deg]: odometer/NHC rows / ZUPT | the same over the run |")
+    print("|---|---|---|---|")
+    cases = (("nothing (husky_no_gps, plain)", {}, None),
+             ("mounting states", {}, {"estimate_mounting": False}),
+             ("odometer scale state", {}, {"estimate_scale": False}),
+             ("odometer lever arm (set to 0)", {}, {"lever_arm_m": [0.0, 0.0, 0.0]}),
+             ("non-holonomic constraints", {}, {"nhc": False}),
+             ("ZUPT/ZARU", {"zupt": False}, None),
+             ("mounting, scale, lever arm and ZUPT together", {"zupt": False},
+              {"estimate_mounting": False, "estimate_scale": False, "lever_arm_m": [0.0, 0.0, 0.0]}))
+    from terranav.engine.filter_kernel import EVENT_NAMES
+
+    for label, fk, ok in cases:
+        res = run_example("husky_no_gps", work / f"abl_{len(label)}", odometer_keys=ok, yaw_nullspace_reset=False,
+                          **fk)
+        d = res.metrics["drift"]
+        hs = heading_sigma_at(res, [0.0, 5.0, 10.0, d["duration_s"]])
+        up = res.filter_solution.updates
+        k = up.names.index("phi_D")
+        dv = np.diff(up.std[:, k] ** 2)
+        kind = up.kind[1:]
+        t = up.t[1:] - up.t[0]
+
+        def dec(sel):
+            return float(np.degrees(np.sqrt(max(-dv[sel & (dv < 0)].sum(), 0.0)))) + 0.0
+        early = t < 10.0
+        cols = [f"{dec(early & (kind == c)):.2f}" for c in (EVENT_NAMES.index("odometer"), EVENT_NAMES.index("zupt"))]
+        allr = [f"{dec(kind == c):.2f}" for c in (EVENT_NAMES.index("odometer"), EVENT_NAMES.index("zupt"))]
+        print(f"| {label} | {' / '.join(f'{x:.1f}' for x in hs)} | {' / '.join(cols)} | {' / '.join(allr)} |")
+
+
 def husky_cold_table(work: Path, yaw0s=(0.0, 17.0, 43.0, -161.0)) -> None:
     """Issue #18's Husky bullet: examples/husky_gps_60s_cold.toml (heading bank, GPS for the
     first 60 s, then none to the end) from several first hypotheses, and the same example
@@ -312,6 +351,7 @@ def main(argv=None) -> None:
         return
     with tempfile.TemporaryDirectory() as tmp:
         husky_tables(a.work or Path(tmp))
+        husky_ablation_table(a.work or Path(tmp))
         husky_cold_table(a.work or Path(tmp))
         husky_late_gnss_table(a.work or Path(tmp))
         drive_table(a.work or Path(tmp))

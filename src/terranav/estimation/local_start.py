@@ -264,7 +264,7 @@ def origin_at_first_fix(imu: ImuData, odometer: OdometerData | None, gnss) -> tu
     s_h = float(np.hypot(driven, max(s_fix[0], s_fix[1])))
     std = np.array([s_h, s_h, float(np.hypot(0.1 * driven, s_fix[2]))])
     note = (f"local start placed at the first used GNSS fix (+{t_fix - t0:.1f} s), absolute position unknown until "
-            f"then: horizontal sigma {s_h:.1f} m (the {driven:.1f} m driven before it)")
+            f"then: sigma {s_h:.1f} m per horizontal axis (the {driven:.1f} m driven before it)")
     return np.asarray(gnss.lla[k], float).copy(), std, note
 
 
