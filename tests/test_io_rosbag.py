@@ -267,3 +267,87 @@ def test_not_a_bag(tmp_path):
     with pytest.raises(InputError) as e:
         read_bag(p, time="wall")
     assert e.value.field == "time"
+
+
+# ----------------------------------------------------------------------------- IMU mounting from /tf_static
+def _tf_msg(ts, t_ns, parent, child, xyz, rpy_deg):
+    V = ts.types["geometry_msgs/msg/Vector3"]
+    Q = ts.types["geometry_msgs/msg/Quaternion"]
+    q = rotation.euler_to_quat(np.radians(np.asarray(rpy_deg, float)))    # w, x, y, z
+    tr = ts.types["geometry_msgs/msg/TransformStamped"](
+        header=_header(ts, t_ns, parent), child_frame_id=child,
+        transform=ts.types["geometry_msgs/msg/Transform"](translation=V(x=xyz[0], y=xyz[1], z=xyz[2]),
+                                                         rotation=Q(w=q[0], x=q[1], y=q[2], z=q[3])))
+    return ts.types["tf2_msgs/msg/TFMessage"](transforms=[tr])
+
+
+def write_tf_bag(path, chain):
+    """A ROS2 bag with 100 IMU messages in frame ``imu_link`` (specific force 9.8 m/s^2 on the
+    IMU's +y, as the Husky's side mount reads) and /tf_static holding ``chain``: (parent, child,
+    xyz, rpy_deg) transforms."""
+    w, ts = _writer(path)
+    with w:
+        ci = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
+        ct = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        for parent, child, xyz, rpy in chain:
+            w.write(ct, T0, ts.serialize_cdr(_tf_msg(ts, T0, parent, child, xyz, rpy), "tf2_msgs/msg/TFMessage"))
+        for k in range(100):
+            t = T0 + k * 10_000_000
+            m = _imu_msg(ts, t, (0.01, 0.2, -0.03), (0.1, 9.8, 0.2), frame="imu_link")
+            w.write(ci, t, ts.serialize_cdr(m, "sensor_msgs/msg/Imu"))
+
+
+def test_imu_mounting_from_tf_static_matches_the_husky_launch_file(tmp_path):
+    """The robot_localization launch file's static transform base_link -> imu_link (x 0, y -0.3,
+    z 0.52, yaw -90, pitch 0, roll +90 deg; the Husky bag itself has no /tf or /tf_static) in
+    /tf_static, here through an intermediate frame: the reader composes the chain and the run
+    uses it when inputs.imu.rotation_deg is absent; the rotation equals the examples'
+    rotation_deg = [-90, 0, 90] (and the IMU then reads gravity as -9.8 on the body's z down)."""
+    from terranav.pipeline import imu_rotation_from_tf, rotate_imu
+
+    bag = tmp_path / "tf_bag"
+    # base_link -> mount (a plate 0.5 m up) -> imu_link (the rest of the launch file's transform)
+    write_tf_bag(bag, [("base_link", "mount", (0.0, 0.0, 0.5), (0.0, 0.0, 0.0)),
+                       ("mount", "imu_link", (0.0, -0.3, 0.02), (90.0, 0.0, -90.0))])
+    res = read_bag(bag)
+    assert res.imu_tf is not None and "base_link -> mount -> imu_link" in res.imu_tf[2]
+    assert np.allclose(res.imu_tf[1], [0.0, -0.3, 0.52], atol=1e-9)
+    rot = imu_rotation_from_tf(res.imu_tf)
+    C_tf = rotation.euler_to_dcm(np.radians(rot))
+    C_ex = rotation.euler_to_dcm(np.radians([-90.0, 0.0, 90.0]))
+    assert np.allclose(C_tf, C_ex, atol=1e-9)
+    body = rotate_imu(res.imu, rot)
+    assert np.allclose(body.accel[0], C_ex @ np.array([0.1, 9.8, 0.2]), atol=1e-9)
+    assert body.accel[0, 2] == pytest.approx(-9.8)       # the IMU's +y is the body's up
+    # no chain to base_link: no mounting
+    bag2 = tmp_path / "tf_bag2"
+    write_tf_bag(bag2, [("odom", "imu_link", (0.0, 0.0, 0.0), (0.0, 0.0, 10.0))])
+    assert read_bag(bag2).imu_tf is None
+
+
+def test_husky_bag_has_no_transforms(husky):
+    """The Husky bag carries only /imu/data, /husky_velocity_controller/odom and /fix (no /tf,
+    no /tf_static): its mounting comes from the launch file, as inputs.imu.rotation_deg."""
+    _, res = husky
+    assert {t for t, _, _ in res.available} == {"/imu/data", "/husky_velocity_controller/odom", "/fix"}
+    assert res.imu_tf is None
+
+
+def test_run_takes_the_imu_mounting_from_tf_static(tmp_path):
+    """terranav run with a rosbag IMU and no inputs.imu.rotation_deg: the bag's base_link ->
+    imu_link transform rotates the IMU (noted in the inputs); with rotation_deg given, that is
+    used and its angle to the bag's transform is noted."""
+    from terranav.config import load_config
+    from terranav.pipeline import load_inputs
+
+    bag = tmp_path / "tf_bag"
+    write_tf_bag(bag, [("base_link", "imu_link", (0.0, -0.3, 0.52), (90.0, 0.0, -90.0))])
+    for rot, expect in ((None, "rotation_deg = [-90.00, 0.00, 90.00]"), ("[-90.0, 0.0, 80.0]", "10.00 deg from")):
+        toml = (f'[run]\nname = "tf"\nmode = "ins"\ninit = "given"\ninit_lat_deg = 42.0\ninit_lon_deg = -71.0\n'
+                f'init_heading_deg = 0.0\n\n[inputs.imu]\nformat = "rosbag"\npath = "{bag}"\ntopic = "/imu/data"\n'
+                + (f"rotation_deg = {rot}\n" if rot else "") + '\n[imu]\npreset = "mems"\n')
+        (tmp_path / "tf.toml").write_text(toml)
+        inp = load_inputs(load_config(tmp_path / "tf.toml"))
+        assert any(expect in n for n in inp.notes), inp.notes
+        if rot is None:
+            assert inp.imu.accel[0, 2] == pytest.approx(-9.8)

@@ -116,8 +116,9 @@ def _table(path, spec_dict, stream):
     return _first(_tab.read_mapped(path, spec))
 
 
-def _rosbag(path, topic, stream):
-    """One stream of a ROS1/ROS2 bag (:func:`terranav.io.rosbag.read_bag`)."""
+def _rosbag(path, topic, stream, bag_out=None):
+    """One stream of a ROS1/ROS2 bag (:func:`terranav.io.rosbag.read_bag`); ``bag_out`` (a
+    list) receives the whole :class:`~terranav.io.rosbag.BagStreams`."""
     from .io import rosbag as _bag
 
     kw = {"imu": "imu_topic", "gnss": "gnss_topic", "odometer": "odom_topic"}
@@ -126,7 +127,21 @@ def _rosbag(path, topic, stream):
     if data is None:
         raise InputError(f"topic {topic!r} not found or not convertible to {stream} (bag topics: "
                          f"{', '.join(str(a) for a in (res.available or []))})", str(path), field="topic")
+    if bag_out is not None:
+        bag_out.append(res)
     return data, res.reports.get(stream)
+
+
+#: ROS base_link (x forward, y left, z up) -> terranav's body frame (x forward, y right, z down)
+C_FRD_FLU = np.diag([1.0, -1.0, -1.0])
+
+
+def imu_rotation_from_tf(imu_tf) -> np.ndarray:
+    """``inputs.imu.rotation_deg`` (roll, pitch, yaw of the sensor in the FRD body, degrees) from
+    a bag's ``base_link -> IMU`` transform (:attr:`terranav.io.rosbag.BagStreams.imu_tf`):
+    ``C_bs = C_FRD_FLU C_base_imu``."""
+    C_bs = C_FRD_FLU @ np.asarray(imu_tf[0], float)
+    return np.degrees(rotation.dcm_to_euler(C_bs))
 
 
 def load_inputs(cfg: RunConfig) -> Inputs:
@@ -152,7 +167,22 @@ def load_inputs(cfg: RunConfig) -> Inputs:
         elif spec.format == "table":
             imu, rep = _table(p, spec.table, "imu")
         else:
-            imu, rep = _rosbag(p, spec.topic, "imu")
+            bag = []
+            imu, rep = _rosbag(p, spec.topic, "imu", bag)
+            tf = bag[0].imu_tf
+            if tf is not None:
+                rot_tf = imu_rotation_from_tf(tf)
+                if spec.rotation_deg is None:
+                    # the IMU's mounting from the bag's /tf_static (issue #19 point 4)
+                    spec = spec.model_copy(update={"rotation_deg": tuple(float(x) for x in rot_tf)})
+                    inp.notes.append(f"{tf[2]}: rotation_deg = [{', '.join(f'{round(x, 2) + 0.0:.2f}' for x in rot_tf)}] "
+                                     f"(lever arm base_link -> IMU [{', '.join(f'{x:.3f}' for x in tf[1])}] m, FLU)")
+                else:
+                    C_cfg = rotation.euler_to_dcm(np.radians(np.asarray(spec.rotation_deg, float)))
+                    C_tf = rotation.euler_to_dcm(np.radians(rot_tf))
+                    ang = np.degrees(np.arccos(np.clip((np.trace(C_cfg.T @ C_tf) - 1.0) / 2.0, -1.0, 1.0)))
+                    inp.notes.append(f"{tf[2]}: rotation_deg = [{', '.join(f'{round(x, 2) + 0.0:.2f}' for x in rot_tf)}], "
+                                     f"{ang:.2f} deg from the configured inputs.imu.rotation_deg (used)")
         if not isinstance(imu, ImuData):
             raise ConfigError(f"inputs.imu: the {spec.format} reader did not return IMU data")
         cal_path = cfg.imu_calibration_path()

@@ -65,6 +65,11 @@ IMU_TYPES = ("sensor_msgs/msg/Imu",)
 GNSS_TYPES = ("sensor_msgs/msg/NavSatFix",)
 ODOM_TYPES = ("nav_msgs/msg/Odometry",)
 TWIST_TYPES = ("geometry_msgs/msg/TwistStamped", "geometry_msgs/msg/TwistWithCovarianceStamped")
+TF_TYPES = ("tf2_msgs/msg/TFMessage",)
+#: the topics whose transforms give the IMU's mounting (the static ones first)
+TF_TOPICS = ("/tf_static", "/tf")
+#: the vehicle frame of ROS (REP-105): x forward, y left, z up
+BASE_FRAME = "base_link"
 
 
 @dataclass
@@ -108,6 +113,9 @@ class BagStreams:
     frames: dict = field(default_factory=dict)
     available: list = field(default_factory=list)
     source: str = ""
+    #: the IMU frame in ``base_link`` from the bag's /tf_static (or /tf) when it holds the chain
+    #: (:func:`imu_mount_from_tf`): ``(C_base_imu, r_base_imu_m, note)``, else None
+    imu_tf: tuple | None = None
 
     @property
     def report(self) -> ReadReport:
@@ -665,6 +673,59 @@ def _read_imu(reader, conns, src, time, axes, mount, on_time_error, gap_factor):
     return imu, q, rep, ",".join(frames)
 
 
+def _tf_rows(reader, src):
+    """The transforms of the bag's /tf_static and /tf topics: ``{child: (parent, t_xyz, q_wxyz)}``,
+    the first one seen per child (a mounting is static; /tf_static wins over /tf)."""
+    out = {}
+    for topic in TF_TOPICS:
+        conns = [c for c in reader.connections if c.topic == topic and c.msgtype in TF_TYPES]
+        if not conns:
+            continue
+        s = f"{src}:{topic}"
+        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+            try:
+                msg = reader.deserialize(raw, conn.msgtype)
+            except Exception as e:  # corrupt payloads surface as various rosbags/struct errors
+                raise InputError(f"cannot deserialize the message ({type(e).__name__}: {excerpt(e)})", s,
+                                 line=k + 1) from None
+            for tr in msg.transforms:
+                child = tr.child_frame_id.lstrip("/")
+                if child in out:
+                    continue
+                t, q = tr.transform.translation, tr.transform.rotation
+                v = np.array([t.x, t.y, t.z, q.w, q.x, q.y, q.z], float)
+                if not np.all(np.isfinite(v)) or abs(np.linalg.norm(v[3:]) - 1.0) > 1e-3:
+                    raise InputError(f"transform {excerpt(tr.header.frame_id)} -> {excerpt(child)} is not finite or "
+                                     "its quaternion is not unit", s, line=k + 1, field="transforms")
+                out[child] = (tr.header.frame_id.lstrip("/"), v[:3], v[3:] / np.linalg.norm(v[3:]))
+            if k >= 10_000:            # a mounting is in the first messages; /tf can be long
+                break
+    return out
+
+
+def imu_mount_from_tf(tf: dict, imu_frame: str, base: str = BASE_FRAME):
+    """The IMU frame in the vehicle frame from a transform tree (:func:`_tf_rows`):
+    ``(C_base_imu, r_base_imu_m, note)`` with ``x_base = C_base_imu x_imu + r``, composed along
+    the chain ``imu_frame -> ... -> base``; None when the tree does not connect them.
+
+    ROS transforms (geometry_msgs/Transform of ``parent -> child``) give the child frame's pose in
+    the parent: ``x_parent = R(q) x_child + t``.
+    """
+    frame = imu_frame.lstrip("/")
+    C = np.eye(3)
+    r = np.zeros(3)
+    chain = [frame]
+    while frame != base:
+        if frame not in tf or len(chain) > 32:
+            return None
+        parent, t, q = tf[frame]
+        R = rotation.quat_to_dcm(np.asarray(q, float))
+        C, r = R @ C, R @ r + t
+        frame = parent
+        chain.append(frame)
+    return C, r, f"IMU mounting from the bag's transforms {' -> '.join(reversed(chain))}"
+
+
 def _fix_row(m):
     c = m.position_covariance
     return ((m.status.status, m.latitude, m.longitude, m.altitude, m.position_covariance_type, c[0], c[4], c[8]),
@@ -903,6 +964,9 @@ def read_bag(path, *, imu_topic: str | None = None, gnss_topic: str | None = Non
                 out.imu, out.imu_orientation, rep, fr = _read_imu(reader, conns, src, time, imu_axes,
                                                                   imu_mount_rpy_deg, on_time_error, gap_factor)
                 out.reports["imu"], out.topics["imu"], out.frames["imu"] = rep, conns[0].topic, fr
+                tf = _tf_rows(reader, src)
+                if tf and fr:
+                    out.imu_tf = imu_mount_from_tf(tf, fr)
         if "gnss" in streams:
             conns = _choose(reader, GNSS_TYPES, gnss_topic, "gnss", src)
             if conns:
