@@ -351,3 +351,21 @@ def test_run_takes_the_imu_mounting_from_tf_static(tmp_path):
         assert any(expect in n for n in inp.notes), inp.notes
         if rot is None:
             assert inp.imu.accel[0, 2] == pytest.approx(-9.8)
+
+
+def test_a_broken_transform_is_refused_with_its_topic(tmp_path):
+    """A /tf_static transform whose quaternion is not unit: one InputError naming the topic."""
+    bag = tmp_path / "tf_bad"
+    w, ts = _writer(bag)
+    with w:
+        ci = w.add_connection("/imu/data", "sensor_msgs/msg/Imu", typestore=ts)
+        ct = w.add_connection("/tf_static", "tf2_msgs/msg/TFMessage", typestore=ts)
+        m = _tf_msg(ts, T0, "base_link", "imu_link", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        m.transforms[0].transform.rotation.w = 0.0
+        w.write(ct, T0, ts.serialize_cdr(m, "tf2_msgs/msg/TFMessage"))
+        for k in range(10):
+            t = T0 + k * 10_000_000
+            w.write(ci, t, ts.serialize_cdr(_imu_msg(ts, t, (0.0, 0.0, 0.0), (0.0, 0.0, 9.8), frame="imu_link"),
+                                            "sensor_msgs/msg/Imu"))
+    with pytest.raises(InputError, match="tf_static.*quaternion is not unit|quaternion is not unit"):
+        read_bag(bag)

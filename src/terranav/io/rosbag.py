@@ -682,7 +682,20 @@ def _tf_rows(reader, src):
         if not conns:
             continue
         s = f"{src}:{topic}"
-        for k, (conn, _, raw) in enumerate(reader.messages(connections=conns)):
+        it = iter(reader.messages(connections=conns))
+        k = -1
+        while True:
+            k += 1
+            try:
+                item = next(it)
+            except StopIteration:
+                break
+            except Exception as e:  # a damaged storage file (as in _messages)
+                if isinstance(e, InputError):
+                    raise InputError(e.message, s, line=k + 1) from None
+                raise InputError(f"cannot read the bag storage after {k} messages ({type(e).__name__}: "
+                                 f"{excerpt(e)})", s, line=k + 1) from None
+            conn, _, raw = item
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
             except Exception as e:  # corrupt payloads surface as various rosbags/struct errors
