@@ -122,6 +122,84 @@ def test_heading_sigma_holds_without_heading_information():
     assert np.mean((diag["err"][:, -1] / diag["std"][:, -1]) ** 2) > 1.4
 
 
+def test_yaw_nullspace_projection_removes_only_the_heading_direction():
+    """The measurement condition of the observability-constrained filter
+    (engine.filter_kernel.yaw_nullspace_project_s): after the projection ``H N = 0`` for the
+    heading direction ``N = (dv = [v_n x] e_D, phi = e_D)`` at the INS velocity; the
+    odometer/NHC rows (built by the sensor at that velocity) already satisfy it and are not
+    changed; a zero-velocity row gets the heading column ``-[v_n x] e_D / (1 + |v|^2)``."""
+    from terranav.core.errors import StateLayout
+    from terranav.engine.filter_kernel import yaw_nullspace_project_s
+    from terranav.engine.kernel_layout import FO_LEVER_ODO, FOPTS_SIZE
+    from terranav.sensors.odometer import example_row, vehicle_velocity_s
+    from terranav.core.rotation import euler_to_dcm
+
+    lay = StateLayout(odometer_scale=True, mounting=True)
+    la = lay.to_array()
+    n = lay.n
+    nav = np.zeros(10)
+    nav[0] = 0.7
+    nav[3:6] = [0.8, -0.5, 0.02]
+    nav[6] = 1.0
+    N = np.zeros(n)
+    N[lay.V_ID:lay.V_ID + 2] = [nav[4], -nav[3]]
+    N[lay.PHI_ID + 2] = 1.0
+    rng = np.random.default_rng(3)
+    H = rng.standard_normal((3, n))
+    Hp = H.copy()
+    yaw_nullspace_project_s(Hp, nav, la)
+    assert np.abs(Hp @ N).max() < 1e-12
+    # the change is along N only (minimal): H - Hp = (H N) N^T / |N|^2
+    assert np.allclose(H - Hp, np.outer(H @ N, N) / (N @ N), atol=1e-12)
+    # an odometer row with NHC at the same velocity: H N = 0 already, unchanged
+    C = euler_to_dcm(np.array([0.01, -0.02, math.atan2(nav[4], nav[3]) + 0.05]))
+    est = np.zeros(n)
+    fopts = np.zeros(FOPTS_SIZE)
+    fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3] = [0.0, -0.3, 0.52]
+    y, Ho, R = np.zeros(3), np.zeros((3, n)), np.zeros((3, 3))
+    m = vehicle_velocity_s(np.bool_(True), example_row(), nav, est, la, C, np.array([0.01, 0.0, 0.2]), fopts,
+                           y, Ho, R)
+    assert m == 3
+    Hq = Ho.copy()
+    yaw_nullspace_project_s(Hq, nav, la)
+    assert np.abs(Ho @ N).max() < 1e-12 and np.allclose(Hq, Ho, atol=1e-12)
+    # a ZUPT row (H = [0 I 0]) at a creeping INS velocity
+    Hz = np.zeros((3, n))
+    Hz[:, lay.V_ID:lay.V_ID + 3] = np.eye(3)
+    yaw_nullspace_project_s(Hz, nav, la)
+    nv = N[lay.V_ID:lay.V_ID + 3]
+    assert np.allclose(Hz[:, lay.PHI_ID + 2], -nv / (N @ N), atol=1e-12)
+
+
+@pytest.mark.slow
+def test_heading_sigma_holds_in_a_stop_and_go_drive():
+    """30 Monte Carlo runs of a 3-minute stop-and-go drive at 1 m/s at 45 deg latitude (90 deg
+    turns, 6 s stops with ZUPT/ZARU, MEMS IMU, wheel encoders, no GNSS), heading error drawn
+    from its 10 deg sigma: the plain filter's heading sigma shrinks at the stops (measured 3.5
+    deg against an RMS error of 9.7 deg at 180 s, NEES 8.2: the Husky's failure with known
+    truth); with
+    filter.yaw_nullspace_reset (corrections, ZUPT/ZARU rows and the Earth-rate coupling kept
+    out of the heading) the sigma stays at 10 deg and the NEES at the draws' 0.81
+    (benchmarks/no_gnss_table.py)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import straight_heading_runs
+
+    kw = dict(stops=True, duration_s=181.0, speed_mps=1.0, zupt=True, lat_deg=45.0)
+    oc = straight_heading_runs(30, yaw_nullspace_reset=True, **kw)
+    nees = np.mean((oc["err"] / oc["std"]) ** 2, axis=0)
+    assert oc["t"][-1] == 180.0
+    assert np.all(oc["std"] > 0.99 * 10.0 * D2R)
+    # chi-square with 30 dof, 99 %: 0.50 .. 1.70; and no drift from the draws' own value
+    assert np.all((nees > 0.50) & (nees < 1.70)), nees
+    assert np.all(np.abs(nees - nees[0]) < 0.05), nees
+    plain = straight_heading_runs(30, yaw_nullspace_reset=False, **kw)
+    nees_p = np.mean((plain["err"] / plain["std"]) ** 2, axis=0)
+    assert np.mean(plain["std"][:, -1]) < 0.5 * 10.0 * D2R
+    assert nees_p[-1] > 4.0, nees_p
+
+
 @pytest.mark.parametrize("turn", [0.0, 0.6])
 def test_heading_from_course_within_its_sigma(turn):
     """A robot at 1 m/s (turning 0 or 0.6 rad in the 10 s window): the heading at the start
@@ -179,7 +257,10 @@ def husky_runs(tmp_path_factory):
 @pytest.mark.slow
 def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
     """The shipped example: GPS withheld from the filter from the first sample, heading from its
-    first 10 s of course; the end point within 5 % of the loop's length (measured 4.37 %)."""
+    first 10 s of course; the end point within 5 % of the loop's length (measured 3.34 %), and
+    the heading sigma no longer collapses without heading information (held at its initial
+    8.9 deg; it fell to 2.1 deg in 10 s and 0.9 deg at the end before
+    filter.yaw_nullspace_reset)."""
     res = husky_runs["husky_no_gps"]
     m = res.metrics
     assert m["updates"].get("gnss_pos") is None and m["gnss_fixes_used"] == 0
@@ -187,6 +268,8 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
     d = m["drift"]
     assert 380.0 < d["distance_m"] < 410.0
     assert d["end_error_pct"] <= 5.0
+    s_yaw = res.solution.std["att"][:, 2]
+    assert s_yaw.min() > 0.99 * s_yaw[0] and s_yaw[0] > 5.0 * D2R
     # the loop's shape after aligning start and heading (RMS) is a finite, reported figure
     assert 0.0 < d["shape_rms_m"] < 0.1 * d["distance_m"]
     # the local and odom columns start at 0 and the solution.csv keeps the local origin
@@ -196,10 +279,10 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
-                   "(measured 17.3 m against 0.91 m): the ins-odo filter's heading sigma collapses (8.9 -> 2.1 deg in "
-                   "the first 10 s) although the heading is not observable: closed-loop velocity corrections move the "
-                   "linearisation point (EKF inconsistency); filter.yaw_nullspace_reset holds it over 10 s but the end "
-                   "error grows to 91.9 m against 5.9 m; see docs/no-gnss.md")
+                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset; 17.28 m against 0.91 m without): "
+                   "the heading sigma now holds, but the odometer scale is 'observed' through the INS (estimate "
+                   "+26 %, sigma 0.7 %, against about 0 % from the GPS distance) and the heading from the first 10 s "
+                   "of course is about 18 deg off against its 8.9 deg sigma; see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
@@ -214,6 +297,12 @@ def test_husky_unknown_heading_is_reported(husky_runs):
     assert m["init_heading_std_deg"] == pytest.approx(104.0)
     d = m["drift"]
     assert np.isfinite(d["end_error_m"]) and np.isfinite(d["end_sigma_m"]) and d["end_sigma_m"] > 0
+    # a large sigma is the right answer: the heading sigma holds at that of a uniform heading and
+    # the stated end sigma covers the end error (measured 139.6 m against 272.0 m; without
+    # filter.yaw_nullspace_reset 19.7 m against a stated 0.87 m)
+    s_yaw = husky_runs["husky_no_gps_unknown_heading"].solution.std["att"][:, 2]
+    assert s_yaw.min() > 0.99 * 104.0 * D2R
+    assert d["end_error_m"] <= d["end_sigma_m"]
 
 
 # ----------------------------------------------------------------------------- indoor robot
@@ -307,3 +396,168 @@ def test_init_vel_att_cov_enters_the_initial_covariance_and_is_checked():
     for m in (bad, np.eye(5)):
         with pytest.raises(ConfigError, match="init_vel_att_cov"):
             FilterConfig(init_vel_att_cov=m)
+
+
+# ----------------------------------------------------------------------------- Husky cold start (#18)
+def _cold(tmp_path, name, **run_keys):
+    from conftest import DATA, require_path
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    cfg = load_config(REPO / "examples" / "husky_gps_60s_cold.toml")
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False}),
+                                 "run": cfg.run.model_copy(update=run_keys)})
+    return run_config(cfg, tmp_path / name)
+
+
+def _end_and_yaw30(res):
+    from terranav.analysis.compare import compare
+
+    e = compare(res.solution, res.inputs.reference)
+    t = res.solution.t - res.solution.t[0]
+    return float(e.e_h[-1]), float(np.interp(30.0, t, np.unwrap(res.solution.rpy[:, 2])))
+
+
+@pytest.fixture(scope="module")
+def husky_cold_runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("husky_cold")
+    return {"bank0": _cold(tmp, "b0", align_yaw0_deg=0.0), "bank43": _cold(tmp, "b43", align_yaw0_deg=43.0),
+            "course": _cold(tmp, "course", init="gnss", init_min_speed_mps=0.3)}
+
+
+@pytest.mark.slow
+def test_husky_cold_start_is_no_worse_than_the_course_start(husky_cold_runs):
+    """examples/husky_gps_60s_cold.toml (issue #18): the heading bank with GPS for the first 60 s
+    uses exactly the first 60 s of fixes and ends the 335 s outage no worse than the same
+    example started from the GPS course, from either first hypothesis (measured 16.58 m and
+    18.48 m against 19.53 m; benchmarks/no_gnss_table.py)."""
+    r0, r43, rc = husky_cold_runs["bank0"], husky_cold_runs["bank43"], husky_cold_runs["course"]
+    assert r0.metrics["alignment"]["method"] == "heading-bank"
+    assert r0.metrics["updates"]["gnss_pos"]["accepted"] == 150
+    ec, _ = _end_and_yaw30(rc)
+    for r in (r0, r43):
+        e, _ = _end_and_yaw30(r)
+        assert e <= 1.0 * ec
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #18 Husky bullet: the bank's heading at 30 s depends on its first hypothesis "
+                   "(-29.5 deg from 0, -17.4 deg from 43; stated sigma 1.2 deg): at 0.2-1 m/s with 2 m GPS the 20 s "
+                   "window does not separate the hypotheses")
+def test_husky_cold_start_heading_independent_of_the_first_hypothesis(husky_cold_runs):
+    _, y0 = _end_and_yaw30(husky_cold_runs["bank0"])
+    _, y43 = _end_and_yaw30(husky_cold_runs["bank43"])
+    assert abs(math.remainder(y0 - y43, 2 * math.pi)) < 2.0 * D2R
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue #18 Husky bullet: the end-of-outage error of the shipped cold-start example "
+                   "is 5.56 % of the 298 m driven without GPS (bound 5 %; the GPS-course start 6.55 %); the hand-built "
+                   "run of benchmarks/accuracy_outages.py reaches 3.45 %")
+def test_husky_cold_start_end_of_outage_within_5_percent(husky_cold_runs):
+    res = husky_cold_runs["bank0"]
+    e, _ = _end_and_yaw30(res)
+    assert e <= 0.05 * 298.0
+
+
+# ----------------------------------------------------------------------------- GNSS arriving later (#19 point 5)
+def _late_gnss_run(seed, t_gnss=60.0):
+    """A 3-minute stop-and-go robot drive (1 m/s, 90 deg turns, stops; MEMS IMU, wheel encoders)
+    navigated as a local start with GNSS (1 Hz, 1 m) from ``t_gnss`` on: the start placed at the
+    first used fix with the sigma of the distance driven before it
+    (local_start.origin_at_first_fix), the heading 10 deg off with a 10 deg sigma."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_imu_model
+    from terranav.analysis.compare import compare
+    from terranav.core import ins
+    from terranav.core.filter_config import FilterConfig
+    from terranav.core.imu import filter_noise
+    from terranav.engine.navigator import Navigator
+    from terranav.estimation.local_start import origin_at_first_fix
+
+    b = TrajectoryBuilder(LLA0, yaw0=0.4, speed0=1.0)
+    for leg in range(12):
+        b = b.cruise(5.0).turn((-1) ** leg * np.pi / 2, radius=3.0)
+        if leg % 2:
+            b = b.stop(decel=0.5, hold=4.0).accelerate(1.0, accel=0.5)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    imu, _ = corrupt_imu(imu0, indoor_imu_model(), seed=seed)
+    odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=seed + 100).data
+    odo = dataclasses.replace(odo, t=odo.t[1:], speed=odo.speed[1:], std=None if odo.std is None else odo.std[1:])
+    g = simulate_gnss(traj, 1.0, sigma_ned=(1.0, 1.0, 2.0), seed=seed + 200).data
+    used = g.t >= truth.t[0] + t_gnss
+    g_used = dataclasses.replace(g, t=g.t[used], lla=g.lla[used], std_ned=g.std_ned[used], vel_n=None, vel_std=None)
+    lla0, pos_std, _ = origin_at_first_fix(imu, odo, g_used)
+    rpy0 = truth.rpy[0] + np.array([0.0, 0.0, 10.0 * D2R])
+    v0 = euler_to_dcm_(rpy0) @ (euler_to_dcm_(truth.rpy[0]).T @ truth.v_n[0])
+    cfg = FilterConfig(noise=filter_noise(indoor_imu_model(), scale_factors=False), init_pos_std=pos_std,
+                       init_vel_std=np.full(3, 0.2), init_att_std=np.array([0.5, 0.5, 10.0]) * D2R, use_nhc=True,
+                       nhc_sigma_lateral=0.1, nhc_sigma_vertical=0.1, odometer_sigma=0.05, gate_probability=1.0,
+                       gnss_sigma_ned=np.array([1.0, 1.0, 2.0]), use_gnss_velocity=False, smoother=True,
+                       yaw_nullspace_reset=True)
+    sol = Navigator(cfg).run(imu, ins.nav_from(lla0, v0, rpy=rpy0), gnss=g, odometer=odo, gnss_mask=used)
+    out = {}
+    for name, tr in (("forward", sol.trajectory()), ("smoothed", sol.trajectory(smoothed=True))):
+        e = compare(tr, truth)
+        te = e.t - truth.t[0]
+        sh = np.hypot(e.std["pos"][:, 0], e.std["pos"][:, 1])
+        out[name] = (te, e.e_h, sh)
+    return out, float(np.sum(np.abs(odo.speed[odo.t < truth.t[0] + t_gnss])) * 0.1)
+
+
+def euler_to_dcm_(rpy):
+    from terranav.core.rotation import euler_to_dcm
+
+    return euler_to_dcm(np.asarray(rpy, float))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gnss_arriving_later_ties_the_local_start(seed):
+    """GNSS from 60 s on, a local start (simulation, known truth): before the first fix the
+    forward error (the start placed at the first fix, tens of metres off) is within the stated
+    sigma of the distance driven; from 5 s after it the forward error is that of a GNSS/INS run
+    (below 3 m); the smoother carries the tie back: before the first fix its error is a small
+    fraction of the forward one (measured: docs/no-gnss.md)."""
+    out, driven = _late_gnss_run(seed)
+    te, e_f, s_f = out["forward"]
+    before, after = te < 59.0, te > 65.0
+    assert 20.0 < driven < 80.0
+    assert np.all(e_f[before] < 3.0 * s_f[before])
+    assert e_f[before].max() > 5.0                    # the start is really unknown before the fix
+    assert np.sqrt(np.mean(e_f[after] ** 2)) < 3.0
+    te_s, e_s, s_s = out["smoothed"]
+    b_s = (te_s > 1.0) & (te_s < 59.0)
+    assert np.sqrt(np.mean(e_s[b_s] ** 2)) < 0.25 * np.sqrt(np.mean(e_f[before] ** 2))
+    assert np.sqrt(np.mean(e_s[b_s] ** 2)) < 5.0
+
+
+@pytest.mark.slow
+def test_husky_gnss_after_120s_is_tied_to_the_first_fix(tmp_path):
+    """examples/husky_gps_after_120s.toml: before the first used fix the forward error (the
+    start placed at that fix) is within the stated sigma of the distance driven; after it the
+    run is a GNSS/INS/odometry run (measured 1.90 m RMS from 10 s after the fix); the smoother
+    carries the tie back (measured 4.87 m RMS before the fix against 126.32 m forward)."""
+    from conftest import DATA, require_path
+    from terranav.analysis.compare import compare
+    from terranav.config import load_config
+    from terranav.pipeline import run_config
+
+    require_path(DATA / "robot_localization_husky_test1" / "original" / "test1.bag")
+    cfg = load_config(REPO / "examples" / "husky_gps_after_120s.toml")
+    cfg = cfg.model_copy(update={"output": cfg.output.model_copy(update={"report": False})})
+    res = run_config(cfg, tmp_path / "late")
+    t_fix = res.metrics["outage_intervals_s"][0][1]
+    assert "first used GNSS fix" in res.metrics["origin"]
+    ef = compare(res.solution, res.inputs.reference)
+    es = compare(res.smoothed, res.inputs.reference)
+    sf = np.hypot(ef.std["pos"][:, 0], ef.std["pos"][:, 1])
+    before, after = ef.t < t_fix, ef.t > t_fix + 10.0
+    assert np.all(ef.e_h[before] < 2.0 * sf[before]) and ef.e_h[before].max() > 50.0
+    assert np.sqrt(np.mean(ef.e_h[after] ** 2)) < 3.0
+    rms_s = np.sqrt(np.mean(es.e_h[es.t < t_fix] ** 2))
+    assert rms_s < 10.0 and rms_s < 0.1 * np.sqrt(np.mean(ef.e_h[before] ** 2))

@@ -133,6 +133,9 @@ class RunSection(_Model):
     align_yaw0_deg: float = Field(0.0, ge=-360.0, le=360.0)
     align_headings: int = Field(12, ge=3, le=72)
     align_window_s: _pos(600.0, "s") = 20.0
+    #: align = "bank": the start speed [m/s] below which the bank refuses (the heading is not
+    #: observable from the motion); a slow robot (the Husky starts at 0.2 m/s) lowers it
+    align_min_speed_mps: _pos(100.0, "m/s") = 1.0
     #: init = "given" / "local": take the initial heading (and its sigma) from the GNSS course
     #: over the first init_heading_window_s seconds (the filter still uses no GNSS unless the
     #: mode does; terranav.estimation.local_start.heading_from_course), or from the reference
@@ -375,7 +378,7 @@ class FilterSection(_Model):
     """``[filter]``: the estimator."""
 
     closed_loop: bool = True
-    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction through closed-loop corrections
+    yaw_nullspace_reset: bool = False   # keep the heading's unobservable direction out of every update (no heading aiding)
     cov_every: int = Field(1, ge=1, le=10_000)
     gate_probability: _ranged(0.5, 1.0, lo_open=True) = 0.9999
     force_first: int = Field(3, ge=0, le=10**9)
@@ -795,6 +798,7 @@ init_min_speed_mps = 2.0            # init = "gnss": speed above which the GNSS 
 # align_yaw0_deg = 0.0              # bank: heading of the first hypothesis [deg]
 # align_headings = 12               # bank: number of heading hypotheses
 # align_window_s = 20.0             # bank: seconds over which the hypotheses are compared
+# align_min_speed_mps = 1.0         # bank: refuse below this start speed [m/s]
 time_offset = 0.0                   # IMU latency [s] (positive: IMU lags), or "estimate"
 smoother = true                     # also run the RTS smoother
 baselines = false                   # also run the thesis' baselines (GNSS only raw/smoothed, INS only,
@@ -881,8 +885,9 @@ mounting_sigma_deg = 5.0
 
 [filter]
 closed_loop = true                  # feed estimated errors back (false: open loop)
-yaw_nullspace_reset = false         # keep the heading's unobservable direction through closed-loop
-                                    # velocity corrections (no heading aiding; docs/no-gnss.md section 5)
+yaw_nullspace_reset = false         # no heading aiding: keep the heading's unobservable direction out of
+                                    # the closed-loop corrections, the ZUPT/ZARU rows and the Earth-rate
+                                    # coupling of the propagation (docs/no-gnss.md section 5)
 cov_every = 1                       # propagate the covariance every N IMU samples
 gate_probability = 0.9999           # chi-square innovation gate (1.0: no gating)
 init_pos_std_m = [2.0, 2.0, 3.0]
