@@ -83,7 +83,7 @@ def test_dcm_to_euler_matches_scipy(rng):
     out = np.empty(3)
     for i in range(0, N, 10):
         rot.dcm_to_euler_s(C[i], out)
-        np.testing.assert_allclose(out, ours[i], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out, ours[i], rtol=0, atol=TOL)   # kernel vs scipy (was the same formula: 1e-15)
     # yaw range (-pi, pi]
     assert np.all(ours[:, 2] > -np.pi) and np.all(ours[:, 2] <= np.pi)
 
@@ -135,7 +135,7 @@ def test_dcm_to_quat_matches_scipy(rots):
     q = np.empty(4)
     for i in range(0, N, 10):
         rot.dcm_to_quat_s(C[i], q)
-        np.testing.assert_allclose(q, ours[i], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(q, ours[i], rtol=0, atol=TOL)   # kernel vs scipy (was the same formula: 1e-15)
 
 
 @pytest.mark.parametrize("axis", [0, 1, 2])
@@ -210,7 +210,7 @@ def test_quat_mult_is_composition(rots):
     out = np.empty(4)
     for i in range(0, N // 2, 10):
         rot.quat_mult_s(qa[i], qb[i], out)
-        np.testing.assert_allclose(out, prod[i], rtol=0, atol=1e-15)
+        np.testing.assert_allclose(out, prod[i], rtol=0, atol=TOL)   # kernel vs scipy (was the same formula: 1e-15)
 
 
 def test_quat_mult_broadcasts(rots):

@@ -7,8 +7,16 @@ rotation (``v_n = q_bn * v_b * conj(q_bn)``). Euler angles ``rpy = [roll, pitch,
 in radians with ``C_bn = Rz(yaw) @ Ry(pitch) @ Rx(roll)``.
 
 Every kernel exists twice: a numba scalar kernel (``*_s``, one rotation, 1-D arrays)
-for compiled loops, and a vectorised numpy function for arrays of shape (N, 3),
-(N, 4) or (N, 3, 3). The vectorised functions also accept a single rotation.
+for compiled loops, hand-written because numba cannot call scipy, and a vectorised numpy
+function for arrays of shape (..., 3), (..., 4) or (..., 3, 3) (also a single rotation). The
+numpy functions are thin wrappers of ``scipy.spatial.transform.Rotation`` and ``Slerp`` that
+map terranav's conventions onto scipy's: Euler z-y-x ``[roll, pitch, yaw]`` is scipy's
+intrinsic ``"ZYX"`` with ``[yaw, pitch, roll]``; quaternions are scalar first with a
+non-negative scalar part; ``C_bn`` is ``as_matrix()`` (active, ``v_n = C_bn v_b``). At gimbal
+lock (``|sin pitch| > 1 - 1e-12``) the Euler angles keep terranav's rule (roll = 0, all of
+``yaw -+ roll`` in yaw), which is the kernels'. Rows with a non-finite component give NaN (scipy
+refuses them), as the formulas did. ``tests/test_rotation_scipy.py`` checks each function
+against the scalar kernels (the former formulas) to 1e-12.
 
 References
 ----------
@@ -18,6 +26,8 @@ References
 """
 
 from __future__ import annotations
+
+import warnings
 
 import numpy as np
 from numba import njit
@@ -219,6 +229,80 @@ def _as_vec3(v, name="v"):
     return v
 
 
+def _as_quat(q):
+    q = np.asarray(q, dtype=float)
+    if q.shape[-1:] != (4,):
+        raise ValueError(f"q must have shape (..., 4), got {q.shape}")
+    return q
+
+
+def _as_dcm(C):
+    C = np.asarray(C, dtype=float)
+    if C.shape[-2:] != (3, 3):
+        raise ValueError(f"C must have shape (..., 3, 3), got {C.shape}")
+    return C
+
+
+def _rowwise(x, item_ndim: int, out_shape: tuple, fn):
+    """Apply ``fn`` (flat finite rows -> flat results of ``out_shape``) to the rows of ``x``
+    (trailing ``item_ndim`` dimensions per rotation); rows with a non-finite value give NaN."""
+    lead = x.shape[:x.ndim - item_ndim]
+    flat = x.reshape((-1,) + x.shape[x.ndim - item_ndim:])
+    ok = np.isfinite(flat).reshape(len(flat), -1).all(axis=1) if len(flat) else np.zeros(0, bool)
+    out = np.full((len(flat),) + out_shape, np.nan)
+    if ok.all():
+        if len(flat):
+            out = np.asarray(fn(flat), dtype=float).reshape(out.shape)
+    elif ok.any():
+        out[ok] = fn(flat[ok])
+    return out.reshape(lead + out_shape)
+
+
+def _rotation():
+    """scipy's Rotation, imported at the first use (scipy.spatial costs about 1.4 s to import,
+    which ``terranav --help`` and ``run --check`` should not pay)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation
+
+
+def _from_quat(q):
+    return _rotation().from_quat(q, scalar_first=True)
+
+
+def _from_euler(rpy):
+    return _rotation().from_euler("ZYX", rpy[..., ::-1])
+
+
+def _from_matrix(C):
+    return _rotation().from_matrix(C)
+
+
+def _from_rotvec(phi):
+    return _rotation().from_rotvec(phi)
+
+
+def _positive_scalar(q):
+    """The sign of the quaternion with a non-negative scalar part (terranav's convention)."""
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def _euler_of(R, C) -> np.ndarray:
+    """``[roll, pitch, yaw]`` of rotations ``R`` (DCMs ``C``, (n, 3, 3)) with terranav's
+    gimbal-lock rule: where ``|C[2, 0]| > 1 - 1e-12`` roll = 0 and yaw = atan2(-C01, C11)."""
+    s = np.clip(-C[:, 2, 0], -1.0, 1.0)
+    lock = np.abs(s) > 1.0 - 1e-12
+    with warnings.catch_warnings():                 # scipy warns at its own lock threshold
+        warnings.simplefilter("ignore", UserWarning)
+        ypr = R.as_euler("ZYX")
+    out = ypr[:, ::-1].copy()
+    if lock.any():
+        out[lock, 0] = 0.0
+        out[lock, 1] = np.arcsin(s[lock])
+        out[lock, 2] = np.arctan2(-C[lock, 0, 1], C[lock, 1, 1])
+    return out
+
+
 def skew(v):
     """Skew-symmetric matrices of vectors, shape (..., 3, 3)."""
     v = _as_vec3(v)
@@ -233,22 +317,20 @@ def skew(v):
 
 
 def quat_mult(p, q):
-    """Hamilton product of quaternions (scalar first), broadcasting over (..., 4)."""
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    pw, px, py, pz = np.moveaxis(p, -1, 0)
-    qw, qx, qy, qz = np.moveaxis(q, -1, 0)
-    return np.stack([pw * qw - px * qx - py * qy - pz * qz,
-                     pw * qx + px * qw + py * qz - pz * qy,
-                     pw * qy - px * qz + py * qw + pz * qx,
-                     pw * qz + px * qy - py * qx + pz * qw], axis=-1)
+    """Composition of rotations as quaternions (scalar first), ``p * q`` (Hamilton product of
+    the unit quaternions: ``Rotation(p) * Rotation(q)``), broadcasting over (..., 4).
+
+    The inputs are normalised (scipy); the sign is the product's (not made positive).
+    """
+    p, q = np.broadcast_arrays(_as_quat(p), _as_quat(q))
+    pq = np.concatenate([p, q], axis=-1)
+    return _rowwise(pq, 1, (4,), lambda a: (_from_quat(a[:, :4]) * _from_quat(a[:, 4:])).as_quat(scalar_first=True))
 
 
 def quat_conj(q):
-    """Conjugate (inverse of a unit quaternion)."""
-    q = np.array(q, dtype=float)
-    q[..., 1:] *= -1.0
-    return q
+    """Inverse rotation of unit quaternions (the conjugate; scalar first, sign kept)."""
+    q = _as_quat(q)
+    return _rowwise(q, 1, (4,), lambda a: _from_quat(a).inv().as_quat(scalar_first=True))
 
 
 def quat_normalize(q):
@@ -260,115 +342,76 @@ def quat_normalize(q):
 
 
 def quat_rotate(q, v):
-    """Rotate vectors ``v`` by quaternions ``q``: ``q * v * conj(q)``."""
-    return np.einsum("...ij,...j->...i", quat_to_dcm(q), _as_vec3(v))
+    """Rotate vectors ``v`` by quaternions ``q``: ``q * v * conj(q)`` (``Rotation.apply``)."""
+    q, v = _as_quat(q), _as_vec3(v)
+    lead = np.broadcast_shapes(q.shape[:-1], v.shape[:-1])
+    qv = np.concatenate([np.broadcast_to(q, lead + (4,)), np.broadcast_to(v, lead + (3,))], axis=-1)
+    return _rowwise(qv, 1, (3,), lambda a: _from_quat(a[:, :4]).apply(a[:, 4:]))
 
 
 def quat_to_dcm(q):
-    """DCMs of unit quaternions, shape (..., 3, 3)."""
-    q = np.asarray(q, dtype=float)
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    C = np.empty(q.shape[:-1] + (3, 3))
-    C[..., 0, 0] = w * w + x * x - y * y - z * z
-    C[..., 0, 1] = 2.0 * (x * y - w * z)
-    C[..., 0, 2] = 2.0 * (x * z + w * y)
-    C[..., 1, 0] = 2.0 * (x * y + w * z)
-    C[..., 1, 1] = w * w - x * x + y * y - z * z
-    C[..., 1, 2] = 2.0 * (y * z - w * x)
-    C[..., 2, 0] = 2.0 * (x * z - w * y)
-    C[..., 2, 1] = 2.0 * (y * z + w * x)
-    C[..., 2, 2] = w * w - x * x - y * y + z * z
-    return C
+    """DCMs ``C_bn`` of unit quaternions ``q_bn``, shape (..., 3, 3)."""
+    q = _as_quat(q)
+    return _rowwise(q, 1, (3, 3), lambda a: _from_quat(a).as_matrix())
 
 
 def dcm_to_quat(C):
-    """Quaternions of DCMs (Shepperd), shape (..., 4), scalar part >= 0."""
-    C = np.asarray(C, dtype=float)
-    flat = C.reshape(-1, 3, 3)
-    out = np.empty((flat.shape[0], 4))
-    for i in range(flat.shape[0]):
-        dcm_to_quat_s(flat[i], out[i])
-    return out.reshape(C.shape[:-2] + (4,))
+    """Quaternions of DCMs, shape (..., 4), scalar part >= 0."""
+    C = _as_dcm(C)
+    return _rowwise(C, 2, (4,), lambda a: _positive_scalar(_from_matrix(a).as_quat(scalar_first=True)))
 
 
 def euler_to_dcm(rpy):
     """``C_bn = Rz(yaw) Ry(pitch) Rx(roll)`` from ``rpy = [roll, pitch, yaw]`` (rad)."""
     rpy = _as_vec3(rpy, "rpy")
-    r, p, y = rpy[..., 0], rpy[..., 1], rpy[..., 2]
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    C = np.empty(rpy.shape[:-1] + (3, 3))
-    C[..., 0, 0] = cp * cy
-    C[..., 0, 1] = -cr * sy + sr * sp * cy
-    C[..., 0, 2] = sr * sy + cr * sp * cy
-    C[..., 1, 0] = cp * sy
-    C[..., 1, 1] = cr * cy + sr * sp * sy
-    C[..., 1, 2] = -sr * cy + cr * sp * sy
-    C[..., 2, 0] = -sp
-    C[..., 2, 1] = sr * cp
-    C[..., 2, 2] = cr * cp
-    return C
+    return _rowwise(rpy, 1, (3, 3), lambda a: _from_euler(a).as_matrix())
 
 
 def dcm_to_euler(C):
     """``[roll, pitch, yaw]`` (rad, yaw in (-pi, pi]) of DCMs ``C_bn``."""
-    C = np.asarray(C, dtype=float)
-    s = np.clip(-C[..., 2, 0], -1.0, 1.0)
-    lock = np.abs(s) > 1.0 - 1e-12
-    roll = np.where(lock, 0.0, np.arctan2(C[..., 2, 1], C[..., 2, 2]))
-    # at gimbal lock only yaw -+ roll is defined: roll = 0 and yaw from the first two columns
-    yaw = np.where(lock, np.arctan2(-C[..., 0, 1], C[..., 1, 1]), np.arctan2(C[..., 1, 0], C[..., 0, 0]))
-    return np.stack([roll, np.arcsin(s), yaw], axis=-1)
+    C = _as_dcm(C)
+    return _rowwise(C, 2, (3,), lambda a: _euler_of(_from_matrix(a), a))
 
 
 def euler_to_quat(rpy):
-    """Quaternions ``q_bn`` of Euler angles (z-y-x)."""
+    """Quaternions ``q_bn`` of Euler angles (z-y-x), scalar part >= 0."""
     rpy = _as_vec3(rpy, "rpy")
-    hr, hp, hy = rpy[..., 0] / 2, rpy[..., 1] / 2, rpy[..., 2] / 2
-    cr, sr, cp, sp, cy, sy = np.cos(hr), np.sin(hr), np.cos(hp), np.sin(hp), np.cos(hy), np.sin(hy)
-    q = np.stack([cr * cp * cy + sr * sp * sy,
-                  sr * cp * cy - cr * sp * sy,
-                  cr * sp * cy + sr * cp * sy,
-                  cr * cp * sy - sr * sp * cy], axis=-1)
-    return quat_normalize(q)
+    return _rowwise(rpy, 1, (4,), lambda a: _positive_scalar(_from_euler(a).as_quat(scalar_first=True)))
 
 
 def quat_to_euler(q):
     """Euler angles of quaternions ``q_bn``."""
-    return dcm_to_euler(quat_to_dcm(q))
+    q = _as_quat(q)
+
+    def f(a):
+        R = _from_quat(a)
+        return _euler_of(R, R.as_matrix())
+    return _rowwise(q, 1, (3,), f)
 
 
 def rotvec_to_quat(phi):
-    """Quaternions of rotation vectors (angle * axis), exact with a series near zero."""
+    """Quaternions of rotation vectors (angle * axis); the scalar part is ``cos(angle / 2)``
+    (negative beyond pi, as the formula gives)."""
     phi = _as_vec3(phi, "phi")
-    a = np.linalg.norm(phi, axis=-1, keepdims=True)
-    a2 = a * a
-    small = a < 1e-4
-    with np.errstate(invalid="ignore", divide="ignore"):
-        s = np.where(small, 0.5 - a2 / 48.0 + a2 * a2 / 3840.0, np.sin(0.5 * a) / np.where(small, 1.0, a))
-    c = np.where(small, 1.0 - a2 / 8.0 + a2 * a2 / 384.0, np.cos(0.5 * a))
-    return np.concatenate([c, s * phi], axis=-1)
+    return _rowwise(phi, 1, (4,), lambda a: _from_rotvec(a).as_quat(scalar_first=True))
 
 
 def quat_to_rotvec(q):
     """Rotation vectors of unit quaternions (angle in [0, pi])."""
-    q = quat_normalize(q)
-    v = q[..., 1:]
-    sn = np.linalg.norm(v, axis=-1, keepdims=True)
-    ang = 2.0 * np.arctan2(sn, q[..., :1])
-    small = sn < 1e-8
-    with np.errstate(invalid="ignore", divide="ignore"):
-        k = np.where(small, 2.0 / q[..., :1], ang / np.where(small, 1.0, sn))
-    return k * v
+    q = _as_quat(q)
+    return _rowwise(q, 1, (3,), lambda a: _from_quat(a).as_rotvec())
 
 
 def rotvec_to_dcm(phi):
     """DCMs of rotation vectors (Rodrigues)."""
-    return quat_to_dcm(rotvec_to_quat(phi))
+    phi = _as_vec3(phi, "phi")
+    return _rowwise(phi, 1, (3, 3), lambda a: _from_rotvec(a).as_matrix())
 
 
 def dcm_to_rotvec(C):
-    """Rotation vectors of DCMs."""
-    return quat_to_rotvec(dcm_to_quat(C))
+    """Rotation vectors of DCMs (angle in [0, pi])."""
+    C = _as_dcm(C)
+    return _rowwise(C, 2, (3,), lambda a: _from_matrix(a).as_rotvec())
 
 
 def small_angle_dcm(phi):
@@ -403,17 +446,16 @@ def wrap_deg(a):
 
 
 def slerp(t, t_key, q_key):
-    """Spherical linear interpolation of quaternions ``q_key`` at times ``t_key`` to ``t``.
+    """Spherical linear interpolation of quaternions ``q_key`` at times ``t_key`` to ``t``
+    (``scipy.spatial.transform.Slerp``; ``t_key`` strictly increasing), scalar part >= 0.
 
     ``t`` outside ``[t_key[0], t_key[-1]]`` is clamped to the end rotations.
     """
     t = np.asarray(t, dtype=float)
     t_key = np.asarray(t_key, dtype=float)
-    q_key = quat_normalize(q_key)
-    idx = np.clip(np.searchsorted(t_key, t, side="right") - 1, 0, len(t_key) - 2)
-    t0, t1 = t_key[idx], t_key[idx + 1]
-    u = np.clip((t - t0) / np.where(t1 > t0, t1 - t0, 1.0), 0.0, 1.0)[..., None]
-    q0, q1 = q_key[idx], q_key[idx + 1]
-    dq = quat_mult(quat_conj(q0), q1)
-    dq = np.where(dq[..., :1] < 0.0, -dq, dq)
-    return quat_normalize(quat_mult(q0, rotvec_to_quat(u * quat_to_rotvec(dq))))
+    q_key = _as_quat(q_key)
+    from scipy.spatial.transform import Slerp
+
+    interp = Slerp(t_key, _from_quat(q_key))
+    tc = np.clip(t, t_key[0], t_key[-1])
+    return _positive_scalar(interp(tc.reshape(-1)).as_quat(scalar_first=True)).reshape(t.shape + (4,))

@@ -115,9 +115,7 @@ def read_ground_truth(path, *, text=None) -> tuple[Trajectory, ReadReport]:
                              line=first + r, field=name)
     lat, lon = np.radians(v[:, 8]), np.radians(v[:, 9])
     gam = utm.meridian_convergence(lat, lon, UTM_ZONE)
-    c, s = np.cos(-gam), np.sin(-gam)
-    Rz = np.zeros((len(v), 3, 3))
-    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+    Rz = rotation.euler_to_dcm(np.column_stack([np.zeros_like(gam), np.zeros_like(gam), -gam]))   # Rz(-gamma)
     C_bn = T_NED_ENU @ Rz @ R_grid @ S_FLU_FRD
     rpy = rotation.dcm_to_euler(C_bn)
     lla = np.column_stack([lat, lon, v[:, 3]])

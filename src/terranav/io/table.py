@@ -1129,9 +1129,7 @@ def _build_reference(t, v, spec, src, tb, report, line_no, labels):
         C = None
     if C is not None and spec.yaw_reference == "utm_grid":
         gam = utm.meridian_convergence(lla[:, 0], lla[:, 1], spec.utm_zone)
-        c, s = np.cos(-gam), np.sin(-gam)
-        Rz = np.zeros((n, 3, 3))
-        Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = c, -s, s, c, 1.0
+        Rz = rotation.euler_to_dcm(np.column_stack([np.zeros_like(gam), np.zeros_like(gam), -gam]))   # Rz(-gamma)
         C = T_NED_ENU @ Rz @ T_NED_ENU.T @ C
         report.note(f"heading: UTM zone {spec.utm_zone} grid north -> true north (meridian convergence "
                     f"{np.degrees(gam.mean()):.3f} deg mean)")

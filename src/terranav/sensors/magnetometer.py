@@ -41,6 +41,7 @@ import numpy as np
 from numba import njit
 from pydantic import Field
 
+from ..core import rotation
 from ..core.errors import L_PHI
 from ._common import rows
 from .inputs import SensorSettings, SensorStream
@@ -184,18 +185,7 @@ def _wrap(a):
 
 def _c_nb(roll, pitch, yaw):
     """(N, 3, 3) C_bn = Rz(yaw) Ry(pitch) Rx(roll), body -> NED."""
-    cr, sr, cp, sp, cy, sy = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch), np.cos(yaw), np.sin(yaw)
-    C = np.empty((len(roll), 3, 3))
-    C[:, 0, 0] = cy * cp
-    C[:, 0, 1] = cy * sp * sr - sy * cr
-    C[:, 0, 2] = cy * sp * cr + sy * sr
-    C[:, 1, 0] = sy * cp
-    C[:, 1, 1] = sy * sp * sr + cy * cr
-    C[:, 1, 2] = sy * sp * cr - cy * sr
-    C[:, 2, 0] = -sp
-    C[:, 2, 1] = cp * sr
-    C[:, 2, 2] = cp * cr
-    return C
+    return rotation.euler_to_dcm(np.column_stack([roll, pitch, yaw]))
 
 
 def _window_mean(tq, t, x, w):
@@ -233,11 +223,10 @@ def attitude_from_gnss(t, imu_t, gyro, accel, gnss_t, vel_n, *, min_speed=5.0, m
     yaw = np.arctan2(v[:, 1], v[:, 0])
     f_b = _window_mean(t, imu_t, accel, window_s)
     w_b = _window_mean(t, imu_t, gyro, window_s)
-    # a_b ~ Rz(-yaw) a_n (tilt second order): f_b - a_b = -C_nb g
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    a_f = cy * a_n[:, 0] + sy * a_n[:, 1]
-    a_r = -sy * a_n[:, 0] + cy * a_n[:, 1]
-    g = f_b - np.column_stack([a_f, a_r, np.zeros(len(t))])
+    # a_b ~ Rz(yaw)^T a_n (tilt second order): f_b - a_b = -C_nb g
+    a_h = np.column_stack([a_n[:, 0], a_n[:, 1], np.zeros(len(t))])
+    a_b = np.einsum("nji,nj->ni", _c_nb(np.zeros(len(t)), np.zeros(len(t)), yaw), a_h)
+    g = f_b - a_b
     roll = np.arctan2(-g[:, 1], -g[:, 2])
     pitch = np.arctan2(g[:, 0], np.hypot(g[:, 1], g[:, 2]))
     ok &= (speed > min_speed) & (np.abs(w_b[:, 2]) < np.radians(max_turn_dps))
