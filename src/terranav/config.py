@@ -279,8 +279,11 @@ class ImuSection(_Model):
     #: axes are rotated into the body frame and before mechanization
     calibration_file: str | None = None
     #: imu_noise.toml of ``terranav allan`` (relative to this file): its per-axis angle and
-    #: velocity random walks replace ``arw_deg_sqrth`` / ``vrw_mps_sqrth`` (or the preset's);
-    #: the bias and scale-factor model stays this section's
+    #: velocity random walks replace ``arw_deg_sqrth`` / ``vrw_mps_sqrth`` (or the preset's),
+    #: and its *resolved* bias instability and correlation time set the in-run Gauss-Markov
+    #: bias (sigma = 0.664 B / 0.6174, tau = the shortest resolved correlation time); the
+    #: initial bias uncertainty stays at least this section's (Allan cannot see a turn-on bias);
+    #: terms the record only bounds keep this section's values
     noise_file: str | None = None
 
     @model_validator(mode="after")
@@ -567,7 +570,23 @@ class RunConfig(_Model):
 
             nf = load_noise_config(self.imu_noise_path())
             noise = dataclasses.replace(noise, **{k: nf[k] for k in ("gyro_arw", "accel_vrw") if k in nf})
+            noise = dataclasses.replace(noise, **self._gauss_markov_from_file(noise, nf))
         return noise
+
+    @staticmethod
+    def _gauss_markov_from_file(noise, nf) -> dict:
+        """The bias fields of ``noise`` that the noise file's resolved terms replace (an axis the
+        file only bounds keeps ``noise``'s sigma)."""
+        import numpy as np
+
+        from .estimation.allan import gauss_markov_noise
+
+        gm = gauss_markov_noise(nf)
+        for key in ("gyro_bias_sigma", "accel_bias_sigma"):
+            if key in gm:
+                base = np.broadcast_to(np.asarray(getattr(noise, key), float), (3,))
+                gm[key] = np.where(np.isnan(gm[key]), base, gm[key])
+        return gm
 
     def value_of(self, key: str):
         """The value of a dotted key of :data:`terranav.core.units.SETTINGS` in this
@@ -614,8 +633,19 @@ class RunConfig(_Model):
             si["init_gyro_bias"] = si["init_accel_bias"] = np.zeros(3)
         if not odo:
             si["odometer_max_rate"] = None
+        noise = self.imu_noise()
+        if s_imu is not None and s_imu.noise_file is not None:
+            # the file's in-run bias model does not know the turn-on bias: the initial bias
+            # uncertainty stays at least the one of [imu] without the file
+            base = self.model_copy(update={"imu": s_imu.model_copy(update={"noise_file": None})}).imu_noise()
+            for sens in ("gyro", "accel"):
+                key = f"init_{sens}_bias_std"
+                new_s, old_s = getattr(noise, f"{sens}_bias_sigma"), getattr(base, f"{sens}_bias_sigma")
+                if key not in si and not np.array_equal(np.asarray(new_s), np.asarray(old_s)):
+                    si[key] = np.maximum(np.broadcast_to(np.asarray(new_s, float), (3,)),
+                                         np.broadcast_to(np.asarray(old_s, float), (3,)))
         return FilterConfig(
-            noise=self.imu_noise(),
+            noise=noise,
             scale_factors=bool(s_imu.scale_factors) if s_imu else False,
             estimate_time_offset=f.estimate_time_offset,
             closed_loop=f.closed_loop, yaw_nullspace_reset=f.yaw_nullspace_reset, cov_every=f.cov_every, smoother=r.smoother, force_first=f.force_first,

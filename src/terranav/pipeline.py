@@ -175,6 +175,16 @@ def load_inputs(cfg: RunConfig) -> Inputs:
                              f"[{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.gyro_arw) / DEG_PER_SQRT_H)}] "
                              f"deg/sqrt(h), VRW [{', '.join(f'{x:.3g}' for x in np.atleast_1d(n.accel_vrw) / MPS_PER_SQRT_H)}]"
                              " m/s/sqrt(h)")
+            from .core.units import DEG_PER_H, MG
+            from .estimation.allan import gauss_markov_noise, load_noise_config
+
+            gm = gauss_markov_noise(load_noise_config(cfg.imu_noise_path()))
+            if gm:
+                inp.notes.append("IMU bias (Gauss-Markov) from the noise file's resolved terms: gyro sigma "
+                                 f"[{', '.join(f'{x:.3g}' for x in np.broadcast_to(n.gyro_bias_sigma, (3,)) / DEG_PER_H)}]"
+                                 f" deg/h, tau {n.gyro_bias_tau:.4g} s; accel sigma "
+                                 f"[{', '.join(f'{x:.3g}' for x in np.broadcast_to(n.accel_bias_sigma, (3,)) / MG)}]"
+                                 f" mg, tau {n.accel_bias_tau:.4g} s")
         inp.reports["imu"] = rep
 
     spec = cfg.inputs.reference

@@ -69,6 +69,7 @@ from ..core.units import DEG, DEG_PER_H, DEG_PER_H_SQRT_H, DEG_PER_SQRT_H, G0, M
 
 BI_FACTOR = math.sqrt(2.0 * math.log(2.0) / math.pi)   #: 0.664, flat ADEV of flicker noise / B
 GM_PEAK_TAU = 1.89                                       #: ADEV of a Gauss-Markov peaks at 1.89 T_c
+GM_PEAK_ADEV = 0.6174                                    #: ... at 0.6174 sigma (max of gauss_markov_adev)
 MIN_CLUSTERS = 9                                         #: longest usable tau = T / MIN_CLUSTERS
 MIN_SPAN = 3.0                                           #: a resolved term dominates over taus spanning 3x
 TERMS = ("Q", "N", "B", "K", "R")
@@ -139,6 +140,7 @@ class AllanResult:
                 out[f"{sens}_{name}"] = [a.value[term] for a in ax]
                 out[f"{sens}_{name}_status"] = [a.status[term] for a in ax]
             out[f"{sens}_bias_corr_time"] = [a.corr_time for a in ax]
+            out[f"{sens}_bias_corr_time_status"] = [a.corr_time_status for a in ax]
         return out
 
 
@@ -425,6 +427,46 @@ def load_noise_config(path) -> dict:
         out[k] = a
     out["status"] = doc.get("status", {})
     out["meta"] = doc["meta"]
+    return out
+
+
+def gauss_markov_noise(noise_file: dict) -> dict:
+    """The filter's first-order Gauss-Markov bias model from a noise configuration's
+    resolved bias instability and correlation time.
+
+    A Gauss-Markov bias of stationary sigma ``s`` and correlation time ``T_c`` has its ADEV
+    peak ``GM_PEAK_ADEV s = 0.6174 s`` at ``tau = 1.89 T_c`` (:func:`gauss_markov_adev`); the
+    equivalent of a flat bias-instability floor ``0.664 B`` found at ``tau_min`` is
+    ``s = 0.664 B / 0.6174 = 1.075 B`` and ``T_c = tau_min / 1.89`` (the file's
+    ``*_bias_corr_time``) [3]_.
+
+    Parameters
+    ----------
+    noise_file : dict
+        :func:`load_noise_config`'s result.
+
+    Returns
+    -------
+    dict
+        ``ImuNoise`` fields set by the file: ``gyro_bias_sigma`` / ``accel_bias_sigma``
+        (3 values, rad/s / m/s^2, NaN on an axis whose B is only an upper bound) and
+        ``gyro_bias_tau`` / ``accel_bias_tau`` (s, the shortest of the axes whose correlation
+        time is resolved: the most process noise). Terms the record did not resolve are left
+        out.
+    """
+    st = noise_file.get("status", {})
+    out = {}
+    for sens in ("gyro", "accel"):
+        B = noise_file.get(f"{sens}_bias_instability")
+        if B is not None:
+            ok = np.array([x == "resolved" for x in st.get(f"{sens}_bias_instability", [])] or [False] * 3)
+            if ok.shape == (3,) and ok.any():
+                out[f"{sens}_bias_sigma"] = np.where(ok, BI_FACTOR * np.asarray(B, float) / GM_PEAK_ADEV, np.nan)
+        tc = noise_file.get(f"{sens}_bias_corr_time")
+        if tc is not None:
+            ok = np.array([x == "resolved" for x in st.get(f"{sens}_bias_corr_time", [])] or [False] * 3)
+            if ok.shape == (3,) and ok.any():
+                out[f"{sens}_bias_tau"] = float(np.min(np.asarray(tc, float)[ok]))
     return out
 
 
