@@ -175,3 +175,47 @@ def test_mcap_chunk_decompressors_stop_at_the_declared_size():
             _bounded_mcap(comp)(data, 11999)
         with pytest.raises(InputError, match="damaged"):
             _bounded_mcap(comp)(data[:-3], 12000)
+
+
+@pytest.mark.parametrize("suffix,storage", [(".db3", "sqlite3"), (".mcap", "mcap")])
+def test_convert_writes_a_solution_file_as_a_ros2_bag(suffix, storage, tmp_path):
+    """`terranav convert sol.csv out.db3 / out.mcap` (issue #17 point 4): a ROS 2 bag folder
+    `out/` with the storage file inside; rosbags reads back both topics, one message per epoch,
+    and the pose and its covariance of the solution as read from the CSV."""
+    from typer.testing import CliRunner
+
+    from terranav.cli.main import app
+    from terranav.io.ros2bag import odometry_arrays
+    from terranav.io.writers import write_solution
+    from terranav.cli._trajectories import read_trajectory
+
+    _, sols, _, _, _ = scenario()
+    s0 = sols["fused"]                  # the sigma names of a navigator's solution (solution.csv columns)
+    sol = dataclasses.replace(s0, std={"pos_ned": s0.std["pos"], "vel_ned": s0.std["vel"],
+                                       "att": np.full((len(s0), 3), [0.001, 0.002, 0.004])})
+    write_solution(tmp_path / "sol.csv", sol)
+    res = CliRunner().invoke(app, ["convert", str(tmp_path / "sol.csv"), str(tmp_path / "out" / f"run{suffix}"),
+                                   "--json"])
+    assert res.exit_code == 0, res.output
+    bag = tmp_path / "out" / "run"
+    assert (bag / f"run{suffix}").is_file() and (bag / "metadata.yaml").is_file()
+    counts, msgs = _read_all(bag)
+    n = len(sol)
+    assert counts == {ODOMETRY_TOPIC: n, FIX_TOPIC: n}
+    traj = read_trajectory(tmp_path / "sol.csv", "auto")
+    arr = odometry_arrays(traj)
+    k = 500
+    m = msgs[ODOMETRY_TOPIC][k][1]
+    p, q = m.pose.pose.position, m.pose.pose.orientation
+    assert [p.x, p.y, p.z] == arr["p_map"][k].tolist()
+    assert [q.x, q.y, q.z, q.w] == arr["q_xyzw"][k].tolist()
+    assert m.pose.covariance.tolist() == arr["pose_cov"][k].tolist()
+    assert m.twist.covariance.tolist() == arr["twist_cov"][k].tolist()
+    sp = sol.std["pos_ned"][k]                              # and they are the solution's
+    np.testing.assert_allclose(np.diag(m.pose.covariance.reshape(6, 6)),
+                               [sp[1] ** 2, sp[0] ** 2, sp[2] ** 2, 0.002 ** 2, 0.001 ** 2, 0.004 ** 2], rtol=1e-6)
+    assert np.all(np.diag(m.twist.covariance.reshape(6, 6))[:3] > 0)
+    f = msgs[FIX_TOPIC][k][1]
+    assert (f.latitude, f.longitude) == pytest.approx(tuple(np.degrees(sol.lla[k, :2])), abs=1e-9)
+    with open(bag / "metadata.yaml") as fh:
+        assert f"storage_identifier: {storage}" in fh.read()

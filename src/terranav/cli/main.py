@@ -322,7 +322,8 @@ def evaluate(solution: Path = typer.Argument(..., help="solution (solution.csv w
 def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KITTI drive, comma2k19/CPET pose, "
                                                    "KF-GINS .nav"),
             output: Path = typer.Argument(..., help="output file: .csv, .parquet, .kml, .geojson, .nav (KF-GINS), "
-                                                    ".tum or .kitti (poses in ENU of the first epoch)"),
+                                                    ".tum or .kitti (poses in ENU of the first epoch), .db3 or .mcap "
+                                                    "(a ROS 2 bag folder named OUTPUT without its suffix)"),
             input_format: Literal[TRAJECTORY_FORMATS] = typer.Option("auto", "--format", help="format of INPUT"),
             quiet: bool = QUIET, as_json: bool = JSON):
     """Convert a trajectory between formats (the output format from OUTPUT's suffix)."""
@@ -337,6 +338,10 @@ def convert(input: Path = typer.Argument(..., help="trajectory: solution.csv, KI
         suffix = output.suffix.lower()
         if suffix == ".nav":
             kfgins.write_nav(output, traj)
+        elif suffix in (".db3", ".mcap"):      # ROS 2: a bag folder holding <name>.db3 / <name>.mcap
+            from ..io.ros2bag import write_ros2_bag
+
+            output = write_ros2_bag(output.with_suffix(""), traj, storage="sqlite3" if suffix == ".db3" else "mcap")
         elif suffix in (".tum", ".kitti"):
             from ..io import posefiles
 
