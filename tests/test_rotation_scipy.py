@@ -188,3 +188,25 @@ def test_non_finite_rows_and_shapes():
     assert np.all(rot.quat_to_dcm(np.array([1.0, 0, 0, 0])) == np.eye(3))
     with pytest.raises(ValueError, match="shape"):
         rot.quat_to_dcm(np.zeros(3))
+
+
+def test_compare_interpolates_the_attitude_as_slerp_on_every_solution_epoch(rng):
+    """compare() converts only the solution epochs that bracket a reference epoch: the same
+    quaternions as slerp over all of them (to 1e-12), and the Euler errors from them."""
+    from terranav.analysis.compare import compare
+    from terranav.core.types import Trajectory
+
+    n = 3000
+    t = np.arange(n) * 0.01
+    lla = np.column_stack([0.8 + t * 1e-7, 0.14 + t * 1e-7, 100 + 0 * t])
+    rpy = np.cumsum(rng.normal(scale=0.01, size=(n, 3)), axis=0)
+    rpy[:, 1] = np.clip(rpy[:, 1], -1.4, 1.4)
+    rpy[:, 2] = rot.wrap_angle(rpy[:, 2])
+    sol = Trajectory(t, lla, np.ones((n, 3)), rpy, source="sol")
+    tr = np.sort(rng.uniform(0.0, t[-1], 400))
+    ref = Trajectory(tr, np.column_stack([0.8 + tr * 1e-7, 0.14 + tr * 1e-7, 100 + 0 * tr]), np.ones((400, 3)),
+                     np.zeros((400, 3)), source="ref")
+    e = compare(sol, ref)
+    full = rot.slerp(tr, t, rot.euler_to_quat(rpy))
+    assert np.max(np.abs(e.q_sol - full)) < TOL
+    assert np.max(np.abs(e.att - rot.wrap_angle(rot.quat_to_euler(full)))) < TOL

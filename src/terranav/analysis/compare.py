@@ -11,7 +11,7 @@ from functools import cached_property
 import numpy as np
 
 from ..core.earth import lla_to_local_ne
-from ..core.rotation import (dcm_to_euler, euler_to_dcm, euler_to_quat, quat_conj, quat_mult, quat_to_dcm,
+from ..core.rotation import (euler_to_dcm, euler_to_quat, quat_conj, quat_mult, quat_to_dcm, quat_to_euler,
                              quat_to_rotvec, slerp, wrap_angle)
 from ..core.types import GnssData, Trajectory
 
@@ -260,7 +260,15 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     has_vel = bool(np.isfinite(solution.v_n[sol_ok]).all() and np.isfinite(reference.v_n[ri]).all())
     q_sol = None
     if has_att:
-        q_sol = euler_to_quat(solution.rpy[sol_ok]) if same else slerp(t, ts, euler_to_quat(solution.rpy[sol_ok]))
+        if same:
+            q_sol = euler_to_quat(solution.rpy[sol_ok])
+        else:
+            # only the solution epochs that bracket a reference epoch enter the interpolation: the
+            # same slerp on each interval, without converting every solution epoch (a 100 Hz
+            # solution against a 10 Hz reference: a fifth of them)
+            k = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
+            keys = np.unique(np.concatenate([k, k + 1]))
+            q_sol = slerp(t, ts[keys], euler_to_quat(solution.rpy[sol_ok][keys]))
     q_ref = euler_to_quat(reference.rpy[ri]) if has_att else None
     C_sol = quat_to_dcm(q_sol) if has_att else None
     if lever_arm_b is not None:
@@ -275,7 +283,7 @@ def compare(solution: Trajectory, reference: Trajectory, lever_arm_b=None, *, ll
     vel = at_ref(solution.v_n[sol_ok]) - reference.v_n[ri] if has_vel else None
     att = att_n = sol_rpy = None
     if has_att:
-        sol_rpy = dcm_to_euler(C_sol)                       # = quat_to_euler(q_sol)
+        sol_rpy = quat_to_euler(q_sol)                      # = dcm_to_euler(C_sol)
         att = wrap_angle(sol_rpy - reference.rpy[ri])
         att_n = quat_to_rotvec(quat_mult(q_sol, quat_conj(q_ref)))
 

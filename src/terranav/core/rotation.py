@@ -271,7 +271,16 @@ def _from_quat(q):
 
 
 def _from_euler(rpy):
-    return _rotation().from_euler("ZYX", rpy[..., ::-1])
+    # scipy (1.17) runs its vectorised array-API backend for a leading batch axis (ndim 3) and
+    # its per-rotation Cython backend otherwise; for from_euler, products and as_rotvec the
+    # former is 4-9x faster (the same results), for as_matrix and from_matrix the latter
+    R3 = _rotation().from_euler("ZYX", rpy[None, :, ::-1])
+    return _rotation().from_quat(R3.as_quat()[0])
+
+
+def _batched(R):
+    """``R`` (n rotations) with a leading batch axis: scipy's vectorised backend."""
+    return _rotation().from_quat(R.as_quat()[None])
 
 
 def _from_matrix(C):
@@ -324,7 +333,8 @@ def quat_mult(p, q):
     """
     p, q = np.broadcast_arrays(_as_quat(p), _as_quat(q))
     pq = np.concatenate([p, q], axis=-1)
-    return _rowwise(pq, 1, (4,), lambda a: (_from_quat(a[:, :4]) * _from_quat(a[:, 4:])).as_quat(scalar_first=True))
+    return _rowwise(pq, 1, (4,), lambda a: (_batched(_from_quat(a[:, :4])) * _batched(_from_quat(a[:, 4:])))
+                    .as_quat(scalar_first=True)[0])
 
 
 def quat_conj(q):
@@ -399,7 +409,7 @@ def rotvec_to_quat(phi):
 def quat_to_rotvec(q):
     """Rotation vectors of unit quaternions (angle in [0, pi])."""
     q = _as_quat(q)
-    return _rowwise(q, 1, (3,), lambda a: _from_quat(a).as_rotvec())
+    return _rowwise(q, 1, (3,), lambda a: _batched(_from_quat(a)).as_rotvec()[0])
 
 
 def rotvec_to_dcm(phi):
@@ -411,7 +421,7 @@ def rotvec_to_dcm(phi):
 def dcm_to_rotvec(C):
     """Rotation vectors of DCMs (angle in [0, pi])."""
     C = _as_dcm(C)
-    return _rowwise(C, 2, (3,), lambda a: _from_matrix(a).as_rotvec())
+    return _rowwise(C, 2, (3,), lambda a: _batched(_from_matrix(a)).as_rotvec()[0])
 
 
 def small_angle_dcm(phi):
