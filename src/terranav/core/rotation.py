@@ -333,7 +333,7 @@ def quat_mult(p, q):
     """
     p, q = np.broadcast_arrays(_as_quat(p), _as_quat(q))
     pq = np.concatenate([p, q], axis=-1)
-    return _rowwise(pq, 1, (4,), lambda a: (_batched(_from_quat(a[:, :4])) * _batched(_from_quat(a[:, 4:])))
+    return _rowwise(pq, 1, (4,), lambda a: (_from_quat(a[None, :, :4]) * _from_quat(a[None, :, 4:]))
                     .as_quat(scalar_first=True)[0])
 
 
@@ -409,7 +409,7 @@ def rotvec_to_quat(phi):
 def quat_to_rotvec(q):
     """Rotation vectors of unit quaternions (angle in [0, pi])."""
     q = _as_quat(q)
-    return _rowwise(q, 1, (3,), lambda a: _batched(_from_quat(a)).as_rotvec()[0])
+    return _rowwise(q, 1, (3,), lambda a: _from_quat(a[None]).as_rotvec()[0])
 
 
 def rotvec_to_dcm(phi):
