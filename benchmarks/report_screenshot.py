@@ -235,17 +235,15 @@ def chromium(args: list[str], profile: Path, timeout: float = 180.0) -> subproce
 
 
 def shrink_png(png: Path, max_kb: float) -> tuple[int, int, int]:
-    """Re-encode ``png`` as a palette PNG within ``max_kb``: 256 colours, 128, 64, 32, then the
-    width scaled by 3/4 and again; returns width, height and bytes."""
+    """Re-encode ``png`` as a 256-colour palette PNG within ``max_kb``, scaling the width by
+    3/4 until it fits (fewer colours would drop the figures' light shadings: the outages and
+    the 3-sigma bands); returns width, height and bytes."""
     from PIL import Image
 
     im = Image.open(png).convert("RGB")
     while True:
-        for colors in (256, 128, 64, 32):
-            buf = io.BytesIO()
-            im.quantize(colors=colors, method=Image.Quantize.FASTOCTREE).save(buf, format="PNG", optimize=True)
-            if buf.tell() <= max_kb * 1000:
-                break
+        buf = io.BytesIO()
+        im.quantize(colors=256, method=Image.Quantize.FASTOCTREE).save(buf, format="PNG", optimize=True)
         if buf.tell() <= max_kb * 1000 or im.width < 400:
             break
         im = im.resize((im.width * 3 // 4, im.height * 3 // 4), Image.LANCZOS)
