@@ -271,7 +271,8 @@ def _from_quat(q):
 
 
 def _from_euler(rpy):
-    # scipy (1.17) runs its vectorised array-API backend for a leading batch axis (ndim 3) and
+    # scipy >= 1.17 takes N-D batches of rotations (its release notes); it runs its vectorised
+    # array-API backend for a leading batch axis (ndim 3) and
     # its per-rotation Cython backend otherwise; for from_euler, products and as_rotvec the
     # former is 4-9x faster (the same results), for as_matrix and from_matrix the latter
     R3 = _rotation().from_euler("ZYX", rpy[None, :, ::-1])
