@@ -130,3 +130,31 @@ def test_event_times_read_as_seconds_since_start_and_utc():
     # a boot clock has no date: seconds since the start only
     assert event_time_text(105.25, 100.0, "seconds since boot") == "t = +5.250 s"
     assert "e+09" not in event_time_text(t0, t0, "UNIX seconds (UTC)")
+
+
+def _complete(env_extra):
+    """The installed ``terranav`` entry point with a completion environment (a subprocess:
+    completion exits from inside click's main)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, **env_extra)
+    code = "import sys; from terranav.cli import app; sys.argv = ['terranav']; app()"
+    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+
+
+@pytest.mark.parametrize("shell", ["bash", "zsh", "fish"])
+def test_shell_completion_script_is_printed(shell):
+    r = _complete({"_TERRANAV_COMPLETE": f"source_{shell}"})
+    assert r.returncode == 0, r.stderr
+    assert "Traceback" not in r.stderr
+    assert "_TERRANAV_COMPLETE" in r.stdout and "terranav" in r.stdout
+
+
+def test_shell_completion_offers_commands_and_choices():
+    r = _complete({"_TERRANAV_COMPLETE": "complete_bash", "COMP_WORDS": "terranav kitti --mode ", "COMP_CWORD": "3"})
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["ins", "odo", "gnss", "ins-odo", "gnss-ins", "gnss-ins-odo"]
+    r = _complete({"_TERRANAV_COMPLETE": "complete_bash", "COMP_WORDS": "terranav ev", "COMP_CWORD": "1"})
+    assert r.stdout.split() == ["evaluate"]

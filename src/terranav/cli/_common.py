@@ -18,6 +18,7 @@ The conventions (``tests/test_cli_conventions.py`` walks every subcommand and ch
 from __future__ import annotations
 
 import re
+import os
 import sys
 from contextlib import contextmanager
 
@@ -70,6 +71,13 @@ class TerranavGroup(TyperGroup):
             import click
 
         _plain_arguments(self)
+        if os.environ.get(complete_var or "_TERRANAV_COMPLETE"):
+            # shell completion (``eval "$(_TERRANAV_COMPLETE=bash_source terranav)"``; zsh_source,
+            # fish_source): typer's completion classes are registered only on this path, so a
+            # normal start does not pay for them
+            import typer.completion
+
+            typer.completion.completion_init()
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
@@ -77,13 +85,13 @@ class TerranavGroup(TyperGroup):
         except click.exceptions.NoArgsIsHelpError as exc:
             exc.show()
             sys.exit(exc.exit_code)
-        except click.ClickException as exc:
+        except click.exceptions.ClickException as exc:
             msg = one_line(exc.format_message()).replace("Value error, ", "")
             ctx = getattr(exc, "ctx", None)
             where = f"{ctx.command_path}: " if ctx is not None and ctx.command_path else ""
             typer.echo(f"terranav: error: {where}{msg}", err=True)
             sys.exit(EXIT_USAGE)
-        except click.Abort:
+        except typer.Abort:
             typer.echo("terranav: aborted", err=True)
             sys.exit(1)
         except TerranavError as exc:
