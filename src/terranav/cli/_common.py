@@ -75,9 +75,9 @@ class TerranavGroup(TyperGroup):
             # shell completion (``eval "$(_TERRANAV_COMPLETE=bash_source terranav)"``; zsh_source,
             # fish_source): typer's completion classes are registered only on this path, so a
             # normal start does not pay for them
-            import typer.completion
+            from typer import completion as typer_completion
 
-            typer.completion.completion_init()
+            typer_completion.completion_init()
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         try:
