@@ -95,6 +95,31 @@ def test_parquet_solution_reads_back(unix_solution, tmp_path):
     assert json.loads(res.output)["horizontal_rmse_m"] < 1e-6
 
 
+def test_parquet_carries_utc_and_gps_time(tmp_path):
+    """A UNIX-time solution's Parquet file has the time as a UTC timestamp and as GPS week /
+    seconds of week (issue #17 point 1), the same as Trajectory.to_dataframe's."""
+    import pandas as pd
+
+    from terranav.io.writers import write_parquet
+
+    pq = tmp_path / "sol.parquet"
+    a = _trajectory(T0_UNIX)
+    write_parquet(pq, a)
+    df = pd.read_parquet(pq)
+    assert str(df["time_utc"].dt.tz) == "UTC"
+    assert df["time_utc"].iloc[0] == pd.Timestamp("2011-10-03 14:34:18.154400", tz="UTC")
+    dt_s = (df["time_utc"] - df["time_utc"].iloc[0]).dt.total_seconds().to_numpy()
+    assert np.abs(dt_s - (a.t - a.t[0])).max() < 1e-6
+    week, tow = unix_to_gps(a.t)
+    assert np.array_equal(df["gps_week"].to_numpy(), week) and np.abs(df["gps_tow_s"].to_numpy() - tow).max() < 1e-9
+    assert week[0] == 1656 and abs(tow[0] - 138873.1544) < 1e-6      # 15 leap seconds in 2011
+    assert np.array_equal(a.to_dataframe().index.to_numpy(), df["time_utc"].to_numpy())
+    # a solution on a clock that is not UNIX time gets neither
+    pq2 = tmp_path / "sow.parquet"
+    write_parquet(pq2, _trajectory(400000.0, time_base="GPS seconds of week"))
+    assert not {"time_utc", "gps_week", "gps_tow_s"} & set(pd.read_parquet(pq2).columns)
+
+
 def test_convert_creates_the_output_folder(unix_solution, tmp_path):
     out = tmp_path / "newdir" / "deeper" / "x.parquet"
     res = runner.invoke(app, ["convert", str(unix_solution), str(out)])

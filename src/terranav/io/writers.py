@@ -221,13 +221,26 @@ def _trajectory_from_columns(names, v, src, first) -> Trajectory:
 
 def write_parquet(path, traj: Trajectory, *, include_extra: bool = False) -> None:
     """Parquet (pyarrow) with the same columns as the CSV; file metadata holds the
-    trajectory's source and time base."""
+    trajectory's source and time base. When the time base is UNIX time (UTC) the file also
+    carries ``time_utc`` (a UTC timestamp, whole microseconds), ``gps_week`` and ``gps_tow_s``
+    (leap seconds applied), as :meth:`Trajectory.to_dataframe` does."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    from ..core.timebase import is_unix_utc, unix_to_gps
+
     _check_core_finite(traj)
     cols = solution_columns(traj, include_extra)
-    table = pa.table({nm: pa.array(np.asarray(a, dtype=np.float64)) for nm, a in cols})
+    data = {nm: pa.array(np.asarray(a, dtype=np.float64)) for nm, a in cols}
+    t = np.asarray(traj.t, dtype=np.float64)
+    if is_unix_utc(traj.time_base, t):
+        sec = np.floor(t)
+        us = sec.astype(np.int64) * 1_000_000 + np.round((t - sec) * 1e6).astype(np.int64)
+        week, tow = unix_to_gps(t)
+        data["time_utc"] = pa.array(us, type=pa.timestamp("us", tz="UTC"))
+        data["gps_week"] = pa.array(np.asarray(week, dtype=np.int32))
+        data["gps_tow_s"] = pa.array(np.asarray(tow, dtype=np.float64))
+    table = pa.table(data)
     table = table.replace_schema_metadata({"terranav.source": str(traj.source),
                                            "terranav.time_base": str(traj.time_base)})
     with atomic_path(path) as tmp:
