@@ -26,6 +26,7 @@ Usage: ``.venv/bin/python benchmarks/bench_batch.py [--runs 16,100] [--repeat 3]
 from __future__ import annotations
 
 import argparse
+import collections
 import contextlib
 import os
 import resource
@@ -51,16 +52,21 @@ def _worker_peak_rss_mib() -> float:
     return r.getrusage(r.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def _worker_cpu_s() -> float:
+def _worker_cpu_s() -> tuple:
+    """(CPU seconds, minor page faults) of this worker process so far."""
     import resource as r
 
     u = r.getrusage(r.RUSAGE_SELF)
-    return u.ru_utime + u.ru_stime
+    return u.ru_utime + u.ru_stime, u.ru_minflt
 
 
 def _self_cpu_s() -> float:
     u = resource.getrusage(resource.RUSAGE_SELF)
     return u.ru_utime + u.ru_stime
+
+
+def _self_faults() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
 
 
 def main(argv=None) -> int:
@@ -79,19 +85,23 @@ def main(argv=None) -> int:
 
     base = RunSpec("kitti", {"drive_dir": str(args.drive), "mode": "gnss-ins-odo"}, name="bench")
     vary = {"odometer_scale_error": "normal(0, 0.005)", "outages": "outage(length=30, start=10:80)"}
-    warm_spec = montecarlo_specs(base, 1, seed0=10_000, vary=vary)[0]
+    # warm-up: two runs per process (drive read, kernels loaded, and the batch's estimate of a
+    # run's cost taken from runs that do neither)
+    warm_specs = montecarlo_specs(base, 4, seed0=10_000, vary=vary)
     loads = []
 
     def in_process_once(n):
         specs = montecarlo_specs(base, n, seed0=0, vary=vary)
         ids = [run_id(s) for s in specs]  # a plain loop: no run ids, no storage in the timing
-        t0, c0 = time.perf_counter(), _self_cpu_s()
+        t0, c0, f0 = time.perf_counter(), _self_cpu_s(), _self_faults()
         rows = [execute(s, rid, None) for s, rid in zip(specs, ids)]
-        t, c = time.perf_counter() - t0, _self_cpu_s() - c0
+        t, c, f = time.perf_counter() - t0, _self_cpu_s() - c0, _self_faults() - f0
         assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows if r["status"] != "ok"]
-        return t, c, {r["run_id"]: r["metrics"]["outage_horizontal_error_max_rms_m"] for r in rows}
+        return ({"seconds": t, "cpu_s": c, "n_tasks": 0, "run_cpu_s": sum(r["cpu_time_s"] for r in rows),
+                 "faults": f}, {r["run_id"]: r["metrics"]["outage_horizontal_error_max_rms_m"] for r in rows})
 
-    execute(warm_spec, run_id(warm_spec), None)
+    for s in warm_specs[:2]:
+        execute(s, run_id(s), None)
     samples = {(n, c): [] for n in sizes for c in CONFIGS}
     info: dict = {}
     clusters = {}
@@ -104,14 +114,15 @@ def main(argv=None) -> int:
             client = stack.enter_context(Client(cluster, set_as_default=False))
             startup = time.perf_counter() - t_c
             t_w = time.perf_counter()
-            run_batch([warm_spec], Path(tmp) / f"warm{workers}", client=client, progress=False, report=False)
+            run_batch(warm_specs[:2 * workers], Path(tmp) / f"warm{workers}", client=client, progress=False,
+                      report=False)
             clusters[workers] = client
             info[workers] = {"cluster_start_s": startup, "first_batch_s": time.perf_counter() - t_w}
         for rep in range(args.repeat):  # interleaved, so that a change of the machine's load hits every configuration
             for n in sizes:
                 load_before = os.getloadavg()[0]
-                t, c, reference = in_process_once(n)
-                samples[(n, "in-process")].append({"seconds": t, "cpu_s": c, "n_tasks": 0})
+                sample, reference = in_process_once(n)
+                samples[(n, "in-process")].append(sample)
                 for workers, client in clusters.items():
                     specs = montecarlo_specs(base, n, seed0=0, vary=vary)
                     w0 = client.run(_worker_cpu_s)
@@ -123,9 +134,13 @@ def main(argv=None) -> int:
                     assert res.n_ok == n, [r["error"] for r in res.failed]
                     same &= all(r["metrics"]["outage_horizontal_error_max_rms_m"] == reference[r["run_id"]]
                                 for r in res.rows)
+                    per_worker = collections.Counter(r["worker"] for r in res.rows)
                     samples[(n, CONFIGS[workers])].append(
-                        {"seconds": t, "cpu_s": c + sum(w1[k] - w0[k] for k in w1 if k in w0),
-                         "run_wall_s": sum(r["wall_time_s"] for r in res.rows), "n_tasks": res.n_tasks})
+                        {"seconds": t, "cpu_s": c + sum(w1[k][0] - w0[k][0] for k in w1 if k in w0),
+                         "client_cpu_s": c, "faults": sum(w1[k][1] - w0[k][1] for k in w1 if k in w0),
+                         "run_wall_s": sum(r["wall_time_s"] for r in res.rows),
+                         "run_cpu_s": sum(r["cpu_time_s"] for r in res.rows), "n_tasks": res.n_tasks,
+                         "split": "+".join(str(v) for v in sorted(per_worker.values(), reverse=True))})
                 loads.append((load_before, os.getloadavg()[0]))
                 print(f"repeat {rep + 1}, {n} runs: load average (1 min) {load_before:.2f} -> {loads[-1][1]:.2f}; "
                       + ", ".join(f"{c} {samples[(n, c)][-1]['seconds']:.2f} s" for c in CONFIGS), flush=True)
@@ -137,6 +152,10 @@ def main(argv=None) -> int:
         results[(n, name)] = {"seconds": t, "per_run_s": t / n, "runs_per_min": 60.0 * n / t,
                               "cpu_per_run_s": float(np.median([x["cpu_s"] for x in ss])) / n,
                               "run_wall_s": float(np.median([x.get("run_wall_s", x["seconds"]) for x in ss])) / n,
+                              "run_cpu_s": float(np.median([x["run_cpu_s"] for x in ss])) / n,
+                              "client_cpu_s": float(np.median([x.get("client_cpu_s", np.nan) for x in ss])) / n,
+                              "faults": float(np.median([x["faults"] for x in ss])) / n,
+                              "split": ss[len(ss) // 2].get("split", "-"),
                               "n_tasks": int(np.median([x["n_tasks"] for x in ss])),
                               "all_seconds": [x["seconds"] for x in ss]}
 
@@ -145,32 +164,45 @@ def main(argv=None) -> int:
           f"{args.repeat} interleaved repeats (median shown), {os.cpu_count()} cores; same metrics as in process: "
           f"{same}")
     hdr = (f"{'runs':>5s} {'configuration':15s} {'time [s]':>9s} {'runs/min':>9s} {'wall ms/run':>12s} "
-           f"{'CPU ms/run':>11s} {'run ms':>7s} {'tasks':>6s} {'x 1 worker':>11s} {'x in-proc':>10s} "
-           f"{'overhead wall':>14s} {'overhead CPU':>13s}  all times [s]")
+           f"{'CPU ms/run':>11s} {'run ms':>7s} {'run CPU':>8s} {'client CPU':>11s} {'faults':>7s} {'tasks':>6s} "
+           f"{'split':>7s} {'x 1 worker':>11s} {'x in-proc':>10s} {'overhead wall':>14s} {'overhead CPU':>13s}"
+           f"  all times [s]")
     print(hdr)
+    accept = []
     for n in sizes:
-        ri, r1 = results[(n, "in-process")], results[(n, "dask 1 worker")]
+        ri, r1, r2 = results[(n, "in-process")], results[(n, "dask 1 worker")], results[(n, "dask 2 workers")]
+        ow = 1000 * (r1["per_run_s"] - ri["per_run_s"])
+        accept.append((n, r2["runs_per_min"] / r1["runs_per_min"], r2["runs_per_min"] / ri["runs_per_min"],
+                       100 * ow / (1000 * ri["per_run_s"])))
         for name in CONFIGS:
             r = results[(n, name)]
             x1 = r["runs_per_min"] / r1["runs_per_min"]
             xi = r["runs_per_min"] / ri["runs_per_min"]
             if name == "dask 1 worker":
-                ow = 1000 * (r1["per_run_s"] - ri["per_run_s"])
                 oc = 1000 * (r1["cpu_per_run_s"] - ri["cpu_per_run_s"])
                 over = f"{ow:6.1f} ({100 * ow / (1000 * ri['per_run_s']):4.1f}%)", \
                     f"{oc:6.1f} ({100 * oc / (1000 * ri['cpu_per_run_s']):4.1f}%)"
             else:
                 over = ("-", "-")
+            client = "-" if name == "in-process" else f"{1000 * r['client_cpu_s']:.1f}"
             print(f"{n:5d} {name:15s} {r['seconds']:9.2f} {r['runs_per_min']:9.1f} {1000 * r['per_run_s']:12.1f} "
-                  f"{1000 * r['cpu_per_run_s']:11.1f} {1000 * r['run_wall_s']:7.1f} {r['n_tasks']:6d} {x1:11.2f} "
+                  f"{1000 * r['cpu_per_run_s']:11.1f} {1000 * r['run_wall_s']:7.1f} {1000 * r['run_cpu_s']:8.1f} "
+                  f"{client:>11s} {r['faults']:7.0f} {r['n_tasks']:6d} {r['split']:>7s} {x1:11.2f} "
                   f"{xi:10.2f} {over[0]:>14s} {over[1]:>13s}  " + " ".join(f"{x:.2f}" for x in r["all_seconds"]))
-    print("run ms: wall time of one run inside its task (in process: the batch time per run); overhead: Dask 1 "
-          "worker minus in process, per run (and in % of the in-process figure); x 1 worker / x in-proc: runs per "
-          "minute relative to Dask 1 worker / the in-process loop")
+    print("wall/CPU ms/run: the batch's wall time and the CPU time of every process (this one: client, scheduler "
+          "and nannies; and every worker) per run; run ms / run CPU: wall and CPU time of one run inside its task "
+          "(execute's own clock); client CPU: this process per run; faults: minor page faults per run of the "
+          "process(es) running the runs; split: runs per worker; overhead: Dask 1 worker minus in process, per "
+          "run (and in % of the in-process figure); x 1 worker / x in-proc: runs per minute relative to Dask 1 "
+          "worker / the in-process loop")
+    for n, x1, xi, ov in accept:
+        print(f"acceptance (issue #20), {n} runs: 2 workers / 1 worker {x1:.2f}x (>= 1.8: {'met' if x1 >= 1.8 else 'NOT met'}), "
+              f"2 workers / in-process loop {xi:.2f}x (>= 1.7: {'met' if xi >= 1.7 else 'NOT met'}), overhead per run "
+              f"{ov:.1f} % of the in-process run (<= 10 %: {'met' if ov <= 10 else 'NOT met'})")
     for workers in (1, 2):
         i = info[workers]
         print(f"dask {workers} worker(s): cluster start {i['cluster_start_s']:.2f} s, first batch (warm-up plugin "
-              f"and 1 run) {i['first_batch_s']:.2f} s, worker peak RSS {i['worker_peak_rss_mib']:.0f} MiB")
+              f"and {2 * workers} runs) {i['first_batch_s']:.2f} s, worker peak RSS {i['worker_peak_rss_mib']:.0f} MiB")
     lo = min(min(a, b) for a, b in loads)
     hi = max(max(a, b) for a, b in loads)
     print(f"load average (1 min) during the measurements {lo:.2f}-{hi:.2f} (other processes share the "

@@ -13,6 +13,7 @@ import json
 import math
 import os
 import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -279,7 +280,7 @@ def test_metrics_dataset_parts_share_one_schema_and_a_retried_failure_is_stored_
     one call; a failure that is run again replaces its row instead of adding one."""
     import pandas as pd
 
-    from terranav.batch import group_size, read_dataset, rows_from_table
+    from terranav.batch import read_dataset, rows_from_table
     from terranav.batch.store import part_files, write_part
 
     base = RunSpec("test_batch:noisy_estimate", {"n": 50}, allow_code=True)
@@ -307,11 +308,54 @@ def test_metrics_dataset_parts_share_one_schema_and_a_retried_failure_is_stored_
     # no resume: every run of the batch is replaced, none is added
     run_sequential(specs, tmp_path, report=False, resume=False)
     assert sorted(read_dataset(tmp_path / "metrics").column("run_id").to_pylist()) == sorted(ids)
-    # grouping: single runs until a run's wall time is known, then ~task_seconds of work,
-    # at most a share of the pending runs that leaves two tasks per worker
-    assert group_size(100, 2, None) == 1
-    assert group_size(100, 2, 0.1) == 10 and group_size(12, 2, 0.1) == 3 and group_size(1, 2, 0.1) == 1
-    assert group_size(100, 2, 5.0) == 1 and group_size(100, 2, 0.1, runs_per_task=7) == 7
+
+def test_plan_groups_gives_every_worker_the_same_number_of_equal_tasks():
+    """Single runs until a run's cost is known; then the fewest tasks of at most
+    task_seconds of work, a multiple of the workers, with sizes differing by at most one."""
+    from terranav.batch import plan_groups
+
+    assert plan_groups(100, 2, None) == [1] and plan_groups(0, 2, 0.1) == []
+    assert plan_groups(16, 2, 0.07) == [8, 8]                      # 1.12 s of work: one task per worker
+    assert plan_groups(100, 2, 0.07) == [13, 13, 13, 13, 12, 12, 12, 12]   # 7 s: 8 tasks, 4 per worker
+    assert plan_groups(100, 2, 0.1) == [10] * 10 and plan_groups(1, 2, 0.1) == [1]
+    assert plan_groups(3, 4, 0.1) == [1, 1, 1]                     # fewer runs than workers
+    assert plan_groups(100, 2, 5.0) == [1] * 100
+    assert plan_groups(100, 2, 0.1, runs_per_task=30) == [30, 30, 30, 10]
+    for n, w, c in ((37, 3, 0.05), (1000, 7, 0.013), (5, 2, 0.4)):
+        sizes = plan_groups(n, w, c)
+        assert sum(sizes) == n and max(sizes) - min(sizes) <= 1
+        assert len(sizes) % w == 0 or len(sizes) == n
+        assert max(sizes) * c <= 1.0 + c or len(sizes) == n
+
+
+def test_tune_malloc_stops_the_page_faults_of_a_dask_worker():
+    """Under the nanny's MALLOC_TRIM_THRESHOLD_=65536 a process page-faults every large
+    array in again; after tune_malloc it reuses the memory (the cause of the slower runs in
+    Dask workers, terranav.batch.tasks.tune_malloc)."""
+    import subprocess
+    import sys
+
+    code = ("import resource, numpy as np, sys\n"
+            "sys.path.insert(0, 'src')\n"
+            "from terranav.batch.tasks import tune_malloc\n"
+            "def faults():\n"
+            "    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt\n"
+            "    for _ in range(50):\n"
+            "        a = np.ones(200_000); a += 1.0; del a\n"
+            "    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0\n"
+            "faults()\n"
+            "before = faults(); ok = tune_malloc(); faults(); after = faults()\n"
+            "print(before, after, ok)\n")
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": "65536"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120,
+                         cwd=Path(__file__).resolve().parents[1])
+    assert out.returncode == 0, out.stderr
+    before, after, ok = out.stdout.split()
+    if sys.platform.startswith("linux") and ok == "True":
+        # 50 arrays of 1.6 MB: 390 pages each, faulted in every time before, reused after
+        assert int(before) > 50 * 300 and int(after) < 100, (before, after)
+    else:  # pragma: no cover - not glibc
+        assert ok == "False"
 
 
 def test_expand_items(tmp_path, shared_data):

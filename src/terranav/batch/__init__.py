@@ -9,7 +9,7 @@ parameter sweeps (issue 8; docs/batch.md).
 """
 
 from .report import plot_metric_cdf, write_summary
-from .runner import (BatchResult, flatten, group_size, load_results, local_cluster, read_runs_parquet,
+from .runner import (BatchResult, flatten, plan_groups, load_results, local_cluster, read_runs_parquet,
                      rows_to_table, run_batch, run_sequential, write_runs_parquet)
 from .store import read_dataset, rows_from_table
 from .spec import RunSpec, canonical_json, fingerprint_path, input_paths, run_id
@@ -20,7 +20,7 @@ from .items import expand_items, parse_assignment, specs_from_batch_file
 from .tasks import execute, filter_config_with, run_group, warm_up
 
 __all__ = ["RunSpec", "run_id", "fingerprint_path", "input_paths", "canonical_json", "BatchResult", "run_batch",
-           "run_sequential", "load_results", "read_dataset", "rows_from_table", "group_size", "run_group",
+           "run_sequential", "load_results", "read_dataset", "rows_from_table", "plan_groups", "run_group",
            "flatten", "rows_to_table", "write_runs_parquet", "read_runs_parquet",
            "local_cluster", "execute", "warm_up", "filter_config_with", "Distribution", "parse_distribution",
            "montecarlo_specs", "grid_specs", "random_specs", "distribution_summary", "rank", "write_best_config",

@@ -39,7 +39,7 @@ from .store import METRICS_DIR, drop_runs, load_rows, normalize_dataset, part_na
 from .tasks import STATUS_KEYS, execute, numba_cache_dir, run_group, warm_up_info
 
 __all__ = ["BatchResult", "run_batch", "run_sequential", "load_results", "flatten", "rows_to_table",
-           "write_runs_parquet", "read_runs_parquet", "local_cluster", "group_size"]
+           "write_runs_parquet", "read_runs_parquet", "local_cluster", "plan_groups"]
 
 RUNS_DIR = "runs"
 #: the runs' wall time aimed at per task (a task of 0.1 s runs pays Dask's per-task cost for each)
@@ -196,7 +196,13 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
 
     # the workers' statistical profiler samples the running thread every 10 ms: CPU and GIL
     # taken from the runs, for a dashboard nobody looks at in a batch
-    with warnings.catch_warnings(), dask.config.set({"distributed.worker.profile.enabled": False}):
+    # the nanny's MALLOC_TRIM_THRESHOLD_=65536 (its default pre-spawn environment) makes every
+    # array above 128 KiB a fresh mmap: 13,900 page faults and 47 ms of system time per KITTI
+    # run (terranav.batch.tasks.tune_malloc, which the workers also call); unset, the workers
+    # allocate as this process does, and the variable does not leak into this process's
+    # environment (the LocalCluster's nannies run here)
+    with warnings.catch_warnings(), dask.config.set({"distributed.worker.profile.enabled": False,
+                                                     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         # without a dashboard the scheduler still serves /health and /metrics; when the default
         # port 8787 is taken (another cluster on this machine) it picks a free port and warns
         warnings.filterwarnings("ignore", message="Port 8787 is already in use")
@@ -304,19 +310,36 @@ def _plan(specs, out_dir: Path, resume: bool, retry_failed: bool):
     return specs, ids, first, rows_by_id, skipped, todo
 
 
-def group_size(pending: int, workers: int, run_wall_s: float | None, *, task_seconds: float = TASK_SECONDS,
-               runs_per_task: int | None = None) -> int:
-    """Runs in the next task: ``runs_per_task`` when given; else 1 until a run's duration
-    (``run_wall_s``; the batch passes the runs' median CPU time) is known, then enough runs
-    for ``task_seconds`` of work, but no more than a share of the
-    ``pending`` runs that leaves two tasks per worker (so the last tasks stay balanced)."""
+def plan_groups(pending: int, workers: int, run_cpu_s: float | None, *, task_seconds: float = TASK_SECONDS,
+                runs_per_task: int | None = None) -> list:
+    """Sizes of the tasks for ``pending`` runs on ``workers`` workers.
+
+    ``runs_per_task`` given: tasks of that many runs. Else, with no estimate of a run's
+    cost (``run_cpu_s``; the batch passes the median CPU time of the runs finished so far,
+    which a loaded machine inflates less than wall time) one single-run task (the batch
+    plans the rest once a run has finished). With an estimate: the fewest tasks, a multiple
+    of ``workers``, that keep each at or below ``task_seconds`` of work, and at least one
+    per worker, all of equal size (sizes differ by at most one run): every worker gets the
+    same number of equal-cost tasks, so 16 runs of 0.07 s on 2 workers are two tasks of 8
+    runs (one per worker) and 100 such runs eight tasks of 12-13.
+
+    Returns
+    -------
+    list of int
+        Task sizes, summing to ``pending`` (one task when the estimate is missing).
+    """
+    if pending <= 0:
+        return []
     if runs_per_task:
-        return max(1, min(int(runs_per_task), pending))
-    if run_wall_s is None or not run_wall_s > 0:
-        return 1
-    by_time = math.ceil(task_seconds / run_wall_s)
-    by_share = math.ceil(pending / (2 * max(1, workers)))
-    return max(1, min(by_time, by_share, pending))
+        k = max(1, int(runs_per_task))
+        return [k] * (pending // k) + ([pending % k] if pending % k else [])
+    if run_cpu_s is None or not run_cpu_s > 0 or not math.isfinite(run_cpu_s):
+        return [1]
+    w = max(1, int(workers))
+    n_tasks = max(1, math.ceil(pending * run_cpu_s / task_seconds - 1e-9))
+    n_tasks = min(pending, w * math.ceil(n_tasks / w))
+    q, r = divmod(pending, n_tasks)
+    return [q + 1] * r + [q] * (n_tasks - r)
 
 
 def _failed_row(spec, rid, exc) -> dict:
@@ -385,7 +408,7 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
         Register the warm-up worker plugin (:mod:`terranav.batch.worker_plugin`) before the
         runs.
     runs_per_task : int, optional
-        Runs per task; default: :func:`group_size` (about ``task_seconds`` of work per task,
+        Runs per task; default: :func:`plan_groups` (about ``task_seconds`` of work per task,
         from the CPU time of the runs finished so far).
     task_seconds : float
         Work per task aimed at by the default grouping.
@@ -435,8 +458,8 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                  if isinstance(r.get("cpu_time_s"), float) and math.isfinite(r["cpu_time_s"])]
         kinds = {specs[i].kind for i in todo}
         prior = [_RUN_WALL_S[k] for k in kinds if k in _RUN_WALL_S]
-        if not walls and len(prior) == len(kinds) and prior:
-            walls = [max(prior)]
+        # the last batch's figure only until a run of this batch has finished
+        guess = [max(prior)] if not walls and len(prior) == len(kinds) and prior else []
         pending = collections.deque(todo)
         solo: collections.deque = collections.deque()   # runs of a group whose worker died: one per task
         in_flight: dict = {}
@@ -450,13 +473,20 @@ def run_batch(specs, out_dir, *, scheduler: str | None = None, workers: int | No
                 checked[0] = time.monotonic()
                 n_workers = max(n_workers, len(client.scheduler_info().get("workers", {})))
             live = max(1, n_workers)
+            # the pending runs are planned again at every call, with the runs' cost as known now
+            # (the first estimate may come from a run that read the drive or loaded kernels)
+            plan: collections.deque = collections.deque()
             while (pending or solo) and len(in_flight) < 2 * live:
                 if solo:
                     group = [solo.popleft()]
                 else:
-                    est = float(np.median(walls)) if walls else None
-                    k = group_size(len(pending), live, est, task_seconds=task_seconds, runs_per_task=runs_per_task)
-                    group = [pending.popleft() for _ in range(k)]
+                    if not plan:
+                        est = float(np.median(walls or guess)) if walls or guess else None
+                        if est is None and not runs_per_task and len(in_flight) >= live:
+                            break                        # one single run per worker until a run's cost is known
+                        plan.extend(plan_groups(len(pending), live, est, task_seconds=task_seconds,
+                                                runs_per_task=runs_per_task))
+                    group = [pending.popleft() for _ in range(plan.popleft())]
                 gids = [ids[i] for i in group]
                 fut = client.submit(run_group, [specs[i].to_dict() for i in group], gids, out_abs, run_outputs,
                                     key=f"terranav-{part_name(gids)[5:-8]}-{len(gids)}", pure=False)

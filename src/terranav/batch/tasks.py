@@ -24,7 +24,7 @@ import numpy as np
 from ..core.exceptions import ConfigError
 from .spec import RunSpec, set_dotted
 
-__all__ = ["execute", "run_group", "warm_up", "warm_up_info", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
+__all__ = ["execute", "run_group", "warm_up", "warm_up_info", "tune_malloc", "resolve_callable", "kitti_task", "config_task", "filter_config_with",
            "settings_overrides", "numba_cache_dir"]
 
 
@@ -34,13 +34,67 @@ def numba_cache_dir() -> str | None:
     return os.environ.get("NUMBA_CACHE_DIR") or None
 
 
+#: glibc's mallopt parameters (malloc.h) and the values :func:`tune_malloc` sets: the limits
+#: that glibc's own dynamic threshold reaches on 64-bit (DEFAULT_MMAP_THRESHOLD_MAX, and a
+#: trim threshold of twice it), so a worker allocates as a plain Python process does
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD_BYTES = 32 * 2**20
+TRIM_THRESHOLD_BYTES = 64 * 2**20
+_MALLOC_TUNED: list = []
+
+
+def tune_malloc() -> bool:
+    """Undo, in this process, what Dask's nanny does to glibc's allocator.
+
+    The nanny starts every worker with ``MALLOC_TRIM_THRESHOLD_=65536``
+    (``distributed.nanny.pre-spawn-environ``, to hand freed memory back to the system). Any
+    explicit threshold switches off glibc's dynamic mmap threshold, so every allocation
+    above 128 KiB is a fresh ``mmap`` released by ``munmap`` when freed: each numpy array
+    of a run's length (a KITTI drive: 12,000 epochs) is page-faulted in again on first
+    touch. Measured on one KITTI Monte Carlo run (``resource.getrusage(RUSAGE_THREAD)``,
+    2026-12-21, load 8): 13,900 minor page faults and 47 ms system time per run in a
+    worker against 1,600 and 4 ms in a plain process, and 106 against 71 ms user time.
+    This sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB (the values
+    glibc's dynamic threshold grows to), after which the same run in the worker takes
+    0 page faults, 0 ms system and 67-68 ms user time. Memory freed above 64 MiB at the top
+    of the heap is still returned to the system.
+
+    Idempotent; a no-op returning False where ``mallopt`` is not glibc's (macOS, Windows,
+    musl).
+
+    References
+    ----------
+    glibc manual, "Malloc Tunable Parameters"; mallopt(3) (M_MMAP_THRESHOLD: "setting
+    this parameter disables the dynamic adjustment").
+    """
+    if _MALLOC_TUNED:
+        return _MALLOC_TUNED[0]
+    ok = False
+    import sys
+
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            libc = ctypes.CDLL("libc.so.6")
+            ok = bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and \
+                bool(libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+        except (OSError, AttributeError):   # not glibc
+            ok = False
+    _MALLOC_TUNED.append(ok)
+    return ok
+
+
 def warm_up(cache_dir: str | None = None) -> dict:
     """Prepare a worker process: set ``NUMBA_CACHE_DIR`` (when given and numba is not yet
     configured otherwise), import terranav and run a 1-second stationary filter with GNSS,
     odometer and NHC so that the compiled kernels are loaded from numba's on-disk cache
-    before the first real run. Returns ``{"pid", "host", "numba_cache_dir", "seconds"}``."""
+    before the first real run; :func:`tune_malloc` first. Returns ``{"pid", "host",
+    "numba_cache_dir", "malloc_tuned", "seconds"}``."""
     t0 = time.perf_counter()
     import sys
+
+    tuned = tune_malloc()
 
     if cache_dir:
         if "numba" not in sys.modules:
@@ -65,7 +119,7 @@ def warm_up(cache_dir: str | None = None) -> dict:
     cfg = FilterConfig(use_nhc=True, estimate_odometer_scale=True, estimate_mounting=True, smoother=True)
     Navigator(cfg).run(imu, nav0, gnss=gnss, odometer=odo)
     info = {"pid": os.getpid(), "host": socket.gethostname(), "numba_cache_dir": numba_cache_dir(),
-            "seconds": time.perf_counter() - t0}
+            "malloc_tuned": tuned, "seconds": time.perf_counter() - t0}
     _WARM_INFO.clear()
     _WARM_INFO.update(info)
     return info
@@ -355,6 +409,7 @@ def run_group(specs: list, run_ids: list, out_dir: str, run_outputs: bool = Fals
     """
     from .store import METRICS_DIR, write_part
 
+    tune_malloc()          # also on workers that never ran the warm-up plugin
     rows = []
     for spec, rid in zip(specs, run_ids):
         run_dir = os.path.join(out_dir, "runs", rid) if run_outputs else None
