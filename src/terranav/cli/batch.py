@@ -15,7 +15,7 @@ import typer
 from ._common import fail
 from ..core.exceptions import TerranavError
 
-__all__ = ["register", "batch_command", "montecarlo_command", "sweep_command"]
+__all__ = ["register", "batch_command", "montecarlo_command", "sweep_command", "fleet_command"]
 
 _OUT = typer.Option(..., "--out", help="output folder (metrics/: the Parquet dataset of every run's "
                                             "metrics; summary.html; runs/ with --run-outputs); on a cluster of "
@@ -254,8 +254,55 @@ def sweep_command(
             if not as_json else {"ranking": ranking, "best_config": str(best) if best else None})
 
 
+def fleet_command(
+        items: list[str] = typer.Argument(..., help="the drives: run configurations (TOML), KITTI drive folders/zips, "
+                                                    "batch files, or glob patterns of them (one run each)"),
+        out: Path = _OUT, scheduler: str = _SCHED, workers: int = _WORKERS, sets: list[str] = _SET,
+        in_process: bool = _INPROC, no_resume: bool = _FRESH, keep_failed: bool = _KEEP, quiet: bool = _QUIET,
+        as_json: bool = _JSON, allow_code: bool = _CODE, run_outputs: bool = _RUN_OUT,
+        runs_per_task: int = _PER_TASK):
+    """Fleet study: every drive through the full pipeline, in parallel on Dask; writes one
+    row per drive (accuracy, outage errors, consistency verdict, input faults repaired,
+    filter events) to OUT/fleet.parquet, the fleet's distributions to OUT/fleet.json, and
+    both tables to OUT/fleet.md and OUT/fleet.html, besides the batch outputs."""
+    from ..batch.fleet import FLEET_STATISTICS, run_fleet
+    from ..batch.spec import allow_code as code_allowed
+
+    try:
+        _check_out_folder(out)
+        with code_allowed(allow_code):
+            specs = _specs(items, sets)
+        kw = _batch_kw(scheduler, workers, in_process, no_resume, keep_failed, quiet or as_json, run_outputs,
+                       runs_per_task)
+        res = run_fleet(specs, out, **kw)
+    except TerranavError as exc:
+        _fail(exc)
+    fleet = res.extra["fleet"]
+    files = {k: str(v) for k, v in res.extra["fleet_files"].items()}
+    lines = [f"{'drive':28s} {'RMSE [m]':>9s} {'smoothed':>9s} {'outage max':>10s} {'consistency':>13s} "
+             f"{'repaired':>8s} {'events':>6s}"]
+    fmt = lambda v, d=3: "-" if not (isinstance(v, (int, float)) and v == v) else f"{v:.{d}f}"  # noqa: E731
+    for d in res.extra["drives"]:
+        lines.append(f"{d['drive'][:28]:28s} {fmt(d['horizontal_rmse_m']):>9s} "
+                     f"{fmt(d['smoothed_horizontal_rmse_m']):>9s} {fmt(d['outage_horizontal_error_max_m']):>10s} "
+                     f"{d['consistency']:>13s} {fmt(d['faults_repaired'], 0):>8s} {fmt(d['filter_events'], 0):>6s}")
+    st = fleet["statistics"]
+    for key in FLEET_STATISTICS[:6]:
+        s = st[key]
+        if s["n"]:
+            lines.append(f"{key}: median {s['median']:.4g}, p95 {s['p95']:.4g}, max {s['max']:.4g} "
+                         f"({s['worst_drive']}) over {s['n']} drives")
+    lines.append("consistency: " + (", ".join(f"{k} {v}" for k, v in fleet["consistency"].items()) or "-"))
+    lines.append(f"fleet table: {files['markdown']}, {files['html']}, {files['parquet']}")
+    extra = {"fleet": fleet, "fleet_files": files}
+    if not as_json:
+        extra["_lines"] = lines
+    _report(res, as_json, quiet, extra)
+
+
 def register(app: typer.Typer) -> None:
-    """Mount ``batch``, ``montecarlo`` and ``sweep`` on the terranav CLI."""
+    """Mount ``batch``, ``montecarlo``, ``sweep`` and ``fleet`` on the terranav CLI."""
     app.command("batch")(batch_command)
     app.command("montecarlo")(montecarlo_command)
     app.command("sweep")(sweep_command)
+    app.command("fleet")(fleet_command)
