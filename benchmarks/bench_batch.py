@@ -118,6 +118,12 @@ def main(argv=None) -> int:
                       report=False)
             clusters[workers] = client
             info[workers] = {"cluster_start_s": startup, "first_batch_s": time.perf_counter() - t_w}
+        for workers, client in clusters.items():   # what the clusters cost while they wait
+            c0, w0, t0 = _self_cpu_s(), client.run(_worker_cpu_s), time.perf_counter()
+            time.sleep(5.0)
+            c1, w1, t1 = _self_cpu_s(), client.run(_worker_cpu_s), time.perf_counter()
+            info[workers]["idle_self_pct"] = 100 * (c1 - c0) / (t1 - t0)
+            info[workers]["idle_worker_pct"] = [100 * (w1[k][0] - w0[k][0]) / (t1 - t0) for k in w1 if k in w0]
         for rep in range(args.repeat):  # interleaved, so that a change of the machine's load hits every configuration
             for n in sizes:
                 load_before = os.getloadavg()[0]
@@ -202,7 +208,9 @@ def main(argv=None) -> int:
     for workers in (1, 2):
         i = info[workers]
         print(f"dask {workers} worker(s): cluster start {i['cluster_start_s']:.2f} s, first batch (warm-up plugin "
-              f"and {2 * workers} runs) {i['first_batch_s']:.2f} s, worker peak RSS {i['worker_peak_rss_mib']:.0f} MiB")
+              f"and {2 * workers} runs) {i['first_batch_s']:.2f} s, worker peak RSS {i['worker_peak_rss_mib']:.0f} MiB; "
+              f"idle for 5 s (both clusters open): this process {i['idle_self_pct']:.1f} % of a core, each worker "
+              + ", ".join(f"{x:.1f} %" for x in i["idle_worker_pct"]))
     lo = min(min(a, b) for a, b in loads)
     hi = max(max(a, b) for a, b in loads)
     print(f"load average (1 min) during the measurements {lo:.2f}-{hi:.2f} (other processes share the "

@@ -642,3 +642,42 @@ def _stored_workers(metrics_dir) -> list:
         except (OSError, ValueError):
             pass
     return out
+
+
+def _alloc_faults() -> int:
+    import resource
+
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(50):
+        a = np.ones(200_000)
+        a += 1.0
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+
+def test_local_cluster_workers_keep_quiet_and_a_task_makes_them_allocate_like_a_plain_process(tmp_path):
+    """local_cluster's workers run with the housekeeping intervals of QUIET_CLUSTER_CONFIG;
+    a Dask worker page-faults 50 freed arrays of 1.6 MB in again (> 15,000 faults) under
+    the nanny's MALLOC_TRIM_THRESHOLD_, and after one terranav task (run_group calls
+    tune_malloc) re-uses them."""
+    import sys
+
+    from distributed import Client
+
+    from terranav.batch import local_cluster, run_group
+    from terranav.batch.runner import QUIET_CLUSTER_CONFIG
+
+    with local_cluster(1) as cluster, Client(cluster, set_as_default=False) as c:
+        def config():
+            import dask
+
+            return {k: dask.config.get(k) for k in QUIET_CLUSTER_CONFIG}
+
+        assert next(iter(c.run(config).values())) == QUIET_CLUSTER_CONFIG
+        spec = RunSpec("test_batch:noisy_estimate", {"n": 10, "seed": 1}, allow_code=True)
+        st = c.submit(run_group, [spec.to_dict()], ["r" * 20], str(tmp_path), pure=False).result()
+        assert st[0]["status"] == "ok", st
+        c.run(_alloc_faults)
+        faults = next(iter(c.run(_alloc_faults).values()))
+        if sys.platform.startswith("linux"):
+            assert faults < 1000, faults

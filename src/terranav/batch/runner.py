@@ -174,6 +174,24 @@ def _progress(enabled: bool, total: int, label: str):
                     transient=False, console=Console(stderr=True))
 
 
+#: Dask settings of :func:`local_cluster`: the housekeeping that wakes every process's event
+#: loop (and takes the GIL from a worker's run) made rarer. An idle LocalCluster of 2 workers
+#: used 7.2 % of a core in this process (scheduler, nannies, client) and 3.0-3.2 % in each
+#: worker; with these 1.2 % and 0.5 % (2026-12-21, load 8; 10 s idle). The event-loop tick
+#: (20 ms) only detects a blocked loop; the system monitor (500 ms) feeds the dashboard; the
+#: memory monitor (100 ms) checks the spill/pause/kill thresholds, which a 1 s check still
+#: enforces; work stealing (every 100 ms) has nothing to do with tasks planned as equal
+#: groups per worker (plan_groups); the statistical profiler samples the running thread
+#: every 10 ms for a dashboard nobody looks at in a batch.
+QUIET_CLUSTER_CONFIG = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "5s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.scheduler.work-stealing": False,
+}
+
+
 def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwargs):
     """A :class:`distributed.LocalCluster` of worker processes on the loopback interface
     (``workers`` default: the number of cores), without dashboard unless asked, with the
@@ -194,14 +212,13 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
 
     import dask
 
-    # the workers' statistical profiler samples the running thread every 10 ms: CPU and GIL
-    # taken from the runs, for a dashboard nobody looks at in a batch
-    # the nanny's MALLOC_TRIM_THRESHOLD_=65536 (its default pre-spawn environment) makes every
+    # QUIET_CLUSTER_CONFIG: less housekeeping CPU in every process of the cluster. And the
+    # nanny's MALLOC_TRIM_THRESHOLD_=65536 (its default pre-spawn environment) makes every
     # array above 128 KiB a fresh mmap: 13,900 page faults and 47 ms of system time per KITTI
     # run (terranav.batch.tasks.tune_malloc, which the workers also call); unset, the workers
     # allocate as this process does, and the variable does not leak into this process's
     # environment (the LocalCluster's nannies run here)
-    with warnings.catch_warnings(), dask.config.set({"distributed.worker.profile.enabled": False,
+    with warnings.catch_warnings(), dask.config.set({**QUIET_CLUSTER_CONFIG,
                                                      "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
         # without a dashboard the scheduler still serves /health and /metrics; when the default
         # port 8787 is taken (another cluster on this machine) it picks a free port and warns
