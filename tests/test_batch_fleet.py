@@ -16,7 +16,8 @@ from conftest import REPO
 def _row(name, rmse, *, outages=(), repairs=None, health=None, verdict="consistent", status="ok"):
     m = {"mode": "gnss-ins-odo", "horizontal_rmse_m": rmse, "cep95_m": 2 * rmse, "yaw_rmse_deg": 0.1,
          "smoothed": {"horizontal_rmse_m": rmse / 2}, "outages": [{"horizontal_error_max_m": x} for x in outages],
-         "outage_percent_max": 0.5 if outages else None, "consistency": {"verdict": verdict},
+         "outage_percent_max": 0.5 if outages else None,
+         "consistency": {"verdict": verdict, "readings": [f"NEES position {rmse}"] if verdict != "consistent" else []},
          "input_repairs": repairs or {}, "filter_health": health or {"reinit_gnss": 0, "untrusted_fraction": 0.0}}
     return {"run_id": name * 4, "name": name, "status": status, "error": "" if status == "ok" else "E: x",
             "params": {"config": f"/x/{name}.toml"}, "metrics": m if status == "ok" else {},
@@ -54,7 +55,8 @@ def test_drive_summary_and_fleet_statistics_from_known_rows(tmp_path):
     assert df["faults_repaired"].isna().tolist() == [False, False, False, True]
     md = files["markdown"].read_text()
     assert "| a | ok | gnss-ins-odo |" in md and "| horizontal RMSE [m] | 3 | 2.000 | 3.800 | 4.000 | c |" in md
-    assert "- d: E: x" in md
+    assert "- d: E: x" in md and "- b (inconsistent): NEES position 2.0" in md
+    assert drives[1]["consistency_reading"] == "NEES position 2.0" and a["consistency_reading"] == ""
     assert "<td>inconsistent</td>" in files["html"].read_text()
     assert json.loads(files["json"].read_text())["summary"]["ok"] == 3
 

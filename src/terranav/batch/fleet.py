@@ -96,6 +96,7 @@ def drive_summary(row: dict) -> dict:
         ``outages`` (GNSS outages scored), ``outage_horizontal_error_max_m`` (the largest
         per-outage maximum), ``outage_percent_max`` (the largest maximum over distance),
         ``consistency`` (the verdict of :func:`terranav.analysis.consistency.assess`),
+        ``consistency_reading`` (its most severe reading, ``""`` when none),
         ``faults_repaired`` (readers' repairs, drops and flags, ``input_repairs``),
         ``repairs`` (them by stream and kind, as text), ``filter_events`` (GNSS
         re-initializations, jumps, refused re-initializations, covariance inflations, IMU
@@ -119,6 +120,8 @@ def drive_summary(row: dict) -> dict:
     cons = m.get("consistency")
     out["consistency"] = str(cons.get("verdict", "unknown")) if isinstance(cons, dict) else \
         ("-" if row.get("status") != "ok" else "unknown")
+    readings = cons.get("readings") if isinstance(cons, dict) else None
+    out["consistency_reading"] = str(readings[0]) if readings else ""
     reps = m.get("input_repairs") or {}
     parts, total = [], 0
     for stream, counts in sorted(reps.items()):
@@ -231,7 +234,8 @@ def write_fleet_tables(out_dir, drives: list, summary: dict, *, title: str = "Fl
     cols = list(drives[0]) if drives else [k for k, _, _ in FLEET_COLUMNS]
     table = pa.table({k: pa.array([d.get(k) for d in drives],
                                   type=pa.string() if k in ("drive", "run_id", "input", "status", "error", "mode",
-                                                            "consistency", "repairs") else pa.float64())
+                                                            "consistency", "consistency_reading", "repairs")
+                                  else pa.float64())
                       for k in cols})
     paths = {"parquet": out / "fleet.parquet"}
     with atomic_path(paths["parquet"]) as tmp:
@@ -240,17 +244,24 @@ def write_fleet_tables(out_dir, drives: list, summary: dict, *, title: str = "Fl
     head, body, shead, sbody = _tables(drives, summary)
     line = _verdict_line(summary)
     fails = "".join(f"\n- {d}: {e}" for d, e in summary["failures"])
+    reads = [(d["drive"], d["consistency"], d.get("consistency_reading", "")) for d in drives
+             if d["status"] == "ok" and d.get("consistency_reading")]
+    rlist = "".join(f"\n- {d} ({v}): {r}" for d, v, r in reads)
     md = (f"# {title}\n\n{line}\n\n## Per drive\n\n{_markdown(head, body)}\n\n## Over the fleet (successful "
-          f"drives)\n\n{_markdown(shead, sbody)}\n" + (f"\n## Failed drives\n{fails}\n" if fails else ""))
+          f"drives)\n\n{_markdown(shead, sbody)}\n" + (f"\n## Consistency readings\n{rlist}\n" if rlist else "")
+          + (f"\n## Failed drives\n{fails}\n" if fails else ""))
     paths["markdown"] = atomic_write(out / "fleet.md", md)
     style = ("body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;margin:1em 0}"
              "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}"
              "td:first-child{text-align:left}")
     fails_html = "".join(f"<li>{html.escape(d)}: {html.escape(e)}</li>" for d, e in summary["failures"])
+    reads_html = "".join(f"<li>{html.escape(d)} ({html.escape(v)}): {html.escape(r)}</li>" for d, v, r in reads)
     page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
             f"<style>{style}</style></head><body><h1>{html.escape(title)}</h1><p>{html.escape(line)}</p>"
             f"<h2>Per drive</h2>{_html_table(head, body)}<h2>Over the fleet (successful drives)</h2>"
-            f"{_html_table(shead, sbody)}" + (f"<h2>Failed drives</h2><ul>{fails_html}</ul>" if fails_html else "")
+            f"{_html_table(shead, sbody)}"
+            + (f"<h2>Consistency readings</h2><ul>{reads_html}</ul>" if reads_html else "")
+            + (f"<h2>Failed drives</h2><ul>{fails_html}</ul>" if fails_html else "")
             + "<p>Metric definitions: METRICS.md of terranav; every run's full metrics: the metrics/ dataset.</p>"
             "</body></html>")
     paths["html"] = atomic_write(out / "fleet.html", page)

@@ -176,8 +176,8 @@ def _progress(enabled: bool, total: int, label: str):
 
 #: Dask settings of :func:`local_cluster`: the housekeeping that wakes every process's event
 #: loop (and takes the GIL from a worker's run) made rarer. An idle LocalCluster of 2 workers
-#: used 7.2 % of a core in this process (scheduler, nannies, client) and 3.0-3.2 % in each
-#: worker; with these 1.2 % and 0.5 % (2026-12-21, load 8; 10 s idle). The event-loop tick
+#: used 10.5 % of a core in this process (scheduler, nannies, client) and 4.4-4.5 % in each
+#: worker; with these 2.0 % and 0.8-0.9 % (benchmarks/bench_worker_run.py, 2026-12-21, load 7). The event-loop tick
 #: (20 ms) only detects a blocked loop; the system monitor (500 ms) feeds the dashboard; the
 #: memory monitor (100 ms) checks the spill/pause/kill thresholds, which a 1 s check still
 #: enforces; work stealing (every 100 ms) has nothing to do with tasks planned as equal
@@ -214,8 +214,8 @@ def local_cluster(workers: int | None = None, threads_per_worker: int = 1, **kwa
 
     # QUIET_CLUSTER_CONFIG: less housekeeping CPU in every process of the cluster. And the
     # nanny's MALLOC_TRIM_THRESHOLD_=65536 (its default pre-spawn environment) makes every
-    # array above 128 KiB a fresh mmap: 13,900 page faults and 47 ms of system time per KITTI
-    # run (terranav.batch.tasks.tune_malloc, which the workers also call); unset, the workers
+    # array above 128 KiB a fresh mmap: 13,919 page faults and 93 ms of system time per KITTI
+    # run (load 7; benchmarks/bench_worker_run.py) (terranav.batch.tasks.tune_malloc, which the workers also call); unset, the workers
     # allocate as this process does, and the variable does not leak into this process's
     # environment (the LocalCluster's nannies run here)
     with warnings.catch_warnings(), dask.config.set({**QUIET_CLUSTER_CONFIG,

@@ -51,12 +51,12 @@ def tune_malloc() -> bool:
     explicit threshold switches off glibc's dynamic mmap threshold, so every allocation
     above 128 KiB is a fresh ``mmap`` released by ``munmap`` when freed: each numpy array
     of a run's length (a KITTI drive: 12,000 epochs) is page-faulted in again on first
-    touch. Measured on one KITTI Monte Carlo run (``resource.getrusage(RUSAGE_THREAD)``,
-    2026-12-21, load 8): 13,900 minor page faults and 47 ms system time per run in a
-    worker against 1,600 and 4 ms in a plain process, and 106 against 71 ms user time.
-    This sets the mmap threshold to 32 MiB and the trim threshold to 64 MiB (the values
-    glibc's dynamic threshold grows to), after which the same run in the worker takes
-    0 page faults, 0 ms system and 67-68 ms user time. Memory freed above 64 MiB at the top
+    touch. Measured on KITTI Monte Carlo runs by ``benchmarks/bench_worker_run.py``
+    (``resource.getrusage(RUSAGE_THREAD)``, 2026-12-21, load 7): 13,919 minor page faults,
+    93 ms system and 189 ms user time per run in a worker against 1,611, 12 ms and 163 ms
+    in a plain process. This sets the mmap threshold to 32 MiB and the trim threshold to
+    64 MiB (the values glibc's dynamic threshold grows to), after which the same runs in
+    the worker take 7 page faults, 4 ms system and 160 ms user time. Memory freed above 64 MiB at the top
     of the heap is still returned to the system.
 
     Idempotent; a no-op returning False where ``mallopt`` is not glibc's (macOS, Windows,
