@@ -221,10 +221,58 @@ def test_heading_from_course_within_its_sigma(turn):
         z.append(err / s)
         assert "no GNSS in the filter" in note
     z = np.array(z)
-    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg
-    assert 6 * D2R < s < 10 * D2R
+    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg, times max(1, sqrt(chi2/dof)) of the
+    # track fit, whose chi2/dof (46 dof) scatters by sqrt(2/46) about 1 with the stated sigma right
+    assert 6 * D2R < s < 10 * D2R * math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / 46.0))
     assert np.all(np.abs(z) < 3.0), z
     assert 0.4 < np.sqrt(np.mean(z ** 2)) < 1.6, z
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.6])
+def test_heading_sigma_from_the_fixes_scatter_when_the_stated_sigma_is_too_small(turn):
+    """Fixes with 2 m white noise that report 0.9 m (as the Husky's /fix; a robot at 2 m/s, turning 0
+    or 0.6 rad in the 10 s window): the chord sigma from
+    the stated sigmas is 2.2 times too small; scaled by the track fit's chi-square per degree of
+    freedom, the stated heading sigma matches the spread of the actual heading error over 60
+    noise draws (NEES about 1), and it is never below the one from the stated sigmas."""
+    from terranav.estimation.local_start import course_track_fit
+
+    yaw0 = -0.6
+    b = TrajectoryBuilder(LLA0, yaw0=yaw0, speed0=2.0)
+    b = b.turn(turn, radius=20.0 / max(turn, 1e-9)) if turn else b.cruise(10.0)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    err, std = [], []
+    for seed in range(60):
+        imu, _ = corrupt_imu(imu0, IMU_PRESETS["mems"], seed=seed)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=100 + seed).data
+        g = simulate_gnss(traj, 2.5, sigma_ned=(2.0, 2.0, 4.0), report_std=(0.9, 0.9, 1.8), seed=300 + seed).data
+        lev = level_at_start(imu, odo)
+        h, s, note = heading_from_course(imu, odo, g, window_s=10.0, roll=lev["roll"], pitch=lev["pitch"])
+        err.append((h - truth.rpy[0, 2] + math.pi) % (2 * math.pi) - math.pi)
+        std.append(s)
+        assert "chi2/dof" in note
+    err, std = np.array(err), np.array(std)
+    # chord ~20 m (2 m/s): from the stated 0.9 m the sigma would be atan(sqrt(2) 0.9 / 20) = 3.6 deg
+    chord = 20.0 * (math.sin(turn / 2) / (turn / 2) if turn else 1.0)
+    s_stated = math.atan2(math.sqrt(2.0) * 0.9, chord)
+    assert np.all(std >= 0.999 * s_stated)
+    nees = float(np.mean((err / std) ** 2))
+    assert 0.7 < nees < 1.4, nees
+    # the spread of the actual error is that of 2 m fixes, and the stated sigma follows it
+    assert np.std(err) > 1.6 * s_stated
+    assert 0.8 < np.sqrt(np.mean(std ** 2)) / np.sqrt(np.mean(err ** 2)) < 1.25
+    # the fit itself: fixes with the stated sigma right give chi2/dof ~ 1, 2.2x too small ~ 4.9
+    rng = np.random.default_rng(5)
+    p_dr = np.c_[np.linspace(0, 10, 25), np.zeros(25)]
+    rot = np.exp(1j * 0.3) * (p_dr[:, 0] + 1j * p_dr[:, 1]) + (3.0 - 2.0j)
+    p_true = np.c_[rot.real, rot.imag]
+    chi = [course_track_fit(p_true + rng.normal(0.0, sd, (25, 2)), p_dr, np.full(25, 0.9))["chi2_dof"]
+           for sd in (0.9, 2.0) for _ in range(200)]
+    assert np.mean(chi[:200]) == pytest.approx(1.0, abs=0.05)
+    assert np.mean(chi[200:]) == pytest.approx((2.0 / 0.9) ** 2, rel=0.05)
+    fit = course_track_fit(p_true, p_dr, np.full(25, 0.9))
+    assert fit["rotation_rad"] == pytest.approx(0.3) and fit["scale"] == pytest.approx(1.0)
 
 
 def test_heading_from_course_refuses_a_robot_that_barely_moves():

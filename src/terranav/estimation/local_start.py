@@ -298,12 +298,23 @@ def heading_from_course(imu: ImuData, odometer: OdometerData, gnss, *, window_s:
     the start is ``course(D_n) - course(D_0)``, so turning inside the window does not bias it.
     Its 1-sigma is that of a chord between two fixes, ``sqrt(s_a^2 + s_b^2) / |D_n|`` with
     ``s`` the fixes' stated horizontal sigma across the chord (GNSS errors are correlated over
-    seconds, so averaging the fixes in between would claim too much).
+    seconds, so averaging the fixes in between would claim too much), scaled by the data's own
+    scatter (:func:`course_track_fit`): every fix of the window is fitted to the dead-reckoned
+    track by a 2-D similarity (offset, rotation, scale), and when the residuals' chi-square per
+    degree of freedom, with the stated sigmas, exceeds 1 the stated sigmas understate the
+    fixes' errors: the chord sigma is multiplied by ``sqrt(chi2 / dof)`` (never below the
+    stated one) [1]_.
 
     Only the fixes inside the window are used: the run is still one without GNSS in the filter
     (``run.init_heading_from = "gnss"``, ``run.init_heading_window_s``).
 
     Returns ``(heading_rad, std_rad, note)``.
+
+    References
+    ----------
+    .. [1] P. R. Bevington, D. K. Robinson, *Data Reduction and Error Analysis for the Physical
+           Sciences*, 3rd ed., McGraw-Hill, 2003, section 6.5 (the reduced chi-square as the
+           estimate of the measurement variance when the stated one is in doubt).
     """
     from ..core.rotation import euler_to_dcm
 
@@ -339,11 +350,67 @@ def heading_from_course(imu: ImuData, odometer: OdometerData, gnss, *, window_s:
                           "run.init_heading_window_s")
     heading = math.atan2(d_n[1], d_n[0]) - math.atan2(d_0[1], d_0[0])
     heading = (heading + math.pi) % (2 * math.pi) - math.pi
-    std = math.atan2(sig_chord, length)
+    # the fixes' scatter about the dead-reckoned track: the chi-square per degree of freedom
+    # of the fit scales the stated sigmas (never below them)
+    idx = np.flatnonzero(m)
+    ned_all = earth.lla_to_ned(gnss.lla[idx], gnss.lla[ia])[:, :2]
+    cum = np.cumsum(np.c_[s * np.cos(dpsi) * dt, s * np.sin(dpsi) * dt], axis=0)
+    dr = np.c_[np.interp(gnss.t[idx], t, cum[:, 0]), np.interp(gnss.t[idx], t, cum[:, 1])]
+    sig_h = np.sqrt(0.5 * (gnss.std_ned[idx, 0] ** 2 + gnss.std_ned[idx, 1] ** 2))
+    fit = course_track_fit(ned_all, dr, sig_h)
+    k_scale = math.sqrt(max(1.0, fit["chi2_dof"])) if fit["dof"] > 0 else 1.0
+    std = math.atan2(k_scale * sig_chord, length)
     note = (f"heading from the GNSS course of the first {window_s:g} s ({m.sum()} fixes over {length:.1f} m, "
-            f"chord sigma {sig_chord:.2f} m; turn in the window {math.degrees(dpsi[-1]):.1f} deg removed); "
+            f"chord sigma {sig_chord:.2f} m from the stated sigmas, x {k_scale:.2f} by the fixes' scatter about "
+            f"the dead-reckoned track (chi2/dof {fit['chi2_dof']:.2f}, {fit['dof']} dof, residual RMS "
+            f"{fit['rms_m']:.2f} m); turn in the window {math.degrees(dpsi[-1]):.1f} deg removed); "
             "no GNSS in the filter")
     return heading, std, note
+
+
+def course_track_fit(p_fix, p_dr, sigma_fix) -> dict:
+    """Least-squares 2-D similarity between fixes and a dead-reckoned track, with the
+    residuals' chi-square per degree of freedom.
+
+    Fits ``p_fix ~ a + b p_dr`` in the complex plane (``a`` an offset, ``b`` a rotation and
+    scale: four real parameters), weighted by ``1 / sigma_fix^2``; the chi-square is
+    ``sum |r_i|^2 / sigma_i^2`` over both horizontal axes, with ``2 n - 4`` degrees of freedom.
+    With fixes whose stated per-axis sigma is right and whose errors are independent,
+    ``chi2 / dof`` is about 1; its square root estimates how much the stated sigmas understate
+    the actual scatter [1]_.
+
+    Parameters
+    ----------
+    p_fix : (n, 2) fix positions [m] (north, east), in any local frame
+    p_dr : (n, 2) dead-reckoned positions at the fixes' epochs [m], in the start frame
+    sigma_fix : (n,) the fixes' stated horizontal 1-sigma per axis [m]
+
+    Returns
+    -------
+    dict
+        ``chi2_dof``, ``dof``, ``rms_m`` (RMS of the residual per fix, both axes),
+        ``rotation_rad`` (``arg b``), ``scale`` (``|b|``).
+
+    References
+    ----------
+    .. [1] P. R. Bevington, D. K. Robinson, *Data Reduction and Error Analysis for the Physical
+           Sciences*, 3rd ed., 2003, sections 6.5 and 11.1.
+    """
+    p_fix, p_dr = np.asarray(p_fix, float), np.asarray(p_dr, float)
+    w = 1.0 / np.asarray(sigma_fix, float) ** 2
+    zf = p_fix[:, 0] + 1j * p_fix[:, 1]
+    zd = p_dr[:, 0] + 1j * p_dr[:, 1]
+    n = len(zf)
+    dof = 2 * n - 4
+    if n < 3:
+        return {"chi2_dof": 1.0, "dof": max(dof, 0), "rms_m": 0.0, "rotation_rad": 0.0, "scale": 1.0}
+    # weighted complex linear least squares for (a, b)
+    A = np.c_[np.ones(n), zd] * np.sqrt(w)[:, None]
+    coef, *_ = np.linalg.lstsq(A, zf * np.sqrt(w), rcond=None)
+    r = zf - (coef[0] + coef[1] * zd)
+    chi2 = float(np.sum(w * np.abs(r) ** 2))
+    return {"chi2_dof": chi2 / dof, "dof": dof, "rms_m": float(np.sqrt(np.mean(np.abs(r) ** 2))),
+            "rotation_rad": float(np.angle(coef[1])), "scale": float(np.abs(coef[1]))}
 
 
 def anchor_to_reference(traj: Trajectory, origin_lla, reference: Trajectory) -> Trajectory:
