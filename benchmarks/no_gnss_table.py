@@ -94,6 +94,15 @@ def odometer_scale_check(res) -> str:
             f"{100 * (d_gps / d_odo - 1):+.1f} %")
 
 
+def scale_trace(res, seconds=(5, 10, 20, 40, 60, 100, 150, 200, 300, 390)) -> str:
+    """The filter's odometer-scale estimate +- sigma [%] at ``seconds`` after the start."""
+    up = res.filter_solution.updates
+    j = up.names.index("odo_scale")
+    t = up.t - up.t[0]
+    idx = [min(int(np.searchsorted(t, x)), len(t) - 1) for x in seconds]
+    return ", ".join(f"{x} s {100 * up.estimates[i, j]:+.1f} +- {100 * up.std[i, j]:.1f}" for x, i in zip(seconds, idx))
+
+
 def heading_sigma_at(res, seconds) -> list[float]:
     tr = res.solution
     t = tr.t - tr.t[0]
@@ -129,6 +138,11 @@ def husky_tables(work: Path) -> None:
              "husky_no_gps_unknown_heading without filter.yaw_nullspace_reset | unknown"),
             ("husky_no_gps", {"zupt": False}, None, "husky_no_gps without ZUPT/ZARU | as above"),
             ("husky_no_gps", {}, {"estimate_scale": False}, "husky_no_gps, odometer scale not estimated | as above"),
+            ("husky_no_gps", {}, {"scale_sigma": 0.02}, "husky_no_gps, odometer scale prior 2 % (not 10 %) | as above"),
+            ("husky_no_gps", {}, {"scale_consider": True},
+             "husky_no_gps, odometer scale a consider state (odometer.scale_consider, prior 10 %) | as above"),
+            ("husky_no_gps", {}, {"scale_consider": True, "scale_sigma": 0.02},
+             "husky_no_gps, odometer scale a consider state, prior 2 % | as above"),
             ("husky_no_gps", {"closed_loop": False, "yaw_nullspace_reset": False}, None,
              "husky_no_gps in the open loop (filter.closed_loop = false), plain EKF | as above")):
         tag = name + "_" + "_".join([*keys, *(odo or {})])
@@ -146,6 +160,10 @@ def husky_tables(work: Path) -> None:
     print(f"odometer updates: {m['updates'].get('odometer')}, zupt: {m['updates'].get('zupt')}")
     print(odometer_scale_check(runs["husky_no_gps"]))
     print("without filter.yaw_nullspace_reset: " + odometer_scale_check(variants["husky_no_gps_yaw_nullspace_reset"]))
+    print("with the scale prior 2 %: " + odometer_scale_check(variants["husky_no_gps_scale_sigma"]))
+    print("without ZUPT/ZARU: " + odometer_scale_check(variants["husky_no_gps_zupt"]))
+    for tag, label in (("husky_no_gps", "prior 10 %"), ("husky_no_gps_scale_sigma", "prior 2 %")):
+        print(f"odometer scale over the run ({label}): " + scale_trace(runs.get(tag) or variants[tag]))
 
     print("\n## End point against robot_localization's regression result (odom frame, m)\n")
     d = m["drift"]
@@ -297,6 +315,14 @@ def indoor_table(seeds=(0, 1, 2)) -> None:
             print(f"| {seed} | {'yes' if zupt else 'no'} | {d['distance_m']:.1f} | {d['end_error_m']:.2f} | "
                   f"{d['end_error_pct']:.3f} | {d['end_sigma_m']:.2f} | {d['horizontal_rmse_m']:.2f} | "
                   f"{d['bg_z_est_dph']:.1f} / {d['bg_z_true_dph']:.1f} | {d['bg_z_sigma_dph']:.1f} | {e:.2f} |")
+    print("\nThe odometer scale without GNSS, seed 0, encoders with a 3 % scale error (the filter's true scale "
+          f"{100 * (1 / 1.03 - 1):+.2f} %), scale prior 5 %, ZUPT/ZARU on (tests/test_no_gnss.py):\n")
+    print("| odometer scale | estimate [%] | its 1-sigma [%] | end error [m] | stated 1-sigma [m] | horizontal RMSE [m] |")
+    print("|---|---|---|---|---|---|")
+    for label, kw in (("estimated", {}), ("consider state (odometer.scale_consider)", {"odometer_scale_consider": True})):
+        d = indoor_runs(0, odo_scale_error=0.03, zupt_cases=(True,), odometer_scale_sigma=0.05, **kw)[True]
+        print(f"| {label} | {100 * d['odo_scale_est']:+.2f} | {100 * d['odo_scale_sigma']:.2f} | {d['end_error_m']:.2f} | "
+              f"{d['end_sigma_m']:.2f} | {d['horizontal_rmse_m']:.2f} |")
 
 
 def sim_heading_sigma(n_runs: int = 50) -> None:

@@ -104,7 +104,7 @@ def indoor_imu_model():
     return ImuErrorModel.from_datasheet("indoor_mems", **INDOOR_IMU)
 
 
-def indoor_robot(duration_s: float = 600.0, seed: int = 0):
+def indoor_robot(duration_s: float = 600.0, seed: int = 0, odo_scale_error: float = 0.005):
     """An indoor robot (issue #19): 1 m/s legs of 8 s, a 90 deg turn (radius 1.5 m, left and
     right in turn) between them, a stop of 6 s after every second leg, for ``duration_s``; a
     MEMS IMU (:data:`INDOOR_IMU`, 100 Hz) and wheel encoders (10 Hz, 0.5 % scale error, 0.02 m/s
@@ -126,16 +126,18 @@ def indoor_robot(duration_s: float = 600.0, seed: int = 0):
     traj = b.stop(duration=1.0, hold=5.0).build()
     imu0, _ = ideal_imu(traj, 100.0)
     imu, err = corrupt_imu(imu0, indoor_imu_model(), seed=seed)
-    odo = simulate_odometer(traj, 10.0, scale_error=0.005, speed_noise_std=0.02, seed=1000 + seed).data
+    odo = simulate_odometer(traj, 10.0, scale_error=odo_scale_error, speed_noise_std=0.02, seed=1000 + seed).data
     return traj, imu, err, odo, traj.sample(10.0)
 
 
-def indoor_runs(seed: int = 0) -> dict:
+def indoor_runs(seed: int = 0, odo_scale_error: float = 0.005, zupt_cases=(True, False), **filter_keys) -> dict:
     """:func:`indoor_robot` navigated without GNSS (INS + wheel odometer + NHC, started from
     the truth), with and without ZUPT/ZARU at the stops: ``{True/False: dict}`` with the drift
     figures (:func:`terranav.estimation.local_start.drift_metrics` against the truth) and
     the z-gyro bias: estimate, truth and filter sigma at the end [deg/h]. The ZARU sigma is
-    the gyro's white noise per 100 Hz sample (ARW x sqrt(100 Hz))."""
+    the gyro's white noise per 100 Hz sample (ARW x sqrt(100 Hz)). ``odo_scale_error``: the
+    encoders' true scale error; ``filter_keys`` replace FilterConfig keys; the odometer scale
+    estimate and sigma at the end are ``odo_scale_est`` / ``odo_scale_sigma``."""
     import math
 
     from terranav.core import ins
@@ -144,22 +146,25 @@ def indoor_runs(seed: int = 0) -> dict:
     from terranav.engine.navigator import Navigator
     from terranav.estimation.local_start import drift_metrics
 
-    traj, imu, err, odo, truth = indoor_robot(seed=seed)
+    traj, imu, err, odo, truth = indoor_robot(seed=seed, odo_scale_error=odo_scale_error)
     dph = 180.0 / math.pi * 3600.0
     out = {}
-    for zupt in (True, False):
-        cfg = FilterConfig(noise=filter_noise(indoor_imu_model(), scale_factors=False),
-                           init_pos_std=np.full(3, 0.01), init_vel_std=np.full(3, 0.02),
-                           init_att_std=np.full(3, 0.5 * D2R), use_nhc=True, nhc_sigma_lateral=0.05,
-                           nhc_sigma_vertical=0.05, odometer_sigma=0.05, estimate_odometer_scale=True,
-                           odometer_scale_sigma=0.01, zupt=zupt,
-                           zaru_sigma=INDOOR_IMU["arw_deg_sqrth"] * D2R / 60.0 * 10.0)
+    for zupt in zupt_cases:
+        keys = dict(noise=filter_noise(indoor_imu_model(), scale_factors=False),
+                    init_pos_std=np.full(3, 0.01), init_vel_std=np.full(3, 0.02),
+                    init_att_std=np.full(3, 0.5 * D2R), use_nhc=True, nhc_sigma_lateral=0.05,
+                    nhc_sigma_vertical=0.05, odometer_sigma=0.05, estimate_odometer_scale=True,
+                    odometer_scale_sigma=0.01, zupt=zupt,
+                    zaru_sigma=INDOOR_IMU["arw_deg_sqrth"] * D2R / 60.0 * 10.0)
+        cfg = FilterConfig(**{**keys, **filter_keys})
         sol = Navigator(cfg).run(imu, ins.nav_from(truth.lla[0], truth.v_n[0], rpy=truth.rpy[0]), odometer=odo)
         u = sol.updates
         j = u.names.index("bg_z")
         d = drift_metrics(sol.trajectory(), truth)
         d.update({"bg_z_est_dph": float(u.estimates[-1, j] * dph), "bg_z_true_dph": float(err.gyro_bias[-1, 2] * dph),
                   "bg_z_sigma_dph": float(u.std[-1, j] * dph), "updates": u.counts()})
+        k = u.names.index("odo_scale")
+        d.update({"odo_scale_est": float(u.estimates[-1, k]), "odo_scale_sigma": float(u.std[-1, k])})
         out[zupt] = d
     return out
 

@@ -327,10 +327,13 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
-                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset; 17.28 m against 0.91 m without): "
-                   "the heading sigma now holds, but the odometer scale is 'observed' through the INS (estimate "
-                   "+26 %, sigma 0.7 %, against about 0 % from the GPS distance) and the heading from the first 10 s "
-                   "of course is about 18 deg off against its 8.9 deg sigma; see docs/no-gnss.md")
+                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset). The odometer scale runs to "
+                   "+26.5 % +- 0.7 % (GPS distance: -0.2 %); it is observable from the accelerometers (in simulation "
+                   "-2.94 % +- 0.22 % against a true -2.91 %), so the +26.5 % absorbs an INS/odometer mismatch of this "
+                   "data: with the scale a consider state (odometer.scale_consider) the end error is 48.46 m (sigma "
+                   "6.82 m) with its 10 % prior, 19.69 m (2.41 m) with 2 %. The course heading's fit scatter (chi2/dof "
+                   "0.05 over the first 10 s) does not reveal the fixes' ~2 m errors, correlated over seconds, so its "
+                   "sigma stays 8.9 deg against the loop's 18 deg rotation; see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
@@ -609,3 +612,61 @@ def test_husky_gnss_after_120s_is_tied_to_the_first_fix(tmp_path):
     assert np.sqrt(np.mean(ef.e_h[after] ** 2)) < 3.0
     rms_s = np.sqrt(np.mean(es.e_h[es.t < t_fix] ** 2))
     assert rms_s < 10.0 and rms_s < 0.1 * np.sqrt(np.mean(ef.e_h[before] ** 2))
+
+
+# ----------------------------------------------------------------------------- odometer scale as a consider state
+def test_consider_update_never_moves_the_consider_state():
+    """The Schmidt-Kalman update (core.kalman.update_consider_s) against the textbook form: the
+    gain's row of the consider state is zero, the Joseph-form covariance with that gain; the
+    consider state's estimate and variance are untouched, and the other states' covariance is
+    at least that of the optimal update (it gives up the consider state's correction)."""
+    from terranav.core.kalman import update_consider_s, update_s
+
+    rng = np.random.default_rng(3)
+    n, m, k = 6, 2, 4
+    A = rng.normal(size=(n, n))
+    P0 = A @ A.T + n * np.eye(n)
+    H = rng.normal(size=(m, n))
+    R = np.diag([0.3, 0.5])
+    y = rng.normal(size=m)
+    x0 = rng.normal(size=n) * 0.1
+    x, P = x0.copy(), P0.copy()
+    nis, ok, _ = update_consider_s(x, P, y, H, R, np.inf, False, k)
+    S = H @ P0 @ H.T + R
+    K = P0 @ H.T @ np.linalg.inv(S)
+    K[k] = 0.0
+    IKH = np.eye(n) - K @ H
+    assert ok and nis == pytest.approx(float((y - H @ x0) @ np.linalg.solve(S, y - H @ x0)))
+    np.testing.assert_allclose(x, x0 + K @ (y - H @ x0), atol=1e-12)
+    np.testing.assert_allclose(P, IKH @ P0 @ IKH.T + K @ R @ K.T, atol=1e-10)
+    assert x[k] == x0[k] and P[k, k] == pytest.approx(P0[k, k], rel=1e-12)
+    xo, Po = x0.copy(), P0.copy()
+    update_s(xo, Po, y, H, R, np.inf, False)
+    keep = [i for i in range(n) if i != k]
+    d = P[np.ix_(keep, keep)] - Po[np.ix_(keep, keep)]
+    assert np.linalg.eigvalsh(0.5 * (d + d.T)).min() > -1e-10
+    assert Po[k, k] < P0[k, k]                      # the optimal update does move the scale
+
+
+@pytest.mark.slow
+def test_indoor_robot_odometer_scale_against_truth():
+    """The simulated indoor robot with a 3 % encoder scale error (true filter scale
+    1 / 1.03 - 1 = -2.9 %) and a 5 % scale prior, ZUPT/ZARU on: the estimated scale is within 3
+    of its sigmas of the truth; as a consider state (odometer.scale_consider) it stays at 0 with
+    its 5 % prior, which covers the truth, the stated end sigma grows by the scale's share and
+    covers the end error (3 sigma)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_runs
+
+    true_scale = 1.0 / 1.03 - 1.0
+    est = indoor_runs(0, odo_scale_error=0.03, zupt_cases=(True,), odometer_scale_sigma=0.05)[True]
+    con = indoor_runs(0, odo_scale_error=0.03, zupt_cases=(True,), odometer_scale_sigma=0.05,
+                      odometer_scale_consider=True)[True]
+    assert abs(est["odo_scale_est"] - true_scale) < 3.0 * est["odo_scale_sigma"], est
+    # no update moves it: its sigma is the prior's plus the scale's small process noise
+    assert con["odo_scale_est"] == 0.0 and con["odo_scale_sigma"] == pytest.approx(0.05, rel=1e-3)
+    assert abs(con["odo_scale_est"] - true_scale) < con["odo_scale_sigma"]
+    assert con["end_sigma_m"] > est["end_sigma_m"]
+    assert con["end_error_m"] < 3.0 * con["end_sigma_m"], con

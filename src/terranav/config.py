@@ -369,6 +369,10 @@ class OdometerSection(_Model):
     nhc_without_odometer: bool = False
     estimate_scale: bool = True
     scale_sigma: _pos(1.0) = 0.02
+    #: the scale a consider state (Schmidt-Kalman filter): its prior sigma enters every update's
+    #: innovation covariance and the position sigma, but no update moves it (without GNSS the
+    #: scale is observed only through the accelerometers, docs/no-gnss.md)
+    scale_consider: bool = False
     estimate_mounting: bool = True
     mounting_pitch_yaw_deg: tuple[_sym(90.0, "deg"), _sym(180.0, "deg")] = (0.0, 0.0)
     mounting_sigma_deg: Sigma_deg = 2.0
@@ -632,7 +636,8 @@ class RunConfig(_Model):
                              np.array([g.bias_sigma_h_m, g.bias_sigma_h_m, g.bias_sigma_v_m], float)),
             gnss_bias_tau=float(g.bias_corr_time_s),
             use_nhc=bool(o.nhc and (odo or (o.nhc_without_odometer and mode in ("ins", "gnss-ins")))),
-            estimate_odometer_scale=bool(odo and o.estimate_scale), estimate_mounting=bool(odo and o.estimate_mounting),
+            estimate_odometer_scale=bool(odo and o.estimate_scale), odometer_scale_consider=bool(odo and o.scale_consider),
+            estimate_mounting=bool(odo and o.estimate_mounting),
             zupt=f.zupt, **si)
 
 

@@ -163,7 +163,7 @@ _LIMITS = {
 }
 #: the on/off fields and the fields with a fixed set of values
 _FLAGS = ("scale_factors", "estimate_time_offset", "closed_loop", "yaw_nullspace_reset", "smoother", "output_cov_blocks",
-          "use_gnss_velocity", "use_nhc", "estimate_odometer_scale", "estimate_mounting", "zupt")
+          "use_gnss_velocity", "use_nhc", "estimate_odometer_scale", "odometer_scale_consider", "estimate_mounting", "zupt")
 _CHOICES = {"nhc_form": ("body", "navigation"), "zupt_source": ("odometer", "imu", "both")}
 _OPTIONAL = {"init_gyro_bias_std", "init_accel_bias_std", "init_gyro_scale_std", "init_accel_scale_std",
              "odometer_max_rate", "gnss_max_rate", "gnss_bias_sigma"}
@@ -243,6 +243,8 @@ class FilterConfig:
     nhc_form: str = "body"                 #: "body" (attitude terms in H) or "navigation" (H = [0 I 0])
     estimate_odometer_scale: bool = False
     odometer_scale_sigma: float = 0.02
+    #: the odometer scale a consider state (Schmidt-Kalman): in the covariance, never updated
+    odometer_scale_consider: bool = False
     estimate_mounting: bool = False
     mounting_sigma: float = 2.0 * D2R
     mounting_pitch_yaw: np.ndarray = field(default_factory=lambda: np.zeros(2))  #: [rad], initial/fixed

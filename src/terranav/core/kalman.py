@@ -89,6 +89,47 @@ def update_s(x, P, y, H, R, thr, force):
     return nis, True, s_diag
 
 
+
+@njit(cache=True)
+def update_consider_s(x, P, y, H, R, thr, force, k):
+    """:func:`update_s` with state ``k`` a consider state (Schmidt-Kalman filter): its gain
+    row is zero, so the update never moves it while its uncertainty still enters the
+    innovation covariance ``S = H P H^T + R`` and, through the Joseph form (exact for any
+    gain), the other states' covariance. Returns ``(nis, accepted, s_diag)``.
+
+    References
+    ----------
+    .. [1] S. F. Schmidt, "Application of state-space methods to navigation problems",
+           *Advances in Control Systems* 3, 1966; D. Simon, *Optimal State Estimation*, Wiley,
+           2006, section 7.5 (the consider / Schmidt-Kalman filter).
+    """
+    n = P.shape[0]
+    m = y.shape[0]
+    PHt = P @ H.T
+    S = H @ PHt + R
+    r = y - H @ x
+    Sinv = np.linalg.inv(S)
+    nis = r @ Sinv @ r
+    s_diag = np.empty(m)
+    for i in range(m):
+        s_diag[i] = S[i, i]
+    if not np.isfinite(nis) or (nis > thr and not force):
+        return nis, False, s_diag
+    K = PHt @ Sinv
+    for j in range(m):
+        K[k, j] = 0.0
+    x += K @ r
+    IKH = -K @ H
+    for i in range(n):
+        IKH[i, i] += 1.0
+    Pn = IKH @ P @ IKH.T + K @ R @ K.T
+    for i in range(n):
+        for j in range(n):
+            P[i, j] = Pn[i, j]
+    symmetrize_s(P)
+    return nis, True, s_diag
+
+
 def predict(x, P, Phi, Qd):
     """Time update ``x = Phi x``, ``P = Phi P Phi^T + Qd``."""
     x = Phi @ x

@@ -43,13 +43,13 @@ import numpy as np
 from numba import njit
 
 from ..core import earth
-from ..core.errors import (L_BA, L_BG, L_N, L_P, L_PHI, L_SA, L_SG, L_V,
+from ..core.errors import (L_BA, L_BG, L_N, L_OS, L_P, L_PHI, L_SA, L_SG, L_V,
                      add_process_noise_s, fill_F_s, propagate_cov_s, propagate_state_s)
 from ..core.ins import H as H_NAV
 from ..core.ins import LAT, LON, NAV_SIZE, QW, QX, QY, QZ, VD, VE, VN, compensate_s, ins_step_s
-from ..core.kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_s
+from ..core.kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_consider_s, update_s
 from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PREV, G_T_UNTIL, HL_COLS,  # noqa: F401
-                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SMOOTH, IO_YAW_RESET, SI_CONFIRM, SI_DEGRADED,
+                            IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SCALE_CONSIDER, IO_SMOOTH, IO_YAW_RESET, SI_CONFIRM, SI_DEGRADED,
                             SI_FIRST, SI_GNSS_HAVE, SI_GNSS_JUMP, SI_HL_COUNT, SI_HL_DROPPED, SI_K, SI_N_EV_INVALID,
                             SI_N_GAP, SI_N_INFLATE, SI_N_JUMP, SI_N_NIS_HIGH, SI_N_REFUSED, SI_N_REINIT,
                             SI_N_REPAIR, SI_N_RESTORE, SI_N_SAT, SI_N_STUCK, SI_N_UPD_NONFINITE, SI_NEED_REINIT,
@@ -558,6 +558,8 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
     cov_every = iopts[IO_COV_EVERY]
     smooth = iopts[IO_SMOOTH] != 0
     yaw_reset = iopts[IO_YAW_RESET] != 0
+    # the odometer scale as a consider state (Schmidt-Kalman): no update moves it
+    consider_k = lay[L_OS] if iopts[IO_SCALE_CONSIDER] != 0 else -1
     # contiguous working copies of the state (written back at the end)
     nav = sv[SV_NAV:SV_NAV + NAV_SIZE].copy()
     est = sv[SV_EST:SV_EST + n].copy()
@@ -770,7 +772,10 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                     x_bak[j] = x[j]
                     for c in range(n):
                         P_bak[j, c] = P[j, c]
-                nis, ok, sd = update_s(x, P, ym, Hm, Rm, thr[m], force)
+                if consider_k >= 0:
+                    nis, ok, sd = update_consider_s(x, P, ym, Hm, Rm, thr[m], force, consider_k)
+                else:
+                    nis, ok, sd = update_s(x, P, ym, Hm, Rm, thr[m], force)
                 if not np.isfinite(nis):
                     si[SI_N_EV_INVALID] += 1
                     _log_health(hl, si, t_now, np.int64(HE_EVENT_INVALID), float(et), kg, np.int64(et))

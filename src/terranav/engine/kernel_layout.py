@@ -144,6 +144,7 @@ IO_COV_EVERY = _IO.add("cov_every")
 IO_SMOOTH = _IO.add("smooth")
 IO_FORCE_FIRST = _IO.add("force_first")
 IO_YAW_RESET = _IO.add("yaw_nullspace_reset")
+IO_SCALE_CONSIDER = _IO.add("odometer_scale_consider")
 IOPTS_SIZE = _IO.size
 
 # ---- float options ``fopts`` --------------------------------------------------------------------

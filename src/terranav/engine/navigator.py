@@ -20,7 +20,7 @@ from ..core.errors import StateLayout, sparsity_pattern
 from ..core.exceptions import InputError
 from .filter_kernel import FL_UNTRUSTED, FilterState, apply_correction_s, run_filter
 from .kernel_layout import (FO_LEVER_GNSS, FO_LEVER_ODO, FO_THR, FOPTS_SIZE, HL_COLS, IO_CLOSED_LOOP, IO_COV_EVERY,
-                            IO_FORCE_FIRST, IO_SMOOTH, IO_YAW_RESET, IOPTS_SIZE, U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y,
+                            IO_FORCE_FIRST, IO_SCALE_CONSIDER, IO_SMOOTH, IO_YAW_RESET, IOPTS_SIZE, U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y,
                             upd_cols)
 from ..sensors import EVENT_NAMES
 from .health import HealthConfig, HealthLog, flag_counts, hold_increments_over_gaps
@@ -242,6 +242,7 @@ class KernelInputs:
         iopts[IO_SMOOTH] = int(cfg.smoother)
         iopts[IO_FORCE_FIRST] = int(cfg.force_first)
         iopts[IO_YAW_RESET] = int(cfg.yaw_nullspace_reset)
+        iopts[IO_SCALE_CONSIDER] = int(cfg.odometer_scale_consider and cfg.estimate_odometer_scale)
         fopts = np.zeros(FOPTS_SIZE)
         fopts[FO_LEVER_GNSS:FO_LEVER_GNSS + 3] = _vec3(cfg.lever_arm_gnss_b, "lever_arm_gnss_b")
         fopts[FO_LEVER_ODO:FO_LEVER_ODO + 3] = _vec3(cfg.lever_arm_odo_b, "lever_arm_odo_b")
