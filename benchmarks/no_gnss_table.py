@@ -28,6 +28,8 @@ horizontal error):
 6. The Husky cold start of issue #18 (examples/husky_gps_60s_cold.toml: heading bank from
    several first hypotheses, GPS for the first 60 s only; against the same example started
    from the GPS course): heading at 0/10/30 s and the end-of-outage error per distance.
+(unless --no-sim) The course heading's sigma over 60 simulated draws of fixes that understate
+   their noise (2 m reporting 0.9 m), against the actual heading errors.
 5. (unless --no-sim) The heading sigma and NEES of the INS/odometer filter over 50 simulated
    straight drives with a heading error drawn from its 10 deg sigma: the diagonal initial
    covariance, the correlated one (local_start.velocity_attitude_cov), and that with
@@ -325,6 +327,44 @@ def indoor_table(seeds=(0, 1, 2)) -> None:
               f"{d['end_sigma_m']:.2f} | {d['horizontal_rmse_m']:.2f} |")
 
 
+def course_heading_sigma(n_runs: int = 60) -> None:
+    """The course heading's sigma when the fixes understate their noise (2 m white noise
+    reporting 0.9 m; a robot at 2 m/s over the 10 s window, as tests/test_no_gnss.py): the
+    stated sigma (chord sigma x sqrt(chi2/dof) of the track fit) against the actual errors."""
+    from terranav.core.imu import IMU_PRESETS
+    from terranav.estimation.local_start import heading_from_course, level_at_start
+    from terranav.sim.gnss import simulate_gnss
+    from terranav.sim.imu import corrupt_imu, ideal_imu
+    from terranav.sim.odometer import simulate_odometer
+    from terranav.sim.trajectory import TrajectoryBuilder
+
+    lla0 = np.array([math.radians(42.37), math.radians(-71.15), 10.0])
+    print("\n## Course heading sigma from the fixes' scatter (simulation)\n")
+    print(f"{n_runs} draws; fixes 2.5 Hz with 2 m white noise reporting 0.9 m; 2 m/s, 10 s window.\n")
+    print("| turn in the window [rad] | sigma from the stated 0.9 m [deg] | stated sigma, RMS over the draws [deg] "
+          "| actual heading error, RMS [deg] | heading NEES |")
+    print("|---|---|---|---|---|")
+    for turn in (0.0, 0.6):
+        b = TrajectoryBuilder(lla0, yaw0=-0.6, speed0=2.0)
+        b = b.turn(turn, radius=20.0 / max(turn, 1e-9)) if turn else b.cruise(10.0)
+        traj = b.cruise(10.0).build()
+        imu0, truth = ideal_imu(traj, 100.0)
+        err, std = [], []
+        for seed in range(n_runs):
+            imu, _ = corrupt_imu(imu0, IMU_PRESETS["mems"], seed=seed)
+            odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=100 + seed).data
+            g = simulate_gnss(traj, 2.5, sigma_ned=(2.0, 2.0, 4.0), report_std=(0.9, 0.9, 1.8), seed=300 + seed).data
+            lev = level_at_start(imu, odo)
+            h, s, _ = heading_from_course(imu, odo, g, window_s=10.0, roll=lev["roll"], pitch=lev["pitch"])
+            err.append((h - truth.rpy[0, 2] + math.pi) % (2 * math.pi) - math.pi)
+            std.append(s)
+        err, std = np.array(err), np.array(std)
+        chord = 20.0 * (math.sin(turn / 2) / (turn / 2) if turn else 1.0)
+        print(f"| {turn:.1f} | {math.degrees(math.atan2(math.sqrt(2) * 0.9, chord)):.2f} | "
+              f"{math.degrees(np.sqrt(np.mean(std ** 2))):.2f} | {math.degrees(np.sqrt(np.mean(err ** 2))):.2f} | "
+              f"{np.mean((err / std) ** 2):.2f} |")
+
+
 def sim_heading_sigma(n_runs: int = 50) -> None:
     """Monte Carlo of the heading without heading information (tests/_sim_drives.
     straight_heading_runs): the stated heading sigma and the heading NEES over time for the
@@ -371,7 +411,11 @@ def main(argv=None) -> None:
     ap.add_argument("--work", type=Path, default=None, help="keep the output folders here")
     ap.add_argument("--no-sim", action="store_true", help="skip the simulated tables")
     ap.add_argument("--sim-only", action="store_true", help="only the simulated heading-sigma table")
+    ap.add_argument("--course-only", action="store_true", help="only the course-heading sigma table")
     a = ap.parse_args(argv)
+    if a.course_only:
+        course_heading_sigma()
+        return
     if a.sim_only:
         sim_heading_sigma()
         return
@@ -382,6 +426,7 @@ def main(argv=None) -> None:
         husky_late_gnss_table(a.work or Path(tmp))
         drive_table(a.work or Path(tmp))
     if not a.no_sim:
+        course_heading_sigma()
         indoor_table()
         sim_heading_sigma()
 
