@@ -221,10 +221,58 @@ def test_heading_from_course_within_its_sigma(turn):
         z.append(err / s)
         assert "no GNSS in the filter" in note
     z = np.array(z)
-    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg
-    assert 6 * D2R < s < 10 * D2R
+    # chord ~10 m, sigma sqrt(2) * 1 m across: about 8 deg, times max(1, sqrt(chi2/dof)) of the
+    # track fit, whose chi2/dof (46 dof) scatters by sqrt(2/46) about 1 with the stated sigma right
+    assert 6 * D2R < s < 10 * D2R * math.sqrt(1.0 + 3.0 * math.sqrt(2.0 / 46.0))
     assert np.all(np.abs(z) < 3.0), z
     assert 0.4 < np.sqrt(np.mean(z ** 2)) < 1.6, z
+
+
+@pytest.mark.parametrize("turn", [0.0, 0.6])
+def test_heading_sigma_from_the_fixes_scatter_when_the_stated_sigma_is_too_small(turn):
+    """Fixes with 2 m white noise that report 0.9 m (as the Husky's /fix; a robot at 2 m/s, turning 0
+    or 0.6 rad in the 10 s window): the chord sigma from
+    the stated sigmas is 2.2 times too small; scaled by the track fit's chi-square per degree of
+    freedom, the stated heading sigma matches the spread of the actual heading error over 60
+    noise draws (NEES about 1), and it is never below the one from the stated sigmas."""
+    from terranav.estimation.local_start import course_track_fit
+
+    yaw0 = -0.6
+    b = TrajectoryBuilder(LLA0, yaw0=yaw0, speed0=2.0)
+    b = b.turn(turn, radius=20.0 / max(turn, 1e-9)) if turn else b.cruise(10.0)
+    traj = b.cruise(10.0).build()
+    imu0, truth = ideal_imu(traj, 100.0)
+    err, std = [], []
+    for seed in range(60):
+        imu, _ = corrupt_imu(imu0, IMU_PRESETS["mems"], seed=seed)
+        odo = simulate_odometer(traj, 10.0, speed_noise_std=0.02, seed=100 + seed).data
+        g = simulate_gnss(traj, 2.5, sigma_ned=(2.0, 2.0, 4.0), report_std=(0.9, 0.9, 1.8), seed=300 + seed).data
+        lev = level_at_start(imu, odo)
+        h, s, note = heading_from_course(imu, odo, g, window_s=10.0, roll=lev["roll"], pitch=lev["pitch"])
+        err.append((h - truth.rpy[0, 2] + math.pi) % (2 * math.pi) - math.pi)
+        std.append(s)
+        assert "chi2/dof" in note
+    err, std = np.array(err), np.array(std)
+    # chord ~20 m (2 m/s): from the stated 0.9 m the sigma would be atan(sqrt(2) 0.9 / 20) = 3.6 deg
+    chord = 20.0 * (math.sin(turn / 2) / (turn / 2) if turn else 1.0)
+    s_stated = math.atan2(math.sqrt(2.0) * 0.9, chord)
+    assert np.all(std >= 0.999 * s_stated)
+    nees = float(np.mean((err / std) ** 2))
+    assert 0.7 < nees < 1.4, nees
+    # the spread of the actual error is that of 2 m fixes, and the stated sigma follows it
+    assert np.std(err) > 1.6 * s_stated
+    assert 0.8 < np.sqrt(np.mean(std ** 2)) / np.sqrt(np.mean(err ** 2)) < 1.25
+    # the fit itself: fixes with the stated sigma right give chi2/dof ~ 1, 2.2x too small ~ 4.9
+    rng = np.random.default_rng(5)
+    p_dr = np.c_[np.linspace(0, 10, 25), np.zeros(25)]
+    rot = np.exp(1j * 0.3) * (p_dr[:, 0] + 1j * p_dr[:, 1]) + (3.0 - 2.0j)
+    p_true = np.c_[rot.real, rot.imag]
+    chi = [course_track_fit(p_true + rng.normal(0.0, sd, (25, 2)), p_dr, np.full(25, 0.9))["chi2_dof"]
+           for sd in (0.9, 2.0) for _ in range(200)]
+    assert np.mean(chi[:200]) == pytest.approx(1.0, abs=0.05)
+    assert np.mean(chi[200:]) == pytest.approx((2.0 / 0.9) ** 2, rel=0.05)
+    fit = course_track_fit(p_true, p_dr, np.full(25, 0.9))
+    assert fit["rotation_rad"] == pytest.approx(0.3) and fit["scale"] == pytest.approx(1.0)
 
 
 def test_heading_from_course_refuses_a_robot_that_barely_moves():
@@ -279,10 +327,13 @@ def test_husky_without_gnss_end_error_within_5_percent(husky_runs):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="issue #19: the stated 1-sigma does not cover the end error without GNSS "
-                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset; 17.28 m against 0.91 m without): "
-                   "the heading sigma now holds, but the odometer scale is 'observed' through the INS (estimate "
-                   "+26 %, sigma 0.7 %, against about 0 % from the GPS distance) and the heading from the first 10 s "
-                   "of course is about 18 deg off against its 8.9 deg sigma; see docs/no-gnss.md")
+                   "(measured 13.19 m against 1.74 m with filter.yaw_nullspace_reset). The odometer scale runs to "
+                   "+26.5 % +- 0.7 % (GPS distance: -0.2 %); it is observable from the accelerometers (in simulation "
+                   "-2.94 % +- 0.22 % against a true -2.91 %), so the +26.5 % absorbs an INS/odometer mismatch of this "
+                   "data: with the scale a consider state (odometer.scale_consider) the end error is 48.46 m (sigma "
+                   "6.82 m) with its 10 % prior, 19.69 m (2.41 m) with 2 %. The course heading's fit scatter (chi2/dof "
+                   "0.05 over the first 10 s) does not reveal the fixes' ~2 m errors, correlated over seconds, so its "
+                   "sigma stays 8.9 deg against the loop's 18 deg rotation; see docs/no-gnss.md")
 def test_husky_without_gnss_sigma_covers_the_end_error(husky_runs):
     d = husky_runs["husky_no_gps"].metrics["drift"]
     assert d["end_error_m"] <= 3.0 * d["end_sigma_m"]
@@ -561,3 +612,61 @@ def test_husky_gnss_after_120s_is_tied_to_the_first_fix(tmp_path):
     assert np.sqrt(np.mean(ef.e_h[after] ** 2)) < 3.0
     rms_s = np.sqrt(np.mean(es.e_h[es.t < t_fix] ** 2))
     assert rms_s < 10.0 and rms_s < 0.1 * np.sqrt(np.mean(ef.e_h[before] ** 2))
+
+
+# ----------------------------------------------------------------------------- odometer scale as a consider state
+def test_consider_update_never_moves_the_consider_state():
+    """The Schmidt-Kalman update (core.kalman.update_consider_s) against the textbook form: the
+    gain's row of the consider state is zero, the Joseph-form covariance with that gain; the
+    consider state's estimate and variance are untouched, and the other states' covariance is
+    at least that of the optimal update (it gives up the consider state's correction)."""
+    from terranav.core.kalman import update_consider_s, update_s
+
+    rng = np.random.default_rng(3)
+    n, m, k = 6, 2, 4
+    A = rng.normal(size=(n, n))
+    P0 = A @ A.T + n * np.eye(n)
+    H = rng.normal(size=(m, n))
+    R = np.diag([0.3, 0.5])
+    y = rng.normal(size=m)
+    x0 = rng.normal(size=n) * 0.1
+    x, P = x0.copy(), P0.copy()
+    nis, ok, _ = update_consider_s(x, P, y, H, R, np.inf, False, k)
+    S = H @ P0 @ H.T + R
+    K = P0 @ H.T @ np.linalg.inv(S)
+    K[k] = 0.0
+    IKH = np.eye(n) - K @ H
+    assert ok and nis == pytest.approx(float((y - H @ x0) @ np.linalg.solve(S, y - H @ x0)))
+    np.testing.assert_allclose(x, x0 + K @ (y - H @ x0), atol=1e-12)
+    np.testing.assert_allclose(P, IKH @ P0 @ IKH.T + K @ R @ K.T, atol=1e-10)
+    assert x[k] == x0[k] and P[k, k] == pytest.approx(P0[k, k], rel=1e-12)
+    xo, Po = x0.copy(), P0.copy()
+    update_s(xo, Po, y, H, R, np.inf, False)
+    keep = [i for i in range(n) if i != k]
+    d = P[np.ix_(keep, keep)] - Po[np.ix_(keep, keep)]
+    assert np.linalg.eigvalsh(0.5 * (d + d.T)).min() > -1e-10
+    assert Po[k, k] < P0[k, k]                      # the optimal update does move the scale
+
+
+@pytest.mark.slow
+def test_indoor_robot_odometer_scale_against_truth():
+    """The simulated indoor robot with a 3 % encoder scale error (true filter scale
+    1 / 1.03 - 1 = -2.9 %) and a 5 % scale prior, ZUPT/ZARU on: the estimated scale is within 3
+    of its sigmas of the truth; as a consider state (odometer.scale_consider) it stays at 0 with
+    its 5 % prior, which covers the truth, the stated end sigma grows by the scale's share and
+    covers the end error (3 sigma)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "tests"))
+    from _sim_drives import indoor_runs
+
+    true_scale = 1.0 / 1.03 - 1.0
+    est = indoor_runs(0, odo_scale_error=0.03, zupt_cases=(True,), odometer_scale_sigma=0.05)[True]
+    con = indoor_runs(0, odo_scale_error=0.03, zupt_cases=(True,), odometer_scale_sigma=0.05,
+                      odometer_scale_consider=True)[True]
+    assert abs(est["odo_scale_est"] - true_scale) < 3.0 * est["odo_scale_sigma"], est
+    # no update moves it: its sigma is the prior's plus the scale's small process noise
+    assert con["odo_scale_est"] == 0.0 and con["odo_scale_sigma"] == pytest.approx(0.05, rel=1e-3)
+    assert abs(con["odo_scale_est"] - true_scale) < con["odo_scale_sigma"]
+    assert con["end_sigma_m"] > est["end_sigma_m"]
+    assert con["end_error_m"] < 3.0 * con["end_sigma_m"], con
