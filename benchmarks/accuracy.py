@@ -213,7 +213,17 @@ def bench_rows(quick: bool = False) -> list[Row]:
     _benchdata.generate(3600)
     sets = {"run": {"end_s": 600.0}} if quick else None
     res, cfg = example_run("bench_kfgins_hour", sets)
-    s = score_run(res, cfg)
+    if res.inputs is None or res.inputs.reference is None:
+        # the hour runs in blocks ([run] chunk_s, automatic above 32 MB of IMU text): nothing is
+        # kept in memory, so the figures are the run's own metrics.json (the same METRICS.md
+        # figures, tests/test_chunked.py: equal to the in-memory run's)
+        m = res.metrics
+        s = {"fwd": {k: m[k] for k in ("horizontal_rmse_m", "horizontal_max_m", "yaw_rmse_deg")},
+             "gnss": {"gnss_horizontal_rmse_m": m.get("gnss_horizontal_rmse_m") or float("nan")}}
+        if isinstance(m.get("smoothed"), dict):
+            s["smooth"] = {"horizontal_rmse_m": m["smoothed"]["horizontal_rmse_m"]}
+    else:
+        s = score_run(res, cfg)
     f = s["fwd"]
     if quick:
         target, met = "(10-min subset: no target)", None
@@ -223,7 +233,8 @@ def bench_rows(quick: bool = False) -> list[Row]:
                   "(C++ ref 0.59/1.72/0.19 + 2 %)")
         met = bool(f["horizontal_rmse_m"] <= lim["rmse_m"] and f["horizontal_max_m"] <= lim["max_m"]
                    and f["yaw_rmse_deg"] <= lim["yaw_rmse_deg"])
-    duration = res.solution.t[-1] - res.solution.t[0]
+    duration = (res.solution.t[-1] - res.solution.t[0] if res.solution is not None
+                else float(res.metrics["duration_s"]))
     return [_row("bench (synthetic, GNSS simulated)", f"21 states, FORMAT.md reference-run noise, {duration:.0f} s "
                  + _cmd("bench_kfgins_hour", sets), s, target, met,
                  {"wall_s": res.summary["wall_time_s"], "imu_samples": res.summary["imu_samples"]})]

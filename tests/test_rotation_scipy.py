@@ -210,3 +210,20 @@ def test_compare_interpolates_the_attitude_as_slerp_on_every_solution_epoch(rng)
     full = rot.slerp(tr, t, rot.euler_to_quat(rpy))
     assert np.max(np.abs(e.q_sol - full)) < TOL
     assert np.max(np.abs(e.att - rot.wrap_angle(rot.quat_to_euler(full)))) < TOL
+
+
+def test_slerp_with_nan_keys_gives_nan_where_they_bracket():
+    """A reference without attitude (the Husky's GPS reference: NaN rpy) is interpolated to NaN
+    rows, as the former formula did, not refused by scipy's zero-norm check."""
+    t_key = np.arange(6.0)
+    q = rot.euler_to_quat(np.column_stack([np.zeros(6), np.zeros(6), np.linspace(0.0, 1.0, 6)]))
+    q[2] = np.nan
+    t = np.array([0.5, 1.5, 2.0, 2.5, 3.5, 5.0, 7.0])
+    out = rot.slerp(t, t_key, q)
+    bad = np.isnan(out).any(axis=1)
+    assert bad.tolist() == [False, True, True, True, False, False, False]
+    good = ~bad
+    full = rot.slerp(t[good], np.delete(t_key, 2), np.delete(q, 2, axis=0))
+    assert np.allclose(out[good], full, atol=1e-12)
+    allnan = rot.slerp(t, t_key, np.full((6, 4), np.nan))
+    assert np.isnan(allnan).all()

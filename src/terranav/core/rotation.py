@@ -460,13 +460,20 @@ def slerp(t, t_key, q_key):
     """Spherical linear interpolation of quaternions ``q_key`` at times ``t_key`` to ``t``
     (``scipy.spatial.transform.Slerp``; ``t_key`` strictly increasing), scalar part >= 0.
 
-    ``t`` outside ``[t_key[0], t_key[-1]]`` is clamped to the end rotations.
+    ``t`` outside ``[t_key[0], t_key[-1]]`` is clamped to the end rotations. A key that is not
+    finite (a reference without attitude: NaN rows) makes the times it brackets NaN.
     """
     t = np.asarray(t, dtype=float)
     t_key = np.asarray(t_key, dtype=float)
     q_key = _as_quat(q_key)
     from scipy.spatial.transform import Slerp
 
-    interp = Slerp(t_key, _from_quat(q_key))
-    tc = np.clip(t, t_key[0], t_key[-1])
-    return _positive_scalar(interp(tc.reshape(-1)).as_quat(scalar_first=True)).reshape(t.shape + (4,))
+    ok = np.all(np.isfinite(q_key), axis=-1) & (np.sum(q_key * q_key, axis=-1) > 0.0)
+    q_use = q_key if ok.all() else np.where(ok[:, None], q_key, np.array([1.0, 0.0, 0.0, 0.0]))
+    interp = Slerp(t_key, _from_quat(q_use))
+    tc = np.clip(t, t_key[0], t_key[-1]).reshape(-1)
+    out = _positive_scalar(interp(tc).as_quat(scalar_first=True))
+    if not ok.all():
+        k = np.clip(np.searchsorted(t_key, tc, side="right") - 1, 0, len(t_key) - 2)
+        out[~(ok[k] & ok[k + 1])] = np.nan
+    return out.reshape(t.shape + (4,))
