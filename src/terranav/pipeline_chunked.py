@@ -20,8 +20,10 @@ in-memory run (``tests/test_chunked.py`` compares them), apart from the wall tim
 from __future__ import annotations
 
 import os
+import queue
 import shutil
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -167,6 +169,99 @@ class _Untrusted:
             self._close(self.open_t0, self.last_t)
             self.open_t0 = None
         return self.count, (self.count / self.n if self.n else 0.0), self.spans[:self.max_spans]
+
+
+class _Prefetch:
+    """The items of an iterator produced ahead, in a thread (at most ``depth`` waiting):
+    the next IMU block is read and parsed (:mod:`terranav.io._numparse`, compiled, without
+    the GIL) while the filter runs the current one. An exception of the iterator is raised
+    by :meth:`next` at its place in the sequence, as a plain loop raises it."""
+
+    _END = object()
+
+    def __init__(self, it, fn=None, depth: int = 1):
+        self._q = queue.Queue(depth)
+        self._stop = threading.Event()
+        self._th = threading.Thread(target=self._run, args=(it, fn), name="terranav-read", daemon=True)
+        self._th.start()
+
+    def _put(self, item) -> bool:
+        while not self._stop.is_set():
+            try:
+                self._q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def _run(self, it, fn) -> None:
+        try:
+            for x in it:
+                if not self._put((True, x if fn is None else fn(x))):
+                    return
+            self._put((True, self._END))
+        except BaseException as e:  # noqa: BLE001 - handed to the consumer
+            self._put((False, e))
+        finally:
+            close = getattr(it, "close", None)
+            if close is not None:
+                close()
+
+    def next(self):
+        """The next item, or None after the last."""
+        ok, x = self._q.get()
+        if not ok:
+            raise x
+        return None if x is self._END else x
+
+    def close(self) -> None:
+        self._stop.set()
+        while self._th.is_alive():
+            try:
+                self._q.get(timeout=0.05)
+            except queue.Empty:
+                pass
+        self._th.join()
+
+
+class _Sink:
+    """``fn`` applied to the filter's output blocks in order, in one thread (the solution
+    file, the metrics), while the filter runs the next block (its compiled loop releases
+    the GIL). The first exception is kept; :meth:`finish` raises it."""
+
+    _END = object()
+
+    def __init__(self, fn, depth: int = 1):
+        self._fn = fn
+        self._q = queue.Queue(depth)
+        self.error = None
+        self._th = threading.Thread(target=self._run, name="terranav-write", daemon=True)
+        self._th.start()
+
+    def _run(self) -> None:
+        while True:
+            x = self._q.get()
+            if x is self._END:
+                return
+            if self.error is None:
+                try:
+                    self._fn(x)
+                except BaseException as e:  # noqa: BLE001 - raised by finish()
+                    self.error = e
+
+    def put(self, x) -> None:
+        if self.error is not None:
+            self.finish()
+        self._q.put(x)
+
+    def finish(self) -> None:
+        """Wait for the blocks given so far; raise the first exception of ``fn``."""
+        if self._th.is_alive():
+            self._q.put(self._END)
+            self._th.join()
+        if self.error is not None:
+            e, self.error = self.error, None
+            raise e
 
 
 def _block_trajectory(blk, lay, time_base):
@@ -325,23 +420,36 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
         run_time = 0.0
         n_blocks = 0
         time_base = imu0.time_base
-        data = imu0
-        while data is not None:
-            t_run = time.perf_counter()
-            blk = nav.push(data.t, data.gyro, data.accel)
-            run_time += time.perf_counter() - t_run
-            n_blocks += 1
+        rotation = cfg.inputs.imu.rotation_deg
+
+        def sink(blk):
             tr = _block_trajectory(blk, lay, time_base)
             if csv is not None:
                 csv.write(tr)
             unt.add(blk.t, (blk.flags & FL_UNTRUSTED) != 0)
             ref.feed_until([met], float(blk.t[-1]))
             met.add_solution(tr)
-            del tr, blk
-            try:
-                data = P.rotate_imu(next(imu_it)[0], cfg.inputs.imu.rotation_deg)
-            except StopIteration:
-                data = None
+
+        # three stages at once, in order: reading block k+1, the filter on block k, writing
+        # and scoring block k-1 (the same calls on the same blocks as one loop)
+        reader = _Prefetch(imu_it, lambda item: P.rotate_imu(item[0], rotation))
+        writer = _Sink(sink)
+        try:
+            data = imu0
+            while data is not None:
+                t_run = time.perf_counter()
+                blk = nav.push(data.t, data.gyro, data.accel)
+                run_time += time.perf_counter() - t_run
+                n_blocks += 1
+                writer.put(blk)
+                del blk
+                data = reader.next()
+        except BaseException:
+            writer.finish()            # an error of an earlier block first, as in one loop
+            raise
+        finally:
+            reader.close()
+        writer.finish()
         if np.isfinite(t_end) and nav._t_last != t_end:
             raise InputError("the IMU file changed while it was read", str(imu_path))
         ref.feed_until([met], np.inf)

@@ -145,6 +145,7 @@ class StreamingMetrics:
         self.lengths = tuple(float(x) for x in relative_lengths)
         self.step = int(relative_step)
         self.consistency = consistency
+        self._chi2 = chi2_bounds(3, 1, 0.05)     # the 95 % bounds of one 3-dof NEES value
         self.spill_path = Path(spill_dir) / f"spill_eh_{abs(hash(name)) % 10**8}.f64"
         self._eh = open(self.spill_path, "wb")
         self.lla0 = None
@@ -200,8 +201,13 @@ class StreamingMetrics:
         if ref is not None:
             k = int(np.searchsorted(ref.t, sol.t[-1], side="right"))
             if k > 0:
-                sol_all = sol if first else concat_rows(self._sol_tail, sol)
-                e = compare(sol_all, take_rows(ref, slice(0, k)), self.lever, lla0=self.lla0, name=self.name)
+                rk = take_rows(ref, slice(0, k))
+                # the previous row is needed only to interpolate at epochs before this
+                # block's first; reference epochs that are this block's own are its rows
+                # (what one compare of the whole run does: no interpolation at the knots)
+                own = k == len(sol.t) and bool(np.array_equal(rk.t, sol.t))
+                sol_all = sol if first or own else concat_rows(self._sol_tail, sol)
+                e = compare(sol_all, rk, self.lever, lla0=self.lla0, name=self.name)
                 self._accumulate(e)
                 ref = take_rows(ref, slice(k, None))
             ref = ref if len(ref.t) else None
@@ -252,7 +258,7 @@ class StreamingMetrics:
         self._d_last = float(d[-1])
         self._ned_last = e.ref_ned[-1].copy()
         if self.consistency:
-            lo, hi = chi2_bounds(3, 1, 0.05)
+            lo, hi = self._chi2
             for b in ("pos", "vel", "att"):
                 try:
                     v = nees(e, b)

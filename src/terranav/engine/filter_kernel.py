@@ -479,7 +479,7 @@ def _write_cov_blocks(row, P, PI, VI, AI):
             row[27 + 3 * i + j] = P[AI + i, AI + j]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, snaps):
     """Run the integration filter over IMU samples ``[k0, k1)``, resuming from a state.
 

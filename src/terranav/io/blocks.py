@@ -20,9 +20,10 @@ from typing import Callable, Iterator
 import numpy as np
 
 from ..core.exceptions import InputError
-from ._common import CHUNK_BYTES, MAX_LINE_BYTES, MAX_TEXT_BYTES, ReadReport, _TextCheck, open_regular, report_gaps
+from ._common import (_BOM, CHUNK_BYTES, MAX_LINE_BYTES, MAX_TEXT_BYTES, ReadReport, _TextCheck, open_regular,
+                      report_gaps)
 
-__all__ = ["iter_line_blocks", "BlockReader", "kfgins_imu_blocks", "kfgins_nav_blocks", "kfgins_gnss_blocks",
+__all__ = ["iter_line_blocks", "iter_byte_blocks", "BlockReader", "kfgins_imu_blocks", "kfgins_nav_blocks", "kfgins_gnss_blocks",
            "read_kfgins_gnss", "peek_last_time", "CsvBlockWriter"]
 
 
@@ -72,6 +73,56 @@ def iter_line_blocks(path, rows: int, *, max_bytes: int | None = MAX_TEXT_BYTES
     yield lines, first, True
 
 
+def iter_byte_blocks(path, rows: int, *, max_bytes: int | None = MAX_TEXT_BYTES
+                     ) -> Iterator[tuple[bytes, int, bool]]:
+    """:func:`iter_line_blocks` without the strings: yield ``(data, first_line, last)``, the
+    bytes of the same blocks (every block but the last exactly ``rows`` lines, each with its
+    line feed; the last the rest of the file, trailing blank lines included).
+
+    The file is checked a chunk at a time as :func:`iter_line_blocks` checks it (NUL bytes,
+    line length, UTF-8; a leading byte-order mark is dropped), so a block's bytes decode as
+    UTF-8 and the errors are raised at the same point of the iteration.
+    """
+    if rows < 2:
+        raise ValueError("rows must be >= 2")
+    f, _ = open_regular(path, max_bytes=max_bytes)
+    chk = _TextCheck(str(path), MAX_LINE_BYTES)
+    buf = b""
+    pos = 0                               # start of the next block in buf
+    lf = np.zeros(0, np.int64)            # offsets of the line feeds in buf from pos on
+    li = 0                                # the next of them
+    first = 1
+    head = True
+    try:
+        while True:
+            b = f.read(CHUNK_BYTES)
+            chk.feed(b, final=not b)
+            chk.parts.clear()
+            if head and b:
+                if b.startswith(_BOM):
+                    b = b[len(_BOM):]
+                head = False
+            if b:
+                if pos:
+                    buf = buf[pos:]
+                    lf = lf[li:] - pos
+                    pos = li = 0
+                new = np.flatnonzero(np.frombuffer(b, np.uint8) == 10) + len(buf)
+                lf = np.concatenate([lf, new]) if len(lf) else new
+                buf += b
+            while len(lf) - li >= rows + 2:
+                end = int(lf[li + rows - 1]) + 1
+                yield buf[pos:end], first, False
+                first += rows
+                li += rows
+                pos = end
+            if not b:
+                break
+    finally:
+        f.close()
+    yield buf[pos:], first, True
+
+
 class BlockReader:
     """Iterate over a text log a block at a time through a whole-file reader.
 
@@ -118,10 +169,34 @@ class BlockReader:
                 raise
             raise InputError(e.message, e.source, e.line + first - 1, e.field) from None
 
+    def _parse_bytes(self, data: bytes, first: int, last: bool):
+        """A block of :func:`iter_byte_blocks` in one compiled pass
+        (:func:`terranav.io._numparse.parse_block`) when every line is ``fields`` plain
+        numbers, then ``from_table``; else its lines through :meth:`_read` (the same values
+        for plain lines, the reader's error message otherwise)."""
+        if self.from_table is not None:
+            from ._numparse import parse_block
+
+            body = data.rstrip() if last else data
+            n = (body.count(b"\n") + (1 if body else 0)) if last else self.rows
+            if n >= 2:
+                v, _ = parse_block(np.frombuffer(body, np.uint8), 0, len(body), n, self.fields, MAX_LINE_BYTES)
+                if v is not None:
+                    return self.from_table(v, first, self.src)
+        lines = data.decode("utf-8").split("\n")
+        if last:
+            while lines and not lines[-1].strip():
+                lines.pop()
+        else:
+            lines.pop()                                    # after the block's last line feed
+            if not lines[-1].strip():
+                raise InputError("empty line inside the data", self.src, line=first + self.rows - 1)
+        return self._read(lines, first)
+
     def __iter__(self):
         t_last = None
-        for lines, first, _last in iter_line_blocks(self.path, self.rows):
-            data, rep = self._read(lines, first)
+        for block, first, last in iter_byte_blocks(self.path, self.rows):
+            data, rep = self._parse_bytes(block, first, last)
             t = np.asarray(self.time_of(data), float)
             if t_last is not None:
                 if not t[0] > t_last:
