@@ -62,13 +62,18 @@ def generate() -> Path:
     return DATA
 
 
+LAST_CPU = [0.0]                  #: CPU seconds (user + system, all threads) of the last :func:`timed` call
+
+
 def timed(args, env, cwd=None) -> tuple[float, float, int, str]:
-    """(wall s, peak RSS MB, exit status, stderr) of one subprocess."""
+    """(wall s, peak RSS MB, exit status, stderr) of one subprocess (its CPU seconds in
+    :data:`LAST_CPU`: on a shared machine they move far less with the load than the wall)."""
     t0 = time.perf_counter()
     p = subprocess.Popen(args, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     err = p.stderr.read().decode("utf-8", "replace")
     _, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
+    LAST_CPU[0] = ru.ru_utime + ru.ru_stime
     p.returncode = os.waitstatus_to_exitcode(status)
     return wall, ru.ru_maxrss / 1024.0, p.returncode, err
 
@@ -134,18 +139,21 @@ def main(argv=None) -> int:
         # one untimed run: numba cache warm (compiled once), files in the page cache
         wall, _, rc, err = timed(terranav("run", str(CONFIG), "--out", str(tmp / "run"), "--quiet"), env)
         check(rc, err, "terranav run")
-        walls, rss = [], []
+        walls, rss, cpus = [], [], []
         for _ in range(a.repeats):
             wall, peak, rc, err = timed(terranav("run", str(CONFIG), "--out", str(tmp / "run"), "--quiet"), env)
             check(rc, err, "terranav run")
             walls.append(wall)
             rss.append(peak)
+            cpus.append(LAST_CPU[0])
         m = json.loads((tmp / "run" / "metrics.json").read_text())
         n = int(m["imu_samples"]) - 1               # increments propagated (the first row is the start)
         wall = statistics.median(walls)
         rate = n / wall
         row("terranav run: wall", wall, "s", None, None)
         row("terranav run: IMU samples per wall-second", rate, "1/s", f">= {TARGET_RATE:,}", rate >= TARGET_RATE)
+        row("terranav run: CPU (user + system, all threads)", statistics.median(cpus), "s", None, None)
+        row("  IMU samples per CPU-second", n / statistics.median(cpus), "1/s", None, None)
         row("terranav run: peak RSS", statistics.median(rss), "MB", None, None)
         for k, label in (("horizontal_rmse_m", "horizontal RMSE"), ("horizontal_max_m", "horizontal max"),
                          ("yaw_rmse_deg", "yaw RMSE")):
@@ -171,6 +179,7 @@ def main(argv=None) -> int:
             w, _, rc, err = timed(terranav("demo", "--out", str(tmp / "demo"), "--quiet"), denv)
             check(rc, err, "terranav demo (cold)")
             row("terranav demo, cold numba cache", w, "s", f"<= {TARGET_DEMO_COLD_S:g}", w <= TARGET_DEMO_COLD_S)
+            row("  CPU of the cold demo", LAST_CPU[0], "s", None, None)
             ts = []
             for _ in range(a.repeats):
                 w, _, rc, err = timed(terranav("demo", "--out", str(tmp / "demo"), "--quiet"), denv)
@@ -178,6 +187,7 @@ def main(argv=None) -> int:
                 ts.append(w)
             w = statistics.median(ts)
             row("terranav demo, warm", w, "s", f"<= {TARGET_DEMO_WARM_S:g}", w <= TARGET_DEMO_WARM_S)
+            row("  CPU of the last warm demo", LAST_CPU[0], "s", None, None)
 
         prof = profile_run(env, tmp) if a.profile else None
 

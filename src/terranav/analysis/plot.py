@@ -13,6 +13,7 @@ reference epoch so that every figure shares one time axis).
 from __future__ import annotations
 
 import io
+import os
 
 import numpy as np
 import matplotlib
@@ -26,7 +27,7 @@ from ..core.rotation import quat_to_euler, wrap_angle
 from ..core.types import GnssData, Trajectory
 from ..core.units import DEG_PER_H, MG, RAD2DEG
 
-__all__ = ["figure_png", "save_figure", "plot_trajectory", "plot_position_error", "plot_velocity_error",
+__all__ = ["figure_png", "figures_png", "save_figure", "plot_trajectory", "plot_position_error", "plot_velocity_error",
            "plot_attitude", "plot_states", "plot_innovations", "plot_error_cdf", "plot_uncertainty", "DISPLAY_UNITS"]
 
 #: SI unit -> (display unit, factor) used for state histories
@@ -52,6 +53,39 @@ def figure_png(fig: Figure, dpi: int = _DPI) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi)
     return buf.getvalue()
+
+
+#: processes rendering a report's figures at once (:func:`figures_png`)
+RENDER_PROCESSES = min(2, os.cpu_count() or 1)
+_PENDING: list = []           # the figures a forked renderer reads (inherited, never pickled)
+
+
+def _render_pending(i: int) -> bytes:
+    fig, dpi = _PENDING[i]
+    return figure_png(fig, dpi)
+
+
+def figures_png(figs, dpi: int = _DPI) -> list[bytes]:
+    """:func:`figure_png` of every figure of ``figs``, in order, rendered by
+    :data:`RENDER_PROCESSES` forked processes at once (the Agg rendering and the layout
+    hold the GIL: threads would not help). The bytes are those of a rendering in this
+    process (the children are copies of it). In one process when fork is not available,
+    when this process runs other threads (a fork copies only the calling thread) or for
+    a single figure."""
+    import multiprocessing
+    import threading
+
+    figs = list(figs)
+    n = min(RENDER_PROCESSES, len(figs))
+    if n < 2 or threading.active_count() > 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [figure_png(f, dpi) for f in figs]
+    global _PENDING
+    _PENDING = [(f, dpi) for f in figs]
+    try:
+        with multiprocessing.get_context("fork").Pool(n) as pool:
+            return pool.map(_render_pending, range(len(figs)), chunksize=1)
+    finally:
+        _PENDING = []
 
 
 def save_figure(fig: Figure, path, dpi: int = _DPI):

@@ -554,8 +554,8 @@ def write_report(path, info: RunInfo, reference: Trajectory | None, solutions: d
 
     rendered = []
     fig_paths = {}
-    for stem, title, caption, fig in figs:
-        png = _plot.figure_png(fig, dpi)
+    pngs = _plot.figures_png([f[3] for f in figs], dpi)
+    for (stem, title, caption, fig), png in zip(figs, pngs):
         rendered.append((title, caption, png))
         if write_png:
             fig_paths[stem] = atomic_write(outdir / f"{stem}.png", png)
