@@ -234,8 +234,10 @@ class ChunkedNavigator:
                                      f"(t = {t[bad]!r}); this is a bug, please report it")
         self._upd.append(out.upd[:n_upd].copy())
         self._hl.append(out.hl[:n_hl].copy())
-        for b in range(64):
-            self._flag_counts[b] += int(((out.flags >> b) & 1).sum())
+        # samples with each of the 64 health bits set (bit b of byte b // 8, little-endian)
+        bits = np.unpackbits(np.ascontiguousarray(out.flags, "<i8").view(np.uint8).reshape(-1, 8), axis=1,
+                             bitorder="little")
+        self._flag_counts += bits.sum(axis=0, dtype=np.int64)
         if self.smooth:
             s = self._spill
             s["Pm"].append(out.sm_Pm[:n_upd])
