@@ -233,7 +233,7 @@ def bench_rows(quick: bool = False) -> list[Row]:
                   "(C++ ref 0.59/1.72/0.19 + 2 %)")
         met = bool(f["horizontal_rmse_m"] <= lim["rmse_m"] and f["horizontal_max_m"] <= lim["max_m"]
                    and f["yaw_rmse_deg"] <= lim["yaw_rmse_deg"])
-    duration = (res.solution.t[-1] - res.solution.t[0] if res.solution is not None
+    duration = (res.solution.t[-1] - res.solution.t[0] if res.solution is not None and len(res.solution.t)
                 else float(res.metrics["duration_s"]))
     return [_row("bench (synthetic, GNSS simulated)", f"21 states, FORMAT.md reference-run noise, {duration:.0f} s "
                  + _cmd("bench_kfgins_hour", sets), s, target, met,

@@ -738,6 +738,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
         ref = velocity_on_position_clock(ref, info["reference_velocity_offset_s"])
     lever_ref = None
+    # the fixes are of the antenna: METRICS.md's GNSS input RMSE removes its lever arm
+    lever_gnss = np.array(cfg.gnss.lever_arm_m, float) if any(cfg.gnss.lever_arm_m) else None
     logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
     logs.update({k: v for k, v in baseline_logs.items() if k in solutions})
     mets = {}
@@ -772,7 +774,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                                          for a, b in fhealth["untrusted_spans_s"]] if fhealth else [])
         rep = write_report(out / "report.html", rinfo, ref, solutions, gnss=gnss_used if gnss_used is not None
                            else None, logs=logs, outages=outages, lever_arm_b=lever_ref,
-                           geographic=info.get("init") != "local")
+                           gnss_lever_arm_b=lever_gnss, geographic=info.get("init") != "local")
         files["report"] = rep.html
         rep_errors = rep.errors
         files.update({f"figure:{k}": v for k, v in rep.figures.items()})
@@ -780,7 +782,8 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
     elif ref is not None:
         for name, tr in solutions.items():
             e = compare(tr, ref, lever_ref, name=name)
-            mets[name] = _metrics(e, outages=outages or None, gnss=gnss_for_metrics, reference=ref)
+            mets[name] = _metrics(e, outages=outages or None, gnss=gnss_for_metrics, reference=ref,
+                                  gnss_lever_arm_b=lever_gnss)
     if ref is not None and mode in ("ins", "ins-odo") and primary in mets:
         # drift without GNSS in the filter (terranav.estimation.local_start.drift_metrics); a
         # local run is scored with its start put on the reference's (see above)

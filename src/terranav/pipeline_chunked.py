@@ -411,7 +411,9 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
         primary = f"{label} forward"
         sm_name = f"{label} smoothed"
         gnss_for_metrics = gnss_used if uses_gnss else None
-        met = StreamingMetrics(primary, spill, gnss=gnss_for_metrics)
+        # the fixes are of the antenna: METRICS.md's GNSS input RMSE removes its lever arm
+        lever_gnss = np.array(cfg.gnss.lever_arm_m, float) if any(cfg.gnss.lever_arm_m) else None
+        met = StreamingMetrics(primary, spill, gnss=gnss_for_metrics, gnss_lever_arm_b=lever_gnss)
         metrics_open.append(met)
         csv = CsvBlockWriter(out / "solution.csv") if out is not None and "csv" in cfg.output.formats else None
         if csv is not None:
@@ -465,7 +467,7 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
         n_upd = len(sol.updates.t)
         if fcfg.smoother and n_upd > 1:
             step("smoothing", 0.75)
-            met2 = StreamingMetrics(sm_name, spill, gnss=gnss_for_metrics)
+            met2 = StreamingMetrics(sm_name, spill, gnss=gnss_for_metrics, gnss_lever_arm_b=lever_gnss)
             metrics_open.append(met2)
             ref2 = _Reference(ref_path, _rows_for(ref_path, chunk_s))
             csv2 = None
