@@ -61,6 +61,21 @@ def concat_rows(a: Trajectory, b: Trajectory) -> Trajectory:
                       extra={k: np.concatenate([np.asarray(a.extra[k]), np.asarray(b.extra[k])]) for k in keys_e})
 
 
+def concat_many(parts) -> Trajectory:
+    """:func:`concat_rows` of a list of trajectories in one copy (the same rows and keys as
+    folding it pairwise, which copies the rows so far once per part)."""
+    parts = list(parts)
+    if len(parts) == 1:
+        return parts[0]
+    keys_s = [k for k in parts[0].std if all(k in p.std for p in parts[1:])]
+    keys_e = [k for k in parts[0].extra if all(k in p.extra for p in parts[1:])]
+    cat = lambda f: np.concatenate([np.asarray(f(p)) for p in parts])  # noqa: E731
+    return Trajectory(cat(lambda p: p.t), cat(lambda p: p.lla), cat(lambda p: p.v_n), cat(lambda p: p.rpy),
+                      source=parts[-1].source, time_base=parts[-1].time_base,
+                      std={k: cat(lambda p, k=k: p.std[k]) for k in keys_s},
+                      extra={k: cat(lambda p, k=k: p.extra[k]) for k in keys_e})
+
+
 def _lerp(a, b, t):
     """numpy's percentile interpolation (``method="linear"``), written out."""
     d = b - a
@@ -411,9 +426,7 @@ class StreamingMetrics:
             if self._ref_tail2 is not None:
                 self._gnss_brackets(self._ref_tail2, final=True)
             rows = [self._ref_first] + self._gnss_rows + ([self._ref_last] if self._ref_last is not None else [])
-            allr = rows[0]
-            for r in rows[1:]:
-                allr = concat_rows(allr, r)
+            allr = concat_many(rows)
             _, ui = np.unique(allr.t, return_index=True)
             sparse = take_rows(allr, ui)
             out.update(gnss_metrics(self.gnss, sparse, self.gnss_lever, lla0=self.lla0))

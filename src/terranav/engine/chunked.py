@@ -25,6 +25,7 @@ samples and events; the tests compare positions to 1e-6 m, forward and smoothed)
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,6 +95,68 @@ class _Spill:
             pass
 
 
+def _update_log_of_blocks(blocks, n: int, names) -> UpdateLog:
+    """:meth:`UpdateLog.from_rows` of the kernel's update rows kept per block, one after the
+    other, built a column group at a time: the whole table is never copied at once (the
+    update rows grow with the drive: issue #16, bounded memory). The same arrays."""
+    from .kernel_layout import U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y
+
+    def col(a, b=None):
+        return np.concatenate([u[:, a] if b is None else u[:, a:b] for u in blocks])
+
+    return UpdateLog(col(U_T), col(U_TYPE).astype(np.int64), col(U_Y, U_Y + 3), col(U_S, U_S + 3), col(U_NIS),
+                     col(U_OK) != 0.0, col(U_EST, U_EST + n), col(U_EST + n, U_EST + 2 * n), names)
+
+
+class _NodeSpill:
+    """The smoothed errors of the update nodes (``e_minus``, ``e_plus``, ``std_nodes``: K rows
+    each) on disk, written in any order (the backward pass runs from the end) and read back
+    a window at a time, so that they do not stay in memory while the forward spill is
+    corrected (issue #16)."""
+
+    def __init__(self, path: Path, K: int, n: int):
+        self.path = Path(path)
+        self.K, self.n = int(K), int(n)
+        self.width = 2 * n + 9
+        self.f = open(self.path, "w+b")
+        self.f.truncate(self.K * self.width * 8)
+
+    def write(self, a: int, e_minus, e_plus, std_nodes) -> None:
+        rows = np.ascontiguousarray(np.hstack([e_minus, e_plus, std_nodes]), np.float64)
+        os.pwrite(self.f.fileno(), rows.tobytes(), a * self.width * 8)
+
+    def read(self, a: int, b: int):
+        """``(e_minus, e_plus, std_nodes)`` of nodes [a, b)."""
+        raw = os.pread(self.f.fileno(), (b - a) * self.width * 8, a * self.width * 8)
+        rows = np.frombuffer(raw, np.float64).reshape(b - a, self.width)
+        n = self.n
+        return (np.ascontiguousarray(rows[:, :n]), np.ascontiguousarray(rows[:, n:2 * n]),
+                np.ascontiguousarray(rows[:, 2 * n:]))
+
+    def remove(self) -> None:
+        if not self.f.closed:
+            self.f.close()
+        try:
+            self.path.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _smooth_block(t, nav, std, tu, nodes: _NodeSpill, lay_arr):
+    """:func:`navigator.smooth_rows` of one block with only the nodes it needs read from
+    ``nodes``: from the last node at or before ``t[0]`` to the one after the node of
+    ``t[-1]`` (the first node and the last one kept when the block reaches them, so that
+    the rows before the first update and after the last one are those of the whole
+    record). The same rows as with all the nodes."""
+    K = len(tu)
+    u0 = int(np.searchsorted(tu, t[0], side="right")) - 1
+    u1 = int(np.searchsorted(tu, t[-1], side="right")) - 1
+    a = max(u0, 0)
+    b = min(max(u1 + 1, a), K - 1) + 1
+    em, ep, sn = nodes.read(a, b)
+    return smooth_rows(t, nav, std, tu[a:b], em, ep, sn, lay_arr)
+
+
 class ChunkedNavigator:
     """:class:`terranav.engine.navigator.Navigator` a block of IMU samples at a time.
 
@@ -128,6 +191,7 @@ class ChunkedNavigator:
         self._stuck_run = 0
         self._dt_nominal = None
         self._upd, self._hl = [], []
+        self._log = None          # (blocks, UpdateLog) of update_log()
         self._flag_counts = np.zeros(64, np.int64)
         self._outside_before = {}
         self._t_first = None
@@ -256,6 +320,11 @@ class ChunkedNavigator:
     # ------------------------------------------------------------------ result
     def update_log(self) -> UpdateLog:
         lay = self.kin.lay
+        if self._upd:
+            # built once per state of the log (solution() and smoothed_blocks() share it)
+            if self._log is None or self._log[0] != len(self._upd):
+                self._log = (len(self._upd), _update_log_of_blocks(self._upd, lay.n, lay.names()))
+            return self._log[1]
         rows = np.concatenate(self._upd) if self._upd else np.zeros((0, 1))
         return UpdateLog.from_rows(rows.reshape(-1, rows.shape[-1]), lay.n, lay.names())
 
@@ -301,17 +370,15 @@ class ChunkedNavigator:
         K = s["dx"].n
         log = self.update_log()
         tu = log.t
-        e_minus = np.zeros((K, n))
-        e_plus = np.zeros((K, n))
-        std_nodes = np.zeros((K, 9))
+        nodes = _NodeSpill(s["dx"].path.with_name("spill_nodes.f64"), K, n)
+        self._spill["nodes"] = nodes
         nxt = None
         b = K
         while b > 0:
             a = max(0, b - RTS_BLOCK)
             Pm, Pp, dx, Phi = (s[k].read(a, b) for k in ("Pm", "Pp", "dx", "Phi"))
             em, ep, Ps = rts_error_state(Pm, Pp, dx, Phi, carry=nxt)
-            e_minus[a:b], e_plus[a:b] = em, ep
-            std_nodes[a:b] = np.sqrt(np.maximum(np.einsum("kii->ki", Ps[:, :9, :9]), 0.0))
+            nodes.write(a, em, ep, np.sqrt(np.maximum(np.einsum("kii->ki", Ps[:, :9, :9]), 0.0)))
             nxt = (Pm[0], Phi[0], em[0], Ps[0])
             del Pm, Pp, dx, Phi, Ps
             b = a
@@ -323,7 +390,7 @@ class ChunkedNavigator:
             nav = s["nav"].read(a, b)
             std = s["std"].read(a, b)
             flags = s["flags"].read(a, b)
-            nav_s, std_s, _ = smooth_rows(t, nav, std, tu, e_minus, e_plus, std_nodes, lay_arr)
+            nav_s, std_s, _ = _smooth_block(t, nav, std, tu, nodes, lay_arr)
             yield Block(t, nav_s, std_s, flags, a)
 
     def close(self) -> None:
