@@ -104,3 +104,29 @@ def test_concat_many_equals_the_pairwise_fold():
     np.testing.assert_array_equal(got.extra["week"], fold.extra["week"])
     assert got.source == fold.source == "p3"
     assert concat_many(parts[:1]) is parts[0]
+
+
+def test_update_log_of_the_spill_equals_from_rows(tmp_path):
+    """Read back in pieces (3 rows at a time), and appends after a read still land."""
+    from terranav.engine.chunked import _Spill, _update_log_of_spill
+    from terranav.engine.kernel_layout import upd_cols
+    from terranav.engine.navigator import UpdateLog
+
+    rng = np.random.default_rng(4)
+    lay = StateLayout()
+    n = lay.n
+    sp = _Spill(tmp_path / "upd.f64", (upd_cols(n),))
+    blocks = [_update_rows(rng, k, n) for k in (4, 0, 9)]
+    for b in blocks:
+        sp.append(b)
+    first = _update_log_of_spill(sp, n, lay.names(), rows=3)
+    np.testing.assert_array_equal(first.t, np.concatenate(blocks)[:, 0])
+    blocks.append(_update_rows(rng, 5, n))
+    sp.append(blocks[-1])
+    got = _update_log_of_spill(sp, n, lay.names(), rows=3)
+    ref = UpdateLog.from_rows(np.concatenate(blocks), n, lay.names())
+    for f in ("t", "kind", "innovation", "innovation_var", "nis", "accepted", "estimates", "std"):
+        a, b = getattr(got, f), getattr(ref, f)
+        assert a.dtype == b.dtype and a.shape == b.shape, f
+        np.testing.assert_array_equal(a, b, err_msg=f)
+    sp.remove()

@@ -208,6 +208,16 @@ class _Reference:
                     m.add_reference(d)
 
 
+def _innovations(updates):
+    """The innovation columns of an update log (no state history): all that the run's
+    innovation summary reads, without the copies of the estimates that
+    ``FilterLog.from_update_log`` makes for the states (the FilterLog is not returned)."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(t=updates.t, kind=updates.kind, innovation=updates.innovation,
+                           innovation_var=updates.innovation_var, nis=updates.nis, accepted=updates.accepted)
+
+
 def run_into(cfg, out_dir, progress=None, filter_config=None):
     """:func:`terranav.pipeline._run_into` for the chunked path (``out_dir``: the staging
     folder, or None: nothing written, the metrics still computed)."""
@@ -387,7 +397,7 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
         fhealth = {k: int(c.get(k, 0)) for k in ("reinit_gnss", "gnss_jump", "reinit_refused", "cov_inflated",
                                                  "imu_gap", "state_restored")}
         fhealth["untrusted_epochs"], fhealth["untrusted_fraction"], fhealth["untrusted_spans_s"] = unt.result()
-        logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)}
+        logs = {primary: FilterLog.from_update_log(_innovations(sol.updates), name=primary)}
         info["chunked"] = {"chunk_s": chunk_s, "blocks": n_blocks}
         empty = P.Trajectory(np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)), source="terranav",
                              time_base=time_base)

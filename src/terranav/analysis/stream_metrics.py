@@ -433,9 +433,15 @@ class StreamingMetrics:
         return out
 
     def close(self) -> None:
-        """Remove the spill file."""
+        """Remove the spill file and drop the rows kept for the figures (the reference rows
+        around the fixes grow with the drive: a second solution, the smoothed one, is
+        evaluated while this object is still referenced)."""
         if not self._eh.closed:
             self._eh.close()
+        self._gnss_rows = []
+        self._ref = None
+        self._win = None
+        self._win_parts = []
         try:
             self.spill_path.unlink()
         except FileNotFoundError:

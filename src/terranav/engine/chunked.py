@@ -108,6 +108,31 @@ def _update_log_of_blocks(blocks, n: int, names) -> UpdateLog:
                      col(U_OK) != 0.0, col(U_EST, U_EST + n), col(U_EST + n, U_EST + 2 * n), names)
 
 
+def _update_log_of_spill(sp: "_Spill", n: int, names, rows: int = 8192) -> UpdateLog:
+    """:meth:`UpdateLog.from_rows` of the update rows spilled to ``sp``, read back ``rows``
+    at a time into the log's arrays (the table is never in memory twice). The same arrays."""
+    from .kernel_layout import U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y
+
+    K = sp.n
+    w = int(np.prod(sp.row_shape))
+    if not sp.f.closed:
+        sp.f.flush()
+    log = UpdateLog(np.empty(K), np.empty(K, np.int64), np.empty((K, 3)), np.empty((K, 3)), np.empty(K),
+                    np.empty(K, bool), np.empty((K, n)), np.empty((K, n)), names)
+    for a in range(0, K, rows):
+        b = min(K, a + rows)
+        u = np.fromfile(sp.path, dtype=np.float64, count=(b - a) * w, offset=a * w * 8).reshape(b - a, w)
+        log.t[a:b] = u[:, U_T]
+        log.kind[a:b] = u[:, U_TYPE].astype(np.int64)
+        log.innovation[a:b] = u[:, U_Y:U_Y + 3]
+        log.innovation_var[a:b] = u[:, U_S:U_S + 3]
+        log.nis[a:b] = u[:, U_NIS]
+        log.accepted[a:b] = u[:, U_OK] != 0.0
+        log.estimates[a:b] = u[:, U_EST:U_EST + n]
+        log.std[a:b] = u[:, U_EST + n:U_EST + 2 * n]
+    return log
+
+
 class _NodeSpill:
     """The smoothed errors of the update nodes (``e_minus``, ``e_plus``, ``std_nodes``: K rows
     each) on disk, written in any order (the backward pass runs from the end) and read back
@@ -209,6 +234,14 @@ class ChunkedNavigator:
                            "t": _Spill(d / "spill_t.f64", ()), "nav": _Spill(d / "spill_nav.f64", (10,)),
                            "std": _Spill(d / "spill_std.f64", (9,)), "flags": _Spill(d / "spill_flags.i64", (),
                                                                                       np.int64)}
+        self._upd_spill = None
+        if spill_dir is not None:
+            # the update rows (one per measurement: 15 MB for 10 h of 1 Hz GNSS) go to disk too
+            from .kernel_layout import upd_cols
+
+            Path(spill_dir).mkdir(parents=True, exist_ok=True)
+            self._upd_spill = _Spill(Path(spill_dir) / "spill_upd.f64", (upd_cols(self.kin.lay.n),))
+            self._spill["upd"] = self._upd_spill
 
     # ------------------------------------------------------------------ forward
     def _increments(self, t, gyro, accel):
@@ -296,7 +329,10 @@ class ChunkedNavigator:
             bad = int(np.argmax(~np.isfinite(out.nav).all(axis=1)))
             raise FloatingPointError(f"filter produced a non-finite state at IMU sample {self.n_samples + bad} "
                                      f"(t = {t[bad]!r}); this is a bug, please report it")
-        self._upd.append(out.upd[:n_upd].copy())
+        if self._upd_spill is not None:
+            self._upd_spill.append(out.upd[:n_upd])
+        else:
+            self._upd.append(out.upd[:n_upd].copy())
         self._hl.append(out.hl[:n_hl].copy())
         for b in range(64):
             self._flag_counts[b] += int(((out.flags >> b) & 1).sum())
@@ -320,6 +356,10 @@ class ChunkedNavigator:
     # ------------------------------------------------------------------ result
     def update_log(self) -> UpdateLog:
         lay = self.kin.lay
+        if self._upd_spill is not None:
+            if self._log is None or self._log[0] != self._upd_spill.n:
+                self._log = (self._upd_spill.n, _update_log_of_spill(self._upd_spill, lay.n, lay.names()))
+            return self._log[1]
         if self._upd:
             # built once per state of the log (solution() and smoothed_blocks() share it)
             if self._log is None or self._log[0] != len(self._upd):
