@@ -25,6 +25,7 @@ samples and events; the tests compare positions to 1e-6 m, forward and smoothed)
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -94,6 +95,93 @@ class _Spill:
             pass
 
 
+def _update_log_of_blocks(blocks, n: int, names) -> UpdateLog:
+    """:meth:`UpdateLog.from_rows` of the kernel's update rows kept per block, one after the
+    other, built a column group at a time: the whole table is never copied at once (the
+    update rows grow with the drive: issue #16, bounded memory). The same arrays."""
+    from .kernel_layout import U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y
+
+    def col(a, b=None):
+        return np.concatenate([u[:, a] if b is None else u[:, a:b] for u in blocks])
+
+    return UpdateLog(col(U_T), col(U_TYPE).astype(np.int64), col(U_Y, U_Y + 3), col(U_S, U_S + 3), col(U_NIS),
+                     col(U_OK) != 0.0, col(U_EST, U_EST + n), col(U_EST + n, U_EST + 2 * n), names)
+
+
+def _update_log_of_spill(sp: "_Spill", n: int, names, rows: int = 8192) -> UpdateLog:
+    """:meth:`UpdateLog.from_rows` of the update rows spilled to ``sp``, read back ``rows``
+    at a time into the log's arrays (the table is never in memory twice). The same arrays."""
+    from .kernel_layout import U_EST, U_NIS, U_OK, U_S, U_T, U_TYPE, U_Y
+
+    K = sp.n
+    w = int(np.prod(sp.row_shape))
+    if not sp.f.closed:
+        sp.f.flush()
+    log = UpdateLog(np.empty(K), np.empty(K, np.int64), np.empty((K, 3)), np.empty((K, 3)), np.empty(K),
+                    np.empty(K, bool), np.empty((K, n)), np.empty((K, n)), names)
+    for a in range(0, K, rows):
+        b = min(K, a + rows)
+        u = np.fromfile(sp.path, dtype=np.float64, count=(b - a) * w, offset=a * w * 8).reshape(b - a, w)
+        log.t[a:b] = u[:, U_T]
+        log.kind[a:b] = u[:, U_TYPE].astype(np.int64)
+        log.innovation[a:b] = u[:, U_Y:U_Y + 3]
+        log.innovation_var[a:b] = u[:, U_S:U_S + 3]
+        log.nis[a:b] = u[:, U_NIS]
+        log.accepted[a:b] = u[:, U_OK] != 0.0
+        log.estimates[a:b] = u[:, U_EST:U_EST + n]
+        log.std[a:b] = u[:, U_EST + n:U_EST + 2 * n]
+    return log
+
+
+class _NodeSpill:
+    """The smoothed errors of the update nodes (``e_minus``, ``e_plus``, ``std_nodes``: K rows
+    each) on disk, written in any order (the backward pass runs from the end) and read back
+    a window at a time, so that they do not stay in memory while the forward spill is
+    corrected (issue #16)."""
+
+    def __init__(self, path: Path, K: int, n: int):
+        self.path = Path(path)
+        self.K, self.n = int(K), int(n)
+        self.width = 2 * n + 9
+        self.f = open(self.path, "w+b")
+        self.f.truncate(self.K * self.width * 8)
+
+    def write(self, a: int, e_minus, e_plus, std_nodes) -> None:
+        rows = np.ascontiguousarray(np.hstack([e_minus, e_plus, std_nodes]), np.float64)
+        os.pwrite(self.f.fileno(), rows.tobytes(), a * self.width * 8)
+
+    def read(self, a: int, b: int):
+        """``(e_minus, e_plus, std_nodes)`` of nodes [a, b)."""
+        raw = os.pread(self.f.fileno(), (b - a) * self.width * 8, a * self.width * 8)
+        rows = np.frombuffer(raw, np.float64).reshape(b - a, self.width)
+        n = self.n
+        return (np.ascontiguousarray(rows[:, :n]), np.ascontiguousarray(rows[:, n:2 * n]),
+                np.ascontiguousarray(rows[:, 2 * n:]))
+
+    def remove(self) -> None:
+        if not self.f.closed:
+            self.f.close()
+        try:
+            self.path.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _smooth_block(t, nav, std, tu, nodes: _NodeSpill, lay_arr):
+    """:func:`navigator.smooth_rows` of one block with only the nodes it needs read from
+    ``nodes``: from the last node at or before ``t[0]`` to the one after the node of
+    ``t[-1]`` (the first node and the last one kept when the block reaches them, so that
+    the rows before the first update and after the last one are those of the whole
+    record). The same rows as with all the nodes."""
+    K = len(tu)
+    u0 = int(np.searchsorted(tu, t[0], side="right")) - 1
+    u1 = int(np.searchsorted(tu, t[-1], side="right")) - 1
+    a = max(u0, 0)
+    b = min(max(u1 + 1, a), K - 1) + 1
+    em, ep, sn = nodes.read(a, b)
+    return smooth_rows(t, nav, std, tu[a:b], em, ep, sn, lay_arr)
+
+
 class ChunkedNavigator:
     """:class:`terranav.engine.navigator.Navigator` a block of IMU samples at a time.
 
@@ -128,6 +216,7 @@ class ChunkedNavigator:
         self._stuck_run = 0
         self._dt_nominal = None
         self._upd, self._hl = [], []
+        self._log = None          # (blocks, UpdateLog) of update_log()
         self._flag_counts = np.zeros(64, np.int64)
         self._outside_before = {}
         self._t_first = None
@@ -145,6 +234,14 @@ class ChunkedNavigator:
                            "t": _Spill(d / "spill_t.f64", ()), "nav": _Spill(d / "spill_nav.f64", (10,)),
                            "std": _Spill(d / "spill_std.f64", (9,)), "flags": _Spill(d / "spill_flags.i64", (),
                                                                                       np.int64)}
+        self._upd_spill = None
+        if spill_dir is not None:
+            # the update rows (one per measurement: 15 MB for 10 h of 1 Hz GNSS) go to disk too
+            from .kernel_layout import upd_cols
+
+            Path(spill_dir).mkdir(parents=True, exist_ok=True)
+            self._upd_spill = _Spill(Path(spill_dir) / "spill_upd.f64", (upd_cols(self.kin.lay.n),))
+            self._spill["upd"] = self._upd_spill
 
     # ------------------------------------------------------------------ forward
     def _increments(self, t, gyro, accel):
@@ -232,7 +329,10 @@ class ChunkedNavigator:
             bad = int(np.argmax(~np.isfinite(out.nav).all(axis=1)))
             raise FloatingPointError(f"filter produced a non-finite state at IMU sample {self.n_samples + bad} "
                                      f"(t = {t[bad]!r}); this is a bug, please report it")
-        self._upd.append(out.upd[:n_upd].copy())
+        if self._upd_spill is not None:
+            self._upd_spill.append(out.upd[:n_upd])
+        else:
+            self._upd.append(out.upd[:n_upd].copy())
         self._hl.append(out.hl[:n_hl].copy())
         # samples with each of the 64 health bits set (bit b of byte b // 8, little-endian)
         bits = np.unpackbits(np.ascontiguousarray(out.flags, "<i8").view(np.uint8).reshape(-1, 8), axis=1,
@@ -258,6 +358,15 @@ class ChunkedNavigator:
     # ------------------------------------------------------------------ result
     def update_log(self) -> UpdateLog:
         lay = self.kin.lay
+        if self._upd_spill is not None:
+            if self._log is None or self._log[0] != self._upd_spill.n:
+                self._log = (self._upd_spill.n, _update_log_of_spill(self._upd_spill, lay.n, lay.names()))
+            return self._log[1]
+        if self._upd:
+            # built once per state of the log (solution() and smoothed_blocks() share it)
+            if self._log is None or self._log[0] != len(self._upd):
+                self._log = (len(self._upd), _update_log_of_blocks(self._upd, lay.n, lay.names()))
+            return self._log[1]
         rows = np.concatenate(self._upd) if self._upd else np.zeros((0, 1))
         return UpdateLog.from_rows(rows.reshape(-1, rows.shape[-1]), lay.n, lay.names())
 
@@ -303,17 +412,15 @@ class ChunkedNavigator:
         K = s["dx"].n
         log = self.update_log()
         tu = log.t
-        e_minus = np.zeros((K, n))
-        e_plus = np.zeros((K, n))
-        std_nodes = np.zeros((K, 9))
+        nodes = _NodeSpill(s["dx"].path.with_name("spill_nodes.f64"), K, n)
+        self._spill["nodes"] = nodes
         nxt = None
         b = K
         while b > 0:
             a = max(0, b - RTS_BLOCK)
             Pm, Pp, dx, Phi = (s[k].read(a, b) for k in ("Pm", "Pp", "dx", "Phi"))
             em, ep, Ps = rts_error_state(Pm, Pp, dx, Phi, carry=nxt)
-            e_minus[a:b], e_plus[a:b] = em, ep
-            std_nodes[a:b] = np.sqrt(np.maximum(np.einsum("kii->ki", Ps[:, :9, :9]), 0.0))
+            nodes.write(a, em, ep, np.sqrt(np.maximum(np.einsum("kii->ki", Ps[:, :9, :9]), 0.0)))
             nxt = (Pm[0], Phi[0], em[0], Ps[0])
             del Pm, Pp, dx, Phi, Ps
             b = a
@@ -325,7 +432,7 @@ class ChunkedNavigator:
             nav = s["nav"].read(a, b)
             std = s["std"].read(a, b)
             flags = s["flags"].read(a, b)
-            nav_s, std_s, _ = smooth_rows(t, nav, std, tu, e_minus, e_plus, std_nodes, lay_arr)
+            nav_s, std_s, _ = _smooth_block(t, nav, std, tu, nodes, lay_arr)
             yield Block(t, nav_s, std_s, flags, a)
 
     def close(self) -> None:
