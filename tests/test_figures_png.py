@@ -56,4 +56,7 @@ def test_with_other_threads_running_it_renders_here(monkeypatch):
         th.join()
     assert forks == []
     assert got == [plot.figure_png(f, 60) for f in figs]
+    # alone again, it forks (threads other tests of this worker left running are not this
+    # test's: the count is the one of a process with only its main thread)
+    monkeypatch.setattr(threading, "active_count", lambda: 1)
     assert plot.figures_png(figs, 60) == got and forks == [("fork",)]

@@ -738,8 +738,7 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
 
         ref = velocity_on_position_clock(ref, info["reference_velocity_offset_s"])
     lever_ref = None
-    # the fixes are of the antenna: METRICS.md's GNSS input RMSE removes its lever arm
-    lever_gnss = np.array(cfg.gnss.lever_arm_m, float) if any(cfg.gnss.lever_arm_m) else None
+    lever_gnss = _gnss_lever_arm(cfg)
     logs = {primary: FilterLog.from_update_log(sol.updates, name=primary)} if sol is not None else {}
     logs.update({k: v for k, v in baseline_logs.items() if k in solutions})
     mets = {}
@@ -821,6 +820,12 @@ def _run_into(cfg: RunConfig, out_dir, progress=None, filter_config=None) -> Run
                        uses_gnss=uses_gnss, health=health, repairs=repairs, info=info, sol=sol, fhealth=fhealth,
                        logs=logs, files=files, traj=traj, smoothed=smoothed, inp=inp, progress=progress,
                        has_reference=ref is not None, plausibility=plausibility)
+
+
+def _gnss_lever_arm(cfg):
+    """The antenna's lever arm ([gnss] lever_arm_m, body frame [m]) for the metrics, None when
+    zero: the fixes are of the antenna, and METRICS.md's GNSS input RMSE removes it."""
+    return np.array(cfg.gnss.lever_arm_m, float) if any(cfg.gnss.lever_arm_m) else None
 
 
 def _finish_run(cfg, out, wall0, *, mets, primary, n_imu, run_time, time_base, outages, gnss_used, uses_gnss, health,

@@ -421,8 +421,7 @@ def run_into(cfg, out_dir, progress=None, filter_config=None):
         primary = f"{label} forward"
         sm_name = f"{label} smoothed"
         gnss_for_metrics = gnss_used if uses_gnss else None
-        # the fixes are of the antenna: METRICS.md's GNSS input RMSE removes its lever arm
-        lever_gnss = np.array(cfg.gnss.lever_arm_m, float) if any(cfg.gnss.lever_arm_m) else None
+        lever_gnss = P._gnss_lever_arm(cfg)
         met = StreamingMetrics(primary, spill, gnss=gnss_for_metrics, gnss_lever_arm_b=lever_gnss)
         metrics_open.append(met)
         csv = CsvBlockWriter(out / "solution.csv") if out is not None and "csv" in cfg.output.formats else None

@@ -64,38 +64,16 @@ def update_s(x, P, y, H, R, thr, force):
     The covariance update is the Joseph form
     ``P = (I - KH) P (I - KH)^T + K R K^T``, then symmetrized.
     """
-    n = P.shape[0]
-    m = y.shape[0]
-    PHt = P @ H.T
-    S = H @ PHt + R
-    r = y - H @ x
-    Sinv = np.linalg.inv(S)
-    nis = r @ Sinv @ r
-    s_diag = np.empty(m)
-    for i in range(m):
-        s_diag[i] = S[i, i]
-    if not np.isfinite(nis) or (nis > thr and not force):
-        return nis, False, s_diag
-    K = PHt @ Sinv
-    x += K @ r
-    IKH = -K @ H
-    for i in range(n):
-        IKH[i, i] += 1.0
-    Pn = IKH @ P @ IKH.T + K @ R @ K.T
-    for i in range(n):             # element copy: no array assignment (its shape-mismatch
-        for j in range(n):         # message formatting would be compiled into the kernel)
-            P[i, j] = Pn[i, j]
-    symmetrize_s(P)
-    return nis, True, s_diag
+    return update_consider_s(x, P, y, H, R, thr, force, -1)
 
 
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def update_consider_s(x, P, y, H, R, thr, force, k):
-    """:func:`update_s` with state ``k`` a consider state (Schmidt-Kalman filter): its gain
-    row is zero, so the update never moves it while its uncertainty still enters the
-    innovation covariance ``S = H P H^T + R`` and, through the Joseph form (exact for any
-    gain), the other states' covariance. Returns ``(nis, accepted, s_diag)``.
+    """:func:`update_s` with state ``k`` a consider state (Schmidt-Kalman filter; ``k < 0``:
+    none, the plain update): its gain row is zero, so the update never moves it while its
+    uncertainty still enters the innovation covariance ``S = H P H^T + R`` and, through the
+    Joseph form (exact for any gain), the other states' covariance. Returns
+    ``(nis, accepted, s_diag)``.
 
     References
     ----------
@@ -116,15 +94,16 @@ def update_consider_s(x, P, y, H, R, thr, force, k):
     if not np.isfinite(nis) or (nis > thr and not force):
         return nis, False, s_diag
     K = PHt @ Sinv
-    for j in range(m):
-        K[k, j] = 0.0
+    if k >= 0:
+        for j in range(m):
+            K[k, j] = 0.0
     x += K @ r
     IKH = -K @ H
     for i in range(n):
         IKH[i, i] += 1.0
     Pn = IKH @ P @ IKH.T + K @ R @ K.T
-    for i in range(n):
-        for j in range(n):
+    for i in range(n):             # element copy: no array assignment (its shape-mismatch
+        for j in range(n):         # message formatting would be compiled into the kernel)
             P[i, j] = Pn[i, j]
     symmetrize_s(P)
     return nis, True, s_diag

@@ -47,7 +47,7 @@ from ..core.errors import (L_BA, L_BG, L_N, L_OS, L_P, L_PHI, L_SA, L_SG, L_V,
                      add_process_noise_s, fill_F_s, propagate_cov_s, propagate_state_s)
 from ..core.ins import H as H_NAV
 from ..core.ins import LAT, LON, NAV_SIZE, QW, QX, QY, QZ, VD, VE, VN, compensate_s, ins_step_s
-from ..core.kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_consider_s, update_s
+from ..core.kalman import cholesky_ok_s, repair_covariance_s, symmetrize_s, update_consider_s
 from .kernel_layout import (FO_LEVER_GNSS, FO_THR, G_R_PREV, G_T_ANCHOR, G_T_PREV, G_T_UNTIL, HL_COLS,  # noqa: F401
                             IO_CLOSED_LOOP, IO_COV_EVERY, IO_FORCE_FIRST, IO_SCALE_CONSIDER, IO_SMOOTH, IO_YAW_RESET, SI_CONFIRM, SI_DEGRADED,
                             SI_FIRST, SI_GNSS_HAVE, SI_GNSS_JUMP, SI_HL_COUNT, SI_HL_DROPPED, SI_K, SI_N_EV_INVALID,
@@ -772,10 +772,7 @@ def run_filter(t, dth, dv, iflag, k0, k1, state, model, events, outs, smoother, 
                     x_bak[j] = x[j]
                     for c in range(n):
                         P_bak[j, c] = P[j, c]
-                if consider_k >= 0:
-                    nis, ok, sd = update_consider_s(x, P, ym, Hm, Rm, thr[m], force, consider_k)
-                else:
-                    nis, ok, sd = update_s(x, P, ym, Hm, Rm, thr[m], force)
+                nis, ok, sd = update_consider_s(x, P, ym, Hm, Rm, thr[m], force, consider_k)
                 if not np.isfinite(nis):
                     si[SI_N_EV_INVALID] += 1
                     _log_health(hl, si, t_now, np.int64(HE_EVENT_INVALID), float(et), kg, np.int64(et))

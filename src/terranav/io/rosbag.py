@@ -209,6 +209,26 @@ def _field(hdr: dict, name: bytes, fmt: str, src: str, where: int):
     return struct.unpack("<" + fmt, v)[0]
 
 
+def _check_chunk_sizes(pos: int, plain: bool, size: int, stored: int, src: str) -> None:
+    """A chunk's declared uncompressed ``size`` at most ``BAG_MAX_CHUNK_BYTES``, and equal to
+    its ``stored`` bytes when it is not compressed (``plain``)."""
+    if size > BAG_MAX_CHUNK_BYTES:
+        raise InputError(f"chunk at byte {pos} declares {size} bytes uncompressed, more than the limit of "
+                         f"{BAG_MAX_CHUNK_BYTES} bytes", src)
+    if plain and size != stored:
+        raise InputError(f"uncompressed chunk at byte {pos} declares {size} bytes but holds {stored}", src)
+
+
+def _check_expansion(declared: int, compressed: int, src: str) -> None:
+    """All chunks together declare at most ``max(BAG_EXPANSION * compressed,
+    BAG_MIN_INFLATED_BYTES)`` uncompressed bytes (else: a compression bomb)."""
+    limit = max(BAG_EXPANSION * compressed, BAG_MIN_INFLATED_BYTES)
+    if declared > limit:
+        raise InputError(f"the chunks declare {declared} bytes uncompressed from {compressed} compressed bytes, "
+                         f"more than the limit of {limit} bytes ({BAG_EXPANSION} x, at least "
+                         f"{BAG_MIN_INFLATED_BYTES}): a compression bomb?", src)
+
+
 def _prescan_ros1(f, src: str) -> dict:
     """Read a ROS1 bag's index before rosbags does, and refuse what cannot be a real bag.
 
@@ -258,11 +278,7 @@ def _prescan_ros1(f, src: str) -> dict:
         (datasize,) = struct.unpack("<I", f.read(4).ljust(4, b"\0"))
         if comp not in ("none", "bz2", "lz4"):
             raise InputError(f"chunk at byte {pos}: unsupported compression {excerpt(comp)}", src)
-        if size > BAG_MAX_CHUNK_BYTES:
-            raise InputError(f"chunk at byte {pos} declares {size} bytes uncompressed, more than the limit of "
-                             f"{BAG_MAX_CHUNK_BYTES} bytes", src)
-        if comp == "none" and size != datasize:
-            raise InputError(f"uncompressed chunk at byte {pos} declares {size} bytes but holds {datasize}", src)
+        _check_chunk_sizes(pos, comp == "none", size, datasize, src)
         declared += size
         compressed += datasize
         out[pos] = (comp, size)
@@ -278,11 +294,7 @@ def _prescan_ros1(f, src: str) -> dict:
             raise InputError(f"chunk at byte {pos} indexes {n_chunk_index} messages, more than its declared {size} "
                              "bytes can hold", src)
         n_index += n_chunk_index
-    limit = max(BAG_EXPANSION * compressed, BAG_MIN_INFLATED_BYTES)
-    if declared > limit:
-        raise InputError(f"the chunks declare {declared} bytes uncompressed from {compressed} compressed bytes, "
-                         f"more than the limit of {limit} bytes ({BAG_EXPANSION} x, at least "
-                         f"{BAG_MIN_INFLATED_BYTES}): a compression bomb?", src)
+    _check_expansion(declared, compressed, src)
     n = max(n_index, n_info_msgs)
     if n * _ROS1_MIN_RECORD > declared:
         raise InputError(f"the index lists {n} messages, more than the chunks' {declared} bytes can hold", src)
@@ -325,22 +337,14 @@ def _prescan_mcap(f, src: str) -> dict:
                 raise InputError(f"MCAP chunk at byte {pos}: unsupported compression {excerpt(comp)}", src)
             if 32 + nlen + 8 + csize > length:
                 raise InputError(f"MCAP chunk at byte {pos}: compressed data exceed the record", src)
-            if usize > BAG_MAX_CHUNK_BYTES:
-                raise InputError(f"chunk at byte {pos} declares {usize} bytes uncompressed, more than the limit of "
-                                 f"{BAG_MAX_CHUNK_BYTES} bytes", src)
-            if comp == "" and usize != csize:
-                raise InputError(f"uncompressed chunk at byte {pos} declares {usize} bytes but holds {csize}", src)
+            _check_chunk_sizes(pos, comp == "", usize, csize, src)
             declared += usize
             compressed += csize
             out[pos] = (comp, usize)
         elif op in (_MCAP_FOOTER, _MCAP_DATA_END):
             break
         pos = body + length
-    limit = max(BAG_EXPANSION * compressed, BAG_MIN_INFLATED_BYTES)
-    if declared > limit:
-        raise InputError(f"the chunks declare {declared} bytes uncompressed from {compressed} compressed bytes, "
-                         f"more than the limit of {limit} bytes ({BAG_EXPANSION} x, at least "
-                         f"{BAG_MIN_INFLATED_BYTES}): a compression bomb?", src)
+    _check_expansion(declared, compressed, src)
     return out
 
 
